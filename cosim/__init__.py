@@ -1,0 +1,49 @@
+"""cosim: model a 6-DOF arm and co-simulate it as a block diagram of co-simulation units.
+
+The names users rely on (see DESIGN.md, "Public contract") are importable from here;
+they are loaded on first use so that ``import cosim`` stays cheap.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+from cosim.errors import (
+    ConfigError,
+    CosimError,
+    DiagramError,
+    InputError,
+    SimulationError,
+)
+
+__version__ = "0.1.0"
+
+_LAZY = {
+    "Arm": "cosim.robot.arm",
+    "ArmModel": "cosim.robot.model",
+    "Payload": "cosim.robot.model",
+    "simulate": "cosim.core.master",
+    "Results": "cosim.core.results",
+    "Diagram": "cosim.core.diagram",
+    "Block": "cosim.core.block",
+    "load_diagram": "cosim.config.loader",
+}
+
+__all__ = [
+    "ConfigError",
+    "CosimError",
+    "DiagramError",
+    "InputError",
+    "SimulationError",
+    "__version__",
+    *_LAZY,
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'cosim' has no attribute {name!r}")

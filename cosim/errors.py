@@ -1,0 +1,55 @@
+"""Typed errors of cosim.
+
+This is a leaf module: it imports nothing from cosim, so every package (``core`` included)
+may raise these. Every message is one line that names the file, block, port or key at
+fault; the command line prints it and exits with code 2 (1 for a run that started and
+failed, see :class:`SimulationError`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class CosimError(Exception):
+    """Base class of every error cosim raises on purpose."""
+
+
+class ConfigError(CosimError, ValueError):
+    """A data file (arm model, diagram) or one of its keys is malformed or invalid.
+
+    Parameters
+    ----------
+    message
+        What is wrong, one line.
+    file
+        The file at fault, if any; prefixed to the message.
+    key
+        The dotted key at fault (``"links.mass"``), if any; prefixed to the message.
+    """
+
+    def __init__(self, message: str, *, file: object | None = None, key: str | None = None):
+        self.file = None if file is None else str(file)
+        self.key = key
+        self.reason = message
+        where = ": ".join(x for x in (self.file, key) if x)
+        super().__init__(f"{where}: {message}" if where else message)
+
+
+class InputError(CosimError, ValueError):
+    """An argument passed to the API has the wrong shape, type or value (NaN, inf, ...)."""
+
+
+class DiagramError(CosimError):
+    """The wiring of a diagram is invalid: unknown port, unconnected input, loops, ..."""
+
+
+class SimulationError(CosimError):
+    """A run started and stopped early: a block raised, produced NaN/inf, or was interrupted.
+
+    ``result`` holds everything recorded up to the failing tick (marked incomplete).
+    """
+
+    def __init__(self, message: str, *, result: Any = None):
+        self.result = result
+        super().__init__(message)

@@ -1,0 +1,386 @@
+"""The arm as data: D-H table, link inertia, limits and motor parameters, from a TOML file.
+
+An :class:`ArmModel` is immutable and validated on construction. Every algorithm
+(kinematics, dynamics) reads it; none writes it.
+
+Frames
+------
+Both D-H conventions are reduced at load time to one canonical chain, so kinematics and
+dynamics have a single implementation each. For joint ``i`` (0-based here)::
+
+    T_link[i] = T_link[i-1] @ joint_pre[i] @ Rz(q[i] + theta_offset[i]) @ joint_post[i]
+
+with ``T_link[-1] = I`` the base frame. The axis of joint ``i`` is the z axis of
+``T_link[i-1] @ joint_pre[i]``. Link ``i``'s mass, centre of mass and inertia are
+expressed in ``T_link[i]``, and the flange is ``T_link[n-1]``.
+
+* standard D-H (row ``i`` holds ``a_i, d_i, alpha_i``):
+  ``joint_pre = I``, ``joint_post = Tz(d_i) Tx(a_i) Rx(alpha_i)``;
+* modified D-H (row ``i`` holds ``a_{i-1}, alpha_{i-1}, d_i``, Craig's convention):
+  ``joint_pre = Rx(alpha_{i-1}) Tx(a_{i-1})``, ``joint_post = Tz(d_i)``.
+
+File layout (every group carries a ``source`` line in the shipped files)::
+
+    name = "UR5e"
+    convention = "standard"          # or "modified"
+    [dh]      a, d, alpha, theta_offset (optional, default 0)
+    [links]   mass, com (n x 3), inertia (n x 6: Ixx, Ixy, Ixz, Iyy, Iyz, Izz about the COM)
+    [limits]  q_min, q_max, qd_max, tau_max, qdd_max (optional, default inf)
+    [motors]  (optional) gear_ratio (1), rotor_inertia (0), viscous (0), coulomb (0),
+              coulomb_velocity (0.01 rad/s: the width of the smooth Coulomb law)
+    [payload] (optional) mass, com (3), inertia (6), all at the flange frame
+
+A key named ``source`` is allowed in every table and ignored.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cosim.errors import ConfigError
+
+Array = NDArray[np.float64]
+
+#: Where the shipped arm files live (``models/arms`` of the repository).
+ARMS_DIR = Path(__file__).resolve().parents[2] / "models" / "arms"
+
+_TOP_KEYS = {"name", "convention", "source", "dh", "links", "limits", "motors", "payload"}
+_TABLE_KEYS: dict[str, dict[str, bool]] = {  # key -> required
+    "dh": {"a": True, "d": True, "alpha": True, "theta_offset": False},
+    "links": {"mass": True, "com": True, "inertia": True},
+    "limits": {"q_min": True, "q_max": True, "qd_max": True, "tau_max": True, "qdd_max": False},
+    "motors": {
+        "gear_ratio": False,
+        "rotor_inertia": False,
+        "viscous": False,
+        "coulomb": False,
+        "coulomb_velocity": False,
+    },
+    "payload": {"mass": True, "com": True, "inertia": True},
+}
+_MOTOR_DEFAULTS = {
+    "gear_ratio": 1.0,
+    "rotor_inertia": 0.0,
+    "viscous": 0.0,
+    "coulomb": 0.0,
+    "coulomb_velocity": 0.01,
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Payload:
+    """A rigid tool at the flange: mass [kg], centre of mass [m] and inertia about it [kg m²],
+    both in the flange frame."""
+
+    mass: float
+    com: Array
+    inertia: Array
+
+    @staticmethod
+    def none() -> Payload:
+        """A massless payload (no tool)."""
+        return Payload(0.0, np.zeros(3), np.zeros((3, 3)))
+
+
+@dataclass(frozen=True, eq=False)
+class ArmModel:
+    """Validated arm parameters. Build with :func:`load_arm_model` or :meth:`from_dict`.
+
+    Arrays are read-only; shapes use ``n`` = number of joints.
+    """
+
+    name: str
+    convention: Literal["standard", "modified"]
+    a: Array  # (n,) m
+    d: Array  # (n,) m
+    alpha: Array  # (n,) rad
+    theta_offset: Array  # (n,) rad
+    mass: Array  # (n,) kg
+    com: Array  # (n, 3) m, in link frame i
+    inertia: Array  # (n, 3, 3) kg m², about the COM, axes of link frame i
+    q_min: Array  # (n,) rad
+    q_max: Array  # (n,) rad
+    qd_max: Array  # (n,) rad/s
+    qdd_max: Array  # (n,) rad/s², inf when not given
+    tau_max: Array  # (n,) N m
+    gear_ratio: Array  # (n,) motor turns per joint turn
+    rotor_inertia: Array  # (n,) kg m², motor side
+    viscous: Array  # (n,) N m s/rad, joint side
+    coulomb: Array  # (n,) N m, joint side
+    coulomb_velocity: Array  # (n,) rad/s, width of the smooth Coulomb law
+    payload: Payload = field(default_factory=Payload.none)
+    source: str | None = None
+    joint_pre: Array = field(init=False, repr=False)  # (n, 4, 4)
+    joint_post: Array = field(init=False, repr=False)  # (n, 4, 4)
+
+    def __post_init__(self) -> None:
+        pre, post = _canonical_chain(self.convention, self.a, self.d, self.alpha)
+        object.__setattr__(self, "joint_pre", pre)
+        object.__setattr__(self, "joint_post", post)
+        for name in (
+            "a", "d", "alpha", "theta_offset", "mass", "com", "inertia", "q_min", "q_max",
+            "qd_max", "qdd_max", "tau_max", "gear_ratio", "rotor_inertia", "viscous",
+            "coulomb", "coulomb_velocity", "joint_pre", "joint_post",
+        ):  # fmt: skip
+            getattr(self, name).setflags(write=False)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return int(self.a.shape[0])
+
+    @property
+    def has_motors(self) -> bool:
+        """Whether any motor term (rotor inertia, friction) is non-zero."""
+        return bool(np.any(self.rotor_inertia) or np.any(self.viscous) or np.any(self.coulomb))
+
+    def with_payload(self, payload: Payload | None) -> ArmModel:
+        """A copy of this model carrying ``payload`` at the flange (``None`` removes it)."""
+        if payload is None:
+            payload = Payload.none()
+        _check_payload(payload, file=self.source, key="payload")
+        return replace(self, payload=payload)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, file: str | Path | None = None) -> ArmModel:
+        """Validate a parsed arm file; every error names ``file`` and the key."""
+        return _parse(data, None if file is None else str(file))
+
+
+def load_arm_model(path: str | Path) -> ArmModel:
+    """Read and validate an arm file.
+
+    ``path`` is a file path, or the bare name of a shipped arm (``"ur5e"``,
+    ``"ur5e_mdh"``) looked up in :data:`ARMS_DIR`.
+    """
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and (ARMS_DIR / f"{p.name}.toml").exists():
+        p = ARMS_DIR / f"{p.name}.toml"
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("no such arm file", file=p) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"malformed TOML: {exc}", file=p) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc.strerror}", file=p) from None
+    return _parse(data, str(p))
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _suggest(key: str, valid: set[str] | dict[str, Any]) -> str:
+    close = difflib.get_close_matches(key, sorted(valid), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _check_keys(table: dict[str, Any], valid: set[str], file: str | None, prefix: str) -> None:
+    for key in table:
+        if key not in valid and key != "source":
+            where = f"{prefix}.{key}" if prefix else key
+            raise ConfigError(f"unknown key{_suggest(key, valid)}", file=file, key=where)
+
+
+def _array(value: Any, shape: tuple[int, ...], file: str | None, key: str) -> Array:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError("must be a number or an array of numbers", file=file, key=key) from None
+    if arr.shape != shape:
+        want = "a number" if shape == () else f"shape {shape}"
+        raise ConfigError(f"expected {want}, got shape {arr.shape}", file=file, key=key)
+    if not np.all(np.isfinite(arr)) and not key.endswith("qdd_max"):
+        raise ConfigError("must be finite (no nan or inf)", file=file, key=key)
+    return arr
+
+
+def _inertia_from_six(six: Array) -> Array:
+    ixx, ixy, ixz, iyy, iyz, izz = six
+    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+def _check_inertia(inertia: Array, file: str | None, key: str, *, allow_zero: bool) -> None:
+    if allow_zero and not np.any(inertia):
+        return
+    eig = np.linalg.eigvalsh(inertia)
+    if eig[0] <= 0.0:
+        raise ConfigError(
+            f"inertia is not positive definite (eigenvalues {np.array2string(eig, precision=3)})",
+            file=file,
+            key=key,
+        )
+    # a physical body has principal moments with I1 + I2 >= I3 for every ordering
+    tol = 1e-12 * eig[-1]
+    if eig[0] + eig[1] < eig[2] - tol:
+        raise ConfigError(
+            "inertia breaks the triangle inequality of principal moments "
+            f"({eig[0]:.6g} + {eig[1]:.6g} < {eig[2]:.6g})",
+            file=file,
+            key=key,
+        )
+
+
+def _check_payload(p: Payload, *, file: str | None, key: str) -> None:
+    if not (math.isfinite(p.mass) and p.mass >= 0.0):
+        raise ConfigError("payload mass must be finite and >= 0", file=file, key=f"{key}.mass")
+    com = np.asarray(p.com, dtype=np.float64)
+    if com.shape != (3,) or not np.all(np.isfinite(com)):
+        raise ConfigError("payload com must be 3 finite numbers", file=file, key=f"{key}.com")
+    inertia = np.asarray(p.inertia, dtype=np.float64)
+    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
+        raise ConfigError("payload inertia must be 3x3 and finite", file=file, key=f"{key}.inertia")
+    if not np.allclose(inertia, inertia.T, rtol=0, atol=1e-15):
+        raise ConfigError("payload inertia must be symmetric", file=file, key=f"{key}.inertia")
+    _check_inertia(inertia, file, f"{key}.inertia", allow_zero=True)
+
+
+def _parse(data: dict[str, Any], file: str | None) -> ArmModel:
+    _check_keys(data, _TOP_KEYS, file, "")
+    for table in ("dh", "links", "limits"):
+        if table not in data:
+            raise ConfigError("missing table", file=file, key=table)
+    tables: dict[str, dict[str, Any]] = {}
+    for table, keys in _TABLE_KEYS.items():
+        if table not in data:
+            continue
+        tab = data[table]
+        if not isinstance(tab, dict):
+            raise ConfigError("must be a table", file=file, key=table)
+        _check_keys(tab, set(keys), file, table)
+        for key, required in keys.items():
+            if required and key not in tab:
+                raise ConfigError("missing key", file=file, key=f"{table}.{key}")
+        tables[table] = tab
+
+    name = data.get("name", Path(file).stem if file else "arm")
+    if not isinstance(name, str):
+        raise ConfigError("must be a string", file=file, key="name")
+    convention = data.get("convention", "standard")
+    if convention not in ("standard", "modified"):
+        raise ConfigError(
+            f"must be 'standard' or 'modified', got {convention!r}", file=file, key="convention"
+        )
+
+    dh = tables["dh"]
+    try:
+        n = len(dh["a"])
+    except TypeError:
+        raise ConfigError("must be an array of numbers", file=file, key="dh.a") from None
+    if n < 1:
+        raise ConfigError("needs at least one joint", file=file, key="dh.a")
+
+    def vec(table: str, key: str, default: float | None = None) -> Array:
+        tab = tables.get(table, {})
+        if key not in tab:
+            assert default is not None
+            return np.full(n, default)
+        return _array(tab[key], (n,), file, f"{table}.{key}")
+
+    a, d, alpha = vec("dh", "a"), vec("dh", "d"), vec("dh", "alpha")
+    theta_offset = vec("dh", "theta_offset", 0.0)
+
+    links = tables["links"]
+    mass = vec("links", "mass")
+    if np.any(mass <= 0.0):
+        j = int(np.argmax(mass <= 0.0))
+        raise ConfigError(f"mass of link {j + 1} must be > 0, got {mass[j]}", file=file,
+                          key="links.mass")  # fmt: skip
+    com = _array(links["com"], (n, 3), file, "links.com")
+    six = _array(links["inertia"], (n, 6), file, "links.inertia")
+    inertia = np.stack([_inertia_from_six(row) for row in six])
+    for j in range(n):
+        _check_inertia(inertia[j], file, f"links.inertia[{j}]", allow_zero=False)
+
+    q_min, q_max = vec("limits", "q_min"), vec("limits", "q_max")
+    if np.any(q_min >= q_max):
+        j = int(np.argmax(q_min >= q_max))
+        raise ConfigError(f"joint {j + 1}: q_min must be < q_max", file=file, key="limits.q_min")
+    qd_max, tau_max = vec("limits", "qd_max"), vec("limits", "tau_max")
+    qdd_max = vec("limits", "qdd_max", math.inf)
+    for key, arr in (("qd_max", qd_max), ("tau_max", tau_max), ("qdd_max", qdd_max)):
+        if np.any(~(arr > 0.0)):
+            raise ConfigError("must be > 0 for every joint", file=file, key=f"limits.{key}")
+
+    motors = {key: vec("motors", key, dflt) for key, dflt in _MOTOR_DEFAULTS.items()}
+    if np.any(motors["gear_ratio"] <= 0.0):
+        raise ConfigError("must be > 0 for every joint", file=file, key="motors.gear_ratio")
+    for key in ("rotor_inertia", "viscous", "coulomb"):
+        if np.any(motors[key] < 0.0):
+            raise ConfigError("must be >= 0 for every joint", file=file, key=f"motors.{key}")
+    if np.any(motors["coulomb_velocity"] <= 0.0):
+        raise ConfigError("must be > 0 for every joint", file=file, key="motors.coulomb_velocity")
+
+    payload = Payload.none()
+    if "payload" in tables:
+        tab = tables["payload"]
+        pmass = _array(tab["mass"], (), file, "payload.mass")
+        payload = Payload(
+            float(pmass),
+            _array(tab["com"], (3,), file, "payload.com"),
+            _inertia_from_six(_array(tab["inertia"], (6,), file, "payload.inertia")),
+        )
+        _check_payload(payload, file=file, key="payload")
+
+    return ArmModel(
+        name=name,
+        convention=convention,
+        a=a,
+        d=d,
+        alpha=alpha,
+        theta_offset=theta_offset,
+        mass=mass,
+        com=com,
+        inertia=inertia,
+        q_min=q_min,
+        q_max=q_max,
+        qd_max=qd_max,
+        qdd_max=qdd_max,
+        tau_max=tau_max,
+        payload=payload,
+        source=file,
+        **motors,
+    )
+
+
+# ------------------------------------------------------------------ canonical chain
+
+
+def _rx(angle: float) -> Array:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
+
+
+def _tx(x: float) -> Array:
+    t = np.eye(4)
+    t[0, 3] = x
+    return t
+
+
+def _tz(z: float) -> Array:
+    t = np.eye(4)
+    t[2, 3] = z
+    return t
+
+
+def _canonical_chain(convention: str, a: Array, d: Array, alpha: Array) -> tuple[Array, Array]:
+    n = a.shape[0]
+    pre = np.empty((n, 4, 4))
+    post = np.empty((n, 4, 4))
+    for i in range(n):
+        if convention == "standard":
+            pre[i] = np.eye(4)
+            post[i] = _tz(d[i]) @ _tx(a[i]) @ _rx(alpha[i])
+        else:
+            pre[i] = _rx(alpha[i]) @ _tx(a[i])
+            post[i] = _tz(d[i])
+    return pre, post

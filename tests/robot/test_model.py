@@ -1,0 +1,179 @@
+"""Arm files: loading, validation errors word for word, and the two D-H files agreeing."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cosim.errors import ConfigError
+from cosim.robot.model import ArmModel, Payload, load_arm_model
+
+
+def _raw(path: Path) -> dict[str, Any]:
+    with path.open("rb") as fh:
+        return tomllib.load(fh)
+
+
+def _rz(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def _link_frames(model: ArmModel, q: np.ndarray) -> list[np.ndarray]:
+    """Link frames straight from the documented canonical chain (not the kinematics code)."""
+    T, out = np.eye(4), []
+    for i in range(model.n):
+        T = T @ model.joint_pre[i] @ _rz(q[i] + model.theta_offset[i]) @ model.joint_post[i]
+        out.append(T)
+    return out
+
+
+def test_shipped_arm_loads_with_defaults(ur5e_path: Path) -> None:
+    m = load_arm_model(ur5e_path)
+    assert m.n == 6
+    assert m.convention == "standard"
+    np.testing.assert_array_equal(m.gear_ratio, np.ones(6))
+    np.testing.assert_array_equal(m.rotor_inertia, np.zeros(6))
+    assert m.payload.mass == 0.0
+    assert not m.a.flags.writeable
+
+
+def test_bare_name_finds_shipped_file() -> None:
+    assert load_arm_model("ur5e").name == "UR5e"
+
+
+def test_zero_pose_flange_from_chain(ur5e_path: Path) -> None:
+    T = _link_frames(load_arm_model(ur5e_path), np.zeros(6))[-1]
+    np.testing.assert_allclose(T[:3, 3], [-0.8172, -0.2329, 0.0628], atol=1e-12)
+
+
+def test_standard_and_modified_files_describe_the_same_bodies(
+    ur5e_path: Path, ur5e_mdh_path: Path
+) -> None:
+    """Each link's COM and inertia, mapped to the base frame, agree at random poses."""
+    std, mdh = load_arm_model(ur5e_path), load_arm_model(ur5e_mdh_path)
+    rng = np.random.default_rng(7)
+    for q in rng.uniform(-math.pi, math.pi, size=(20, 6)):
+        for i, (Ts, Tm) in enumerate(zip(_link_frames(std, q), _link_frames(mdh, q), strict=True)):
+            com_s = Ts[:3, :3] @ std.com[i] + Ts[:3, 3]
+            com_m = Tm[:3, :3] @ mdh.com[i] + Tm[:3, 3]
+            np.testing.assert_allclose(com_m, com_s, atol=1e-12)
+            Is = Ts[:3, :3] @ std.inertia[i] @ Ts[:3, :3].T
+            Im = Tm[:3, :3] @ mdh.inertia[i] @ Tm[:3, :3].T
+            np.testing.assert_allclose(Im, Is, atol=1e-14)
+        np.testing.assert_allclose(_link_frames(mdh, q)[-1], _link_frames(std, q)[-1], atol=1e-12)
+
+
+# ------------------------------------------------------------------ validation, word for word
+
+
+def _error(data: dict[str, Any]) -> str:
+    with pytest.raises(ConfigError) as info:
+        ArmModel.from_dict(data, file="arm.toml")
+    return str(info.value)
+
+
+@pytest.fixture
+def data(ur5e_path: Path) -> dict[str, Any]:
+    return _raw(ur5e_path)
+
+
+def test_missing_table(data: dict[str, Any]) -> None:
+    del data["links"]
+    assert _error(data) == "arm.toml: links: missing table"
+
+
+def test_missing_key(data: dict[str, Any]) -> None:
+    del data["dh"]["d"]
+    assert _error(data) == "arm.toml: dh.d: missing key"
+
+
+def test_unknown_key_with_suggestion(data: dict[str, Any]) -> None:
+    data["limits"]["qd_maxx"] = [1.0] * 6
+    assert _error(data) == "arm.toml: limits.qd_maxx: unknown key (did you mean 'qd_max'?)"
+
+
+def test_unknown_top_level_key(data: dict[str, Any]) -> None:
+    data["gravity"] = [0, 0, -9.81]
+    assert _error(data) == "arm.toml: gravity: unknown key"
+
+
+def test_wrong_length(data: dict[str, Any]) -> None:
+    data["links"]["mass"] = [1.0] * 5
+    assert _error(data) == "arm.toml: links.mass: expected shape (6,), got shape (5,)"
+
+
+def test_non_numeric(data: dict[str, Any]) -> None:
+    data["dh"]["d"] = ["a"] * 6
+    assert _error(data) == "arm.toml: dh.d: must be a number or an array of numbers"
+
+
+def test_non_positive_mass(data: dict[str, Any]) -> None:
+    data["links"]["mass"][2] = 0.0
+    assert _error(data) == "arm.toml: links.mass: mass of link 3 must be > 0, got 0.0"
+
+
+def test_inertia_not_positive_definite(data: dict[str, Any]) -> None:
+    data["links"]["inertia"][1] = [1.0, 2.0, 0.0, 1.0, 0.0, 1.0]
+    assert _error(data).startswith(
+        "arm.toml: links.inertia[1]: inertia is not positive definite (eigenvalues"
+    )
+
+
+def test_inertia_breaks_triangle_inequality(data: dict[str, Any]) -> None:
+    data["links"]["inertia"][0] = [1.0, 0.0, 0.0, 1.0, 0.0, 3.0]
+    assert _error(data) == (
+        "arm.toml: links.inertia[0]: inertia breaks the triangle inequality of principal "
+        "moments (1 + 1 < 3)"
+    )
+
+
+def test_limits_order(data: dict[str, Any]) -> None:
+    data["limits"]["q_min"][4] = 7.0
+    assert _error(data) == "arm.toml: limits.q_min: joint 5: q_min must be < q_max"
+
+
+def test_nan_rejected(data: dict[str, Any]) -> None:
+    data["dh"]["a"][1] = float("nan")
+    assert _error(data) == "arm.toml: dh.a: must be finite (no nan or inf)"
+
+
+def test_bad_convention(data: dict[str, Any]) -> None:
+    data["convention"] = "craig"
+    assert _error(data) == "arm.toml: convention: must be 'standard' or 'modified', got 'craig'"
+
+
+def test_negative_friction(data: dict[str, Any]) -> None:
+    data["motors"] = {"viscous": [-1.0] * 6}
+    assert _error(data) == "arm.toml: motors.viscous: must be >= 0 for every joint"
+
+
+def test_malformed_toml_names_line_and_column(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[dh]\na = 0.0 0.0\n')
+    with pytest.raises(ConfigError) as info:
+        load_arm_model(bad)
+    msg = str(info.value)
+    assert msg.startswith(f"{bad}: malformed TOML: ")
+    assert msg.endswith("(at line 3, column 9)")
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="no such arm file"):
+        load_arm_model(tmp_path / "nope.toml")
+
+
+def test_payload_from_file_and_at_run_time(data: dict[str, Any]) -> None:
+    data["payload"] = {"mass": 2.0, "com": [0, 0, 0.05], "inertia": [1e-3, 0, 0, 1e-3, 0, 1e-3]}
+    m = ArmModel.from_dict(data)
+    assert m.payload.mass == 2.0
+    bare = m.with_payload(None)
+    assert bare.payload.mass == 0.0
+    assert m.payload.mass == 2.0  # immutable: with_payload made a new model
+    with pytest.raises(ConfigError, match="payload mass must be finite and >= 0"):
+        m.with_payload(Payload(-1.0, np.zeros(3), np.zeros((3, 3))))
