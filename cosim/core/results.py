@@ -1,0 +1,682 @@
+"""Results of a run: the recorded signals, time-major, and their files (npz, CSV, MAT).
+
+The master builds a :class:`Results` from its preallocated record buffer; users read it::
+
+    result.time                 # (N,) s
+    result["arm.q"]             # (N, 6): every channel of port q of block arm (a view)
+    result["servo.tau[2]"]      # (N,): channel 2 of that port
+    result.columns()            # ["arm.q[0]", ..., "servo.tau[5]"]: the flat column names
+    result.save("out/run.csv"); Results.load("out/run.csv")
+
+Data layout
+-----------
+``data`` is one ``(N, W)`` float64 array, one row per recorded tick (time-major). Each
+signal ``"block.port"`` owns the contiguous columns ``offset .. offset + width - 1``; the
+signals tile the columns exactly (no gap, no overlap), so the flat column names
+``block.port[i]`` (width-1 ports too: ``block.port[0]``) name every column once, in data
+order. :attr:`Results.names` lists the signals in that order.
+
+A Results is read-only: ``time``, ``data`` and every signal returned are read-only views
+of the arrays given to the constructor (copy them to modify). An incomplete result (a run
+that failed or was interrupted) has ``complete=False`` and ``error`` set to the reason;
+that mark survives every file format.
+
+File formats
+------------
+Every format stores the same *header*, a JSON object::
+
+    {"format": "cosim-results", "version": 1,
+     "signals": {"block.port": [offset, width], ...},
+     "units": {"block.port": "rad", ...}, "metadata": {...},
+     "complete": true, "error": null}
+
+``.npz`` (:func:`numpy.savez`, uncompressed)
+    arrays ``time`` (N,), ``data`` (N, W) and ``header`` (a 0-d unicode array holding the
+    JSON). Bitwise round trip.
+``.csv`` (UTF-8, ``\\n`` line ends)
+    leading comment lines ``# key: <one-line JSON>`` for ``cosim-results`` (the version),
+    ``units``, ``metadata``, ``complete`` and ``error``; then the header row
+    ``time,block.port[0],block.port[1],...`` and one row per sample. Numbers are written
+    with :func:`repr` (the shortest string that reads back to the same double, ``nan``,
+    ``inf``), so the round trip is exact. ``pandas.read_csv(path, comment="#")`` reads
+    it with the column names; the header row is line 6, so
+    ``numpy.loadtxt(path, delimiter=",", skiprows=6)`` gives the ``(N, 1 + W)`` table. The signals are recovered from the header row: consecutive columns ``name[0]``,
+    ``name[1]``, ... form the signal ``name``; a bare ``name`` column is a width-1
+    signal. On loading, the comment lines are optional (so a plain ``time,...`` CSV
+    loads) and other comment lines are ignored.
+``.mat`` (MATLAB 5, :func:`scipy.io.savemat`)
+    MATLAB names cannot contain ``.``, so the file holds: ``time`` (N x 1), ``data``
+    (N x W), ``columns`` (W x 1 cellstr of ``block.port[i]``), ``signals`` (a struct with
+    one field per signal, holding the 1-based column indices of that signal, so that
+    ``data(:, signals.arm_q)`` is ``result["arm.q"]``), ``complete`` (0/1), ``error``
+    (char, empty when none) and ``header`` (char, the JSON above, ASCII-escaped;
+    ``jsondecode(header)`` in MATLAB). A field name is the signal name with every
+    character outside ``[A-Za-z0-9]`` replaced by ``_`` (``arm.q`` -> ``arm_q``),
+    prefixed with ``s`` when it does not start with a letter, cut to 63 characters and
+    suffixed ``_2``, ``_3``, ... on a clash. Loading reads ``time``, ``data`` and
+    ``header`` only (the authoritative copy), so the round trip is exact whatever the
+    names.
+
+Signal names are ``block.port``: exactly one ``.``, both parts non-empty, with no
+whitespace and none of ``, [ ] " #`` (the characters the CSV header and channel syntax
+reserve).
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import os
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cosim.errors import ConfigError, CosimError, InputError
+
+Array = NDArray[np.float64]
+Format = Literal["npz", "csv", "mat"]
+
+#: The file formats :meth:`Results.save` writes and :meth:`Results.load` reads.
+FORMATS: tuple[str, ...] = ("npz", "csv", "mat")
+
+_TAG = "cosim-results"
+_VERSION = 1
+_NAME = re.compile(r'[^\s.,\[\]"#]+\.[^\s.,\[\]"#]+')
+_CHANNEL = re.compile(r"(.+)\[(\d+)\]")
+_CSV_KEYS = ("cosim-results", "units", "metadata", "complete", "error")
+_MAT_FIELD_MAX = 63  # MATLAB namelengthmax
+
+
+class UnknownSignalError(CosimError, KeyError):
+    """A signal name (``"block.port"`` or ``"block.port[i]"``) that is not in the results."""
+
+    def __str__(self) -> str:
+        # KeyError.__str__ would wrap the message in quotes.
+        return str(self.args[0]) if self.args else ""
+
+
+class Results:
+    """Recorded signals of one run, time-major.
+
+    Parameters
+    ----------
+    time
+        ``(N,)`` sample times [s], strictly increasing.
+    data
+        ``(N, W)`` samples, one row per record; float64 input is kept without a copy.
+    signals
+        ``"block.port" -> (column offset, width)``; the signals tile the ``W`` columns
+        exactly.
+    units
+        ``"block.port" -> unit`` (``"rad"``, ``"N m"``, ``"1"``) for some or all signals.
+    metadata
+        JSON-able facts about the run (diagram text, cosim version, dt, t0, scheme, ticks,
+        wall time, ...). Numpy scalars and arrays are converted to numbers and lists;
+        tuples become lists (the stored form is what every file gives back). The key
+        ``"name"`` titles the figures (see :func:`cosim.figures.signals.plot_signals`).
+    complete
+        False for a run that stopped early; then ``error`` must give the reason.
+    error
+        Why the run stopped (``None`` for a complete run).
+
+    Raises
+    ------
+    InputError
+        A shape, a signal table, a unit or the metadata is invalid (the message names it).
+    """
+
+    __slots__ = (
+        "_complete",
+        "_data",
+        "_error",
+        "_index",
+        "_metadata",
+        "_names",
+        "_time",
+        "_units",
+    )
+
+    def __init__(
+        self,
+        time: Array,
+        data: Array,
+        signals: Mapping[str, tuple[int, int]],
+        units: Mapping[str, str] | None = None,
+        metadata: Mapping[str, Any] | None = None,
+        complete: bool = True,
+        error: str | None = None,
+    ):
+        t = _float_array(time, "time")
+        x = _float_array(data, "data")
+        if t.ndim != 1:
+            raise InputError(f"time: expected shape (N,), got {t.shape}")
+        if x.ndim != 2 or x.shape[0] != t.shape[0]:
+            raise InputError(f"data: expected shape (N, W) with N = {t.shape[0]}, got {x.shape}")
+        if not np.all(np.isfinite(t)):
+            raise InputError("time: contains NaN or inf")
+        if t.shape[0] > 1 and not np.all(np.diff(t) > 0.0):
+            k = int(np.argmin(np.diff(t) > 0.0))
+            raise InputError(
+                f"time: must be strictly increasing; sample {k + 1} ({float(t[k + 1])!r}) "
+                f"follows {float(t[k])!r}"
+            )
+        self._index = _check_signals(signals, x.shape[1])
+        self._names = tuple(self._index)
+        self._units = MappingProxyType(_check_units(units, self._index))
+        self._metadata = MappingProxyType(_normalise_metadata(metadata))
+        if not isinstance(complete, bool | np.bool_):
+            raise InputError(f"complete: expected a bool, got {type(complete).__name__}")
+        complete = bool(complete)
+        if error is not None and not isinstance(error, str):
+            raise InputError(f"error: expected a str or None, got {type(error).__name__}")
+        if complete and error is not None:
+            raise InputError("error: a complete result carries no error (got one)")
+        if not complete and not error:
+            raise InputError("error: an incomplete result needs the reason it stopped")
+        self._complete = complete
+        self._error = error
+        self._time = t.view()
+        self._time.flags.writeable = False
+        self._data = x.view()
+        self._data.flags.writeable = False
+
+    # ------------------------------------------------------------------ access
+
+    @property
+    def time(self) -> Array:
+        """``(N,)`` sample times [s] (read-only)."""
+        return self._time
+
+    @property
+    def data(self) -> Array:
+        """``(N, W)`` every recorded column, in the order of :meth:`columns` (read-only)."""
+        return self._data
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The recorded signals ``"block.port"``, in data (column) order."""
+        return self._names
+
+    @property
+    def signals(self) -> Mapping[str, tuple[int, int]]:
+        """``"block.port" -> (column offset, width)``, in data order (read-only)."""
+        return MappingProxyType(self._index)
+
+    @property
+    def units(self) -> Mapping[str, str]:
+        """``"block.port" -> unit`` for the signals that declared one (read-only)."""
+        return self._units
+
+    @property
+    def metadata(self) -> Mapping[str, Any]:
+        """The run's metadata in its stored (JSON) form (read-only mapping)."""
+        return self._metadata
+
+    @property
+    def complete(self) -> bool:
+        """Whether the run reached its end (False: failed or interrupted, see :attr:`error`)."""
+        return self._complete
+
+    @property
+    def error(self) -> str | None:
+        """Why the run stopped early, or ``None`` for a complete run."""
+        return self._error
+
+    def width(self, name: str) -> int:
+        """Number of channels of signal ``name`` (``"block.port"``)."""
+        return self._lookup(name)[1]
+
+    def columns(self) -> list[str]:
+        """The flat column names ``block.port[i]`` in data order (width 1: ``block.port[0]``)."""
+        return [f"{name}[{i}]" for name, (_, w) in self._index.items() for i in range(w)]
+
+    def __getitem__(self, key: str) -> Array:
+        """``"block.port"`` -> ``(N, width)`` view; ``"block.port[i]"`` -> ``(N,)`` view."""
+        if not isinstance(key, str):
+            raise UnknownSignalError(
+                f"signal names are strings like 'block.port', got {type(key).__name__}"
+            )
+        hit = self._index.get(key)
+        if hit is not None:
+            return self._data[:, hit[0] : hit[0] + hit[1]]
+        m = _CHANNEL.fullmatch(key)
+        if m is None:
+            self._lookup(key)  # raises: unknown signal
+        offset, width = self._lookup(m[1], channel=m[2])
+        i = int(m[2])
+        if i >= width:
+            raise UnknownSignalError(
+                f"signal '{m[1]}' has {width} channel{'s' if width > 1 else ''} "
+                f"(0..{width - 1}); no channel {i}"
+            )
+        return self._data[:, offset + i]
+
+    def __contains__(self, key: object) -> bool:
+        if not isinstance(key, str):
+            return False
+        if key in self._index:
+            return True
+        m = _CHANNEL.fullmatch(key)
+        return m is not None and m[1] in self._index and int(m[2]) < self._index[m[1]][1]
+
+    def __len__(self) -> int:
+        """Number of samples N."""
+        return int(self._time.shape[0])
+
+    # A Results is not a sequence of samples; iterate over ``names`` or ``time`` instead.
+    __iter__ = None
+
+    def __repr__(self) -> str:
+        n = len(self)
+        span = f"t = {self._time[0]:g} .. {self._time[-1]:g} s" if n else "no samples"
+        state = "complete" if self._complete else f"INCOMPLETE: {self._error}"
+        head = (
+            f"<Results: {n} sample{'s' if n != 1 else ''}, {span}, "
+            f"{len(self._names)} signal{'s' if len(self._names) != 1 else ''} "
+            f"({self._data.shape[1]} columns), {state}>"
+        )
+        shown = self._names[:20]
+        pad = max((len(s) for s in shown), default=0)
+        lines = [head]
+        for s in shown:
+            unit = self._units.get(s)
+            lines.append(
+                f"  {s:<{pad}}  width {self._index[s][1]}" + (f"  [{unit}]" if unit else "")
+            )
+        if len(self._names) > len(shown):
+            lines.append(f"  ... and {len(self._names) - len(shown)} more")
+        return "\n".join(lines)
+
+    def _lookup(self, name: str, channel: str | None = None) -> tuple[int, int]:
+        hit = self._index.get(name)
+        if hit is not None:
+            return hit
+        suffix = "" if channel is None else f"[{channel}]"
+        close = difflib.get_close_matches(name, self._names, n=1)
+        if close:
+            hint = f" (did you mean '{close[0]}{suffix}'?)"
+        elif not self._names:
+            hint = " (no signals were recorded)"
+        else:
+            listed = ", ".join(self._names[:5]) + (", ..." if len(self._names) > 5 else "")
+            hint = f" (recorded: {listed})"
+        raise UnknownSignalError(f"unknown signal '{name}{suffix}'{hint}")
+
+    # ------------------------------------------------------------------ files
+
+    def save(self, path: str | os.PathLike[str], format: Format | None = None) -> Path:
+        """Write the results to ``path`` (see the module docstring for each format).
+
+        The format comes from the suffix (``.npz``, ``.csv``, ``.mat``) unless ``format``
+        is given. Parent directories are created; the file is written to a temporary
+        name first and then renamed, so an interrupted save leaves no partial file.
+
+        Returns
+        -------
+        Path
+            The path written.
+        """
+        p = Path(path)
+        fmt = _format(p, format)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(f".{p.name}.tmp")
+        try:
+            with tmp.open("wb") as fh:
+                if fmt == "npz":
+                    self._write_npz(fh)
+                elif fmt == "mat":
+                    self._write_mat(fh)
+                else:
+                    fh.write(self._csv_text().encode("utf-8"))
+            os.replace(tmp, p)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return p
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], format: Format | None = None) -> Results:
+        """Read a results file written by :meth:`save` (format from the suffix unless given).
+
+        Raises
+        ------
+        ConfigError
+            The file is missing or is not a valid results file (names the file).
+        InputError
+            The format cannot be told from the suffix, or ``format`` is unknown.
+        """
+        p = Path(path)
+        fmt = _format(p, format)
+        if not p.is_file():
+            raise ConfigError("no such results file", file=p)
+        try:
+            if fmt == "npz":
+                return _read_npz(p)
+            if fmt == "mat":
+                return _read_mat(p)
+            return _read_csv(p)
+        except (ConfigError, InputError) as exc:
+            if isinstance(exc, ConfigError) and exc.file is not None:
+                raise
+            raise ConfigError(str(exc), file=p) from None
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ConfigError(f"cannot read {fmt} results: {exc}", file=p) from None
+
+    def _header(self) -> dict[str, Any]:
+        return {
+            "format": _TAG,
+            "version": _VERSION,
+            "signals": {name: list(ow) for name, ow in self._index.items()},
+            "units": dict(self._units),
+            "metadata": dict(self._metadata),
+            "complete": self._complete,
+            "error": self._error,
+        }
+
+    def _write_npz(self, fh: Any) -> None:
+        header = json.dumps(self._header(), ensure_ascii=False)
+        np.savez(fh, time=self._time, data=self._data, header=np.array(header))
+
+    def _write_mat(self, fh: Any) -> None:
+        import scipy.io
+
+        fields = _mat_fields(self._names)
+        struct = {
+            field: np.arange(off + 1, off + w + 1, dtype=np.float64).reshape(1, w)
+            for field, (off, w) in zip(fields, self._index.values(), strict=True)
+        }
+        cols = np.empty((self._data.shape[1], 1), dtype=object)
+        for i, c in enumerate(self.columns()):
+            cols[i, 0] = c
+        scipy.io.savemat(
+            fh,
+            {
+                "time": self._time.reshape(-1, 1),
+                "data": self._data,
+                "columns": cols,
+                "signals": struct,
+                "complete": np.uint8(self._complete),
+                "error": self._error or "",
+                "header": json.dumps(self._header(), ensure_ascii=True),
+            },
+            long_field_names=True,
+        )
+
+    def _csv_text(self) -> str:
+        h = self._header()
+        lines = [f"# cosim-results: {_VERSION}"]
+        lines += [f"# {key}: {json.dumps(h[key], ensure_ascii=False)}" for key in _CSV_KEYS[1:]]
+        lines.append(",".join(["time", *self.columns()]))
+        table = np.column_stack([self._time, self._data]).tolist()
+        lines += [",".join(map(repr, row)) for row in table]
+        return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _float_array(value: Any, what: str) -> Array:
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what}: expected a float array ({exc})") from None
+
+
+def _check_signals(signals: Mapping[str, Any], n_columns: int) -> dict[str, tuple[int, int]]:
+    """Validate ``name -> (offset, width)`` and return it sorted by offset."""
+    if not isinstance(signals, Mapping):
+        raise InputError(f"signals: expected a mapping, got {type(signals).__name__}")
+    table: list[tuple[int, int, str]] = []
+    for name, ow in signals.items():
+        if not isinstance(name, str) or not _NAME.fullmatch(name):
+            raise InputError(
+                f"signals: invalid name {name!r} (expected 'block.port' without whitespace "
+                'or any of , [ ] " #)'
+            )
+        try:
+            offset, width = ow
+            if isinstance(offset, bool) or isinstance(width, bool):
+                raise TypeError
+            offset, width = int(offset.__index__()), int(width.__index__())
+        except (TypeError, ValueError, AttributeError):
+            raise InputError(
+                f"signals['{name}']: expected (offset, width) integers, got {ow!r}"
+            ) from None
+        if offset < 0 or width < 1:
+            raise InputError(
+                f"signals['{name}']: need offset >= 0 and width >= 1, got ({offset}, {width})"
+            )
+        table.append((offset, width, name))
+    table.sort()
+    end = 0
+    previous = ""
+    for offset, width, name in table:
+        if offset < end:
+            raise InputError(
+                f"signals: '{name}' (columns {offset}..{offset + width - 1}) overlaps "
+                f"'{previous}' (columns ..{end - 1})"
+            )
+        if offset > end:
+            raise InputError(f"signals: columns {end}..{offset - 1} belong to no signal")
+        end = offset + width
+        previous = name
+    if end != n_columns:
+        if end > n_columns:
+            raise InputError(
+                f"signals: '{previous}' ends at column {end - 1} but data has "
+                f"{n_columns} column{'s' if n_columns != 1 else ''}"
+            )
+        raise InputError(f"signals: columns {end}..{n_columns - 1} belong to no signal")
+    return {name: (offset, width) for offset, width, name in table}
+
+
+def _check_units(
+    units: Mapping[str, str] | None, index: Mapping[str, tuple[int, int]]
+) -> dict[str, str]:
+    if units is None:
+        return {}
+    if not isinstance(units, Mapping):
+        raise InputError(f"units: expected a mapping, got {type(units).__name__}")
+    out: dict[str, str] = {}
+    for name in index:  # data order
+        if name in units:
+            unit = units[name]
+            if not isinstance(unit, str):
+                raise InputError(f"units['{name}']: expected a str, got {type(unit).__name__}")
+            out[name] = unit
+    for name in units:
+        if name not in index:
+            close = difflib.get_close_matches(str(name), list(index), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise InputError(f"units: unknown signal {name!r}{hint}")
+    return out
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise TypeError(f"{type(value).__name__} is not JSON-serializable")
+
+
+def _normalise_metadata(metadata: Mapping[str, Any] | None) -> dict[str, Any]:
+    if metadata is None:
+        return {}
+    if not isinstance(metadata, Mapping):
+        raise InputError(f"metadata: expected a mapping, got {type(metadata).__name__}")
+    out: dict[str, Any] = {}
+    for key, value in metadata.items():
+        if not isinstance(key, str):
+            raise InputError(f"metadata: keys must be str, got {key!r}")
+        try:
+            out[key] = json.loads(json.dumps(value, default=_json_default))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"metadata['{key}']: not JSON-serializable ({exc})") from None
+    return out
+
+
+def _format(path: Path, format: str | None) -> str:
+    if format is not None:
+        if format not in FORMATS:
+            close = difflib.get_close_matches(str(format), FORMATS, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise InputError(f"format: unknown format {format!r}{hint}; use one of npz, csv, mat")
+        return format
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in FORMATS:
+        raise InputError(
+            f"{path}: cannot tell the format from the suffix {path.suffix!r}; "
+            "use .npz, .csv or .mat, or pass format="
+        )
+    return suffix
+
+
+def _mat_fields(names: tuple[str, ...]) -> list[str]:
+    """MATLAB struct field names for ``names`` (see the module docstring)."""
+    fields: list[str] = []
+    taken: set[str] = set()
+    for name in names:
+        base = re.sub(r"[^A-Za-z0-9]", "_", name)
+        if not base[0].isalpha():
+            base = "s" + base
+        base = base[:_MAT_FIELD_MAX]
+        field, k = base, 1
+        while field in taken:
+            k += 1
+            tail = f"_{k}"
+            field = base[: _MAT_FIELD_MAX - len(tail)] + tail
+        taken.add(field)
+        fields.append(field)
+    return fields
+
+
+# --------------------------------------------------------------------------- readers
+
+
+def _from_header(time: Array, data: Array, text: str) -> Results:
+    try:
+        h = json.loads(text)
+    except ValueError as exc:
+        raise ConfigError(f"malformed header JSON ({exc})") from None
+    if not isinstance(h, dict) or h.get("format") != _TAG:
+        raise ConfigError("not a cosim results file (no 'cosim-results' header)")
+    if h.get("version") != _VERSION:
+        raise ConfigError(f"unsupported results version {h.get('version')!r} (expected 1)")
+    missing = [k for k in ("signals", "units", "metadata", "complete", "error") if k not in h]
+    if missing:
+        raise ConfigError(f"header lacks {', '.join(missing)}")
+    signals = h["signals"]
+    if not isinstance(signals, dict):
+        raise ConfigError("header: 'signals' is not a table")
+    return Results(
+        time,
+        data,
+        {k: tuple(v) if isinstance(v, list) else v for k, v in signals.items()},
+        units=h["units"],
+        metadata=h["metadata"],
+        complete=h["complete"],
+        error=h["error"],
+    )
+
+
+def _read_npz(path: Path) -> Results:
+    with np.load(path, allow_pickle=False) as z:
+        missing = [k for k in ("time", "data", "header") if k not in z.files]
+        if missing:
+            raise ConfigError(f"not a cosim results file (no {', '.join(missing)} array)")
+        return _from_header(z["time"], z["data"], str(z["header"][()]))
+
+
+def _read_mat(path: Path) -> Results:
+    import scipy.io
+
+    m = scipy.io.loadmat(path, variable_names=["time", "data", "header"])
+    missing = [k for k in ("time", "data", "header") if k not in m]
+    if missing:
+        raise ConfigError(f"not a cosim results file (no {', '.join(missing)} variable)")
+    header = m["header"]
+    text = str(header[0]) if header.size else ""
+    time = np.ascontiguousarray(m["time"], dtype=np.float64).reshape(-1)
+    data = np.ascontiguousarray(m["data"], dtype=np.float64)
+    if data.size == 0:
+        data = data.reshape(time.shape[0], -1) if time.shape[0] else data.reshape(0, -1)
+    return _from_header(time, data, text)
+
+
+def _read_csv(path: Path) -> Results:
+    header: dict[str, Any] = {}
+    with path.open("r", encoding="utf-8", newline=None) as fh:
+        line_no = 0
+        row = ""
+        for row in fh:
+            line_no += 1
+            if not row.startswith("#"):
+                break
+            key, sep, value = row[1:].strip().partition(": ")
+            if sep and key in _CSV_KEYS:
+                try:
+                    header[key] = json.loads(value)
+                except ValueError as exc:
+                    raise ConfigError(f"line {line_no}: malformed '{key}' JSON ({exc})") from None
+        else:
+            row = ""
+        cols = row.rstrip("\n").split(",")
+        if not row or cols[0] != "time":
+            raise ConfigError(f"line {line_no}: expected a header row starting with 'time'")
+        signals = _csv_signals(cols[1:], line_no)
+        body = fh.read()
+    if body.strip():
+        try:
+            table = np.loadtxt(
+                body.splitlines(), delimiter=",", dtype=np.float64, ndmin=2, comments=None
+            )
+        except ValueError as exc:
+            raise ConfigError(f"data rows after line {line_no}: {exc}") from None
+        if table.shape[1] != len(cols):
+            raise ConfigError(
+                f"data rows have {table.shape[1]} columns, the header row {len(cols)}"
+            )
+    else:
+        table = np.empty((0, len(cols)))
+    if header.get("cosim-results", _VERSION) != _VERSION:
+        raise ConfigError(f"unsupported results version {header['cosim-results']!r}")
+    complete = header.get("complete", True)
+    return Results(
+        np.ascontiguousarray(table[:, 0]),
+        np.ascontiguousarray(table[:, 1:]),
+        signals,
+        units=header.get("units"),
+        metadata=header.get("metadata"),
+        complete=complete,
+        error=header.get("error"),
+    )
+
+
+def _csv_signals(cols: list[str], line_no: int) -> dict[str, tuple[int, int]]:
+    """Group header columns ``name[0], name[1], ...`` (or a bare ``name``) into signals."""
+    signals: dict[str, tuple[int, int]] = {}
+    for j, col in enumerate(cols):
+        m = _CHANNEL.fullmatch(col)
+        name, i = (m[1], int(m[2])) if m else (col, 0)
+        if m is None and name in signals:
+            raise ConfigError(f"line {line_no}: column {col!r} appears twice")
+        if i == 0:
+            if name in signals:
+                raise ConfigError(f"line {line_no}: column {col!r} appears twice")
+            signals[name] = (j, 1)
+            continue
+        offset, width = signals.get(name, (-1, 0))
+        if offset < 0 or offset + width != j or width != i:
+            raise ConfigError(
+                f"line {line_no}: column {col!r} does not follow {name}[{i - 1}] "
+                "(the channels of a signal are consecutive, from [0])"
+            )
+        signals[name] = (offset, width + 1)
+    return signals
