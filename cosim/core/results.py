@@ -40,7 +40,8 @@ Every format stores the same *header*, a JSON object::
     with :func:`repr` (the shortest string that reads back to the same double, ``nan``,
     ``inf``), so the round trip is exact. ``pandas.read_csv(path, comment="#")`` reads
     it with the column names; the header row is line 6, so
-    ``numpy.loadtxt(path, delimiter=",", skiprows=6)`` gives the ``(N, 1 + W)`` table. The signals are recovered from the header row: consecutive columns ``name[0]``,
+    ``numpy.loadtxt(path, delimiter=",", skiprows=6)`` gives the ``(N, 1 + W)`` table.
+    The signals are recovered from the header row: consecutive columns ``name[0]``,
     ``name[1]``, ... form the signal ``name``; a bare ``name`` column is a width-1
     signal. On loading, the comment lines are optional (so a plain ``time,...`` CSV
     loads) and other comment lines are ignored.
@@ -68,6 +69,7 @@ import difflib
 import json
 import os
 import re
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from types import MappingProxyType
@@ -587,7 +589,13 @@ def _from_header(time: Array, data: Array, text: str) -> Results:
 
 
 def _read_npz(path: Path) -> Results:
-    with np.load(path, allow_pickle=False) as z:
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise ConfigError(f"cannot read npz results: {exc}") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise ConfigError("not a cosim results file (a single .npy array, not an .npz archive)")
+    with z:
         missing = [k for k in ("time", "data", "header") if k not in z.files]
         if missing:
             raise ConfigError(f"not a cosim results file (no {', '.join(missing)} array)")
@@ -597,7 +605,10 @@ def _read_npz(path: Path) -> Results:
 def _read_mat(path: Path) -> Results:
     import scipy.io
 
-    m = scipy.io.loadmat(path, variable_names=["time", "data", "header"])
+    try:
+        m = scipy.io.loadmat(path, variable_names=["time", "data", "header"])
+    except Exception as exc:  # scipy raises many types (MatReadError, NotImplementedError)
+        raise ConfigError(f"cannot read mat results: {exc}") from None
     missing = [k for k in ("time", "data", "header") if k not in m]
     if missing:
         raise ConfigError(f"not a cosim results file (no {', '.join(missing)} variable)")
@@ -605,8 +616,12 @@ def _read_mat(path: Path) -> Results:
     text = str(header[0]) if header.size else ""
     time = np.ascontiguousarray(m["time"], dtype=np.float64).reshape(-1)
     data = np.ascontiguousarray(m["data"], dtype=np.float64)
-    if data.size == 0:
-        data = data.reshape(time.shape[0], -1) if time.shape[0] else data.reshape(0, -1)
+    if data.size == 0:  # MAT keeps no shape for empty arrays: take W from the header
+        try:
+            width = sum(int(v[1]) for v in json.loads(text)["signals"].values())
+        except (ValueError, TypeError, KeyError, IndexError, AttributeError):
+            width = 0  # _from_header reports the malformed header
+        data = np.zeros((time.shape[0], width))
     return _from_header(time, data, text)
 
 
