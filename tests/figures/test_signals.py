@@ -1,0 +1,170 @@
+"""The recorded-signal figure: axes per block, lines per channel, labels, PNG files."""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from matplotlib.text import Text
+
+from cosim.core.results import Results, UnknownSignalError
+from cosim.errors import InputError
+from cosim.figures.signals import plot_signals, save_signal_figures
+
+N = 101
+
+
+def _results(*, complete: bool = True, error: str | None = None, name: str | None = "loop"):
+    t = np.arange(N) / 100.0
+    columns = {
+        "step.y": np.ones((N, 1)),
+        "arm.q": np.sin(np.outer(t, np.arange(1, 7))),
+        "arm.qd": np.cos(np.outer(t, np.arange(1, 7))),
+        "pid.u": np.column_stack([t, 2 * t]),
+    }
+    signals, offset = {}, 0
+    for key, block in columns.items():
+        signals[key] = (offset, block.shape[1])
+        offset += block.shape[1]
+    return Results(
+        t,
+        np.column_stack(list(columns.values())),
+        signals,
+        units={"arm.q": "rad", "arm.qd": "rad/s", "pid.u": "N m"},
+        metadata={} if name is None else {"name": name},
+        complete=complete,
+        error=error,
+    )
+
+
+def _texts(fig) -> list[str]:
+    return [t.get_text() for t in fig.findobj(Text) if t.get_text()]
+
+
+def test_one_axes_per_block_and_one_line_per_channel():
+    r = _results()
+    fig = plot_signals(r)
+    axes = fig.axes
+    assert len(axes) == 3  # step, arm, pid
+    assert [len(ax.lines) for ax in axes] == [1, 12, 2]
+    assert [ax.get_ylabel() for ax in axes] == ["step", "arm [rad, rad/s]", "pid [N m]"]
+    labels = [t.get_text() for t in axes[1].get_legend().get_texts()]
+    assert labels == [f"q[{i}]" for i in range(6)] + [f"qd[{i}]" for i in range(6)]
+    assert [t.get_text() for t in axes[0].get_legend().get_texts()] == ["y[0]"]
+    assert axes[-1].get_xlabel() == "t [s]"
+    assert all(ax.get_xlabel() == "" for ax in axes[:-1])
+    assert all(ax.get_shared_x_axes().joined(axes[0], ax) for ax in axes)
+    assert fig.get_suptitle() == "loop"
+    # the lines carry the recorded data, not a resampling of it
+    x, y = axes[1].lines[8].get_data()
+    np.testing.assert_array_equal(x, r.time)
+    np.testing.assert_array_equal(y, np.cos(3 * r.time))
+    assert axes[1].lines[8].get_linestyle() != axes[1].lines[2].get_linestyle()
+    assert axes[1].lines[8].get_color() == axes[1].lines[2].get_color()  # same channel
+    assert axes[1].xaxis.get_gridlines()[0].get_visible()
+    assert not any("INCOMPLETE" in s for s in _texts(fig))
+
+
+def test_selection_by_block_signal_and_channel():
+    r = _results()
+    fig = plot_signals(r, ["pid", "arm.qd", "arm.q[4]", "arm.q[1]"])
+    assert [ax.get_ylabel() for ax in fig.axes] == ["pid [N m]", "arm [rad/s, rad]"]
+    labels = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
+    assert labels == [f"qd[{i}]" for i in range(6)] + ["q[4]", "q[1]"]
+    np.testing.assert_array_equal(fig.axes[1].lines[6].get_ydata(), np.sin(5 * r.time))
+    single = plot_signals(r, "step.y")
+    assert len(single.axes) == 1
+    assert len(single.axes[0].lines) == 1
+
+
+def test_unknown_selection_raises_the_typed_error():
+    with pytest.raises(UnknownSignalError) as info:
+        plot_signals(_results(), ["arm.qdd"])
+    assert str(info.value) == "unknown signal 'arm.qdd' (did you mean 'arm.qd'?)"
+    with pytest.raises(UnknownSignalError, match=r"no channel 6"):
+        plot_signals(_results(), ["arm.q[6]"])
+    with pytest.raises(InputError, match="results: expected a Results, got dict"):
+        plot_signals({})  # type: ignore[arg-type]
+
+
+def test_incomplete_run_is_marked():
+    msg = "block 'pid' port 'u' produced NaN at tick 100 (t = 1 s)"
+    fig = plot_signals(_results(complete=False, error=msg))
+    assert fig.axes[0].get_title(loc="left") == f"INCOMPLETE: {msg}"
+    marks = [t for t in fig.findobj(Text) if t.get_text().startswith("INCOMPLETE")]
+    assert len(marks) == 1
+    assert marks[0].get_color() == "red"
+    assert fig.get_suptitle() == "loop"
+
+
+def test_title_falls_back_without_a_name():
+    assert plot_signals(_results(name=None)).get_suptitle() == "cosim results"
+    assert plot_signals(_results(), title="custom").get_suptitle() == "custom"
+    r = Results(
+        np.arange(2.0), np.zeros((2, 1)), {"a.y": (0, 1)}, metadata={"diagram_file": "m/x.toml"}
+    )
+    assert plot_signals(r).get_suptitle() == "x"
+
+
+def test_nothing_recorded_gives_one_axes_with_a_note():
+    r = Results(np.arange(3.0), np.empty((3, 0)), {})
+    fig = plot_signals(r)
+    assert len(fig.axes) == 1
+    assert len(fig.axes[0].lines) == 0
+    assert "no recorded signals" in _texts(fig)
+
+
+def _png_size(path) -> tuple[int, int]:
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", head[16:24])
+
+
+def test_pngs_are_written_one_page_per_six_blocks(tmp_path):
+    t = np.arange(5) * 0.25
+    names = {f"b{k}.y": (k, 1) for k in range(8)}
+    r = Results(t, np.ones((5, 8)) * np.arange(8), names)
+    paths = save_signal_figures(r, tmp_path / "figs", dpi=50)
+    assert [p.name for p in paths] == ["signals_1.png", "signals_2.png"]
+    assert all(p.parent == tmp_path / "figs" for p in paths)
+    # 10 in wide; 1.4 in + 2.2 in per block high: pages of 6 and 2 blocks
+    assert _png_size(paths[0]) == (500, round(50 * (1.4 + 2.2 * 6)))
+    assert _png_size(paths[1]) == (500, round(50 * (1.4 + 2.2 * 2)))
+
+
+def test_one_page_is_signals_png(tmp_path):
+    paths = save_signal_figures(_results(complete=False, error="stop"), tmp_path, names=["arm"])
+    assert paths == [tmp_path / "signals.png"]
+    assert _png_size(paths[0]) == (1500, round(150 * (1.4 + 2.2)))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"dpi": 0}, "dpi: expected an integer >= 1, got 0"),
+        ({"dpi": 72.0}, "dpi: expected an integer >= 1, got 72.0"),
+        ({"per_figure": 0}, "per_figure: expected an integer >= 1, got 0"),
+    ],
+)
+def test_save_argument_errors(tmp_path, kwargs, message):
+    with pytest.raises(InputError) as info:
+        save_signal_figures(_results(), tmp_path, **kwargs)
+    assert str(info.value) == message
+
+
+def test_no_pyplot_and_lazy_matplotlib():
+    code = (
+        "import sys, numpy as np\n"
+        "import cosim.figures.signals as s\n"
+        "assert 'matplotlib' not in sys.modules, 'imported eagerly'\n"
+        "from cosim.core.results import Results\n"
+        "fig = s.plot_signals(Results(np.arange(2.0), np.zeros((2, 1)), {'a.y': (0, 1)}))\n"
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot used'\n"
+        "print(type(fig.canvas).__name__)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "FigureCanvasAgg"
