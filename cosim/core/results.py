@@ -120,7 +120,8 @@ class Results:
         JSON-able facts about the run (diagram text, cosim version, dt, t0, scheme, ticks,
         wall time, ...). Numpy scalars and arrays are converted to numbers and lists;
         tuples become lists (the stored form is what every file gives back). The key
-        ``"name"`` titles the figures (see :func:`cosim.figures.signals.plot_signals`).
+        ``"name"`` (else ``"diagram"``) titles the figures (see
+        :func:`cosim.figures.signals.plot_signals`).
     complete
         False for a run that stopped early; then ``error`` must give the reason.
     error

@@ -9,10 +9,10 @@ Layout
   each port of the block its own line style, so joint 2 has the same colour on every port.
 * The y label is the block name followed by the distinct units of its ports
   (``servo [N m, rad/s]``); ports without a unit add none.
-* The title is the run's name, ``metadata["name"]``, falling back to
-  ``metadata["diagram_name"]``, then the stem of ``metadata["diagram_file"]``, then
-  ``"cosim results"``. An incomplete run gets a red ``INCOMPLETE: <error>`` line under
-  the title.
+* The title is the run's name: ``metadata["name"]``, else ``metadata["diagram"]`` (the
+  diagram's name, as the master records it), else the stem of ``metadata["file"]`` (or
+  ``metadata["diagram_file"]``), else ``"cosim results"``. An incomplete run gets a red
+  ``INCOMPLETE: <error>`` line under the title.
 
 :func:`save_signal_figures` writes one PNG per page of at most ``per_figure`` (6) blocks:
 ``signals.png`` when one page suffices, else ``signals_1.png``, ``signals_2.png``, ...
@@ -155,13 +155,14 @@ def _select(results: Results, names: Sequence[str] | str | None) -> list[_Group]
 
 def _title(results: Results) -> str:
     meta = results.metadata
-    for key in ("name", "diagram_name"):
+    for key in ("name", "diagram"):
+        value = meta.get(key)
+        if isinstance(value, str) and value.strip() and "\n" not in value:
+            return value.strip()
+    for key in ("file", "diagram_file"):
         value = meta.get(key)
         if isinstance(value, str) and value.strip():
-            return value.strip()
-    value = meta.get("diagram_file")
-    if isinstance(value, str) and value.strip():
-        return Path(value).stem
+            return Path(value).stem
     return "cosim results"
 
 

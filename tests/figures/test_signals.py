@@ -103,10 +103,16 @@ def test_incomplete_run_is_marked():
 def test_title_falls_back_without_a_name():
     assert plot_signals(_results(name=None)).get_suptitle() == "cosim results"
     assert plot_signals(_results(), title="custom").get_suptitle() == "custom"
-    r = Results(
-        np.arange(2.0), np.zeros((2, 1)), {"a.y": (0, 1)}, metadata={"diagram_file": "m/x.toml"}
-    )
-    assert plot_signals(r).get_suptitle() == "x"
+
+    def titled(**meta):
+        r = Results(np.arange(2.0), np.zeros((2, 1)), {"a.y": (0, 1)}, metadata=meta)
+        return plot_signals(r).get_suptitle()
+
+    # the keys the master writes: the diagram's name, and its file
+    assert titled(diagram="arm_quintic", file="models/diagrams/arm_quintic.toml") == "arm_quintic"
+    assert titled(diagram=None, file="models/diagrams/pid_loop.toml") == "pid_loop"
+    assert titled(diagram_file="m/x.toml") == "x"
+    assert titled(name="run 3", diagram="arm_quintic") == "run 3"
 
 
 def test_nothing_recorded_gives_one_axes_with_a_note():
