@@ -1,0 +1,93 @@
+"""Parameter checking shared by the block library.
+
+Errors are :class:`~cosim.errors.ConfigError` keyed ``block.parameter`` — the same key
+``--set`` and overrides use — so the diagram loader only adds the file name.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cosim.errors import ConfigError
+
+Array = NDArray[np.float64]
+
+
+def _key(block: str, name: str) -> str:
+    return f"{block}.{name}"
+
+
+def array(block: str, name: str, value: Any, *, ndim: tuple[int, ...] = (0, 1)) -> Array:
+    """``value`` as a finite float64 array with one of the allowed numbers of dimensions."""
+    if isinstance(value, bool):
+        raise ConfigError(
+            "must be a number or an array of numbers, not a boolean", key=_key(block, name)
+        )
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"must be a number or an array of numbers, got {value!r}", key=_key(block, name)
+        ) from None
+    if arr.ndim not in ndim:
+        kinds = {0: "a number", 1: "a list of numbers", 2: "a matrix (list of rows)"}
+        want = " or ".join(kinds[d] for d in ndim)
+        raise ConfigError(f"must be {want}, got shape {arr.shape}", key=_key(block, name))
+    if arr.size == 0:
+        raise ConfigError("must not be empty", key=_key(block, name))
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError("must be finite (no nan or inf)", key=_key(block, name))
+    return arr
+
+
+def vector(block: str, name: str, value: Any) -> Array:
+    """A scalar or 1-D parameter as a 1-D float64 array (a scalar gives shape (1,))."""
+    return np.atleast_1d(array(block, name, value))
+
+
+def broadcast(block: str, name: str, values: Array, width: int) -> Array:
+    """A parameter of 1 or ``width`` values, as ``width`` values (one per channel)."""
+    if values.size == 1:
+        return np.full(width, float(values[0]))
+    if values.size != width:
+        raise ConfigError(
+            f"has {values.size} values but the port width is {width} "
+            "(give one value, or one per channel)",
+            key=_key(block, name),
+        )
+    return np.ascontiguousarray(values, dtype=np.float64)
+
+
+def scalar(block: str, name: str, value: Any, *, positive: bool = False) -> float:
+    """A finite float (``positive``: > 0)."""
+    x = float(array(block, name, value, ndim=(0,)))
+    if positive and not x > 0.0:
+        raise ConfigError(f"must be > 0, got {x!r}", key=_key(block, name))
+    return x
+
+
+def integer(block: str, name: str, value: Any, *, minimum: int = 1) -> int:
+    """An integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ConfigError(f"must be an integer >= {minimum}, got {value!r}", key=_key(block, name))
+    return int(value)
+
+
+def choice(block: str, name: str, value: Any, options: tuple[str, ...]) -> str:
+    """One of ``options``."""
+    if value not in options:
+        raise ConfigError(
+            f"must be one of {', '.join(repr(o) for o in options)}, got {value!r}",
+            key=_key(block, name),
+        )
+    return str(value)
+
+
+def unit(block: str, value: Any) -> str | None:
+    """An optional unit string."""
+    if value is not None and not isinstance(value, str):
+        raise ConfigError(f"must be a string, got {value!r}", key=_key(block, "unit"))
+    return value

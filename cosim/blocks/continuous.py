@@ -1,0 +1,354 @@
+"""Continuous (and discrete) linear systems: Integrator, StateSpace, TransferFunction.
+
+A continuous block integrates itself inside ``advance`` over its step ``h = rate*dt``
+with the input held (zero-order hold), so a Python block and an FMU are interchangeable.
+Two discretisations of ``ẋ = A x + B u`` are offered:
+
+* ``method = "zoh"`` (default) — exact for a held input:
+  ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] h)``;
+* ``method = "rk4"`` — ``substeps`` classical Runge–Kutta steps of ``h/substeps``. On a
+  linear system with a held input one RK4 step of size ``s`` *is* the linear map
+  ``x⁺ = Φ x + Γ u`` with ``Φ = Σ_{j=0..4} (sA)^j / j!`` and
+  ``Γ = s Σ_{j=0..3} (sA)^j / (j+1)! · B``, so it is applied in that form (fourth-order
+  local accuracy, as RK4).
+
+With ``domain = "z"`` the matrices (or polynomials) are discrete-time already, with
+sample period ``h``: ``x_{k+1} = A x_k + B u_k``.
+
+Outputs are ``y = C x + D u``; a block has direct feedthrough exactly when ``D ≠ 0``,
+so strictly proper systems close loops without an algebraic loop.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+from numba import njit
+
+from cosim.blocks import _params as prm
+from cosim.core.block import Array, Index, KernelBlock, Params
+from cosim.errors import ConfigError
+
+METHODS = ("zoh", "rk4")
+DOMAINS = ("s", "z")
+
+
+def discretize(
+    A: Array, B: Array, h: float, method: str = "zoh", substeps: int = 1
+) -> tuple[Array, Array]:
+    """``(Ad, Bd)`` such that ``x(t+h) = Ad x(t) + Bd u`` for ``ẋ = A x + B u``, u held.
+
+    ``method="zoh"`` is exact; ``method="rk4"`` is ``substeps`` RK4 steps written as
+    their linear map (see the module docstring).
+    """
+    n, m = B.shape
+    if method == "zoh":
+        M = np.zeros((n + m, n + m))
+        M[:n, :n] = A * h
+        M[:n, n:] = B * h
+        E = scipy.linalg.expm(M)
+        return np.ascontiguousarray(E[:n, :n]), np.ascontiguousarray(E[:n, n:])
+    s = h / substeps
+    sA = s * A
+    eye = np.eye(n)
+    P2 = sA @ sA
+    P3 = P2 @ sA
+    phi = eye + sA + P2 / 2.0 + P3 / 6.0 + P3 @ sA / 24.0
+    gamma = s * (eye + sA / 2.0 + P2 / 6.0 + P3 / 24.0) @ B
+    Ad, Bd = eye.copy(), np.zeros((n, m))
+    for _ in range(substeps):
+        Ad, Bd = phi @ Ad, phi @ Bd + gamma
+    return Ad, Bd
+
+
+# ---------------------------------------------------------------------------- Integrator
+
+
+@njit(cache=True)
+def _state_out(t: float, P: Params, x: Array, src: Array, ui: Index, y: Array) -> None:
+    for i in range(y.shape[0]):
+        y[i] = x[i]
+
+
+@njit(cache=True)
+def _integrator_advance(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) -> None:
+    for i in range(x.shape[0]):
+        x[i] += h * src[ui[i]]
+
+
+class Integrator(KernelBlock):
+    """Continuous integrator (one state per channel).
+
+    ====  =========  =====  ===================
+    port  direction  width  unit
+    ====  =========  =====  ===================
+    u     in         n      any
+    y     out        n      ``unit`` (u · s)
+    ====  =========  =====  ===================
+
+    Equation: ``ẋ = u, y = x, x(t0) = x0``; over a step with u held,
+    ``x ← x + h u`` (exact, and what RK4 gives). No feedthrough.
+    """
+
+    output_kernel = _state_out
+    advance_kernel = _integrator_advance
+
+    def __init__(self, name: str, *, x0: Any = 0.0, unit: str | None = None, rate: int = 1):
+        super().__init__(name, rate=rate)
+        self.declare_parameter("x0", x0)
+        self.declare_parameter("unit", prm.unit(name, unit))
+        self._x0_raw = prm.vector(name, "x0", x0)
+        w = self._x0_raw.size if self._x0_raw.size > 1 else None
+        self.u = self.declare_input("u", w, inherit_width=True, inherit_unit=False)
+        self.y = self.declare_output("y", w, unit, inherit_width=True, inherit_unit=False)
+
+    def initial_state(self) -> Array:
+        assert self.y.width is not None
+        return prm.broadcast(self.name, "x0", self._x0_raw, self.y.width)
+
+
+# ---------------------------------------------------------------------------- StateSpace
+
+
+@njit(cache=True)
+def _ss_out(t: float, P: Params, x: Array, src: Array, ui: Index, y: Array) -> None:
+    C, D = P[2], P[3]
+    for i in range(C.shape[0]):
+        acc = 0.0
+        for j in range(C.shape[1]):
+            acc += C[i, j] * x[j]
+        for j in range(D.shape[1]):
+            acc += D[i, j] * src[ui[j]]
+        y[i] = acc
+
+
+@njit(cache=True)
+def _ss_advance(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) -> None:
+    Ad, Bd, tmp = P[0], P[1], P[4]
+    n = x.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += Ad[i, j] * x[j]
+        for j in range(Bd.shape[1]):
+            acc += Bd[i, j] * src[ui[j]]
+        tmp[i] = acc
+    for i in range(n):
+        x[i] = tmp[i]
+
+
+def _matrix(block: str, name: str, value: Any) -> Array:
+    arr = prm.array(block, name, value, ndim=(0, 1, 2))
+    return np.atleast_2d(arr) if arr.ndim < 2 else arr
+
+
+class StateSpace(KernelBlock):
+    """A linear state-space system (continuous by default).
+
+    ====  =========  =====  ====
+    port  direction  width  unit
+    ====  =========  =====  ====
+    u     in         m      any
+    y     out        p      unit
+    ====  =========  =====  ====
+
+    Equations: ``ẋ = A x + B u`` (``domain="s"``, discretised by ``method``) or
+    ``x_{k+1} = A x_k + B u_k`` (``domain="z"``); ``y = C x + D u``; ``x(t0) = x0``.
+    ``A`` is (n, n), ``B`` (n, m), ``C`` (p, n), ``D`` (p, m) (default zeros).
+    """
+
+    output_kernel = _ss_out
+    advance_kernel = _ss_advance
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        A: Any,
+        B: Any,
+        C: Any,
+        D: Any = None,
+        x0: Any = 0.0,
+        method: str = "zoh",
+        substeps: int = 1,
+        domain: str = "s",
+        unit: str | None = None,
+        rate: int = 1,
+    ):
+        super().__init__(name, rate=rate)
+        for key, val in (
+            ("A", A),
+            ("B", B),
+            ("C", C),
+            ("D", D),
+            ("x0", x0),
+            ("method", method),
+            ("substeps", substeps),
+            ("domain", domain),
+            ("unit", unit),
+        ):
+            self.declare_parameter(key, val)
+        self.A = _matrix(name, "A", A)
+        self.B = _matrix(name, "B", B)
+        self.C = _matrix(name, "C", C)
+        n = self.A.shape[0]
+        if self.A.shape != (n, n):
+            raise ConfigError(f"must be square, got shape {self.A.shape}", key=f"{name}.A")
+        if self.B.shape[0] != n:
+            raise ConfigError(
+                f"must have {n} rows (as A), got shape {self.B.shape}", key=f"{name}.B"
+            )
+        if self.C.shape[1] != n:
+            raise ConfigError(
+                f"must have {n} columns (as A), got shape {self.C.shape}", key=f"{name}.C"
+            )
+        m, p = self.B.shape[1], self.C.shape[0]
+        self.D = np.zeros((p, m)) if D is None else _matrix(name, "D", D)
+        if self.D.shape != (p, m):
+            raise ConfigError(f"must have shape ({p}, {m}), got {self.D.shape}", key=f"{name}.D")
+        self.x0 = prm.broadcast(name, "x0", prm.vector(name, "x0", x0), n)
+        self.method = prm.choice(name, "method", method, METHODS)
+        self.substeps = prm.integer(name, "substeps", substeps)
+        self.domain = prm.choice(name, "domain", domain, DOMAINS)
+        self.u = self.declare_input("u", m)
+        self.y = self.declare_output("y", p, unit, feedthrough=bool(np.any(self.D)))
+
+    def kernel_params(self, h: float) -> Params:
+        if self.domain == "z":
+            Ad, Bd = self.A, self.B
+        else:
+            Ad, Bd = discretize(self.A, self.B, h, self.method, self.substeps)
+        n = self.A.shape[0]
+        return (
+            np.ascontiguousarray(Ad),
+            np.ascontiguousarray(Bd),
+            np.ascontiguousarray(self.C),
+            np.ascontiguousarray(self.D),
+            np.zeros(n),
+        )
+
+    def initial_state(self) -> Array:
+        return self.x0.copy()
+
+
+# ---------------------------------------------------------------------------- TransferFunction
+
+
+@njit(cache=True)
+def _tf_out(t: float, P: Params, x: Array, src: Array, ui: Index, y: Array) -> None:
+    C, D = P[2], P[3]
+    n = C.shape[0]
+    for c in range(y.shape[0]):
+        acc = D[0] * src[ui[c]]
+        for j in range(n):
+            acc += C[j] * x[c * n + j]
+        y[c] = acc
+
+
+@njit(cache=True)
+def _tf_advance(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) -> None:
+    Ad, Bd, tmp = P[0], P[1], P[4]
+    n = Bd.shape[0]
+    for c in range(ui.shape[0]):
+        u = src[ui[c]]
+        base = c * n
+        for i in range(n):
+            acc = Bd[i] * u
+            for j in range(n):
+                acc += Ad[i, j] * x[base + j]
+            tmp[i] = acc
+        for i in range(n):
+            x[base + i] = tmp[i]
+
+
+class TransferFunction(KernelBlock):
+    """A SISO transfer function, applied channel by channel.
+
+    ====  =========  =====  ====
+    port  direction  width  unit
+    ====  =========  =====  ====
+    u     in         n      any
+    y     out        n      unit
+    ====  =========  =====  ====
+
+    Equation: ``Y(s)/U(s) = (num[0] s^m + ... + num[m]) / (den[0] s^k + ... + den[k])``
+    (``domain="z"``: polynomials in z with sample period ``rate*dt``), realised in
+    controllable canonical form (scipy.signal.tf2ss) with zero initial state and
+    discretised as StateSpace is. Proper (m <= k); feedthrough when m == k.
+    """
+
+    output_kernel = _tf_out
+    advance_kernel = _tf_advance
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        num: Any,
+        den: Any,
+        method: str = "zoh",
+        substeps: int = 1,
+        domain: str = "s",
+        unit: str | None = None,
+        rate: int = 1,
+    ):
+        super().__init__(name, rate=rate)
+        for key, val in (
+            ("num", num),
+            ("den", den),
+            ("method", method),
+            ("substeps", substeps),
+            ("domain", domain),
+            ("unit", unit),
+        ):
+            self.declare_parameter(key, val)
+        num_a = np.trim_zeros(prm.vector(name, "num", num), "f")
+        den_a = np.trim_zeros(prm.vector(name, "den", den), "f")
+        if den_a.size == 0:
+            raise ConfigError("must not be all zeros", key=f"{name}.den")
+        if num_a.size == 0:
+            num_a = np.zeros(1)
+        if num_a.size > den_a.size:
+            raise ConfigError(
+                f"improper transfer function: num has degree {num_a.size - 1} > den degree "
+                f"{den_a.size - 1}",
+                key=f"{name}.num",
+            )
+        self.method = prm.choice(name, "method", method, METHODS)
+        self.substeps = prm.integer(name, "substeps", substeps)
+        self.domain = prm.choice(name, "domain", domain, DOMAINS)
+        A, B, C, D = scipy.signal.tf2ss(num_a, den_a)
+        self.A, self.B = np.atleast_2d(A), np.atleast_2d(B)
+        self.C, self.D = np.atleast_2d(C), np.atleast_2d(D)
+        if self.A.size == 0:  # a static gain: no state
+            self.A, self.B, self.C = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+        self.u = self.declare_input("u", inherit_unit=False)
+        self.y = self.declare_output(
+            "y", None, unit, feedthrough=bool(np.any(self.D)), inherit_unit=False
+        )
+
+    @property
+    def order(self) -> int:
+        """Number of states per channel."""
+        return int(self.A.shape[0])
+
+    def kernel_params(self, h: float) -> Params:
+        if self.domain == "z" or self.order == 0:
+            Ad, Bd = self.A, self.B
+        else:
+            Ad, Bd = discretize(self.A, self.B, h, self.method, self.substeps)
+        n = self.order
+        return (
+            np.ascontiguousarray(Ad),
+            np.ascontiguousarray(Bd[:, 0]),
+            np.ascontiguousarray(self.C[0]),
+            np.array([float(self.D[0, 0])]),
+            np.zeros(n),
+        )
+
+    def initial_state(self) -> Array:
+        assert self.u.width is not None
+        return np.zeros(self.u.width * self.order)

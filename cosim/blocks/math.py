@@ -1,0 +1,122 @@
+"""Element-wise and linear math blocks: Gain, Sum (Product, Mux, Demux, Saturation,
+DeadZone, Quantizer in :mod:`cosim.blocks.nonlinear` and :mod:`cosim.blocks.routing`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from cosim.blocks import _params as prm
+from cosim.core.block import Array, Index, KernelBlock, Params
+from cosim.errors import ConfigError
+
+# ---------------------------------------------------------------------------- Gain
+
+
+@njit(cache=True)
+def _gain_out(t: float, P: Params, x: Array, src: Array, ui: Index, y: Array) -> None:
+    k = P[0]
+    for i in range(y.shape[0]):
+        y[i] = k[i] * src[ui[i]]
+
+
+@njit(cache=True)
+def _matrix_gain_out(t: float, P: Params, x: Array, src: Array, ui: Index, y: Array) -> None:
+    K = P[0]
+    for i in range(K.shape[0]):
+        acc = 0.0
+        for j in range(K.shape[1]):
+            acc += K[i, j] * src[ui[j]]
+        y[i] = acc
+
+
+class Gain(KernelBlock):
+    """Multiply by a gain: one per channel, or a matrix.
+
+    ====  =========  =====  =====================================
+    port  direction  width  unit
+    ====  =========  =====  =====================================
+    u     in         n      any
+    y     out        n (m)  ``unit`` (the gain has units of y/u)
+    ====  =========  =====  =====================================
+
+    Equation: ``y = k ⊙ u`` for a scalar or vector ``k`` (width inherited); ``y = K u``
+    for a matrix ``K`` of shape (m, n). Direct feedthrough.
+    """
+
+    def __init__(self, name: str, *, k: Any = 1.0, unit: str | None = None, rate: int = 1):
+        super().__init__(name, rate=rate)
+        self.declare_parameter("k", k)
+        self.declare_parameter("unit", prm.unit(name, unit))
+        self._k = prm.array(name, "k", k, ndim=(0, 1, 2))
+        self.matrix = self._k.ndim == 2
+        if self.matrix:
+            m, n = self._k.shape
+            self.u = self.declare_input("u", n, inherit_unit=False)
+            self.y = self.declare_output("y", m, unit, feedthrough=True, inherit_unit=False)
+            self.output_kernel = _matrix_gain_out
+        else:
+            n_k = self._k.size if self._k.size > 1 else None
+            self.u = self.declare_input("u", n_k, inherit_width=True, inherit_unit=False)
+            self.y = self.declare_output(
+                "y", n_k, unit, feedthrough=True, inherit_width=True, inherit_unit=False
+            )
+            self.output_kernel = _gain_out
+        self.kvec: Array = np.zeros(0)
+
+    def setup(self) -> None:
+        assert self.u.width is not None
+        if self.matrix:
+            self.kvec = np.ascontiguousarray(self._k)
+        else:
+            self.kvec = prm.broadcast(self.name, "k", np.atleast_1d(self._k), self.u.width)
+
+    def kernel_params(self, h: float) -> Params:
+        return (self.kvec,)
+
+
+# ---------------------------------------------------------------------------- Sum
+
+
+@njit(cache=True)
+def _sum_out(t: float, P: Params, x: Array, src: Array, ui: Index, y: Array) -> None:
+    signs = P[0]
+    w = y.shape[0]
+    for i in range(w):
+        acc = 0.0
+        for j in range(signs.shape[0]):
+            acc += signs[j] * src[ui[j * w + i]]
+        y[i] = acc
+
+
+class Sum(KernelBlock):
+    """Add and subtract inputs of equal width.
+
+    =======  =========  =====  ================
+    port     direction  width  unit
+    =======  =========  =====  ================
+    u1..um   in         n      the same for all
+    y        out        n      the same
+    =======  =========  =====  ================
+
+    Equation: ``y = Σ_j s_j u_j`` with ``s_j`` from ``signs`` (e.g. ``"+-"``: ``u1 - u2``).
+    Direct feedthrough.
+    """
+
+    output_kernel = _sum_out
+
+    def __init__(self, name: str, *, signs: str = "++", rate: int = 1):
+        super().__init__(name, rate=rate)
+        self.declare_parameter("signs", signs)
+        if not isinstance(signs, str) or not signs or set(signs) - {"+", "-"}:
+            raise ConfigError(
+                f"must be a string of '+' and '-', got {signs!r}", key=f"{name}.signs"
+            )
+        self._signs = np.array([1.0 if c == "+" else -1.0 for c in signs])
+        self.u = [self.declare_input(f"u{j + 1}") for j in range(len(signs))]
+        self.y = self.declare_output("y", feedthrough=True)
+
+    def kernel_params(self, h: float) -> Params:
+        return (self._signs,)
