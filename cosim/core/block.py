@@ -103,6 +103,8 @@ class Block:
 
     #: parameter names whose values are file paths (resolved relative to the diagram file)
     PATH_PARAMETERS: ClassVar[tuple[str, ...]] = ()
+    #: whether the master records this block's inputs by default (sinks such as Recorder)
+    records_inputs: ClassVar[bool] = False
 
     def __init__(self, name: str, *, rate: int = 1):
         if not isinstance(name, str) or not _NAME.match(name):

@@ -97,7 +97,8 @@ def simulate(
         ``"gauss-seidel"`` or ``"jacobi"`` (see the module docstring).
     record
         Ports to record (``"block.port"``; inputs allowed; ``"block.port[i]"`` records the
-        whole port); default every output of every block.
+        whole port); default every output of every block and the inputs of sinks that
+        record (``records_inputs``, e.g. Recorder).
     decimation
         Record every ``decimation``-th tick (ticks ``k % decimation == 0``).
     engine
@@ -228,7 +229,10 @@ class _Run:
         ports: list[tuple[str, Port, int, int]] = []
         if self.spec.record is None:
             for block in plan.order:
-                for port in block.out_ports.values():
+                recorded = block.out_ports.values()
+                if block.records_inputs:  # sinks (Recorder) record what they receive
+                    recorded = (*block.in_ports.values(), *recorded)
+                for port in recorded:
                     assert port.width is not None
                     ports.append((port.path, port, 0, port.width))
         else:
