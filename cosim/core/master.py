@@ -301,6 +301,9 @@ class _Run:
         m = self.m
         k = 0
         phase, current = "outputs", None
+        # non-finite values become a SimulationError below, not numpy warnings
+        errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
+        errstate.__enter__()
         try:
             for k in range(n + 1):
                 t = t0 + k * dt
@@ -345,6 +348,7 @@ class _Run:
                 self._at(k, f"{who} raised {type(exc).__name__} in {phase}: {exc}")
             ) from exc
         finally:
+            errstate.__exit__(None, None, None)
             self.m, self.k = m, k
         if progress is not None:
             progress(n, n)

@@ -1,0 +1,203 @@
+"""The master with mock blocks: lifecycle order, failures, settings, recording."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.blocks.continuous import Integrator
+from cosim.blocks.math import Gain
+from cosim.blocks.sources import Constant, Ramp, Step
+from cosim.core.block import Block
+from cosim.core.diagram import Diagram, Settings
+from cosim.core.master import simulate
+from cosim.errors import DiagramError, InputError, SimulationError
+
+
+class Log(Block):
+    """A Python block (no kernels) that logs its lifecycle and passes u to y."""
+
+    def __init__(self, name: str, log: list[tuple[str, int]], *, fail_at: int | None = None,
+                 exc: type[BaseException] = RuntimeError, nan_at: int | None = None):  # fmt: skip
+        super().__init__(name)
+        self.log, self.fail_at, self.exc, self.nan_at = log, fail_at, exc, nan_at
+        self.u = self.declare_input("u", 1)
+        self.y = self.declare_output("y", 1, feedthrough=True)
+
+    def initialize(self, t0: float) -> None:
+        self.log.append(("initialize", 0))
+
+    def outputs(self, k: int, t: float) -> None:
+        self.log.append(("outputs", k))
+        if k == self.fail_at:
+            raise self.exc("boom")
+        self.y.value[0] = math.nan if k == self.nan_at else self.u.value[0]
+
+    def advance(self, k: int, t: float, h: float) -> None:
+        self.log.append(("advance", k))
+
+    def terminate(self) -> None:
+        self.log.append(("terminate", 0))
+
+
+def _diagram(log: list[tuple[str, int]], **kw: object) -> Diagram:
+    d = Diagram("mock", settings=Settings(t_end=1.0, dt=0.125))
+    d.add(Ramp("r"), Log("m", log, **kw), Gain("g", k=2.0))  # type: ignore[arg-type]
+    d.connect("r.y -> m.u").connect("m.y -> g.u")
+    return d
+
+
+def test_lifecycle_order() -> None:
+    log: list[tuple[str, int]] = []
+    r = simulate(_diagram(log))
+    assert log[0] == ("initialize", 0)
+    assert log[-1] == ("terminate", 0)
+    ticks = log[1:-1]
+    # per tick: outputs then advance; the last tick (k = n = 8) has outputs only
+    expected = [(p, k) for k in range(8) for p in ("outputs", "advance")] + [("outputs", 8)]
+    assert ticks == expected
+    np.testing.assert_allclose(r["g.y"][:, 0], 2 * r.time)
+    assert r.complete
+    assert r.metadata["engine"] == "interpreted"  # a Python block: never compiled
+
+
+def test_python_block_refuses_the_compiled_engine() -> None:
+    with pytest.raises(InputError) as info:
+        simulate(_diagram([]), engine="compiled")
+    assert str(info.value) == (
+        "engine='compiled' needs numba kernels in every block; these blocks run Python code: m"
+    )
+
+
+def test_block_that_raises_stops_the_run_and_keeps_results() -> None:
+    log: list[tuple[str, int]] = []
+    with pytest.raises(SimulationError) as info:
+        simulate(_diagram(log, fail_at=5))
+    assert str(info.value) == (
+        "block 'm' raised RuntimeError in outputs: boom at tick 5 (t = 0.625 s); "
+        "results up to tick 4 kept"
+    )
+    r = info.value.result
+    assert not r.complete
+    assert r.error == str(info.value)
+    np.testing.assert_array_equal(r.time, np.arange(5) * 0.125)
+    assert log[-1] == ("terminate", 0)  # terminate runs after a failure too
+
+
+def test_ctrl_c_stops_the_run_the_same_way() -> None:
+    with pytest.raises(SimulationError) as info:
+        simulate(_diagram([], fail_at=3, exc=KeyboardInterrupt))
+    assert str(info.value) == (
+        "interrupted (Ctrl-C) in outputs at tick 3 (t = 0.375 s); results up to tick 2 kept"
+    )
+    assert len(info.value.result) == 3
+
+
+def test_nan_names_the_block_where_it_started() -> None:
+    with pytest.raises(SimulationError) as info:
+        simulate(_diagram([], nan_at=2))
+    # g receives the nan too, but m comes first in the plan: it is the origin
+    assert str(info.value) == (
+        "block 'm' output 'y' is nan at tick 2 (t = 0.25 s); results up to tick 1 kept"
+    )
+    assert len(info.value.result) == 2
+
+
+@pytest.mark.parametrize("engine", ["interpreted", "compiled"])
+def test_overflow_to_inf_is_caught_in_both_engines(engine: str) -> None:
+    d = Diagram(settings=Settings(t_end=4.0, dt=1.0))
+    d.add(Constant("c", value=[1.0, 1e308]), Integrator("i"))
+    d.connect("c.y -> i.u")
+    with pytest.raises(SimulationError) as info:
+        simulate(d, engine=engine)  # type: ignore[arg-type]
+    assert str(info.value) == (
+        "block 'i' output 'y[1]' is inf at tick 2 (t = 2 s); results up to tick 1 kept"
+    )
+    r = info.value.result
+    np.testing.assert_array_equal(r["i.y"], [[0.0, 0.0], [1.0, 1e308]])
+
+
+def _simple() -> Diagram:
+    d = Diagram(file="d.toml", settings=Settings(t_end=1.0, dt=0.25))
+    d.add(Step("s"), Gain("g"))
+    d.connect("s.y -> g.u")
+    return d
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"dt": 0.0}, "d.toml: dt must be > 0, got 0.0"),
+        ({"dt": -1.0}, "d.toml: dt must be > 0, got -1.0"),
+        ({"t_end": -1.0}, "d.toml: t_end must be >= 0, got -1.0"),
+        ({"dt": math.nan}, "d.toml: dt must be finite, got nan"),
+        ({"t_end": 1.1}, "d.toml: t_end - t0 = 1.1 is not a whole number of steps dt = 0.25"),
+        ({"scheme": "gs"}, "d.toml: scheme must be one of gauss-seidel, jacobi, got 'gs'"),
+        ({"decimation": 0}, "d.toml: decimation must be an integer >= 1, got 0"),
+    ],
+)
+def test_run_settings_are_validated(kwargs: dict[str, object], message: str) -> None:
+    with pytest.raises(InputError) as info:
+        simulate(_simple(), **kwargs)  # type: ignore[arg-type]
+    assert str(info.value) == message
+
+
+def test_missing_dt() -> None:
+    d = Diagram().add(Step("s"))
+    with pytest.raises(InputError, match=r"^dt is not set \(neither in the diagram nor"):
+        simulate(d, t_end=1.0)
+
+
+def test_time_is_integer_ticks_not_accumulated() -> None:
+    d = Diagram(settings=Settings(t_end=100.0, dt=0.1)).add(Ramp("r"))
+    r = simulate(d)
+    np.testing.assert_array_equal(r.time, np.arange(1001) * 0.1)
+    np.testing.assert_array_equal(r["r.y"][:, 0], r.time)
+
+
+def test_recording_a_subset_with_decimation() -> None:
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.125))
+    d.add(Ramp("r"), Gain("g", k=[1.0, 2.0]))
+    d.connect("r.y -> g.u")
+    r = simulate(d, record=["g.y[1]", "g.u"], decimation=2)
+    assert list(r.names) == ["g.y", "g.u"]  # a channel selection records its whole port
+    np.testing.assert_array_equal(r.time, [0.0, 0.25, 0.5, 0.75, 1.0])
+    np.testing.assert_allclose(r["g.y"], np.c_[r.time, 2 * r.time])
+    np.testing.assert_allclose(r["g.u"], np.c_[r.time, r.time])
+
+
+def test_record_of_unknown_port() -> None:
+    with pytest.raises(DiagramError) as info:
+        simulate(_simple(), record=["g.z"])
+    assert str(info.value) == ("d.toml: record: block 'g' has no port 'z'; ports: u, y")
+
+
+def test_progress_is_reported_and_ends_at_n() -> None:
+    calls: list[tuple[int, int]] = []
+    d = Diagram(settings=Settings(t_end=10.0, dt=0.001)).add(Ramp("r"))
+    simulate(d, engine="interpreted", progress=lambda k, n: calls.append((k, n)))
+    assert calls[-1] == (10000, 10000)
+    assert all(n == 10000 for _, n in calls)
+
+
+def test_rerun_gives_identical_results() -> None:
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.01)).add(Constant("c", value=1.0),
+                                                           Integrator("i"))  # fmt: skip
+    d.connect("c.y -> i.u")
+    a, b = simulate(d), simulate(d)
+    np.testing.assert_array_equal(a.data, b.data)
+
+
+def test_metadata() -> None:
+    r = simulate(_simple())
+    m = r.metadata
+    assert m["dt"] == 0.25
+    assert m["ticks"] == 4
+    assert m["scheme"] == "gauss-seidel"
+    assert m["file"] == "d.toml"
+    assert m["rates"] == {"s": 1, "g": 1}
+    import cosim
+
+    assert m["cosim_version"] == cosim.__version__
