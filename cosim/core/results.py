@@ -5,6 +5,7 @@ The master builds a :class:`Results` from its preallocated record buffer; users 
     result.time                 # (N,) s
     result["arm.q"]             # (N, 6): every channel of port q of block arm (a view)
     result["servo.tau[2]"]      # (N,): channel 2 of that port
+    result["servo.tau[0:3]"]    # (N, 3): channels 0, 1, 2
     result.columns()            # ["arm.q[0]", ..., "servo.tau[5]"]: the flat column names
     result.save("out/run.csv"); Results.load("out/run.csv")
 
@@ -34,17 +35,18 @@ Every format stores the same *header*, a JSON object::
     arrays ``time`` (N,), ``data`` (N, W) and ``header`` (a 0-d unicode array holding the
     JSON). Bitwise round trip.
 ``.csv`` (UTF-8, ``\\n`` line ends)
-    leading comment lines ``# key: <one-line JSON>`` for ``cosim-results`` (the version),
-    ``units``, ``metadata``, ``complete`` and ``error``; then the header row
-    ``time,block.port[0],block.port[1],...`` and one row per sample. Numbers are written
-    with :func:`repr` (the shortest string that reads back to the same double, ``nan``,
-    ``inf``), so the round trip is exact. ``pandas.read_csv(path, comment="#")`` reads
-    it with the column names; the header row is line 6, so
-    ``numpy.loadtxt(path, delimiter=",", skiprows=6)`` gives the ``(N, 1 + W)`` table.
-    The signals are recovered from the header row: consecutive columns ``name[0]``,
-    ``name[1]``, ... form the signal ``name``; a bare ``name`` column is a width-1
-    signal. On loading, the comment lines are optional (so a plain ``time,...`` CSV
-    loads) and other comment lines are ignored.
+    six leading comment lines ``# key: <one-line JSON>`` for ``cosim-results`` (the
+    version), ``signals``, ``units``, ``metadata``, ``complete`` and ``error``; then the
+    header row ``time,block.port[0],block.port[1],...`` (:meth:`Results.columns`) and one
+    row per sample. Numbers are written with :func:`repr` (the shortest string that reads
+    back to the same double, ``nan``, ``inf``), so the round trip is exact.
+    ``pandas.read_csv(path, comment="#")`` reads it with the column names; the header row
+    is line 7, so ``numpy.loadtxt(path, delimiter=",", skiprows=7)`` gives the
+    ``(N, 1 + W)`` table. On loading, the comment lines are optional and other comment
+    lines are ignored, so a plain ``time,...`` CSV loads: without a ``signals`` line,
+    consecutive columns ``name[0]``, ``name[1]``, ... form the signal ``name``, columns
+    ``name[2]``, ``name[3]`` the selection ``name[2:4]``, and a bare ``name`` column is a
+    width-1 signal.
 ``.mat`` (MATLAB 5, :func:`scipy.io.savemat`)
     MATLAB names cannot contain ``.``, so the file holds: ``time`` (N x 1), ``data``
     (N x W), ``columns`` (W x 1 cellstr of ``block.port[i]``), ``signals`` (a struct with
@@ -58,9 +60,14 @@ Every format stores the same *header*, a JSON object::
     ``header`` only (the authoritative copy), so the round trip is exact whatever the
     names.
 
-Signal names are ``block.port``: exactly one ``.``, both parts non-empty, with no
-whitespace and none of ``, [ ] " #`` (the characters the CSV header and channel syntax
-reserve).
+Signal names
+------------
+A signal is a whole port, ``block.port``, or a recorded selection of its channels,
+``block.port[i]`` (one channel) or ``block.port[i:j]`` (channels ``i .. j-1``; the
+master names a ``record=["arm.q[1:3]"]`` entry so). ``block`` and ``port`` are non-empty,
+with no whitespace and none of ``. , [ ] " # :`` (the characters the CSV header and the
+channel syntax reserve). Lookups use the port's own channel numbers whatever was
+recorded: with ``arm.q[1:3]`` recorded, ``result["arm.q[2]"]`` is its second column.
 """
 
 from __future__ import annotations
@@ -73,7 +80,7 @@ import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,9 +95,13 @@ FORMATS: tuple[str, ...] = ("npz", "csv", "mat")
 
 _TAG = "cosim-results"
 _VERSION = 1
-_NAME = re.compile(r'[^\s.,\[\]"#]+\.[^\s.,\[\]"#]+')
-_CHANNEL = re.compile(r"(.+)\[(\d+)\]")
-_CSV_KEYS = ("cosim-results", "units", "metadata", "complete", "error")
+_PART = r'[^\s.,\[\]"#:]+'
+# A signal name: a whole port, or the channels [lo] / [lo:hi] of one (the master names a
+# recorded channel selection so).
+_NAME = re.compile(rf"(?P<base>{_PART}\.{_PART})(?:\[(?P<lo>\d+)(?::(?P<hi>\d+))?\])?")
+# A lookup key with a channel selection; the base is checked against the recorded ones.
+_REF = re.compile(r"(?P<base>.+?)\[(?P<lo>\d+)(?::(?P<hi>\d+))?\]")
+_CSV_KEYS = ("cosim-results", "signals", "units", "metadata", "complete", "error")
 _MAT_FIELD_MAX = 63  # MATLAB namelengthmax
 
 
@@ -140,6 +151,7 @@ class Results:
         "_index",
         "_metadata",
         "_names",
+        "_ports",
         "_time",
         "_units",
     )
@@ -170,6 +182,11 @@ class Results:
             )
         self._index = _check_signals(signals, x.shape[1])
         self._names = tuple(self._index)
+        # "block.port" -> [(first channel, end channel, column offset), ...] in data order
+        self._ports: dict[str, list[tuple[int, int, int]]] = {}
+        for name, (offset, width) in self._index.items():
+            base, lo = _base_and_first(name)
+            self._ports.setdefault(base, []).append((lo, lo + width, offset))
         self._units = MappingProxyType(_check_units(units, self._index))
         self._metadata = MappingProxyType(_normalise_metadata(metadata))
         if not isinstance(complete, bool | np.bool_):
@@ -231,41 +248,47 @@ class Results:
         return self._error
 
     def width(self, name: str) -> int:
-        """Number of channels of signal ``name`` (``"block.port"``)."""
-        return self._lookup(name)[1]
+        """Number of channels of the recorded signal ``name`` (a key of :attr:`signals`)."""
+        hit = self._index.get(name)
+        if hit is None:
+            self._unknown(name)
+        return hit[1]
 
     def columns(self) -> list[str]:
-        """The flat column names ``block.port[i]`` in data order (width 1: ``block.port[0]``)."""
-        return [f"{name}[{i}]" for name, (_, w) in self._index.items() for i in range(w)]
+        """The flat column names ``block.port[i]`` in data order (width 1: ``block.port[0]``).
+
+        ``i`` is the channel of the port: a recorded selection ``arm.q[1:3]`` gives
+        ``arm.q[1]``, ``arm.q[2]``.
+        """
+        out: list[str] = []
+        for name, (_, width) in self._index.items():
+            base, lo = _base_and_first(name)
+            out += [f"{base}[{lo + i}]" for i in range(width)]
+        return out
+
+    def column_range(self, key: str) -> range:
+        """The columns of :attr:`data` that ``key`` reads (what ``self[key]`` views)."""
+        cols, _ = self._resolve(key)
+        return range(cols.start, cols.stop)
 
     def __getitem__(self, key: str) -> Array:
-        """``"block.port"`` -> ``(N, width)`` view; ``"block.port[i]"`` -> ``(N,)`` view."""
-        if not isinstance(key, str):
-            raise UnknownSignalError(
-                f"signal names are strings like 'block.port', got {type(key).__name__}"
-            )
-        hit = self._index.get(key)
-        if hit is not None:
-            return self._data[:, hit[0] : hit[0] + hit[1]]
-        m = _CHANNEL.fullmatch(key)
-        if m is None:
-            self._lookup(key)  # raises: unknown signal
-        offset, width = self._lookup(m[1], channel=m[2])
-        i = int(m[2])
-        if i >= width:
-            raise UnknownSignalError(
-                f"signal '{m[1]}' has {width} channel{'s' if width > 1 else ''} "
-                f"(0..{width - 1}); no channel {i}"
-            )
-        return self._data[:, offset + i]
+        """The recorded values of ``key``, a read-only view of :attr:`data`.
+
+        ``"block.port"`` (or any name in :attr:`signals`) -> ``(N, width)``;
+        ``"block.port[i]"`` -> ``(N,)`` channel ``i`` of the port;
+        ``"block.port[i:j]"`` -> ``(N, j - i)`` channels ``i .. j-1``.
+        """
+        cols, single = self._resolve(key)
+        return self._data[:, cols.start] if single else self._data[:, cols]
 
     def __contains__(self, key: object) -> bool:
         if not isinstance(key, str):
             return False
-        if key in self._index:
-            return True
-        m = _CHANNEL.fullmatch(key)
-        return m is not None and m[1] in self._index and int(m[2]) < self._index[m[1]][1]
+        try:
+            self._resolve(key)
+        except UnknownSignalError:
+            return False
+        return True
 
     def __len__(self) -> int:
         """Number of samples N."""
@@ -295,12 +318,42 @@ class Results:
             lines.append(f"  ... and {len(self._names) - len(shown)} more")
         return "\n".join(lines)
 
-    def _lookup(self, name: str, channel: str | None = None) -> tuple[int, int]:
-        hit = self._index.get(name)
+    def _resolve(self, key: str) -> tuple[slice, bool]:
+        """``key`` -> (column slice of data, whether it names a single channel)."""
+        if not isinstance(key, str):
+            raise UnknownSignalError(
+                f"signal names are strings like 'block.port', got {type(key).__name__}"
+            )
+        m = _REF.fullmatch(key)
+        single = m is not None and m["hi"] is None
+        hit = self._index.get(key)
         if hit is not None:
-            return hit
-        suffix = "" if channel is None else f"[{channel}]"
-        close = difflib.get_close_matches(name, self._names, n=1)
+            return slice(hit[0], hit[0] + hit[1]), single
+        if m is None:
+            self._unknown(key)
+        base, lo = m["base"], int(m["lo"])
+        hi = lo + 1 if single else int(m["hi"])
+        spans = self._ports.get(base)
+        if spans is None:
+            self._unknown(base, key[len(base) :])
+        if hi <= lo:
+            raise UnknownSignalError(f"'{key}': empty channel range (need i < j in [i:j])")
+        for first, end, offset in spans:
+            if first <= lo and hi <= end:
+                return slice(offset + lo - first, offset + hi - first), single
+        what = f"channel {lo}" if single else f"channels {lo}..{hi - 1}"
+        if base in self._index:
+            width = self._index[base][1]
+            raise UnknownSignalError(
+                f"signal '{base}' has {width} channel{'s' if width > 1 else ''} "
+                f"(0..{width - 1}); no {what}"
+            )
+        recorded = ", ".join(n for n in self._names if _base_and_first(n)[0] == base)
+        raise UnknownSignalError(f"{what} of '{base}' not recorded (recorded: {recorded})")
+
+    def _unknown(self, name: str, suffix: str = "") -> NoReturn:
+        pool = list(self._ports) if suffix else list(self._names)
+        close = difflib.get_close_matches(name, pool, n=1)
         if close:
             hint = f" (did you mean '{close[0]}{suffix}'?)"
         elif not self._names:
@@ -437,8 +490,8 @@ def _check_signals(signals: Mapping[str, Any], n_columns: int) -> dict[str, tupl
     for name, ow in signals.items():
         if not isinstance(name, str) or not _NAME.fullmatch(name):
             raise InputError(
-                f"signals: invalid name {name!r} (expected 'block.port' without whitespace "
-                'or any of , [ ] " #)'
+                f"signals: invalid name {name!r} (expected 'block.port', 'block.port[i]' or "
+                "'block.port[i:j]'; no whitespace or any of , [ ] \" # : in the names)"
             )
         try:
             offset, width = ow
@@ -453,6 +506,15 @@ def _check_signals(signals: Mapping[str, Any], n_columns: int) -> dict[str, tupl
             raise InputError(
                 f"signals['{name}']: need offset >= 0 and width >= 1, got ({offset}, {width})"
             )
+        m = _NAME.fullmatch(name)
+        if m["lo"] is not None:
+            lo = int(m["lo"])
+            hi = lo + 1 if m["hi"] is None else int(m["hi"])
+            if hi - lo != width:
+                raise InputError(
+                    f"signals['{name}']: the name selects {max(hi - lo, 0)} channel"
+                    f"{'s' if hi - lo != 1 else ''} but the width is {width}"
+                )
         table.append((offset, width, name))
     table.sort()
     end = 0
@@ -475,6 +537,13 @@ def _check_signals(signals: Mapping[str, Any], n_columns: int) -> dict[str, tupl
             )
         raise InputError(f"signals: columns {end}..{n_columns - 1} belong to no signal")
     return {name: (offset, width) for offset, width, name in table}
+
+
+def _base_and_first(name: str) -> tuple[str, int]:
+    """``"arm.q[1:3]"`` -> ``("arm.q", 1)``; ``"arm.q"`` -> ``("arm.q", 0)``."""
+    m = _NAME.fullmatch(name)
+    assert m is not None  # names are validated on construction
+    return m["base"], 0 if m["lo"] is None else int(m["lo"])
 
 
 def _check_units(
@@ -646,8 +715,15 @@ def _read_csv(path: Path) -> Results:
         cols = row.rstrip("\n").split(",")
         if not row or cols[0] != "time":
             raise ConfigError(f"line {line_no}: expected a header row starting with 'time'")
-        signals = _csv_signals(cols[1:], line_no)
         body = fh.read()
+    if header.get("cosim-results", _VERSION) != _VERSION:
+        raise ConfigError(f"unsupported results version {header['cosim-results']!r}")
+    if "signals" in header:
+        if not isinstance(header["signals"], dict):
+            raise ConfigError("the '# signals' line is not a table")
+        signals = {k: tuple(v) if isinstance(v, list) else v for k, v in header["signals"].items()}
+    else:
+        signals = _csv_signals(cols[1:], line_no)
     if body.strip():
         try:
             table = np.loadtxt(
@@ -661,38 +737,47 @@ def _read_csv(path: Path) -> Results:
             )
     else:
         table = np.empty((0, len(cols)))
-    if header.get("cosim-results", _VERSION) != _VERSION:
-        raise ConfigError(f"unsupported results version {header['cosim-results']!r}")
-    complete = header.get("complete", True)
-    return Results(
+    result = Results(
         np.ascontiguousarray(table[:, 0]),
         np.ascontiguousarray(table[:, 1:]),
         signals,
         units=header.get("units"),
         metadata=header.get("metadata"),
-        complete=complete,
+        complete=header.get("complete", True),
         error=header.get("error"),
     )
+    if "signals" in header and result.columns() != cols[1:]:
+        raise ConfigError(f"line {line_no}: the header row does not match the '# signals' line")
+    return result
 
 
 def _csv_signals(cols: list[str], line_no: int) -> dict[str, tuple[int, int]]:
-    """Group header columns ``name[0], name[1], ...`` (or a bare ``name``) into signals."""
-    signals: dict[str, tuple[int, int]] = {}
+    """Signals from header columns alone: consecutive channels of one port form a signal.
+
+    ``a.y[0], a.y[1]`` -> ``a.y`` (width 2); ``a.y[2], a.y[3]`` -> ``a.y[2:4]``;
+    ``a.y[2]`` -> ``a.y[2]``; a bare ``a.y`` -> ``a.y`` (width 1).
+    """
+    groups: list[list[Any]] = []  # [base, first channel, end channel, offset, bare]
     for j, col in enumerate(cols):
-        m = _CHANNEL.fullmatch(col)
-        name, i = (m[1], int(m[2])) if m else (col, 0)
-        if m is None and name in signals:
-            raise ConfigError(f"line {line_no}: column {col!r} appears twice")
-        if i == 0:
-            if name in signals:
-                raise ConfigError(f"line {line_no}: column {col!r} appears twice")
-            signals[name] = (j, 1)
-            continue
-        offset, width = signals.get(name, (-1, 0))
-        if offset < 0 or offset + width != j or width != i:
-            raise ConfigError(
-                f"line {line_no}: column {col!r} does not follow {name}[{i - 1}] "
-                "(the channels of a signal are consecutive, from [0])"
-            )
-        signals[name] = (offset, width + 1)
+        m = _REF.fullmatch(col)
+        if m is not None and m["hi"] is None:
+            base, channel, bare = m["base"], int(m["lo"]), False
+        else:
+            base, channel, bare = col, 0, True
+        last = groups[-1] if groups else None
+        if last is not None and not bare and not last[4] and last[0] == base and last[2] == channel:
+            last[2] += 1
+        else:
+            groups.append([base, channel, channel + 1, j, bare])
+    signals: dict[str, tuple[int, int]] = {}
+    for base, first, end, offset, _ in groups:
+        if first == 0:
+            name = base
+        elif end == first + 1:
+            name = f"{base}[{first}]"
+        else:
+            name = f"{base}[{first}:{end}]"
+        if name in signals:
+            raise ConfigError(f"line {line_no}: the columns of '{name}' appear twice")
+        signals[name] = (offset, end - first)
     return signals

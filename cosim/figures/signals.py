@@ -43,8 +43,8 @@ _AXES_HEIGHT = 2.2  # inches per block
 _WIDTH = 10.0  # inches
 _LEGEND_ROWS = 7  # legend entries per column that fit beside one axes
 
-# One axes: (block, [(port, signal name, [channels])]).
-_Group = tuple[str, list[tuple[str, str, list[int]]]]
+# One axes: (block, [(port, [(channel, data column), ...]), ...], y label).
+_Group = tuple[str, list[tuple[str, list[tuple[int, int]]]], str]
 
 
 def plot_signals(
@@ -58,8 +58,10 @@ def plot_signals(
         The run's :class:`~cosim.core.results.Results`.
     names
         What to draw (default: every recorded signal). Each entry is a block name
-        (``"arm"``: all its recorded ports), a signal (``"arm.q"``: all its channels) or
-        one channel (``"arm.q[2]"``).
+        (``"arm"``: all its recorded ports), a signal (``"arm.q"``: all its channels), one
+        channel (``"arm.q[2]"``) or a channel range (``"arm.q[0:3]"``). A channel chosen
+        twice is drawn once. Legends use the port's channel numbers, also for a recorded
+        selection such as ``arm.q[1:4]``.
     title
         Overrides the title taken from the metadata (see the module docstring).
 
@@ -118,37 +120,45 @@ def save_signal_figures(
 
 
 def _select(results: Results, names: Sequence[str] | str | None) -> list[_Group]:
-    """Resolve ``names`` into axes groups, blocks and ports in first-seen order."""
+    """Resolve ``names`` into one group per block: its ports, their (channel, column)s."""
     if not isinstance(results, Results):
         raise InputError(f"results: expected a Results, got {type(results).__name__}")
+    labels = results.columns()  # "block.port[channel]" of every data column
     if names is None:
-        wanted: list[tuple[str, list[int] | None]] = [(s, None) for s in results.names]
+        wanted = list(range(len(labels)))
     else:
         if isinstance(names, str):
             names = [names]
-        blocks = {s.split(".", 1)[0]: None for s in results.names}
+        blocks = {label.split(".", 1)[0] for label in labels}
         wanted = []
         for entry in names:
             if not isinstance(entry, str):
                 raise InputError(f"names: expected str entries, got {type(entry).__name__}")
             if entry in blocks:
-                wanted += [(s, None) for s in results.names if s.split(".", 1)[0] == entry]
-            elif entry in results.signals:
-                wanted.append((entry, None))
+                wanted += [j for j, label in enumerate(labels) if label.split(".", 1)[0] == entry]
             else:
-                results[entry]  # raises UnknownSignalError unless it is "block.port[i]"
-                base, _, idx = entry.rpartition("[")
-                wanted.append((base, [int(idx[:-1])]))
-    groups: dict[str, dict[str, list[int]]] = {}
-    for name, channels in wanted:
-        block, port = name.split(".", 1)
-        ports = groups.setdefault(block, {})
-        have = ports.setdefault(port, [])
-        for i in range(results.width(name)) if channels is None else channels:
-            if i not in have:
-                have.append(i)
+                wanted += results.column_range(entry)  # raises UnknownSignalError
+    owner = {j: name for name in results.names for j in results.column_range(name)}
+    groups: dict[str, dict[str, list[tuple[int, int]]]] = {}
+    units: dict[str, list[str]] = {}
+    seen: set[str] = set()
+    for j in wanted:
+        if labels[j] in seen:  # a channel recorded twice, or selected twice, is drawn once
+            continue
+        seen.add(labels[j])
+        block, rest = labels[j].split(".", 1)
+        port, _, channel = rest.rpartition("[")
+        groups.setdefault(block, {}).setdefault(port, []).append((int(channel[:-1]), j))
+        unit = results.units.get(owner[j], "")
+        have = units.setdefault(block, [])
+        if unit and unit not in have:
+            have.append(unit)
     return [
-        (block, [(port, f"{block}.{port}", chans) for port, chans in ports.items()])
+        (
+            block,
+            list(ports.items()),
+            f"{block} [{', '.join(units[block])}]" if units[block] else block,
+        )
         for block, ports in groups.items()
     ]
 
@@ -166,15 +176,6 @@ def _title(results: Results) -> str:
     return "cosim results"
 
 
-def _ylabel(results: Results, block: str, ports: list[tuple[str, str, list[int]]]) -> str:
-    units: list[str] = []
-    for _, name, _ in ports:
-        unit = results.units.get(name, "")
-        if unit and unit not in units:
-            units.append(unit)
-    return f"{block} [{', '.join(units)}]" if units else block
-
-
 def _draw(results: Results, groups: list[_Group], title: str) -> Figure:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -184,21 +185,21 @@ def _draw(results: Results, groups: list[_Group], title: str) -> Figure:
     FigureCanvasAgg(fig)
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     t = results.time
-    for ax, (block, ports) in zip(axes, groups, strict=False):
+    data = results.data
+    for ax, (_, ports, ylabel) in zip(axes, groups, strict=False):
         count = 0
-        for j, (port, name, channels) in enumerate(ports):
-            values = results[name]
-            for i in channels:
+        for p, (port, channels) in enumerate(ports):
+            for channel, column in channels:
                 ax.plot(
                     t,
-                    values[:, i],
-                    color=f"C{i % 10}",
-                    linestyle=_LINESTYLES[j % len(_LINESTYLES)],
+                    data[:, column],
+                    color=f"C{channel % 10}",
+                    linestyle=_LINESTYLES[p % len(_LINESTYLES)],
                     linewidth=1.2,
-                    label=f"{port}[{i}]",
+                    label=f"{port}[{channel}]",
                 )
                 count += 1
-        ax.set_ylabel(_ylabel(results, block, ports))
+        ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.4)
         ax.legend(
             loc="upper left",

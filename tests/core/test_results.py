@@ -133,6 +133,73 @@ def test_names_follow_the_columns_whatever_the_mapping_order():
     np.testing.assert_array_equal(r["b.y[0]"], [1.0, 5.0])
 
 
+def _selections() -> Results:
+    """What the master builds for record=["src.y", "arm.q[1:4]", "pid.u[2]", "arm.qd"]."""
+    rng = np.random.default_rng(7)
+    data = rng.standard_normal((N, 1 + 3 + 1 + 6))
+    return Results(
+        np.arange(N) * DT,
+        data,
+        {"src.y": (0, 1), "arm.q[1:4]": (1, 3), "pid.u[2]": (4, 1), "arm.qd": (5, 6)},
+        units={"arm.q[1:4]": "rad", "arm.qd": "rad/s"},
+    )
+
+
+def test_channel_selections_use_the_ports_channel_numbers():
+    r = _selections()
+    d = r.data
+    assert r.names == ("src.y", "arm.q[1:4]", "pid.u[2]", "arm.qd")
+    assert r.columns() == [
+        "src.y[0]",
+        "arm.q[1]",
+        "arm.q[2]",
+        "arm.q[3]",
+        "pid.u[2]",
+        *[f"arm.qd[{i}]" for i in range(6)],
+    ]
+    np.testing.assert_array_equal(r["arm.q[1:4]"], d[:, 1:4])
+    np.testing.assert_array_equal(r["arm.q[1]"], d[:, 1])
+    np.testing.assert_array_equal(r["arm.q[3]"], d[:, 3])
+    np.testing.assert_array_equal(r["arm.q[2:4]"], d[:, 2:4])
+    assert r["pid.u[2]"].shape == (N,)
+    np.testing.assert_array_equal(r["pid.u[2]"], d[:, 4])
+    np.testing.assert_array_equal(r["arm.qd[1:3]"], d[:, 6:8])  # slice of a whole port
+    assert r.column_range("arm.q[2]") == range(2, 3)
+    assert r.column_range("arm.qd") == range(5, 11)
+    assert r.width("arm.q[1:4]") == 3
+    assert "arm.q[3]" in r
+    assert "arm.q[0]" not in r
+    assert "arm.q" not in r
+    assert "arm.qd[0:6]" in r
+    assert "arm.qd[0:7]" not in r
+
+
+@pytest.mark.parametrize(
+    ("key", "message"),
+    [
+        ("arm.q[0]", "channel 0 of 'arm.q' not recorded (recorded: arm.q[1:4])"),
+        ("arm.q[0:2]", "channels 0..1 of 'arm.q' not recorded (recorded: arm.q[1:4])"),
+        ("arm.q", "unknown signal 'arm.q' (did you mean 'arm.qd'?)"),
+        ("arm.qd[4:9]", "signal 'arm.qd' has 6 channels (0..5); no channels 4..8"),
+        ("arm.qd[4:2]", "'arm.qd[4:2]': empty channel range (need i < j in [i:j])"),
+        ("pid.u[1]", "channel 1 of 'pid.u' not recorded (recorded: pid.u[2])"),
+        ("pid.uu[1]", "unknown signal 'pid.uu[1]' (did you mean 'pid.u[1]'?)"),
+    ],
+)
+def test_channel_selection_errors_word_for_word(key, message):
+    with pytest.raises(UnknownSignalError) as info:
+        _selections()[key]
+    assert str(info.value) == message
+
+
+@pytest.mark.parametrize("fmt", ["npz", "csv", "mat"])
+def test_channel_selections_round_trip(tmp_path, fmt):
+    r = _selections()
+    back = Results.load(r.save(tmp_path / f"sel.{fmt}"))
+    _same(r, back)
+    np.testing.assert_array_equal(_bits(back["arm.q[2]"]), _bits(r.data[:, 2]))
+
+
 def test_iterating_a_results_is_refused():
     with pytest.raises(TypeError):
         iter(_make())
@@ -206,7 +273,21 @@ _D = np.zeros((3, 4))
         ({"signals": {"a.y": (0.0, 4)}}, "signals['a.y']: expected (offset, width) integers"),
         ({"signals": {"a.y": (True, 4)}}, "signals['a.y']: expected (offset, width) integers"),
         ({"signals": {"ay": (0, 4)}}, "signals: invalid name 'ay' (expected 'block.port'"),
-        ({"signals": {"a.y[0]": (0, 4)}}, "signals: invalid name 'a.y[0]'"),
+        (
+            {"signals": {"a.y[0]": (0, 4)}},
+            "signals['a.y[0]']: the name selects 1 channel but the width is 4",
+        ),
+        (
+            {"signals": {"a.y[2:4]": (0, 4)}},
+            "signals['a.y[2:4]']: the name selects 2 channels but the width is 4",
+        ),
+        (
+            {"signals": {"a.y[3:1]": (0, 4)}},
+            "signals['a.y[3:1]']: the name selects 0 channels but the width is 4",
+        ),
+        ({"signals": {"a.y[x]": (0, 4)}}, "signals: invalid name 'a.y[x]'"),
+        ({"signals": {"a.y[-1]": (0, 4)}}, "signals: invalid name 'a.y[-1]'"),
+        ({"signals": {"a:b.y": (0, 4)}}, "signals: invalid name 'a:b.y'"),
         ({"signals": {"a.b.c": (0, 4)}}, "signals: invalid name 'a.b.c'"),
         ({"signals": {"a.y z": (0, 4)}}, "signals: invalid name 'a.y z'"),
         ({"units": {"a.yy": "rad"}}, "units: unknown signal 'a.yy' (did you mean 'a.y'?)"),
@@ -332,6 +413,7 @@ def test_csv_layout(tmp_path):
     text = r.save(tmp_path / "r.csv").read_text(encoding="utf-8")
     assert text == (
         "# cosim-results: 1\n"
+        '# signals: {"a.u": [0, 1], "b.y": [1, 2]}\n'
         '# units: {"b.y": "rad"}\n'
         '# metadata: {"name": "x", "text": "line 1\\nline 2"}\n'
         "# complete: false\n"
@@ -345,7 +427,7 @@ def test_csv_layout(tmp_path):
 def test_csv_reads_with_numpy_and_pandas(tmp_path):
     r = _hard_results(5)
     path = r.save(tmp_path / "r.csv")
-    table = np.loadtxt(path, delimiter=",", skiprows=6)
+    table = np.loadtxt(path, delimiter=",", skiprows=7)
     np.testing.assert_array_equal(_bits(table[:, 0]), _bits(r.time))
     np.testing.assert_array_equal(_bits(table[:, 1:]), _bits(r.data))
     pd = pytest.importorskip("pandas")
@@ -362,6 +444,24 @@ def test_plain_csv_without_comments_loads(tmp_path):
     np.testing.assert_array_equal(r["b.v"], [[2.0, 3.0], [5.0, 6.0]])
     assert r.complete is True
     assert dict(r.metadata) == {}
+
+
+def test_plain_csv_channel_selections_are_recovered(tmp_path):
+    path = tmp_path / "plain.csv"
+    path.write_text(
+        "time,a.y[2],a.y[3],b.v[1],b.v[0],c.w[0],c.w[1],c.w[1]\n0,1,2,3,4,5,6,7\n",
+        encoding="utf-8",
+    )
+    r = Results.load(path)
+    assert dict(r.signals) == {
+        "a.y[2:4]": (0, 2),
+        "b.v[1]": (2, 1),
+        "b.v": (3, 1),
+        "c.w": (4, 2),
+        "c.w[1]": (6, 1),
+    }
+    assert r["a.y[3]"][0] == 2.0
+    assert r["c.w[1]"][0] == 7.0  # a recorded signal's own name comes first
 
 
 def test_mat_layout_for_matlab_users(tmp_path):
@@ -443,9 +543,14 @@ def test_load_errors_name_the_file(tmp_path):
     [
         ("a,b\n1,2\n", "line 1: expected a header row starting with 'time'"),
         ("# only a comment\n", "line 1: expected a header row starting with 'time'"),
-        ("time,a.y[1]\n0,1\n", "line 1: column 'a.y[1]' does not follow a.y[0]"),
-        ("time,a.y[0],b.y[0],a.y[1]\n0,1,2,3\n", "line 1: column 'a.y[1]' does not follow a.y[0]"),
-        ("time,a.y,a.y\n0,1,2\n", "line 1: column 'a.y' appears twice"),
+        ("time,a.y,a.y\n0,1,2\n", "line 1: the columns of 'a.y' appear twice"),
+        ("time,a.y[0],b.y[0],a.y[0]\n0,1,2,3\n", "line 1: the columns of 'a.y' appear twice"),
+        ("time,a.y[x]\n0,1\n", "signals: invalid name 'a.y[x]'"),
+        (
+            '# signals: {"a.y": [0, 2]}\ntime,a.y[0],b.y[0]\n0,1,2\n',
+            "line 2: the header row does not match the '# signals' line",
+        ),
+        ("# signals: [1]\ntime\n0\n", "the '# signals' line is not a table"),
         ("# complete: nope\ntime\n0\n", "line 1: malformed 'complete' JSON"),
         ("# cosim-results: 2\ntime\n0\n", "unsupported results version 2"),
         ("time,a.y[0]\n0,x\n", "data rows after line 1:"),

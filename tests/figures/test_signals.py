@@ -80,6 +80,32 @@ def test_selection_by_block_signal_and_channel():
     assert len(single.axes[0].lines) == 1
 
 
+def test_recorded_channel_selections_keep_their_channel_numbers():
+    # what the master records for record=["arm.q[3:5]", "arm.qd", "arm.qd[4]"]
+    rng = np.random.default_rng(3)
+    data = rng.standard_normal((N, 2 + 6 + 1))
+    r = Results(
+        np.arange(N) / 100.0,
+        data,
+        {"arm.q[3:5]": (0, 2), "arm.qd": (2, 6), "arm.qd[4]": (8, 1)},
+        units={"arm.q[3:5]": "rad", "arm.qd": "rad/s", "arm.qd[4]": "rad/s"},
+    )
+    fig = plot_signals(r)
+    (ax,) = fig.axes
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["q[3]", "q[4]"] + [f"qd[{i}]" for i in range(6)]  # qd[4] drawn once
+    assert ax.get_ylabel() == "arm [rad, rad/s]"
+    assert ax.lines[1].get_color() == ax.lines[2 + 4].get_color()  # channel 4 of q and qd
+    np.testing.assert_array_equal(ax.lines[1].get_ydata(), data[:, 1])
+    sub = plot_signals(r, ["arm.qd[1:3]", "arm.q[4]"])
+    assert [t.get_text() for t in sub.axes[0].get_legend().get_texts()] == [
+        "qd[1]",
+        "qd[2]",
+        "q[4]",
+    ]
+    np.testing.assert_array_equal(sub.axes[0].lines[1].get_ydata(), data[:, 4])
+
+
 def test_unknown_selection_raises_the_typed_error():
     with pytest.raises(UnknownSignalError) as info:
         plot_signals(_results(), ["arm.qdd"])
