@@ -12,10 +12,11 @@ The master builds a :class:`Results` from its preallocated record buffer; users 
 Data layout
 -----------
 ``data`` is one ``(N, W)`` float64 array, one row per recorded tick (time-major). Each
-signal ``"block.port"`` owns the contiguous columns ``offset .. offset + width - 1``; the
-signals tile the columns exactly (no gap, no overlap), so the flat column names
-``block.port[i]`` (width-1 ports too: ``block.port[0]``) name every column once, in data
-order. :attr:`Results.names` lists the signals in that order.
+signal (``"block.port"``, or a channel selection, see below) owns the contiguous columns
+``offset .. offset + width - 1``; the signals tile the columns exactly (no gap, no
+overlap), and the flat column names ``block.port[i]`` (width-1 ports too:
+``block.port[0]``) name the columns in data order (a channel recorded both with its port
+and on its own appears twice). :attr:`Results.names` lists the signals in that order.
 
 A Results is read-only: ``time``, ``data`` and every signal returned are read-only views
 of the arrays given to the constructor (copy them to modify). An incomplete result (a run
