@@ -257,6 +257,16 @@ class Block:
         """Whether ``advance`` does anything; the master skips it otherwise."""
         return type(self).advance is not Block.advance
 
+    def tick_functions(
+        self,
+    ) -> tuple[Callable[[int, float], None], Callable[[int, float, float], None] | None]:
+        """``(outputs, advance or None)``: what the interpreted master calls every tick.
+
+        The default is the bound lifecycle methods; KernelBlock returns closures that call
+        its compiled kernels directly.
+        """
+        return self.outputs, (self.advance if self.has_state else None)
+
     def get_state(self) -> Any:
         """A copy of the state (for checkpoints); blocks with state override this."""
         raise NotImplementedError(f"block '{self.name}' ({type(self).__name__}) has no get_state")
@@ -356,6 +366,21 @@ class KernelBlock(Block):
         self._x = self._x0.copy()
         self._src, self._ui, self._y = src, ui, y
 
+    def tick_functions(
+        self,
+    ) -> tuple[Callable[[int, float], None], Callable[[int, float, float], None] | None]:
+        P, x, src, ui, y = self._P, self._x, self._src, self._ui, self._y
+        out = _entry_point(self._out, (0.0, P, x, src, ui, y))
+        adv = None if self._adv is None else _entry_point(self._adv, (0.0, 0.0, P, x, src, ui))
+
+        def outputs(k: int, t: float) -> None:
+            out(t, P, x, src, ui, y)
+
+        def advance(k: int, t: float, h: float) -> None:
+            adv(t, h, P, x, src, ui)
+
+        return outputs, (None if adv is None else advance)
+
     def initialize(self, t0: float) -> None:
         self._x[:] = self._x0
 
@@ -376,3 +401,18 @@ class KernelBlock(Block):
                 f"block '{self.name}': state has shape {self._x.shape}, got {state.shape}"
             )
         self._x[:] = state
+
+
+def _entry_point(kernel: Any, args: tuple[Any, ...]) -> Any:
+    """The compiled entry point of ``kernel`` for the types of ``args``.
+
+    Calling it skips numba's per-call type dispatch (about half the cost of a call from
+    Python). The types are those of the very arrays bound for the run, so the entry point
+    is the one dispatch would pick; anything unexpected falls back to the dispatcher.
+    """
+    try:
+        import numba
+
+        return kernel.compile(tuple(numba.typeof(a) for a in args))
+    except Exception:
+        return kernel

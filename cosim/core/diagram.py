@@ -32,7 +32,7 @@ SCHEMES: tuple[str, ...] = ("gauss-seidel", "jacobi")
 
 _ENDPOINT = re.compile(
     r"^\s*(?P<block>[A-Za-z_][A-Za-z0-9_]*)\.(?P<port>[A-Za-z_][A-Za-z0-9_]*)"
-    r"\s*(?:\[\s*(?P<lo>-?\d+)\s*(?::\s*(?P<hi>-?\d+)\s*)?\])?\s*$"
+    r"\s*(?:\[\s*(?P<lo>\d+)\s*(?::\s*(?P<hi>\d+)\s*)?\])?\s*$"
 )
 
 
@@ -195,8 +195,8 @@ class Diagram:
                     "combine channels with a Mux block"
                 )
             )
-        if s_end.lo is not None and (s_end.lo < 0 or s_end.hi is None or s_end.hi <= s_end.lo):
-            raise DiagramError(self._where(f"connection '{text}': empty or negative channel range"))
+        if s_end.lo is not None and (s_end.hi is None or s_end.hi <= s_end.lo):
+            raise DiagramError(self._where(f"connection '{text}': empty channel range"))
         self.connections.append(Connection(s_port, d_port, s_end.lo, s_end.hi))
         self._plans.clear()
         return self

@@ -45,7 +45,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.core.block import Block, KernelBlock, Port
+from cosim.core.block import KernelBlock, Port
 from cosim.core.diagram import SCHEMES, Diagram, Endpoint, Plan
 from cosim.core.results import Results
 from cosim.errors import DiagramError, InputError, SimulationError
@@ -291,10 +291,12 @@ class _Run:
         t0, dt, n, dec = spec.t0, spec.dt, spec.n, spec.decimation
         order = self.plan.order
         single_rate = all(b.rate == 1 for b in order)
-        outs = [(b.rate, b.outputs) for b in order]
-        out_fns = [f for _, f in outs]
-        advs = [(b.rate, b.advance, b.rate * dt) for b in order if b.has_state]
-        adv_fns = [f for _, f, _ in advs]
+        fns = [(b, *b.tick_functions()) for b in order]
+        owner = {id(f): b for b, o, a in fns for f in (o, a) if f is not None}
+        outs = [(b.rate, o) for b, o, _ in fns]
+        out_fns = [o for _, o in outs]
+        advs = [(b.rate, a, b.rate * dt) for b, _, a in fns if a is not None]
+        adv_fns = [a for _, a, _ in advs]
         adv_h = dt
         all_cols, jacobi, prev = self.all_columns, self.jacobi, self.src
         isfinite, dot = math.isfinite, np.dot
@@ -342,8 +344,8 @@ class _Run:
         except KeyboardInterrupt:
             raise SimulationError(self._at(k, f"interrupted (Ctrl-C) in {phase}")) from None
         except Exception as exc:
-            owner = getattr(current, "__self__", None)
-            who = f"block '{owner.name}'" if isinstance(owner, Block) else "a block"
+            block = owner.get(id(current))
+            who = f"block '{block.name}'" if block is not None else "a block"
             raise SimulationError(
                 self._at(k, f"{who} raised {type(exc).__name__} in {phase}: {exc}")
             ) from exc
