@@ -9,7 +9,14 @@ functions, which only compute.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal, overload
 
+import numpy as np
+from numpy.typing import NDArray
+
+from cosim.robot import ik as _ik
+from cosim.robot import kinematics as _kin
+from cosim.robot.ik import IKResult, IKSolutions
 from cosim.robot.model import ArmModel, Payload, load_arm_model
 
 
@@ -39,5 +46,62 @@ class Arm:
         return f"Arm({self.model.name!r}, {self.model.convention} D-H, {self.n} joints)"
 
     # ------------------------------------------------------------------ kinematics
+    # Free functions: cosim.robot.kinematics (fk, frames, jacobian, pose_error, ...) and
+    # cosim.robot.ik (ik, ik_all, ik_best); these methods only bind the model.
+
+    def fk(self, q: object) -> NDArray[np.float64]:
+        """Base->flange pose: ``q`` (n,) -> (4, 4); ``q`` (N, n) -> (N, 4, 4)."""
+        return _kin.fk(self.model, q)
+
+    def frames(self, q: object) -> NDArray[np.float64]:
+        """Base then every link frame: ``q`` (n,) -> (n + 1, 4, 4); batch (N, n + 1, 4, 4)."""
+        return _kin.frames(self.model, q)
+
+    def jacobian(self, q: object) -> NDArray[np.float64]:
+        """Geometric Jacobian (6, n) in the base frame, rows [v; ω]; batch (N, 6, n)."""
+        return _kin.jacobian(self.model, q)
+
+    def manipulability(self, q: object) -> float | NDArray[np.float64]:
+        """``sqrt(det(J Jᵀ))``: a float for ``q`` (n,), (N,) for a batch."""
+        return _kin.manipulability(self.model, q)
+
+    def branch_signs(self, q: object) -> NDArray[np.int64]:
+        """(shoulder, elbow, wrist) IK branch signs of ``q`` (UR-type arms); see kinematics."""
+        return _kin.branch_signs(self.model, q)
+
+    def ik(self, T: object, q0: object, **options: object) -> IKResult:
+        """Damped-least-squares IK from ``q0``; options and algorithm: :func:`cosim.robot.ik.ik`."""
+        return _ik.ik(self.model, T, q0, **options)  # type: ignore[arg-type]
+
+    @overload
+    def ik_all(
+        self, T: object, q6: float = ..., *, with_reason: Literal[False] = ...
+    ) -> NDArray[np.float64] | list[NDArray[np.float64]]: ...
+    @overload
+    def ik_all(
+        self, T: object, q6: float = ..., *, with_reason: Literal[True]
+    ) -> IKSolutions | list[IKSolutions]: ...
+    def ik_all(
+        self, T: object, q6: float = 0.0, *, with_reason: bool = False
+    ) -> NDArray[np.float64] | list[NDArray[np.float64]] | IKSolutions | list[IKSolutions]:
+        """Every closed-form solution (k, 6), k <= 8, wrapped to (-π, π]; (0, 6) out of reach.
+
+        ``with_reason=True`` returns an :class:`~cosim.robot.ik.IKSolutions` (with the
+        branch signs and the reason for an empty result); see :func:`cosim.robot.ik.ik_all`.
+        """
+        return _ik.ik_all(self.model, T, q6, with_reason=with_reason)  # type: ignore[call-overload]
+
+    def ik_best(
+        self,
+        T: object,
+        q_now: object,
+        criterion: str = "travel",
+        weights: object | None = None,
+    ) -> NDArray[np.float64]:
+        """The closed-form solution with the least weighted travel from ``q_now`` (6,).
+
+        See :func:`cosim.robot.ik.ik_best`; ``criterion="energy"`` arrives with dynamics.
+        """
+        return _ik.ik_best(self.model, T, q_now, criterion, weights)
 
     # ------------------------------------------------------------------ dynamics

@@ -1,0 +1,400 @@
+"""Closed-form inverse kinematics of UR-type arms (after Hawkins 2013), any arm file.
+
+UR-type chain
+-------------
+An arm is UR-type when its canonical chain (:mod:`cosim.robot.model`) can be written as ::
+
+    T(q) = B @ A1(θ1) A2(θ2) A3(θ3) A4(θ4) A5(θ5) A6(θ6) @ F,     θ = q + δ
+
+with the standard D-H links of the Universal Robots family::
+
+    A1 = Rz(θ1) Tz(d1) Rx(+π/2)      A4 = Rz(θ4) Tz(d4) Rx(+π/2)
+    A2 = Rz(θ2) Tx(a2)               A5 = Rz(θ5) Tz(d5) Rx(-π/2)
+    A3 = Rz(θ3) Tx(a3)               A6 = Rz(θ6) Tz(d6)
+
+a fixed base correction ``B``, flange correction ``F`` and joint offsets ``δ``.
+:func:`ur_geometry` derives ``(d1, a2, a3, d4, d5, d6)``, ``B``, ``F`` and ``δ`` from the
+canonical chain (so a standard and a modified D-H file of the same arm give the same
+numbers): with ``pre[i]`` including the theta offset, ``B = pre[0]`` and every link-to-link
+transform ``M_i = post[i] @ pre[i+1]`` is decomposed as
+``Rz(β_i) Tz(d_i) Tx(a_i) Rx(α_i) Rz(γ_i) Tz(e_i)`` (a general rigid transform); the
+``Rz`` factors merge into the neighbouring joint angles (``δ``), ``Tz(e_i)`` into the
+next ``d``, and ``d2``, ``d3`` (offsets along the three parallel axes) into ``d4``. The
+chain is UR-type when then ``a1 = a4 = a5 = 0``, ``α2 = α3 = 0`` and axes 1-2, 4-5, 5-6
+are perpendicular; otherwise :class:`~cosim.errors.ConfigError` names the reason. The
+derivation is checked against the chain's own FK at construction.
+
+Solution (in the corrected frame ``T' = B⁻¹ T F⁻¹``; x6, y6, z6, p6 its columns)
+-------------------------------------------------------------------------------
+* wrist centre ``p5 = p6 - d6 z6``; with ``(r, φ)`` its polar coordinates about the base
+  axis, ``p5 · z1 = d4`` gives ``θ1 = φ + π/2 + σ_s acos(d4 / r)`` (shoulder ``σ_s``; no
+  solution when ``r < |d4|``);
+* ``z1 = (sin θ1, -cos θ1, 0)``: ``cos θ5 = z6 · z1``, ``sin θ5 = σ_w |(x6 · z1, y6 · z1)|``
+  (wrist ``σ_w``; the norm form keeps θ5 accurate near 0);
+* ``θ6 = atan2(-(y6 · z1) / sin θ5, (x6 · z1) / sin θ5)``; when ``|sin θ5| < 1e-12`` only
+  ``θ4 + θ6`` is determined and θ6 takes the caller's value;
+* ``z4 = -(sin θ6 x6 + cos θ6 y6)``, ``x4 = cos θ5 (cos θ6 x6 - sin θ6 y6) - sin θ5 z6``,
+  ``p4 = p5 - d5 z4``; in the plane of links 2-3, ``u = p4 · x1``, ``v = p4_z - d1``;
+* ``cos θ3 = (u² + v² - a2² - a3²) / (2 a2 a3)`` (elbow ``σ_e``: ``sin θ3 = σ_e √(1 -
+  cos² θ3)``; no solution on this branch when ``|cos θ3| > 1``),
+  ``θ2 = atan2(v, u) - atan2(a3 sin θ3, a2 + a3 cos θ3)``,
+  ``θ4 = atan2(x4_z, x4 · x1) - θ2 - θ3``.
+
+Up to 8 solutions; branches that meet (at ``|cos θ3| = 1``, ``sin θ5 = 0``, ``r = |d4|``)
+are merged (angles within 1e-7 rad after wrapping).
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from cosim.errors import ConfigError
+from cosim.robot.kinematics import chain_arrays, fk_kernel
+from cosim.robot.model import ArmModel
+
+Array = NDArray[np.float64]
+
+#: |sin θ5| below which the wrist is singular and θ6 is the caller's value.
+WRIST_SINGULAR = 1e-12
+#: Tolerance on |cos θ3| > 1 and d4 / r > 1 before a branch counts as out of reach.
+REACH_TOL = 1e-10
+#: Solutions whose wrapped angles all agree within this are one solution [rad].
+DUPLICATE_TOL = 1e-7
+
+#: ``reason`` codes of :func:`ik_all_kernel` (0: at least one solution).
+REASONS = {
+    1: "wrist centre is closer to the base axis than the shoulder offset |d4|",
+    2: "out of reach: the elbow cannot span the distance to the wrist on any branch",
+}
+
+_TOL_STRUCT = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class URGeometry:
+    """Hawkins parameters of a UR-type chain (see the module docstring)."""
+
+    params: Array  # (6,): d1, a2, a3, d4, d5, d6 [m]
+    delta: Array  # (6,): θ = q + δ [rad]
+    base: Array  # (4, 4) B
+    base_inv: Array  # (4, 4) B⁻¹
+    flange: Array  # (4, 4) F
+    flange_inv: Array  # (4, 4) F⁻¹
+
+    @property
+    def d1(self) -> float:
+        return float(self.params[0])
+
+    @property
+    def a2(self) -> float:
+        return float(self.params[1])
+
+    @property
+    def a3(self) -> float:
+        return float(self.params[2])
+
+    @property
+    def d4(self) -> float:
+        return float(self.params[3])
+
+    @property
+    def d5(self) -> float:
+        return float(self.params[4])
+
+    @property
+    def d6(self) -> float:
+        return float(self.params[5])
+
+
+_GEOMETRIES: weakref.WeakKeyDictionary[ArmModel, URGeometry] = weakref.WeakKeyDictionary()
+
+
+def _rz(t: float) -> Array:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def _rx(t: float) -> Array:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
+
+
+def _tr(x: float, y: float, z: float) -> Array:
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def _inv(T: Array) -> Array:
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
+
+
+def _decompose(M: Array, want: int) -> tuple[float, float, float, float, float, float]:
+    """``M = Rz(β) Tz(d) Tx(a) Rx(α) Rz(γ) Tz(e)`` -> (β, d, a, α, γ, e).
+
+    ``want`` is the sign of ``sin α`` asked for (+1, -1), or 0 for parallel axes
+    (then α = 0 is required, e = 0 and β is taken within ±π/2, ``a`` carrying the sign).
+    Raises ValueError (with the reason) when the axes do not fit ``want``.
+    """
+    R, t = M[:3, :3], M[:3, 3]
+    zn = R[:, 2]
+    s = math.hypot(zn[0], zn[1])
+    if want == 0:
+        if s > _TOL_STRUCT or zn[2] < 0.0:
+            raise ValueError("axes are not parallel (same direction)")
+        alpha, e, d = 0.0, 0.0, float(t[2])
+        if math.hypot(t[0], t[1]) > _TOL_STRUCT:
+            beta = math.atan2(t[1], t[0])
+            if abs(beta) > math.pi / 2:
+                beta = math.atan2(-t[1], -t[0])
+            a = float(t[0] * math.cos(beta) + t[1] * math.sin(beta))
+        else:
+            beta, a = 0.0, 0.0
+    else:
+        if abs(zn[2]) > _TOL_STRUCT:
+            raise ValueError("axes are not perpendicular")
+        xb = want * np.array([-zn[1], zn[0], 0.0]) / s
+        beta = math.atan2(xb[1], xb[0])
+        yb = np.array([-xb[1], xb[0], 0.0])
+        alpha = math.atan2(-float(zn @ yb), float(zn[2]))
+        a, d, e = np.linalg.solve(np.column_stack([xb, [0.0, 0.0, 1.0], zn]), t)
+    Q = (_rz(beta) @ _rx(alpha))[:3, :3].T @ R
+    gamma = math.atan2(Q[1, 0], Q[0, 0])
+    rebuilt = _rz(beta) @ _tr(0, 0, d) @ _tr(a, 0, 0) @ _rx(alpha) @ _rz(gamma) @ _tr(0, 0, e)
+    if not np.allclose(rebuilt, M, rtol=0.0, atol=1e-12):
+        raise ValueError("link transform is not a D-H transform")
+    return beta, float(d), float(a), alpha, gamma, float(e)
+
+
+def ur_geometry(model: ArmModel) -> URGeometry:
+    """Derive the Hawkins parameters of ``model`` (cached per model).
+
+    Raises
+    ------
+    ConfigError
+        The chain is not UR-type (naming the reason, the file and key ``dh``).
+    """
+    g = _GEOMETRIES.get(model)
+    if g is None:
+        g = _derive(model)
+        _GEOMETRIES[model] = g
+    return g
+
+
+def _derive(model: ArmModel) -> URGeometry:
+    def fail(why: str) -> ConfigError:
+        return ConfigError(f"closed-form IK needs a UR-type chain: {why}", file=model.source,
+                           key="dh")  # fmt: skip
+
+    if model.n != 6:
+        raise fail(f"it has {model.n} joints, not 6")
+    chain = chain_arrays(model)
+    pre, post = chain[:, 0], chain[:, 1]
+    want = (+1, 0, 0, +1, -1)
+    links = []
+    for i in range(5):
+        try:
+            links.append(_decompose(post[i] @ pre[i + 1], want[i]))
+        except ValueError as exc:
+            raise fail(f"joints {i + 1} and {i + 2}: {exc}") from None
+    beta, d, a, _, gamma, e = (np.array(x) for x in zip(*links, strict=True))
+    for i, name in ((0, "a1"), (3, "a4"), (4, "a5")):
+        if abs(a[i]) > _TOL_STRUCT:
+            raise fail(f"{name} = {a[i]:.6g} m must be 0 (the axes must intersect)")
+    delta = np.zeros(6)
+    delta[0] = beta[0]
+    delta[1:5] = gamma[:4] + beta[1:5]
+    delta[5] = gamma[4]
+    dd = d + np.concatenate([[0.0], e[:4]])
+    last = _tr(0, 0, e[4]) @ post[5]
+    d6 = float(last[2, 3])
+    flange = _tr(0, 0, -d6) @ last
+    params = np.array([dd[0], a[1], a[2], dd[1] + dd[2] + dd[3], dd[4], d6])
+    base = pre[0].copy()
+    wrap = (delta + np.pi) % (2 * np.pi) - np.pi
+    g = URGeometry(params, wrap, base, _inv(base), flange, _inv(flange))
+    _check(model, g)
+    for arr in (g.params, g.delta, g.base, g.base_inv, g.flange, g.flange_inv):
+        arr.setflags(write=False)
+    return g
+
+
+def ur_fk(g: URGeometry, theta: Array) -> Array:
+    """``B @ A1..A6(θ) @ F`` written from the table (used to check the derivation)."""
+    d1, a2, a3, d4, d5, d6 = g.params
+    h = np.pi / 2
+    T = g.base @ _rz(theta[0]) @ _tr(0, 0, d1) @ _rx(h)
+    T = T @ _rz(theta[1]) @ _tr(a2, 0, 0) @ _rz(theta[2]) @ _tr(a3, 0, 0)
+    T = T @ _rz(theta[3]) @ _tr(0, 0, d4) @ _rx(h) @ _rz(theta[4]) @ _tr(0, 0, d5) @ _rx(-h)
+    return T @ _rz(theta[5]) @ _tr(0, 0, d6) @ g.flange
+
+
+def _check(model: ArmModel, g: URGeometry) -> None:
+    chain = chain_arrays(model)
+    rng = np.random.default_rng(0)
+    T = np.empty((4, 4))
+    for q in rng.uniform(-np.pi, np.pi, size=(5, 6)):
+        fk_kernel(chain, q, T)
+        if not np.allclose(ur_fk(g, q + g.delta), T, rtol=0.0, atol=1e-10):
+            raise ConfigError("closed-form IK: derived UR parameters do not reproduce the chain",
+                              file=model.source, key="dh")  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- kernels
+
+
+@njit(cache=True)
+def _wrap(x: float) -> float:
+    """Angle wrapped to (-π, π]."""
+    return x - 2.0 * math.pi * math.ceil((x - math.pi) / (2.0 * math.pi))
+
+
+@njit(cache=True)
+def _correct(base_inv: Array, flange_inv: Array, T: Array, out: Array) -> None:
+    """``out = base_inv @ T @ flange_inv`` (rigid)."""
+    tmp = np.empty((4, 4))
+    for i in range(3):
+        for j in range(4):
+            acc = base_inv[i, 0] * T[0, j] + base_inv[i, 1] * T[1, j] + base_inv[i, 2] * T[2, j]
+            tmp[i, j] = acc + (base_inv[i, 3] if j == 3 else 0.0)
+    for i in range(3):
+        for j in range(4):
+            acc = tmp[i, 0] * flange_inv[0, j] + tmp[i, 1] * flange_inv[1, j]
+            acc += tmp[i, 2] * flange_inv[2, j]
+            out[i, j] = acc + (tmp[i, 3] if j == 3 else 0.0)
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True)
+def ik_all_kernel(
+    params: Array,
+    base_inv: Array,
+    flange_inv: Array,
+    delta: Array,
+    T: Array,
+    q6: float,
+    out: Array,
+    branches: NDArray[np.int64],
+) -> tuple[int, int]:
+    """Every closed-form solution of the pose ``T`` (4, 4) (formulas: module docstring).
+
+    Writes up to 8 rows of ``out`` (8, 6) [rad, wrapped to (-π, π]] and of ``branches``
+    (8, 3) (shoulder, elbow, wrist signs); ``q6`` is joint 6's angle where the wrist is
+    singular. Returns ``(k, reason)``: the number of solutions and, when ``k == 0``, a code
+    of :data:`REASONS`. ``T`` must be a rigid transform (validated by the caller).
+    """
+    d1, a2, a3, d4, d5, d6 = params[0], params[1], params[2], params[3], params[4], params[5]
+    Tc = np.empty((4, 4))
+    _correct(base_inv, flange_inv, T, Tc)
+    x6x, x6y, x6z = Tc[0, 0], Tc[1, 0], Tc[2, 0]
+    y6x, y6y, y6z = Tc[0, 1], Tc[1, 1], Tc[2, 1]
+    z6x, z6y, z6z = Tc[0, 2], Tc[1, 2], Tc[2, 2]
+    p5x = Tc[0, 3] - d6 * z6x
+    p5y = Tc[1, 3] - d6 * z6y
+    p5z = Tc[2, 3] - d6 * z6z
+    r = math.hypot(p5x, p5y)
+    if r <= abs(d4) * (1.0 - REACH_TOL) or r == 0.0:
+        return 0, 1
+    ratio = min(1.0, max(-1.0, d4 / r))
+    phi = math.atan2(p5y, p5x)
+    a1 = math.acos(ratio)
+    k = 0
+    theta = np.empty(6)
+    for ss in (1, -1):
+        t1 = phi + 0.5 * math.pi + ss * a1
+        c1 = math.cos(t1)
+        s1 = math.sin(t1)
+        c5 = z6x * s1 - z6y * c1
+        xa = x6x * s1 - x6y * c1
+        yb = y6x * s1 - y6y * c1
+        h = math.hypot(xa, yb)
+        for sw in (1, -1):
+            s5 = sw * h
+            t5 = math.atan2(s5, c5)
+            t6 = q6 + delta[5] if h < WRIST_SINGULAR else math.atan2(-sw * yb, sw * xa)
+            c6 = math.cos(t6)
+            s6 = math.sin(t6)
+            z4x = -(s6 * x6x + c6 * y6x)
+            z4y = -(s6 * x6y + c6 * y6y)
+            z4z = -(s6 * x6z + c6 * y6z)
+            x4x = c5 * (c6 * x6x - s6 * y6x) - s5 * z6x
+            x4y = c5 * (c6 * x6y - s6 * y6y) - s5 * z6y
+            x4z = c5 * (c6 * x6z - s6 * y6z) - s5 * z6z
+            p4x = p5x - d5 * z4x
+            p4y = p5y - d5 * z4y
+            p4z = p5z - d5 * z4z
+            u = p4x * c1 + p4y * s1
+            v = p4z - d1
+            c3 = (u * u + v * v - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
+            if abs(c3) > 1.0 + REACH_TOL:
+                continue
+            c3 = min(1.0, max(-1.0, c3))
+            t234 = math.atan2(x4z, x4x * c1 + x4y * s1)
+            for se in (1, -1):
+                s3 = se * math.sqrt(max(0.0, (1.0 - c3) * (1.0 + c3)))
+                t3 = math.atan2(s3, c3)
+                t2 = math.atan2(v, u) - math.atan2(a3 * s3, a2 + a3 * c3)
+                theta[0] = t1
+                theta[1] = t2
+                theta[2] = t3
+                theta[3] = t234 - t2 - t3
+                theta[4] = t5
+                theta[5] = t6
+                for j in range(6):
+                    out[k, j] = _wrap(theta[j] - delta[j])
+                duplicate = False
+                for m in range(k):
+                    same = True
+                    for j in range(6):
+                        if abs(_wrap(out[m, j] - out[k, j])) > DUPLICATE_TOL:
+                            same = False
+                            break
+                    if same:
+                        duplicate = True
+                        break
+                if not duplicate:
+                    branches[k, 0] = ss
+                    branches[k, 1] = se
+                    branches[k, 2] = sw
+                    k += 1
+    return k, (0 if k > 0 else 2)
+
+
+@njit(cache=True)
+def branch_signs_kernel(
+    chain: Array,
+    params: Array,
+    base_inv: Array,
+    flange_inv: Array,
+    delta: Array,
+    q: Array,
+    out: NDArray[np.int64],
+) -> bool:
+    """``out`` (3,) = (shoulder, elbow, wrist) labels of ``q`` (see
+    :func:`cosim.robot.kinematics.branch_signs`); ``False`` if ``q`` is not finite."""
+    T = np.empty((4, 4))
+    if not fk_kernel(chain, q, T):
+        return False
+    Tc = np.empty((4, 4))
+    _correct(base_inv, flange_inv, T, Tc)
+    d6 = params[5]
+    p5x = Tc[0, 3] - d6 * Tc[0, 2]
+    p5y = Tc[1, 3] - d6 * Tc[1, 2]
+    t1 = q[0] + delta[0]
+    # sin(θ1 - φ - π/2) = -cos(θ1 - φ), and r cos(θ1 - φ) = p5x cos θ1 + p5y sin θ1
+    out[0] = -1 if p5x * math.cos(t1) + p5y * math.sin(t1) > 0.0 else 1
+    out[1] = -1 if math.sin(q[2] + delta[2]) < 0.0 else 1
+    out[2] = -1 if math.sin(q[4] + delta[4]) < 0.0 else 1
+    return True

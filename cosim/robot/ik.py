@@ -1,0 +1,746 @@
+"""Inverse kinematics: numerical damped least squares, closed form, and the best solution.
+
+* :func:`ik` -- damped least squares (Levenberg-Marquardt) from a seed ``q0``, with
+  error-adaptive damping and a damping floor, step limiting, rejection of steps that do
+  not lower the error (divergence guard), NaN guards, joint limits and seeded random
+  restarts. Success is decided by the pose error in metres and radians (defaults 1e-10 m
+  and 1e-9 rad), never by a squared norm.
+* :func:`ik_all` -- every closed-form solution of a UR-type arm (:mod:`cosim.robot._ik_ur`).
+* :func:`ik_best` -- the closed-form solution with the least weighted joint travel.
+
+Targets ``T`` must be rigid transforms: finite, bottom row ``[0, 0, 0, 1]``, rotation
+orthonormal to 1e-9 (``max |RᵀR - I|``) with ``det R = +1``; anything else raises
+:class:`~cosim.errors.InputError` naming the argument. An unreachable target is not an
+error: :func:`ik` returns a failed :class:`IKResult` and :func:`ik_all` an empty
+``(0, 6)`` array, each with the reason.
+
+Damped least squares
+--------------------
+With the pose error ``e = [p* - p; log(R* Rᵀ)]`` (base frame, ``log`` the rotation vector)
+and the weight ``W = diag(1, 1, 1, w², w², w²)`` (``w`` [m/rad] makes 1 rad of orientation
+error count like ``w`` metres of position error, so neither dominates), each iteration
+solves ::
+
+    (Jᵀ W J + λ I) Δq = Jᵀ W e,        λ = μ E + λ_floor,   E = ½ eᵀ W e
+
+(Sugihara's error-adaptive damping: strong far from the target and near singularities,
+vanishing at convergence down to the floor ``λ_floor``), scales ``Δq`` so that
+``max |Δq_i| <= max_step``, clips ``q + Δq`` to the joint limits, and accepts the step only
+if ``E`` decreases (then ``μ`` is halved, not below 1); otherwise ``μ`` grows eightfold and
+the step is retried. An attempt ends when the tolerances are met, after
+``max_iterations`` iterations, after 12 rejections in a row (stalled: a local minimum or
+a limit), or on a non-finite value. Failed attempts restart from configurations drawn
+uniformly within the joint limits (clipped to ±π) by ``np.random.default_rng(seed)``.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+from typing import Literal, NamedTuple, overload
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from cosim.errors import CosimError, InputError
+from cosim.robot._ik_ur import REASONS, ik_all_kernel, ur_geometry
+from cosim.robot.kinematics import chain_arrays, jacobian_kernel
+from cosim.robot.model import ArmModel
+
+Array = NDArray[np.float64]
+
+__all__ = ["IKResult", "IKSolutions", "check_transform", "ik", "ik_all", "ik_best"]
+
+#: Orthonormality tolerance of a target rotation, ``max |RᵀR - I|``.
+RIGID_TOL = 1e-9
+
+_CONVERGED, _MAX_ITER, _STALLED, _NONFINITE = 0, 1, 2, 3
+_STATUS = {
+    _MAX_ITER: "iteration limit reached",
+    _STALLED: "stalled (local minimum or joint limit)",
+    _NONFINITE: "non-finite step",
+}
+
+
+class IKResult(NamedTuple):
+    """Outcome of :func:`ik` (an immutable named tuple: fields by name).
+
+    Attributes
+    ----------
+    q
+        ``(n,)`` joint angles [rad] within the joint limits: the solution, or on failure
+        the best configuration found (always finite).
+    success
+        Whether ``position_error <= tol_position`` and ``orientation_error <=
+        tol_orientation``.
+    iterations
+        Iterations over all attempts.
+    position_error, orientation_error
+        Final pose error [m], [rad] (:func:`cosim.robot.kinematics.pose_error`).
+    history
+        ``(iterations + attempts, 2)``: position and orientation error at the start of
+        every attempt and after every iteration, attempts one after another.
+    reason
+        ``"converged"``, or why it failed.
+    restarts
+        Random restarts used (0 when the seed ``q0`` converged).
+    """
+
+    q: Array
+    success: bool
+    iterations: int
+    position_error: float
+    orientation_error: float
+    history: Array
+    reason: str
+    restarts: int = 0
+
+    def __repr__(self) -> str:
+        q = np.array2string(self.q, precision=6)
+        return (
+            f"IKResult(success={self.success}, q={q}, iterations={self.iterations}, "
+            f"position_error={self.position_error:.3g}, "
+            f"orientation_error={self.orientation_error:.3g}, reason={self.reason!r})"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class IKSolutions:
+    """Closed-form solutions with their branches, from ``ik_all(..., with_reason=True)``.
+
+    Attributes
+    ----------
+    q
+        ``(k, 6)``, ``k <= 8``, angles wrapped to (-π, π]; ``(0, 6)`` when out of reach.
+    branches
+        ``(k, 3)`` int: (shoulder, elbow, wrist) signs, as
+        :func:`cosim.robot.kinematics.branch_signs`.
+    reason
+        ``""`` when ``k > 0``, otherwise why there is no solution.
+    """
+
+    q: Array
+    branches: NDArray[np.int64]
+    reason: str
+
+    def __len__(self) -> int:
+        return int(self.q.shape[0])
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+@njit(cache=True)
+def transform_status(T: Array) -> tuple[int, float]:
+    """(code, value) for a 4x4 ``T``: 0 rigid; 1 not finite; 2 bottom row not [0, 0, 0, 1]
+    (value: its max deviation); 3 ``max |RᵀR - I|`` = value > :data:`RIGID_TOL`;
+    4 ``det R`` = value < 0 (a reflection)."""
+    for i in range(4):
+        for j in range(4):
+            if not math.isfinite(T[i, j]):
+                return 1, 0.0
+    bottom = max(abs(T[3, 0]), abs(T[3, 1]), abs(T[3, 2]), abs(T[3, 3] - 1.0))
+    if bottom > 1e-12:
+        return 2, bottom
+    dev = 0.0
+    for i in range(3):
+        for j in range(3):
+            g = T[0, i] * T[0, j] + T[1, i] * T[1, j] + T[2, i] * T[2, j]
+            dev = max(dev, abs(g - (1.0 if i == j else 0.0)))
+    if dev > RIGID_TOL:
+        return 3, dev
+    det = (
+        T[0, 0] * (T[1, 1] * T[2, 2] - T[1, 2] * T[2, 1])
+        - T[0, 1] * (T[1, 0] * T[2, 2] - T[1, 2] * T[2, 0])
+        + T[0, 2] * (T[1, 0] * T[2, 1] - T[1, 1] * T[2, 0])
+    )
+    if det < 0.0:
+        return 4, det
+    return 0, 0.0
+
+
+def _transform_error(name: str, code: int, value: float) -> InputError:
+    what = {
+        1: "must be finite (no nan or inf)",
+        2: f"is not a rigid transform: bottom row must be [0, 0, 0, 1] (off by {value:.3g})",
+        3: f"is not a rigid transform: rotation not orthonormal (max |RᵀR - I| = {value:.3g}"
+        f" > {RIGID_TOL:g})",
+        4: "is not a rigid transform: rotation has det = -1 (a reflection)",
+    }[code]
+    return InputError(f"{name}: {what}")
+
+
+def check_transform(T: object, name: str = "T") -> Array:
+    """``T`` as a float ``(4, 4)`` array, or InputError naming ``name`` (module docstring)."""
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise InputError(f"{name}: expected a 4x4 transform, got shape {T.shape}")
+    code, value = transform_status(T)
+    if code:
+        raise _transform_error(name, code, value)
+    return T
+
+
+def _check_q(model: ArmModel, q: object, name: str) -> Array:
+    q = np.asarray(q, dtype=np.float64)
+    if q.shape != (model.n,):
+        raise InputError(f"{name}: expected shape ({model.n},), got {q.shape}")
+    if not np.isfinite(q).all():
+        raise InputError(f"{name}: must be finite (no nan or inf)")
+    return q
+
+
+# ----------------------------------------------------------------------------- DLS kernel
+
+
+@njit(cache=True)
+def _pose_residual(T: Array, Tt: Array, w: float, e: Array) -> tuple[float, float, float]:
+    """``e`` (6,) = [p* - p; w log(R* Rᵀ)]; returns (position error, angle, E = ½|e|²)."""
+    ex = Tt[0, 3] - T[0, 3]
+    ey = Tt[1, 3] - T[1, 3]
+    ez = Tt[2, 3] - T[2, 3]
+    re = np.empty((3, 3))  # R* Rᵀ
+    for i in range(3):
+        for j in range(3):
+            re[i, j] = Tt[i, 0] * T[j, 0] + Tt[i, 1] * T[j, 1] + Tt[i, 2] * T[j, 2]
+    vx = 0.5 * (re[2, 1] - re[1, 2])
+    vy = 0.5 * (re[0, 2] - re[2, 0])
+    vz = 0.5 * (re[1, 0] - re[0, 1])
+    sn = math.sqrt(vx * vx + vy * vy + vz * vz)
+    cs = 0.5 * (re[0, 0] + re[1, 1] + re[2, 2] - 1.0)
+    angle = math.atan2(sn, cs)
+    if sn > 1e-6 or cs > 0.0:
+        scale = angle / sn if sn > 1e-300 else 1.0
+        ox, oy, oz = vx * scale, vy * scale, vz * scale
+    else:  # angle near π: the axis from the symmetric part (R + Rᵀ)/2 = c I + (1 - c) a aᵀ
+        best = 0
+        for i in range(1, 3):
+            if re[i, i] > re[best, best]:
+                best = i
+        col = np.empty(3)
+        for i in range(3):
+            col[i] = 0.5 * (re[i, best] + re[best, i]) - (cs if i == best else 0.0)
+        norm = math.sqrt(col[0] ** 2 + col[1] ** 2 + col[2] ** 2)
+        sgn = -1.0 if col[0] * vx + col[1] * vy + col[2] * vz < 0.0 else 1.0
+        ox, oy, oz = (sgn * angle * col[0] / norm, sgn * angle * col[1] / norm,
+                      sgn * angle * col[2] / norm)  # fmt: skip
+    e[0] = ex
+    e[1] = ey
+    e[2] = ez
+    e[3] = w * ox
+    e[4] = w * oy
+    e[5] = w * oz
+    E = 0.0
+    for i in range(6):
+        E += e[i] * e[i]
+    return math.sqrt(ex * ex + ey * ey + ez * ez), angle, 0.5 * E
+
+
+@njit(cache=True)
+def _solve_spd(A: Array, b: Array, x: Array) -> bool:
+    """``x = A⁻¹ b`` by Cholesky for a small SPD ``A`` (overwritten); False if not SPD."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= A[i, k] * x[k]
+        x[i] = s / A[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= A[k, i] * x[k]
+        x[i] = s / A[i, i]
+    return True
+
+
+@njit(cache=True)
+def _dls_attempt(
+    chain: Array,
+    q_min: Array,
+    q_max: Array,
+    Tt: Array,
+    q_init: Array,
+    tol_p: float,
+    tol_o: float,
+    max_iter: int,
+    w: float,
+    floor: float,
+    max_step: float,
+    q_res: Array,
+    hist: Array,
+    h0: int,
+) -> tuple[int, int, float, float, float]:
+    """One DLS attempt from ``q_init`` (formulas: module docstring).
+
+    ``q_res`` (n,) receives the final configuration; ``hist[h0 : h0 + it + 1]`` the error
+    at the start and after every iteration. Returns (status, iterations, position error,
+    orientation error, E).
+    """
+    n = chain.shape[0]
+    J = np.empty((6, n))
+    T = np.empty((4, 4))
+    e = np.empty(6)
+    Jn = np.empty((6, n))
+    Tn = np.empty((4, 4))
+    en = np.empty(6)
+    q = np.empty(n)
+    qn = np.empty(n)
+    A = np.empty((n, n))
+    g = np.empty(n)
+    dq = np.empty(n)
+    for i in range(n):
+        q[i] = min(max(q_init[i], q_min[i]), q_max[i])
+    jacobian_kernel(chain, q, J, T)
+    pe, oe, E = _pose_residual(T, Tt, w, e)
+    hist[h0, 0] = pe
+    hist[h0, 1] = oe
+    w2 = w * w
+    mu = 1.0
+    rejects = 0
+    it = 0
+    status = _MAX_ITER
+    E_mark = E
+    while True:
+        if not math.isfinite(E):
+            status = _NONFINITE
+            break
+        if pe <= tol_p and oe <= tol_o:
+            status = _CONVERGED
+            break
+        if it >= max_iter:
+            status = _MAX_ITER
+            break
+        if rejects > 12:
+            status = _STALLED
+            break
+        if it % 10 == 0 and it > 0:
+            if 0.5 * E_mark < E:
+                status = _STALLED
+                break
+            E_mark = E
+        it += 1
+        lam = mu * E + floor
+        for i in range(n):
+            gi = 0.0
+            for r in range(6):
+                gi += J[r, i] * e[r] * (1.0 if r < 3 else w)
+            g[i] = gi
+            for j in range(i, n):
+                a = J[0, i] * J[0, j] + J[1, i] * J[1, j] + J[2, i] * J[2, j]
+                b = J[3, i] * J[3, j] + J[4, i] * J[4, j] + J[5, i] * J[5, j]
+                A[i, j] = a + w2 * b
+                A[j, i] = a + w2 * b
+            A[i, i] += lam
+        if not _solve_spd(A, g, dq):
+            status = _NONFINITE
+            break
+        big = 0.0
+        for i in range(n):
+            big = max(big, abs(dq[i]))
+        if not math.isfinite(big):
+            status = _NONFINITE
+            break
+        scale = max_step / big if big > max_step else 1.0
+        for i in range(n):
+            qn[i] = min(max(q[i] + scale * dq[i], q_min[i]), q_max[i])
+        jacobian_kernel(chain, qn, Jn, Tn)
+        pn, on, En = _pose_residual(Tn, Tt, w, en)
+        if En < E:
+            q, qn = qn, q
+            J, Jn = Jn, J
+            T, Tn = Tn, T
+            e, en = en, e
+            pe, oe, E = pn, on, En
+            mu = max(0.5 * mu, 1.0)
+            rejects = 0
+        else:
+            mu *= 8.0
+            rejects += 1
+        hist[h0 + it, 0] = pe
+        hist[h0 + it, 1] = oe
+    for i in range(n):
+        q_res[i] = q[i]
+    return status, it, pe, oe, E
+
+
+@njit(cache=True)
+def dls_kernel(
+    chain: Array,
+    limits: Array,
+    Tt: Array,
+    q0: Array,
+    starts: Array,
+    tol_p: float,
+    tol_o: float,
+    max_iter: int,
+    w: float,
+    floor: float,
+    max_step: float,
+    q_out: Array,
+) -> tuple[int, float, int, int, int, float, float, Array]:
+    """Validated DLS from ``q0`` (n,), then from each row of ``starts`` (S, n) in turn
+    until one converges (algorithm: module docstring).
+
+    ``limits`` is (2, n): ``q_min``, ``q_max``; the scalars are the options of :func:`ik`
+    (``w`` the orientation weight, ``floor`` the damping floor). ``q_out`` (n,) receives
+    the converged (else the lowest-error) configuration.
+
+    Returns ``(code, value, status, iterations, attempts, position error, orientation
+    error, history)``: ``code`` is 0, a :func:`transform_status` code of ``Tt`` (value as
+    there), 10 + j when ``q0[j]`` is not finite or 20 + j when it is outside the limits;
+    ``status`` that of the attempt kept; ``history`` (rows used, 2).
+    """
+    n = chain.shape[0]
+    code, value = transform_status(Tt)
+    if code:
+        return code, value, _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
+    for j in range(n):
+        if not math.isfinite(q0[j]):
+            return 10 + j, q0[j], _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
+        if q0[j] < limits[0, j] or q0[j] > limits[1, j]:
+            return 20 + j, q0[j], _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
+    S = starts.shape[0] + 1
+    hist = np.empty((S * (max_iter + 1), 2))
+    q = np.empty(n)
+    best_E = np.inf
+    best_status, best_p, best_o = _NONFINITE, np.inf, np.inf
+    total = 0
+    h = 0
+    attempts = 0
+    for s in range(S):
+        attempts += 1
+        start = q0 if s == 0 else starts[s - 1]
+        status, it, pe, oe, E = _dls_attempt(chain, limits[0], limits[1], Tt, start, tol_p,
+                                             tol_o, max_iter, w, floor, max_step, q, hist,
+                                             h)  # fmt: skip
+        total += it
+        h += it + 1
+        if status == _CONVERGED or (math.isfinite(E) and best_E > E) or s == 0:
+            best_E = E if math.isfinite(E) else np.inf
+            best_status, best_p, best_o = status, pe, oe
+            for i in range(n):
+                q_out[i] = q[i]
+        if status == _CONVERGED:
+            break
+    return 0, 0.0, best_status, total, attempts, best_p, best_o, hist[:h]
+
+
+class _Context:
+    """Per-model arrays of :func:`ik`, derived once: the chain, the limits (2, n) and the
+    restart seeds per (count, seed)."""
+
+    __slots__ = ("chain", "limits", "starts")
+
+    def __init__(self, model: ArmModel):
+        self.chain = chain_arrays(model)
+        self.limits = np.stack([model.q_min, model.q_max])
+        self.limits.setflags(write=False)
+        self.starts: dict[tuple[int, int], Array] = {}
+
+
+_CONTEXTS: weakref.WeakKeyDictionary[ArmModel, _Context] = weakref.WeakKeyDictionary()
+
+
+def _context(model: ArmModel) -> _Context:
+    ctx = _CONTEXTS.get(model)
+    if ctx is None:
+        ctx = _CONTEXTS[model] = _Context(model)
+    return ctx
+
+
+def restart_configurations(model: ArmModel, restarts: int, seed: int) -> Array:
+    """The ``(restarts, n)`` restart seeds of :func:`ik`: uniform within the joint limits
+    clipped to ±π, drawn by ``np.random.default_rng(seed)``.
+
+    They depend only on the model, the count and the seed, so they are drawn once and
+    cached (read-only).
+    """
+    cache = _context(model).starts
+    key = (restarts, seed)
+    starts = cache.get(key)
+    if starts is None:
+        lo = np.maximum(model.q_min, -np.pi)
+        hi = np.minimum(model.q_max, np.pi)
+        starts = np.random.default_rng(seed).uniform(lo, hi, size=(int(restarts), model.n))
+        starts.setflags(write=False)
+        cache[key] = starts
+    return starts
+
+
+# ----------------------------------------------------------------------------- public
+
+
+def ik(
+    model: ArmModel,
+    T: object,
+    q0: object,
+    *,
+    tol_position: float = 1e-10,
+    tol_orientation: float = 1e-9,
+    max_iterations: int = 100,
+    restarts: int = 20,
+    seed: int = 0,
+    orientation_weight: float = 0.2,
+    damping_floor: float = 1e-12,
+    max_step: float = 0.5,
+) -> IKResult:
+    """Numerical IK by damped least squares (algorithm: module docstring).
+
+    Parameters
+    ----------
+    model
+        The arm.
+    T
+        ``(4, 4)`` target base->flange pose (a rigid transform).
+    q0
+        ``(n,)`` seed [rad], finite and within the joint limits. Avoid singular seeds
+        (``q = 0`` is singular at the elbow and the wrist).
+    tol_position, tol_orientation
+        Success thresholds on the pose error [m], [rad].
+    max_iterations
+        Iterations per attempt.
+    restarts
+        Random restarts after the seed fails (0: none); see
+        :func:`restart_configurations`.
+    seed
+        Seed of the restart draw (``np.random.default_rng(seed)``).
+    orientation_weight
+        ``w`` [m/rad]: how many metres one radian of orientation error counts for.
+    damping_floor
+        ``λ_floor``, the least damping (units of ``Jᵀ W J``, m²).
+    max_step
+        Largest joint step per iteration [rad].
+
+    Returns
+    -------
+    IKResult
+        Never NaN; ``success`` False with ``reason`` when no attempt converged (e.g. an
+        unreachable target).
+
+    Raises
+    ------
+    InputError
+        ``T`` not a finite rigid 4x4 transform, ``q0`` of the wrong shape, not finite or
+        outside the limits, or invalid options.
+    """
+    Tt = np.asarray(T, dtype=np.float64)
+    if Tt.shape != (4, 4):
+        raise InputError(f"T: expected a 4x4 transform, got shape {Tt.shape}")
+    q0a = np.asarray(q0, dtype=np.float64)
+    if q0a.shape != (model.n,):
+        raise InputError(f"q0: expected shape ({model.n},), got {q0a.shape}")
+    if not (tol_position > 0 and tol_orientation > 0 and max_iterations >= 1 and restarts >= 0
+            and orientation_weight > 0 and damping_floor >= 0 and max_step > 0):  # fmt: skip
+        raise InputError(
+            "ik options: tolerances, orientation_weight and max_step must be > 0, "
+            "max_iterations >= 1, restarts >= 0, damping_floor >= 0"
+        )
+    ctx = _context(model)
+    starts = restart_configurations(model, restarts, seed)
+    q = np.empty(model.n)
+    code, value, status, iters, attempts, pe, oe, hist = dls_kernel(
+        ctx.chain, ctx.limits, Tt, q0a, starts, float(tol_position), float(tol_orientation),
+        int(max_iterations), float(orientation_weight), float(damping_floor), float(max_step), q,
+    )  # fmt: skip
+    if code:
+        if code < 10:
+            raise _transform_error("T", code, value)
+        j = code % 10
+        if code < 20:
+            raise InputError("q0: must be finite (no nan or inf)")
+        raise InputError(f"q0: joint {j + 1} = {value:.6g} rad is outside its limits "
+                         f"[{model.q_min[j]:.6g}, {model.q_max[j]:.6g}]")  # fmt: skip
+    if status == _CONVERGED:
+        reason = "converged"
+    else:
+        reason = (f"no convergence from q0 and {attempts - 1} restarts ({_STATUS[status]}); "
+                  f"best position error {pe:.3g} m, orientation error {oe:.3g} rad")  # fmt: skip
+        hint = _reach_hint(model, Tt)
+        if hint:
+            reason += f"; {hint}"
+    return IKResult(q, status == _CONVERGED, iters, pe, oe, hist, reason, attempts - 1)
+
+
+def _reach_hint(model: ArmModel, T: Array) -> str:
+    """Why the closed form finds no solution, for a UR-type arm ('' otherwise)."""
+    try:
+        g = ur_geometry(model)
+    except CosimError:  # not UR-type: no hint
+        return ""
+    out = np.empty((8, 6))
+    br = np.empty((8, 3), dtype=np.int64)
+    k, code = ik_all_kernel(g.params, g.base_inv, g.flange_inv, g.delta, T, 0.0, out, br)
+    return f"closed form: {REASONS[code]}" if k == 0 else ""
+
+
+@overload
+def ik_all(
+    model: ArmModel, T: object, q6: float = ..., *, with_reason: Literal[False] = ...
+) -> Array | list[Array]: ...
+@overload
+def ik_all(
+    model: ArmModel, T: object, q6: float = ..., *, with_reason: Literal[True]
+) -> IKSolutions | list[IKSolutions]: ...
+def ik_all(
+    model: ArmModel, T: object, q6: float = 0.0, *, with_reason: bool = False
+) -> Array | list[Array] | IKSolutions | list[IKSolutions]:
+    """Every closed-form IK solution of a UR-type arm (formulas: :mod:`cosim.robot._ik_ur`).
+
+    Parameters
+    ----------
+    model
+        A UR-type arm (either D-H convention); otherwise ConfigError.
+    T
+        ``(4, 4)`` target pose, or ``(N, 4, 4)`` for a batch (rigid transforms).
+    q6
+        Joint 6's angle [rad] where the wrist is singular (``sin θ5 = 0``: only
+        ``q4 + q6`` is determined).
+    with_reason
+        Return :class:`IKSolutions` (solutions, branch signs, the reason when there is
+        none) instead of the bare array.
+
+    Returns
+    -------
+    ndarray or list
+        ``(k, 6)``, ``k <= 8`` distinct solutions, angles wrapped to (-π, π] (fixed branch
+        order: shoulder +, - outermost, then wrist, then elbow); ``(0, 6)`` when out of
+        reach (``with_reason=True`` says why). A batch gives a list of N such results.
+        Solutions may lie outside the joint limits (see :func:`ik_best`).
+    """
+    g = ur_geometry(model)
+    Ts = np.asarray(T, dtype=np.float64)
+    single = Ts.shape == (4, 4)
+    if not single and not (Ts.ndim == 3 and Ts.shape[1:] == (4, 4)):
+        raise InputError(f"T: expected shape (4, 4) or (N, 4, 4), got {Ts.shape}")
+    q6 = float(q6)
+    if not math.isfinite(q6):
+        raise InputError("q6: must be finite (no nan or inf)")
+    Tb = Ts.reshape(-1, 4, 4)
+    out = np.empty((Tb.shape[0], 8, 6))
+    br = np.empty((Tb.shape[0], 8, 3), dtype=np.int64)
+    counts = np.empty(Tb.shape[0], dtype=np.int64)
+    reasons = np.empty(Tb.shape[0], dtype=np.int64)
+    bad, code, value = _ik_all_batch(g.params, g.base_inv, g.flange_inv, g.delta, Tb, q6, out,
+                                     br, counts, reasons)  # fmt: skip
+    if bad >= 0:
+        raise _transform_error("T" if single else f"T[{bad}]", code, value)
+    if with_reason:
+        res = [
+            IKSolutions(
+                out[i, : counts[i]],
+                br[i, : counts[i]],
+                "" if counts[i] else REASONS[int(reasons[i])],
+            )
+            for i in range(Tb.shape[0])
+        ]
+        return res[0] if single else res
+    sols = [out[i, : counts[i]] for i in range(Tb.shape[0])]
+    return sols[0] if single else sols
+
+
+@njit(cache=True)
+def _ik_all_batch(
+    params: Array,
+    base_inv: Array,
+    flange_inv: Array,
+    delta: Array,
+    T: Array,
+    q6: float,
+    out: Array,
+    branches: NDArray[np.int64],
+    counts: NDArray[np.int64],
+    reasons: NDArray[np.int64],
+) -> tuple[int, int, float]:
+    """:func:`ik_all_kernel` over ``T`` (N, 4, 4); returns (first bad index or -1, its
+    :func:`transform_status` code, value)."""
+    for i in range(T.shape[0]):
+        code, value = transform_status(T[i])
+        if code:
+            return i, code, value
+        counts[i], reasons[i] = ik_all_kernel(params, base_inv, flange_inv, delta, T[i], q6,
+                                              out[i], branches[i])  # fmt: skip
+    return -1, 0, 0.0
+
+
+def nearest_equivalents(model: ArmModel, candidates: Array, q_now: Array) -> tuple[Array, Array]:
+    """Move every joint of every candidate to its 2π-equivalent nearest ``q_now`` within the
+    joint limits.
+
+    Returns ``(q, ok)``: ``q`` (k, n) the moved candidates and ``ok`` (k,) bool, False where
+    some joint has no equivalent within its limits.
+    """
+    c = np.asarray(candidates, dtype=np.float64).reshape(-1, model.n)
+    base = q_now + np.remainder(c - q_now + np.pi, 2 * np.pi) - np.pi  # nearest, any limits
+    shifts = np.array([0.0, -2 * np.pi, 2 * np.pi, -4 * np.pi, 4 * np.pi])
+    options = base[..., None] + shifts  # (k, n, 5), nearest first
+    inside = (options >= model.q_min[:, None]) & (options <= model.q_max[:, None])
+    dist = np.where(inside, np.abs(options - q_now[:, None]), np.inf)
+    pick = np.argmin(dist, axis=-1)
+    q = np.take_along_axis(options, pick[..., None], axis=-1)[..., 0]
+    ok = np.all(np.isfinite(np.take_along_axis(dist, pick[..., None], axis=-1)[..., 0]), axis=1)
+    return q, ok
+
+
+def ik_best(
+    model: ArmModel,
+    T: object,
+    q_now: object,
+    criterion: str = "travel",
+    weights: object | None = None,
+) -> Array:
+    """The closed-form solution that is best from ``q_now``.
+
+    ``criterion="travel"``: every candidate of :func:`ik_all` (with the free wrist angle
+    ``q6 = q_now[5]`` at a wrist singularity) has each joint moved to its 2π-equivalent
+    nearest ``q_now`` within the joint limits (candidates with no such equivalent are
+    dropped), and the one with the least ``Δqᵀ W Δq``, ``W = diag(weights)`` (default all
+    ones), is returned. ``criterion="energy"`` arrives with the dynamics work.
+
+    Returns
+    -------
+    ndarray
+        ``(6,)`` joint angles within the limits (not wrapped: near ``q_now``).
+
+    Raises
+    ------
+    InputError
+        Bad arguments, or no candidate: ``T`` out of reach, or every solution outside the
+        joint limits (the message says which).
+    NotImplementedError
+        ``criterion="energy"``.
+    """
+    if criterion == "energy":
+        raise NotImplementedError("criterion='energy' arrives with the dynamics work")
+    if criterion != "travel":
+        raise InputError(f"criterion: must be 'travel' or 'energy', got {criterion!r}")
+    qn = _check_q(model, q_now, "q_now")
+    if weights is None:
+        w = np.ones(model.n)
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (model.n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise InputError(f"weights: expected {model.n} finite numbers >= 0")
+    sols = ik_all(model, T, q6=float(qn[5]), with_reason=True)
+    assert isinstance(sols, IKSolutions)
+    if len(sols) == 0:
+        raise InputError(f"T: no IK solution: {sols.reason}")
+    q, ok = nearest_equivalents(model, sols.q, qn)
+    if not np.any(ok):
+        raise InputError(f"T: all {len(sols)} IK solutions are outside the joint limits")
+    cost = np.where(ok, ((q - qn) ** 2 * w).sum(axis=1), np.inf)
+    return q[int(np.argmin(cost))]

@@ -1,0 +1,388 @@
+"""Forward kinematics, link frames, the geometric Jacobian and pose errors.
+
+Every function takes the :class:`~cosim.robot.model.ArmModel` first (pinocchio style) and
+accepts one configuration ``q`` of shape ``(n,)`` or a batch ``(N, n)`` over a leading
+axis. The chain is the canonical one of :mod:`cosim.robot.model`::
+
+    T_link[i] = T_link[i-1] @ joint_pre[i] @ Rz(q[i] + theta_offset[i]) @ joint_post[i]
+
+built on the numba primitives of :mod:`cosim.robot._chain`. Since ``Rz`` commutes with
+``Rz``, the offset is folded once into ``pre[i] = joint_pre[i] @ Rz(theta_offset[i])``;
+:func:`chain_arrays` returns that ``(n, 2, 4, 4)`` array (``[:, 0]`` pre, ``[:, 1]`` post),
+which is what the ``*_kernel`` functions take, so numba-compiled loops elsewhere can call
+them without Python overhead.
+
+Validation is cheap on purpose (per-call FK is about a microsecond): the shape is checked
+in Python and finiteness is reported by the kernel, which returns ``False`` (or the index
+of the first bad row) instead of producing NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from cosim.errors import InputError
+from cosim.robot._chain import joint_local, rigid_mul
+from cosim.robot.model import ArmModel
+
+Array = NDArray[np.float64]
+
+__all__ = [
+    "branch_signs",
+    "chain_arrays",
+    "fk",
+    "fk_batch_kernel",
+    "fk_kernel",
+    "frames",
+    "jacobian",
+    "jacobian_kernel",
+    "manipulability",
+    "pose_error",
+    "rotation_error",
+]
+
+_CHAINS: weakref.WeakKeyDictionary[ArmModel, Array] = weakref.WeakKeyDictionary()
+
+
+def chain_arrays(model: ArmModel) -> Array:
+    """The model's chain as one read-only ``(n, 2, 4, 4)`` array for the kernels.
+
+    ``chain[i, 0] = joint_pre[i] @ Rz(theta_offset[i])`` and ``chain[i, 1] =
+    joint_post[i]``, so that ``T_link[i] = T_link[i-1] @ chain[i, 0] @ Rz(q[i]) @
+    chain[i, 1]``. Computed once per model (the model is immutable) and cached.
+    """
+    chain = _CHAINS.get(model)
+    if chain is None:
+        chain = np.empty((model.n, 2, 4, 4))
+        for i in range(model.n):
+            c, s = math.cos(model.theta_offset[i]), math.sin(model.theta_offset[i])
+            rz = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+            chain[i, 0] = model.joint_pre[i] @ rz
+            chain[i, 1] = model.joint_post[i]
+        chain.setflags(write=False)
+        _CHAINS[model] = chain
+    return chain
+
+
+# ----------------------------------------------------------------------------- kernels
+
+
+@njit(cache=True)
+def fk_kernel(chain: Array, q: Array, out: Array) -> bool:
+    """``out`` (4, 4) = base->flange pose at ``q`` (n,); ``False`` if ``q`` is not finite.
+
+    ``out = prod_i chain[i, 0] @ Rz(q[i]) @ chain[i, 1]``.
+    """
+    n = chain.shape[0]
+    local = np.empty((4, 4))
+    tmp = np.empty((4, 4))
+    for r in range(4):
+        for c in range(4):
+            out[r, c] = 1.0 if r == c else 0.0
+    for i in range(n):
+        qi = q[i]
+        if not math.isfinite(qi):
+            return False
+        joint_local(chain[i, 0], qi, chain[i, 1], local)
+        rigid_mul(out, local, tmp)
+        out[:3, :] = tmp[:3, :]
+    return True
+
+
+@njit(cache=True)
+def fk_batch_kernel(chain: Array, q: Array, out: Array) -> int:
+    """``out[k]`` = :func:`fk_kernel` of ``q[k]`` for ``q`` (N, n), ``out`` (N, 4, 4).
+
+    Returns -1, or the index of the first row of ``q`` that is not finite.
+    """
+    for k in range(q.shape[0]):
+        if not fk_kernel(chain, q[k], out[k]):
+            return k
+    return -1
+
+
+@njit(cache=True)
+def frames_kernel(chain: Array, q: Array, out: Array) -> bool:
+    """``out`` (n + 1, 4, 4): the base (identity) then ``T_link[0..n-1]`` at ``q`` (n,)."""
+    n = chain.shape[0]
+    local = np.empty((4, 4))
+    for r in range(4):
+        for c in range(4):
+            out[0, r, c] = 1.0 if r == c else 0.0
+    for i in range(n):
+        qi = q[i]
+        if not math.isfinite(qi):
+            return False
+        joint_local(chain[i, 0], qi, chain[i, 1], local)
+        rigid_mul(out[i], local, out[i + 1])
+    return True
+
+
+@njit(cache=True)
+def jacobian_kernel(chain: Array, q: Array, J: Array, T: Array) -> bool:
+    """Geometric Jacobian ``J`` (6, n) and flange pose ``T`` (4, 4) at ``q`` (n,).
+
+    Rows are ``[v; ω]`` in base-frame axes, ``v`` the velocity of the flange origin::
+
+        J[:3, i] = z_i × (p_flange - p_i),   J[3:, i] = z_i
+
+    where ``z_i``, ``p_i`` are the axis direction and a point of joint ``i``: the z axis and
+    origin of ``T_link[i-1] @ pre[i]`` (Rz(q[i]) moves neither). Cross products are
+    written out. Returns ``False`` if ``q`` is not finite.
+    """
+    n = chain.shape[0]
+    local = np.empty((4, 4))
+    tmp = np.empty((4, 4))
+    axis = np.empty((n, 3))
+    point = np.empty((n, 3))
+    for r in range(4):
+        for c in range(4):
+            T[r, c] = 1.0 if r == c else 0.0
+    for i in range(n):
+        qi = q[i]
+        if not math.isfinite(qi):
+            return False
+        pre = chain[i, 0]
+        for r in range(3):
+            axis[i, r] = T[r, 0] * pre[0, 2] + T[r, 1] * pre[1, 2] + T[r, 2] * pre[2, 2]
+            point[i, r] = T[r, 0] * pre[0, 3] + T[r, 1] * pre[1, 3] + T[r, 2] * pre[2, 3] + T[r, 3]
+        joint_local(pre, qi, chain[i, 1], local)
+        rigid_mul(T, local, tmp)
+        T[:3, :] = tmp[:3, :]
+    px, py, pz = T[0, 3], T[1, 3], T[2, 3]
+    for i in range(n):
+        zx, zy, zz = axis[i, 0], axis[i, 1], axis[i, 2]
+        dx, dy, dz = px - point[i, 0], py - point[i, 1], pz - point[i, 2]
+        J[0, i] = zy * dz - zz * dy
+        J[1, i] = zz * dx - zx * dz
+        J[2, i] = zx * dy - zy * dx
+        J[3, i] = zx
+        J[4, i] = zy
+        J[5, i] = zz
+    return True
+
+
+@njit(cache=True)
+def rotation_angle(Ra: Array, Rb: Array) -> float:
+    """Angle [rad] of ``R = Ra.T @ Rb`` by ``atan2(|vee(R - R.T)| / 2, (tr R - 1) / 2)``.
+
+    Unlike ``arccos((tr R - 1) / 2)`` this resolves angles down to 1e-16 rad (REFERENCE §5).
+    Reads the top-left 3x3 blocks, so 4x4 transforms may be passed.
+    """
+    # R[i, j] = sum_k Ra[k, i] Rb[k, j]
+    r = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            r[i, j] = Ra[0, i] * Rb[0, j] + Ra[1, i] * Rb[1, j] + Ra[2, i] * Rb[2, j]
+    vx = r[2, 1] - r[1, 2]
+    vy = r[0, 2] - r[2, 0]
+    vz = r[1, 0] - r[0, 1]
+    s = 0.5 * math.sqrt(vx * vx + vy * vy + vz * vz)
+    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
+    return math.atan2(s, c)
+
+
+@njit(cache=True)
+def pose_error_kernel(Ta: Array, Tb: Array) -> tuple[float, float]:
+    """(position error [m], orientation error [rad]) of 4x4 poses; NaN if not finite."""
+    dx = Ta[0, 3] - Tb[0, 3]
+    dy = Ta[1, 3] - Tb[1, 3]
+    dz = Ta[2, 3] - Tb[2, 3]
+    return math.sqrt(dx * dx + dy * dy + dz * dz), rotation_angle(Ta, Tb)
+
+
+@njit(cache=True)
+def _pose_error_batch(Ta: Array, Tb: Array, pos: Array, ori: Array) -> bool:
+    ok = True
+    for k in range(Ta.shape[0]):
+        pos[k], ori[k] = pose_error_kernel(Ta[k], Tb[k])
+        if not (math.isfinite(pos[k]) and math.isfinite(ori[k])):
+            ok = False
+    return ok
+
+
+# ----------------------------------------------------------------------------- public
+
+
+def _as_q(model: ArmModel, q: object, name: str = "q") -> Array:
+    q = np.asarray(q, dtype=np.float64)
+    n = model.n
+    if q.shape == (n,) or (q.ndim == 2 and q.shape[1] == n):
+        return q
+    raise InputError(f"{name}: expected shape ({n},) or (N, {n}), got {q.shape}")
+
+
+def _not_finite(name: str, row: int = -1) -> InputError:
+    where = f" (row {row})" if row >= 0 else ""
+    return InputError(f"{name}: must be finite (no nan or inf){where}")
+
+
+def fk(model: ArmModel, q: object) -> Array:
+    """Base->flange pose.
+
+    Parameters
+    ----------
+    model
+        The arm.
+    q
+        Joint angles [rad], shape ``(n,)`` or ``(N, n)``.
+
+    Returns
+    -------
+    ndarray
+        ``(4, 4)``, or ``(N, 4, 4)`` for a batch: ``T = prod_i pre[i] Rz(q[i]) post[i]``.
+
+    Raises
+    ------
+    InputError
+        Wrong shape or a non-finite angle.
+    """
+    q = _as_q(model, q)
+    chain = chain_arrays(model)
+    if q.ndim == 1:
+        out = np.empty((4, 4))
+        if not fk_kernel(chain, q, out):
+            raise _not_finite("q")
+        return out
+    out = np.empty((q.shape[0], 4, 4))
+    bad = fk_batch_kernel(chain, q, out)
+    if bad >= 0:
+        raise _not_finite("q", bad)
+    return out
+
+
+def frames(model: ArmModel, q: object) -> Array:
+    """Every frame of the chain, for drawing the arm.
+
+    Returns ``(n + 1, 4, 4)``: the base frame (identity) then ``T_link[0..n-1]`` (the last
+    is the flange); ``(N, n + 1, 4, 4)`` for ``q`` of shape ``(N, n)``.
+    """
+    q = _as_q(model, q)
+    chain = chain_arrays(model)
+    qs = q.reshape(-1, model.n)
+    out = np.empty((qs.shape[0], model.n + 1, 4, 4))
+    for k in range(qs.shape[0]):
+        if not frames_kernel(chain, qs[k], out[k]):
+            raise _not_finite("q", k if q.ndim == 2 else -1)
+    return out[0] if q.ndim == 1 else out
+
+
+def jacobian(model: ArmModel, q: object) -> Array:
+    """Geometric Jacobian of the flange, base-frame axes, rows ``[v; ω]`` (analytic).
+
+    ``[v; ω] = J(q) qd`` with ``v`` the velocity of the flange origin and ``ω`` the
+    flange's angular velocity; column ``i`` is ``[z_i × (p_flange - p_i); z_i]`` (see
+    :func:`jacobian_kernel`). Returns ``(6, n)``, or ``(N, 6, n)`` for a batch.
+    """
+    q = _as_q(model, q)
+    chain = chain_arrays(model)
+    qs = q.reshape(-1, model.n)
+    out = np.empty((qs.shape[0], 6, model.n))
+    T = np.empty((4, 4))
+    for k in range(qs.shape[0]):
+        if not jacobian_kernel(chain, qs[k], out[k], T):
+            raise _not_finite("q", k if q.ndim == 2 else -1)
+    return out[0] if q.ndim == 1 else out
+
+
+def manipulability(model: ArmModel, q: object) -> float | Array:
+    """Yoshikawa's manipulability ``w = sqrt(det(J Jᵀ))`` of the geometric Jacobian.
+
+    For a 6-joint arm this is ``|det J|`` (computed so, which is more accurate near 0);
+    ``w = 0`` exactly at a singular configuration. ``q`` of shape ``(n,)`` gives a float,
+    ``(N, n)`` an array ``(N,)``. Units: m³ for the UR5e (three position rows).
+    """
+    J = jacobian(model, q)
+    if model.n == 6:
+        w = np.abs(np.linalg.det(J))
+    else:
+        JJt = J @ np.swapaxes(J, -1, -2)
+        w = np.sqrt(np.maximum(np.linalg.det(JJt), 0.0))
+    return float(w) if np.ndim(w) == 0 else w
+
+
+def pose_error(T_a: object, T_b: object) -> tuple[float, float] | tuple[Array, Array]:
+    """Distance between two poses: (position error [m], orientation error [rad]).
+
+    The position error is ``|p_a - p_b|``; the orientation error is the angle of
+    ``R = R_aᵀ R_b``, ``atan2(|vee(R - Rᵀ)| / 2, (tr R - 1) / 2)`` in ``[0, π]``, which
+    certifies errors down to 1e-16 rad (arccos of the trace cannot go below ~1.5e-8).
+
+    ``T_a`` and ``T_b`` are ``(4, 4)`` (floats returned) or ``(N, 4, 4)`` (arrays ``(N,)``);
+    one of them may be a single pose broadcast against a batch.
+    """
+    Ta = np.asarray(T_a, dtype=np.float64)
+    Tb = np.asarray(T_b, dtype=np.float64)
+    for name, T in (("T_a", Ta), ("T_b", Tb)):
+        if T.ndim not in (2, 3) or T.shape[-2:] != (4, 4):
+            raise InputError(f"{name}: expected shape (4, 4) or (N, 4, 4), got {T.shape}")
+    if Ta.ndim == 2 and Tb.ndim == 2:
+        p, o = pose_error_kernel(Ta, Tb)
+        if not (math.isfinite(p) and math.isfinite(o)):
+            raise InputError("T_a, T_b: must be finite (no nan or inf)")
+        return p, o
+    Ta, Tb = np.broadcast_arrays(Ta.reshape(-1, 4, 4), Tb.reshape(-1, 4, 4))
+    pos = np.empty(Ta.shape[0])
+    ori = np.empty(Ta.shape[0])
+    if not _pose_error_batch(np.ascontiguousarray(Ta), np.ascontiguousarray(Tb), pos, ori):
+        raise InputError("T_a, T_b: must be finite (no nan or inf)")
+    return pos, ori
+
+
+def rotation_error(R_a: object, R_b: object) -> float | Array:
+    """Angle [rad] of ``R_aᵀ R_b`` by the atan2 formula of :func:`pose_error`.
+
+    ``R_a``, ``R_b``: ``(3, 3)`` (or 4x4 transforms) or batches ``(N, 3, 3)``.
+    """
+    Ra = np.asarray(R_a, dtype=np.float64)
+    Rb = np.asarray(R_b, dtype=np.float64)
+    for name, R in (("R_a", Ra), ("R_b", Rb)):
+        if R.ndim not in (2, 3) or R.shape[-2:] not in ((3, 3), (4, 4)):
+            raise InputError(f"{name}: expected shape (3, 3) or (N, 3, 3), got {R.shape}")
+    if Ra.ndim == 2 and Rb.ndim == 2:
+        angle = rotation_angle(Ra, Rb)
+        if not math.isfinite(angle):
+            raise InputError("R_a, R_b: must be finite (no nan or inf)")
+        return angle
+    Ra = Ra[..., :3, :3].reshape(-1, 3, 3)
+    Rb = Rb[..., :3, :3].reshape(-1, 3, 3)
+    Ra, Rb = np.broadcast_arrays(Ra, Rb)
+    out = np.array([rotation_angle(a, b) for a, b in zip(Ra, Rb, strict=True)])
+    if not np.all(np.isfinite(out)):
+        raise InputError("R_a, R_b: must be finite (no nan or inf)")
+    return out
+
+
+def branch_signs(model: ArmModel, q: object) -> NDArray[np.int64]:
+    """IK branch labels (shoulder, elbow, wrist), each +1 or -1, of a UR-type arm.
+
+    They are the labels of :func:`cosim.robot.ik.ik_all`: the solution of branch
+    ``(σ_s, σ_e, σ_w)`` has ``branch_signs == (σ_s, σ_e, σ_w)`` (away from the singular
+    poses, where two branches meet and the label of the meeting point is +1). In the
+    Hawkins angles ``θ = q + δ`` of :mod:`cosim.robot._ik_ur`:
+
+    * shoulder ``σ_s``: ``θ1 = φ + π/2 + σ_s acos(d4 / r)``, ``(r, φ)`` the polar
+      coordinates of the wrist centre; computed as ``sign(sin(θ1 - φ - π/2))``;
+    * elbow ``σ_e = sign(sin θ3)``;
+    * wrist ``σ_w = sign(sin θ5)``.
+
+    ``q`` (6,) gives ``(3,)``; ``(N, 6)`` gives ``(N, 3)``. Raises ConfigError for a chain
+    that is not UR-type.
+    """
+    from cosim.robot._ik_ur import branch_signs_kernel, ur_geometry
+
+    q = _as_q(model, q)
+    g = ur_geometry(model)
+    chain = chain_arrays(model)
+    qs = q.reshape(-1, model.n)
+    out = np.empty((qs.shape[0], 3), dtype=np.int64)
+    for k in range(qs.shape[0]):
+        if not branch_signs_kernel(chain, g.params, g.base_inv, g.flange_inv, g.delta, qs[k],
+                                   out[k]):  # fmt: skip
+            raise _not_finite("q", k if q.ndim == 2 else -1)
+    return out[0] if q.ndim == 1 else out
