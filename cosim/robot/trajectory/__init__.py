@@ -27,6 +27,7 @@ Cartesian space
 (:class:`CartesianPath`), raising :class:`BranchJumpError` instead of jumping branches.
 """
 
+from cosim.robot.trajectory._cartesian import CartesianPath, cartesian_line
 from cosim.robot.trajectory._errors import BranchJumpError, CartesianPathError, TrajectoryError
 from cosim.robot.trajectory._limits import Limits
 from cosim.robot.trajectory._multi import multi_segment
@@ -35,10 +36,12 @@ from cosim.robot.trajectory._profiles import cubic, quintic, scurve, trapezoid
 
 __all__ = [
     "BranchJumpError",
+    "CartesianPath",
     "CartesianPathError",
     "JointTrajectory",
     "Limits",
     "TrajectoryError",
+    "cartesian_line",
     "cubic",
     "multi_segment",
     "pp_eval",
