@@ -209,7 +209,8 @@ def _derive(model: ArmModel) -> URGeometry:
     beta, d, a, _, gamma, e = (np.array(x) for x in zip(*links, strict=True))
     for i, name in ((0, "a1"), (3, "a4"), (4, "a5")):
         if abs(a[i]) > _TOL_STRUCT:
-            raise fail(f"{name} = {a[i]:.6g} m must be 0 (the axes must intersect)")
+            raise fail(f"joints {i + 1} and {i + 2}: {name} = {a[i]:.6g} m must be 0 "
+                       "(the axes must intersect)")  # fmt: skip
     delta = np.zeros(6)
     delta[0] = beta[0]
     delta[1:5] = gamma[:4] + beta[1:5]
