@@ -14,6 +14,7 @@ from typing import Literal, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from cosim.robot import dynamics as _dyn
 from cosim.robot import ik as _ik
 from cosim.robot import kinematics as _kin
 from cosim.robot.ik import IKResult, IKSolutions
@@ -105,3 +106,62 @@ class Arm:
         return _ik.ik_best(self.model, T, q_now, criterion, weights)
 
     # ------------------------------------------------------------------ dynamics
+    # Free functions: cosim.robot.dynamics (inverse_dynamics, mass_matrix, ...); these
+    # methods only bind the model. ``gravity=`` (3,) overrides [0, 0, -9.81] m/s² in the
+    # base frame; ``motors=False`` drops the armature and friction of the arm file.
+
+    def inverse_dynamics(
+        self,
+        q: object,
+        qd: object,
+        qdd: object,
+        *,
+        gravity: object | None = None,
+        motors: bool = True,
+    ) -> NDArray[np.float64]:
+        """Joint torques ``τ = M q̈ + C q̇ + g + τ_f``: (n,) or (N, n) like ``q``; RNEA."""
+        return _dyn.inverse_dynamics(self.model, q, qd, qdd, gravity=gravity, motors=motors)  # type: ignore[arg-type]
+
+    def mass_matrix(self, q: object, *, motors: bool = True) -> NDArray[np.float64]:
+        """Joint-space mass matrix (n, n), or (N, n, n) for a batch; armature included."""
+        return _dyn.mass_matrix(self.model, q, motors=motors)  # type: ignore[arg-type]
+
+    def gravity(self, q: object, *, gravity: object | None = None) -> NDArray[np.float64]:
+        """Gravity torque ``g(q) = ∂V/∂q``: (n,) or (N, n) like ``q``."""
+        return _dyn.gravity_torque(self.model, q, gravity=gravity)  # type: ignore[arg-type]
+
+    def coriolis(self, q: object, qd: object) -> NDArray[np.float64]:
+        """Coriolis matrix ``C(q, q̇)`` (n, n) or (N, n, n), ``Ṁ − 2C`` skew-symmetric."""
+        return _dyn.coriolis_matrix(self.model, q, qd)  # type: ignore[arg-type]
+
+    def nonlinear_effects(
+        self, q: object, qd: object, *, gravity: object | None = None, motors: bool = True
+    ) -> NDArray[np.float64]:
+        """``h = C q̇ + g + τ_f``, the torque at zero acceleration, like ``q``."""
+        return _dyn.nonlinear_effects(self.model, q, qd, gravity=gravity, motors=motors)  # type: ignore[arg-type]
+
+    def forward_dynamics(
+        self,
+        q: object,
+        qd: object,
+        tau: object,
+        *,
+        gravity: object | None = None,
+        motors: bool = True,
+    ) -> NDArray[np.float64]:
+        """Joint accelerations ``q̈ = M⁻¹ (τ − h)``: (n,) or (N, n) like ``q``."""
+        return _dyn.forward_dynamics(self.model, q, qd, tau, gravity=gravity, motors=motors)  # type: ignore[arg-type]
+
+    def energy(
+        self, q: object, qd: object, *, gravity: object | None = None, motors: bool = True
+    ) -> _dyn.Energy:
+        """Kinetic and potential energy [J] (``.kinetic``, ``.potential``, ``.total``)."""
+        return _dyn.energy(self.model, q, qd, gravity=gravity, motors=motors)  # type: ignore[arg-type]
+
+    def friction(self, qd: object) -> NDArray[np.float64]:
+        """Joint friction ``b q̇ + τc tanh(q̇ / w)`` of the arm file's motors, like ``qd``."""
+        return _dyn.friction_torque(self.model, qd)  # type: ignore[arg-type]
+
+    def check_torque(self, tau: object) -> _dyn.TorqueCheck:
+        """``|τ| / tau_max`` per joint and sample, and whether every torque is within it."""
+        return _dyn.check_torque_limits(self.model, tau)  # type: ignore[arg-type]
