@@ -26,6 +26,7 @@ from cosim.robot.trajectory import (
     scurve,
     trapezoid,
 )
+from cosim.robot.trajectory._profiles import scurve_times
 
 Q0 = np.array([0.0, -1.57, 0.0, -1.57, 0.0, 0.0])
 QF = np.array([0.5, -1.2, 0.8, -1.2, 0.3, 0.0])
@@ -108,6 +109,19 @@ def test_derivatives_match_finite_differences():
     _, qd, qdd = traj.sample(t)
     np.testing.assert_allclose((q_p - q_m) / (2 * h), qd, rtol=0, atol=1e-8)
     np.testing.assert_allclose((qd_p - qd_m) / (2 * h), qdd, rtol=0, atol=1e-7)
+
+
+def test_peaks_and_to_ppoly_agree_with_dense_sampling():
+    traj = multi_segment([Q0, QF, Q0 + 0.4, QF], [1.0, 0.7, 1.3], mode="through")
+    _, _, qd, qdd = _dense(traj, 400_001)
+    v, a = traj.peaks()
+    np.testing.assert_allclose(v, np.abs(qd).max(axis=0), rtol=1e-9)
+    np.testing.assert_allclose(a, np.abs(qdd).max(axis=0), rtol=1e-6)
+    assert np.all(v >= np.abs(qd).max(axis=0))
+    pp = traj.to_ppoly()
+    t = np.linspace(0, traj.duration, 333)
+    np.testing.assert_allclose(pp(t), traj.sample(t)[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(pp(t, 2), traj.sample(t)[2], rtol=0, atol=1e-9)
 
 
 # ---------------------------------------------------------------------- closed forms
@@ -321,6 +335,39 @@ def test_scurve_with_jerk_limit_respects_and_reaches_a_limit():
         assert np.all(jr <= 1 + 1e-6), k
         assert max(vr.max(), ar.max(), jr.max()) >= 0.99, k
         np.testing.assert_allclose(traj.sample(traj.duration)[0], qf, rtol=0, atol=EXACT)
+
+
+def _scurve_optimum(A: float, B: float, C: float) -> float:
+    """min c + d + e  s.t.  c >= A, c d >= B, c d e >= C, e <= d, d + e <= c  (SLSQP,
+    several starts): the shortest double-S with cruise c = T - t_a, d = t_a - t_j, e = t_j."""
+    from scipy.optimize import minimize
+
+    cons = [
+        {"type": "ineq", "fun": lambda x: x[0] - A},
+        {"type": "ineq", "fun": lambda x: x[0] * x[1] - B},
+        {"type": "ineq", "fun": lambda x: x[0] * x[1] * x[2] - C},
+        {"type": "ineq", "fun": lambda x: x[1] - x[2]},
+        {"type": "ineq", "fun": lambda x: x[0] - x[1] - x[2]},
+    ]
+    rng = np.random.default_rng(0)
+    best = np.inf
+    for _ in range(6):
+        x0 = rng.uniform(0.1, 3, 3) * max(A, math.sqrt(B), C ** (1 / 3))
+        r = minimize(np.sum, x0, constraints=cons, method="SLSQP", options={"ftol": 1e-13})
+        if r.success and all(c["fun"](r.x) > -1e-9 for c in cons):
+            best = min(best, r.fun)
+    return best
+
+
+def test_scurve_timing_is_the_constrained_optimum_in_every_regime():
+    rng = np.random.default_rng(1)
+    regimes = set()
+    for _ in range(12):
+        A, B, C = 10 ** rng.uniform(-1, 1), 10 ** rng.uniform(-2, 1), 10 ** rng.uniform(-3, 1)
+        total, ta, tj = scurve_times(A, B, C, 0.25)
+        assert total == pytest.approx(_scurve_optimum(A, B, C), rel=1e-7)
+        regimes.add((total - 2 * ta > 1e-12, ta - 2 * tj > 1e-12))  # (cruises, holds accel)
+    assert len(regimes) == 4
 
 
 def test_quintic_with_boundary_velocity_minimum_time_is_tight():
