@@ -1,1 +1,41 @@
-"""cosim.blocks."""
+"""The standard block library and the registry of block type names.
+
+Import a block from here (``from cosim.blocks import Gain``) or from its module; diagram
+files name it by its type (:data:`BLOCK_TYPES`).
+"""
+
+from cosim.blocks.continuous import Integrator, StateSpace, TransferFunction
+from cosim.blocks.discrete import UnitDelay, ZeroOrderHold
+from cosim.blocks.math import Gain, Product, Sum
+from cosim.blocks.nonlinear import DeadZone, Quantizer, Saturation
+from cosim.blocks.registry import BLOCK_TYPES, REQUIRED, block_type, parameters_of_type
+from cosim.blocks.routing import Demux, Mux
+from cosim.blocks.sinks import Recorder
+from cosim.blocks.sources import Constant, Ramp, Sine, Step
+from cosim.blocks.table import Table
+
+__all__ = [
+    "BLOCK_TYPES",
+    "REQUIRED",
+    "Constant",
+    "DeadZone",
+    "Demux",
+    "Gain",
+    "Integrator",
+    "Mux",
+    "Product",
+    "Quantizer",
+    "Ramp",
+    "Recorder",
+    "Saturation",
+    "Sine",
+    "StateSpace",
+    "Step",
+    "Sum",
+    "Table",
+    "TransferFunction",
+    "UnitDelay",
+    "ZeroOrderHold",
+    "block_type",
+    "parameters_of_type",
+]

@@ -20,8 +20,13 @@ def _key(block: str, name: str) -> str:
     return f"{block}.{name}"
 
 
-def array(block: str, name: str, value: Any, *, ndim: tuple[int, ...] = (0, 1)) -> Array:
-    """``value`` as a finite float64 array with one of the allowed numbers of dimensions."""
+def array(
+    block: str, name: str, value: Any, *, ndim: tuple[int, ...] = (0, 1), allow_inf: bool = False
+) -> Array:
+    """``value`` as a finite float64 array with one of the allowed numbers of dimensions.
+
+    ``allow_inf`` admits ±inf (e.g. a one-sided saturation); nan is always an error.
+    """
     if isinstance(value, bool):
         raise ConfigError(
             "must be a number or an array of numbers, not a boolean", key=_key(block, name)
@@ -38,24 +43,38 @@ def array(block: str, name: str, value: Any, *, ndim: tuple[int, ...] = (0, 1)) 
         raise ConfigError(f"must be {want}, got shape {arr.shape}", key=_key(block, name))
     if arr.size == 0:
         raise ConfigError("must not be empty", key=_key(block, name))
-    if not np.all(np.isfinite(arr)):
+    if allow_inf:
+        if np.any(np.isnan(arr)):
+            raise ConfigError("must not be nan", key=_key(block, name))
+    elif not np.all(np.isfinite(arr)):
         raise ConfigError("must be finite (no nan or inf)", key=_key(block, name))
     return arr
 
 
-def vector(block: str, name: str, value: Any) -> Array:
+def vector(block: str, name: str, value: Any, *, allow_inf: bool = False) -> Array:
     """A scalar or 1-D parameter as a 1-D float64 array (a scalar gives shape (1,))."""
-    return np.atleast_1d(array(block, name, value))
+    return np.atleast_1d(array(block, name, value, allow_inf=allow_inf))
 
 
-def broadcast(block: str, name: str, values: Array, width: int) -> Array:
-    """A parameter of 1 or ``width`` values, as ``width`` values (one per channel)."""
+def broadcast(
+    block: str,
+    name: str,
+    values: Array,
+    width: int,
+    *,
+    what: tuple[str, str] = ("the port width", "channel"),
+) -> Array:
+    """A parameter of 1 or ``width`` values, as ``width`` values (one per channel).
+
+    ``what`` names the size in the error message: (``"the port width"``, ``"channel"``) or
+    e.g. (``"the number of states"``, ``"state"``).
+    """
     if values.size == 1:
         return np.full(width, float(values[0]))
     if values.size != width:
         raise ConfigError(
-            f"has {values.size} values but the port width is {width} "
-            "(give one value, or one per channel)",
+            f"has {values.size} values but {what[0]} is {width} "
+            f"(give one value, or one per {what[1]})",
             key=_key(block, name),
         )
     return np.ascontiguousarray(values, dtype=np.float64)

@@ -209,7 +209,9 @@ class StateSpace(KernelBlock):
         self.D = np.zeros((p, m)) if D is None else _matrix(name, "D", D)
         if self.D.shape != (p, m):
             raise ConfigError(f"must have shape ({p}, {m}), got {self.D.shape}", key=f"{name}.D")
-        self.x0 = prm.broadcast(name, "x0", prm.vector(name, "x0", x0), n)
+        self.x0 = prm.broadcast(
+            name, "x0", prm.vector(name, "x0", x0), n, what=("the number of states", "state")
+        )
         self.method = prm.choice(name, "method", method, METHODS)
         self.substeps = prm.integer(name, "substeps", substeps)
         self.domain = prm.choice(name, "domain", domain, DOMAINS)

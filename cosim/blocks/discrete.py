@@ -1,4 +1,4 @@
-"""Discrete-time blocks: UnitDelay (ZeroOrderHold in :mod:`cosim.blocks.hold`)."""
+"""Discrete-time blocks: UnitDelay, ZeroOrderHold."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from numba import njit
 
 from cosim.blocks import _params as prm
 from cosim.blocks.continuous import _state_out
+from cosim.blocks.routing import _copy_out
 from cosim.core.block import Array, Index, KernelBlock, Params
 
 
@@ -44,3 +45,35 @@ class UnitDelay(KernelBlock):
     def initial_state(self) -> Array:
         assert self.y.width is not None
         return prm.broadcast(self.name, "x0", self._x0_raw, self.y.width)
+
+
+class ZeroOrderHold(KernelBlock):
+    """Sample the input every ``rate`` base ticks and hold it in between.
+
+    ====  =========  =====  =========
+    port  direction  width  unit
+    ====  =========  =====  =========
+    u     in         n      any
+    y     out        n      that of u
+    ====  =========  =====  =========
+
+    Equation: ``y_k = u_{r⌊k/r⌋}`` with ``r = rate``: at every due tick ``k % r == 0``
+    the output takes the input of that same tick (direct feedthrough) and holds it until
+    the next due tick — the standard sample-and-hold of period ``r*dt``. With ``rate=1``
+    it is the identity. Under the ``"jacobi"`` scheme the input read at a due tick is the
+    source's value of the tick before, as for every link.
+
+    How it differs from a feedthrough ``Gain(k=1, rate=r)``: in the values, not at all —
+    the master holds the outputs of every block between its due ticks, so any rate-r
+    block samples and holds. The hold states that intent without arithmetic (``y`` is a
+    bit-exact copy of ``u``) and is transparent to units (``y`` takes the unit of ``u``
+    and the other way round), while a Gain's output unit is its own ``unit`` parameter
+    and is not inferred from its input.
+    """
+
+    output_kernel = _copy_out
+
+    def __init__(self, name: str, *, rate: int = 1):
+        super().__init__(name, rate=rate)
+        self.u = self.declare_input("u")
+        self.y = self.declare_output("y", feedthrough=True)

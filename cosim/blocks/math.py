@@ -1,5 +1,8 @@
-"""Element-wise and linear math blocks: Gain, Sum (Product, Mux, Demux, Saturation,
-DeadZone, Quantizer in :mod:`cosim.blocks.nonlinear` and :mod:`cosim.blocks.routing`)."""
+"""Element-wise and linear math blocks: Gain, Sum, Product.
+
+(Saturation, DeadZone, Quantizer are in :mod:`cosim.blocks.nonlinear`; Mux and Demux in
+:mod:`cosim.blocks.routing`.)
+"""
 
 from __future__ import annotations
 
@@ -120,3 +123,55 @@ class Sum(KernelBlock):
 
     def kernel_params(self, h: float) -> Params:
         return (self._signs,)
+
+
+# ---------------------------------------------------------------------------- Product
+
+
+# error_model="numpy": x/0 gives ±inf or nan (as IEEE 754) instead of raising
+# ZeroDivisionError, so a division by zero is reported by the master's nan/inf check,
+# naming this block, in both engines
+@njit(cache=True, error_model="numpy")
+def _product_out(t: float, P: Params, x: Array, src: Array, ui: Index, y: Array) -> None:
+    ops = P[0]
+    w = y.shape[0]
+    for i in range(w):
+        acc = 1.0
+        for j in range(ops.shape[0]):
+            if ops[j] > 0.0:
+                acc *= src[ui[j * w + i]]
+            else:
+                acc /= src[ui[j * w + i]]
+        y[i] = acc
+
+
+class Product(KernelBlock):
+    """Multiply and divide inputs of equal width, element by element.
+
+    =======  =========  =====  =======================
+    port     direction  width  unit
+    =======  =========  =====  =======================
+    u1..um   in         n      any
+    y        out        n      ``unit`` (open if none)
+    =======  =========  =====  =======================
+
+    Equation: ``y = ((1 ∘1 u1) ∘2 u2) ... ∘m um`` per channel, evaluated left to right,
+    with ``∘j`` the ``j``-th character of ``ops``: ``*`` multiplies, ``/`` divides (e.g.
+    ``"**/"``: ``u1 * u2 / u3``; ``"/"``: ``1 / u1``). Direct feedthrough. A division by
+    zero gives inf or nan, which stops the run with a SimulationError naming ``y``.
+    """
+
+    output_kernel = _product_out
+
+    def __init__(self, name: str, *, ops: str = "**", unit: str | None = None, rate: int = 1):
+        super().__init__(name, rate=rate)
+        self.declare_parameter("ops", ops)
+        self.declare_parameter("unit", prm.unit(name, unit))
+        if not isinstance(ops, str) or not ops or set(ops) - {"*", "/"}:
+            raise ConfigError(f"must be a string of '*' and '/', got {ops!r}", key=f"{name}.ops")
+        self._ops = np.array([1.0 if c == "*" else -1.0 for c in ops])
+        self.u = [self.declare_input(f"u{j + 1}", inherit_unit=False) for j in range(len(ops))]
+        self.y = self.declare_output("y", None, unit, feedthrough=True, inherit_unit=False)
+
+    def kernel_params(self, h: float) -> Params:
+        return (self._ops,)
