@@ -61,6 +61,13 @@ START_TOL = 1e-6
 #: IK tolerances per sample [m], [rad]: well below the 1e-9 the line promises.
 IK_TOL_POSITION = 1e-10
 IK_TOL_ORIENTATION = 1e-10
+#: The other DLS options per sample: those of :func:`cosim.robot.ik.ik` (iterations,
+#: orientation weight [m/rad], damping floor, largest step per iteration [rad]); no
+#: random restarts, which could land on another branch.
+IK_MAX_ITERATIONS = 100
+IK_ORIENTATION_WEIGHT = 0.2
+IK_DAMPING_FLOOR = 1e-12
+IK_MAX_STEP = 0.5
 
 _H_JDOT = 1e-6  # s, the central-difference step of J̇ qd
 
@@ -401,9 +408,9 @@ def cartesian_line(
     iters = np.zeros(m, dtype=np.int64)
     signs = np.zeros(3, dtype=np.int64)
     code, i, detail = _track(
-        chain, limits, poses, q0, np.empty((0, n)), IK_TOL_POSITION, IK_TOL_ORIENTATION, 100,
-        0.2, 1e-12, 0.5, check_branch, *geo, ref, float(max_joint_step), q, J, pos_err,
-        ori_err, iters, signs,
+        chain, limits, poses, q0, np.empty((0, n)), IK_TOL_POSITION, IK_TOL_ORIENTATION,
+        IK_MAX_ITERATIONS, IK_ORIENTATION_WEIGHT, IK_DAMPING_FLOOR, IK_MAX_STEP, check_branch,
+        *geo, ref, float(max_joint_step), q, J, pos_err, ori_err, iters, signs,
     )  # fmt: skip
     if code == 1:
         raise CartesianPathError(

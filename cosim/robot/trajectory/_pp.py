@@ -35,7 +35,7 @@ planner block) can call them directly with preallocated outputs.
 
 from __future__ import annotations
 
-from typing import Any, overload
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -222,7 +222,12 @@ class JointTrajectory:
             raise InputError("breaks/coefs: contain NaN or inf")
         if b[0] != 0.0 or np.any(np.diff(b) < 0.0):
             raise InputError(f"breaks: must start at 0 and be non-decreasing, got {b}")
-        w = np.array([0.0, b[-1]]) if waypoint_times is None else np.array(waypoint_times, float)
+        if waypoint_times is None:
+            w = np.array([0.0, b[-1]])
+        else:
+            w = np.array(waypoint_times, dtype=np.float64)
+            if w.ndim != 1 or not np.all(np.isin(w, b)):
+                raise InputError("waypoint_times: expected a 1-D subset of breaks")
         for a in (b, c, w):
             a.setflags(write=False)
         self.breaks: Array = b
@@ -264,11 +269,6 @@ class JointTrajectory:
         return self.sample(self.duration)[0]
 
     # ------------------------------------------------------------------ sampling
-
-    @overload
-    def sample(self, t: float) -> tuple[Array, Array, Array]: ...
-    @overload
-    def sample(self, t: ArrayLike) -> tuple[Array, Array, Array]: ...
 
     def sample(self, t: ArrayLike) -> tuple[Array, Array, Array]:
         """Positions, velocities and accelerations at the times ``t``.
