@@ -155,10 +155,11 @@ class Product(KernelBlock):
     y        out        n      ``unit`` (open if none)
     =======  =========  =====  =======================
 
-    Equation: ``y = ((1 ∘1 u1) ∘2 u2) ... ∘m um`` per channel, evaluated left to right,
-    with ``∘j`` the ``j``-th character of ``ops``: ``*`` multiplies, ``/`` divides (e.g.
-    ``"**/"``: ``u1 * u2 / u3``; ``"/"``: ``1 / u1``). Direct feedthrough. A division by
-    zero gives inf or nan, which stops the run with a SimulationError naming ``y``.
+    Equation: ``y = Π_j u_j^(s_j)`` per channel with ``s_j = +1`` for ``*`` and ``-1``
+    for ``/`` (the ``j``-th character of ``ops``), evaluated left to right from 1:
+    ``"**/"`` gives ``u1 * u2 / u3``, ``"/"`` gives ``1 / u1``. Direct feedthrough. A
+    division by zero gives inf or nan, which stops the run with a SimulationError naming
+    ``y``.
     """
 
     output_kernel = _product_out
