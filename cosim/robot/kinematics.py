@@ -73,25 +73,42 @@ def chain_arrays(model: ArmModel) -> Array:
 
 
 @njit(cache=True)
+def _fk_into(chain: Array, q: Array, out: Array, local: Array, tmp: Array) -> bool:
+    """:func:`fk_kernel` with caller-provided 4x4 work buffers ``local`` and ``tmp``."""
+    n = chain.shape[0]
+    a, b = out, tmp  # ping-pong: the product alternates between the two buffers
+    for i in range(n):
+        qi = q[i]
+        if not math.isfinite(qi):
+            return False
+        if i == 0:
+            joint_local(chain[0, 0], qi, chain[0, 1], a)
+        else:
+            joint_local(chain[i, 0], qi, chain[i, 1], local)
+            rigid_mul(a, local, b)
+            a, b = b, a
+    if n % 2 == 0:  # the last product landed in tmp
+        for r in range(3):
+            for c in range(4):
+                out[r, c] = tmp[r, c]
+        out[3, 0] = 0.0
+        out[3, 1] = 0.0
+        out[3, 2] = 0.0
+        out[3, 3] = 1.0
+    if n == 0:
+        for r in range(4):
+            for c in range(4):
+                out[r, c] = 1.0 if r == c else 0.0
+    return True
+
+
+@njit(cache=True)
 def fk_kernel(chain: Array, q: Array, out: Array) -> bool:
     """``out`` (4, 4) = base->flange pose at ``q`` (n,); ``False`` if ``q`` is not finite.
 
     ``out = prod_i chain[i, 0] @ Rz(q[i]) @ chain[i, 1]``.
     """
-    n = chain.shape[0]
-    local = np.empty((4, 4))
-    tmp = np.empty((4, 4))
-    for r in range(4):
-        for c in range(4):
-            out[r, c] = 1.0 if r == c else 0.0
-    for i in range(n):
-        qi = q[i]
-        if not math.isfinite(qi):
-            return False
-        joint_local(chain[i, 0], qi, chain[i, 1], local)
-        rigid_mul(out, local, tmp)
-        out[:3, :] = tmp[:3, :]
-    return True
+    return _fk_into(chain, q, out, np.empty((4, 4)), np.empty((4, 4)))
 
 
 @njit(cache=True)
@@ -100,8 +117,10 @@ def fk_batch_kernel(chain: Array, q: Array, out: Array) -> int:
 
     Returns -1, or the index of the first row of ``q`` that is not finite.
     """
+    local = np.empty((4, 4))
+    tmp = np.empty((4, 4))
     for k in range(q.shape[0]):
-        if not fk_kernel(chain, q[k], out[k]):
+        if not _fk_into(chain, q[k], out[k], local, tmp):
             return k
     return -1
 
@@ -242,13 +261,16 @@ def fk(model: ArmModel, q: object) -> Array:
     InputError
         Wrong shape or a non-finite angle.
     """
-    q = _as_q(model, q)
-    chain = chain_arrays(model)
-    if q.ndim == 1:
+    q = np.asarray(q, dtype=np.float64)
+    chain = _CHAINS.get(model)
+    if chain is None:
+        chain = chain_arrays(model)
+    if q.ndim == 1 and q.shape[0] == chain.shape[0]:  # the per-call fast path
         out = np.empty((4, 4))
-        if not fk_kernel(chain, q, out):
-            raise _not_finite("q")
-        return out
+        if fk_kernel(chain, q, out):
+            return out
+        raise _not_finite("q")
+    q = _as_q(model, q)
     out = np.empty((q.shape[0], 4, 4))
     bad = fk_batch_kernel(chain, q, out)
     if bad >= 0:
