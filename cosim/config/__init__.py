@@ -1,1 +1,23 @@
-"""cosim.config."""
+"""Diagram files (TOML) -> typed, validated specs -> :class:`~cosim.core.diagram.Diagram`."""
+
+from cosim.config.loader import (
+    BlockSpec,
+    DiagramSpec,
+    apply_overrides,
+    build_diagram,
+    load_diagram,
+    loads_diagram,
+    parse_diagram,
+    parse_override,
+)
+
+__all__ = [
+    "BlockSpec",
+    "DiagramSpec",
+    "apply_overrides",
+    "build_diagram",
+    "load_diagram",
+    "loads_diagram",
+    "parse_diagram",
+    "parse_override",
+]

@@ -318,8 +318,11 @@ class Diagram:
             # stuck with open widths: the first block that has a fallback applies it
             # (any() stops there), then propagation resumes
             stuck = (b for b in self.blocks.values() if _has_open_width(b))
-            if not any(b.default_widths() for b in stuck):
-                break
+            try:
+                if not any(b.default_widths() for b in stuck):
+                    break
+            except DiagramError as exc:
+                raise DiagramError(self._where(str(exc))) from None
         for block in self.blocks.values():
             for port in (*block.in_ports.values(), *block.out_ports.values()):
                 if port.width is None:

@@ -1,0 +1,161 @@
+"""``cosim run DIAGRAM``: run a diagram file, save its results, draw every recorded signal."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from cosim.errors import SimulationError
+
+_EPILOG = """examples:
+  cosim run models/diagrams/servo_tf.toml
+  cosim run models/diagrams/servo_tf.toml --set ctl.num=[4,20] --t-end 2 --format csv
+  cosim run models/diagrams/servo_tf.toml --scheme jacobi --out out/jacobi --no-plot
+
+exit codes: 0 done, 1 the run started and failed (what it computed is saved, marked
+incomplete), 2 bad file, key or argument.
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "run",
+        help="run a diagram file, save results, draw figures",
+        description="Run a diagram file, save its results and draw every recorded signal "
+        "(one axes per block).",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_diagram_arguments(p)
+    p.add_argument("--t-end", type=float, help="final time [s] (default: from the file)")
+    p.add_argument("--dt", type=float, help="base step [s] (default: from the file)")
+    p.add_argument(
+        "--out", type=Path, default=Path("out"), help="output directory (default: %(default)s)"
+    )
+    p.add_argument(
+        "--format",
+        choices=("npz", "csv", "mat"),
+        default="npz",
+        help="results file format (default: %(default)s)",
+    )
+    p.add_argument("--no-plot", action="store_true", help="do not draw figures")
+    p.add_argument(
+        "--engine",
+        choices=("auto", "interpreted", "compiled"),
+        default="auto",
+        help="tick-loop engine (default: %(default)s)",
+    )
+    p.set_defaults(func=main)
+
+
+def add_diagram_arguments(p: argparse.ArgumentParser) -> None:
+    """DIAGRAM, --set and --scheme, shared with ``cosim check``."""
+    p.add_argument("diagram", type=Path, metavar="DIAGRAM", help="diagram file (.toml)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a parameter, e.g. --set pid.kp=80 or --set simulation.dt=0.002 "
+        "(repeatable; VALUE is a TOML value)",
+    )
+    p.add_argument(
+        "--scheme",
+        choices=("gauss-seidel", "jacobi"),
+        help="coupling scheme (default: from the file)",
+    )
+
+
+def overrides(args: argparse.Namespace) -> dict[str, Any]:
+    from cosim.config import parse_override
+
+    return dict(parse_override(text) for text in args.set)
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr, shown only once a run has taken 2 s."""
+
+    def __init__(self, stream: TextIO = sys.stderr, delay: float = 2.0):
+        self.stream, self.delay = stream, delay
+        self.start = time.perf_counter()
+        self.shown = False
+        self.last = -1
+
+    def __call__(self, k: int, n: int) -> None:
+        elapsed = time.perf_counter() - self.start
+        if elapsed < self.delay or n == 0:
+            return
+        pct = int(100 * k / n)
+        tty = self.stream.isatty()
+        if not tty and pct < self.last + 10 and k < n:
+            return  # in a log file: one line per 10 %
+        self.last = pct
+        bar = "#" * (pct // 4) + "." * (25 - pct // 4)
+        eta = elapsed * (n - k) / max(k, 1)
+        line = f"[{bar}] {pct:3d}%  tick {k}/{n}  {elapsed:.1f} s elapsed, ~{eta:.0f} s left"
+        self.stream.write(("\r" + line) if tty else (line + "\n"))
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown and self.stream.isatty():
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def main(args: argparse.Namespace) -> int:
+    from cosim.config import load_diagram
+    from cosim.core.master import simulate
+
+    diagram = load_diagram(args.diagram, overrides(args))
+    diagram.build(args.scheme)  # wiring errors before anything runs
+    out: Path = args.out
+    stem = args.diagram.stem
+    bar = ProgressBar()
+    failure: SimulationError | None = None
+    try:
+        result = simulate(
+            diagram,
+            t_end=args.t_end,
+            dt=args.dt,
+            scheme=args.scheme,
+            engine=args.engine,
+            progress=bar,
+        )
+    except SimulationError as exc:
+        failure, result = exc, exc.result
+    finally:
+        bar.close()
+    path = result.save(out / f"{stem}.{args.format}")
+    figures: list[Path] = []
+    if not args.no_plot and len(result) > 0:
+        from cosim.figures.signals import save_signal_figures
+
+        figures = save_signal_figures(result, out / stem)
+    print(summary(result, path, figures))
+    if failure is not None:
+        raise failure
+    return 0
+
+
+def summary(result: Any, path: Path, figures: list[Path]) -> str:
+    """The one-screen summary printed after a run."""
+    m = result.metadata
+    sim_time = m["t_end"] - m["t0"] if result.complete else float(result.time[-1] - m["t0"])
+    wall = m["wall_time_s"]
+    rtf = sim_time / wall if wall > 0 else float("inf")
+    blocks = ", ".join(f"{n}" + (f" (every {r})" if r > 1 else "") for n, r in m["rates"].items())
+    lines = [
+        f"diagram   {m['diagram']}  ({m['file']})",
+        f"blocks    {len(m['rates'])}: {blocks}",
+        f"scheme    {m['scheme']}, dt = {m['dt']:g} s, {m['ticks']} ticks, {m['engine']} engine",
+        f"run       {wall:.3f} s wall for {sim_time:g} s simulated (real-time factor {rtf:.3g})",
+        f"results   {path}  ({len(result)} samples x {result.data.shape[1]} columns)"
+        + ("" if result.complete else "  INCOMPLETE"),
+    ]
+    if figures:
+        lines.append(f"figures   {', '.join(str(f) for f in figures)}")
+    return "\n".join(lines)

@@ -1,0 +1,124 @@
+"""`cosim run` and `cosim check` end to end: files written, one-line errors, exit codes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import main
+from cosim.core.results import Results
+
+ROOT = Path(__file__).resolve().parents[2]
+SERVO = ROOT / "models" / "diagrams" / "servo_tf.toml"
+
+BLOWUP = """
+connections = ["c.y -> i.u"]
+[simulation]
+t_end = 4.0
+dt = 1.0
+[blocks.c]
+type = "Constant"
+value = 1e308
+[blocks.i]
+type = "Integrator"
+"""
+
+
+def test_run_saves_results_figures_and_prints_a_summary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(["run", str(SERVO), "--out", str(tmp_path), "--set", "ref.after=0.25"])
+    out = capsys.readouterr().out
+    assert code == 0
+    r = Results.load(tmp_path / "servo_tf.npz")
+    assert r.complete
+    assert abs(r["joint.y"][-1, 0] - 0.25) < 1e-3  # the loop settles on the overridden step
+    assert (tmp_path / "servo_tf" / "signals.png").exists()
+    lines = out.splitlines()
+    assert lines[0].startswith("diagram   servo_tf")
+    assert lines[2].startswith("scheme    gauss-seidel, dt = 0.001 s, 1000 ticks")
+    assert "real-time factor" in lines[3]
+
+
+@pytest.mark.parametrize("fmt", ["csv", "mat"])
+def test_run_other_formats_without_plot(tmp_path: Path, fmt: str) -> None:
+    code = main(["run", str(SERVO), "--out", str(tmp_path), "--format", fmt, "--no-plot",
+                 "--t-end", "0.2", "--scheme", "jacobi"])  # fmt: skip
+    assert code == 0
+    r = Results.load(tmp_path / f"servo_tf.{fmt}")
+    assert r.metadata["scheme"] == "jacobi"
+    assert r.time[-1] == pytest.approx(0.2)
+    assert not (tmp_path / "servo_tf").exists()
+
+
+def test_failed_run_exits_1_and_keeps_what_it_computed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "blowup.toml"
+    path.write_text(BLOWUP)
+    code = main(["run", str(path), "--out", str(tmp_path), "--no-plot"])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert captured.err == (
+        "cosim: error: block 'i' output 'y' is inf at tick 2 (t = 2 s); results up to tick 1 kept\n"
+    )
+    r = Results.load(tmp_path / "blowup.npz")
+    assert not r.complete
+    assert len(r) == 2
+    assert "INCOMPLETE" in captured.out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["run", "nope.toml"], "cosim: error: nope.toml: no such diagram file\n"),
+        (
+            ["run", str(SERVO), "--set", "ctl.nun=1"],
+            f"cosim: error: {SERVO}: blocks.ctl.nun: unknown parameter (did you mean 'num'?); "
+            "parameters of TransferFunction: num, den, method, substeps, domain, unit, rate\n",
+        ),
+        (
+            ["run", str(SERVO), "--set", "ctl"],
+            "cosim: error: override 'ctl': expected KEY=VALUE (e.g. pid.kp=80)\n",
+        ),
+        (
+            ["run", str(SERVO), "--dt", "0.0003"],
+            f"cosim: error: {SERVO}: t_end - t0 = 1.0 is not a whole number of steps dt = 0.0003\n",
+        ),
+        (
+            ["run", str(SERVO), "--bogus"],
+            "cosim: error: cosim: unrecognized arguments: --bogus (see 'cosim --help')\n",
+        ),
+        (
+            ["check"],
+            "cosim: error: cosim check: the following arguments are required: DIAGRAM "
+            "(see 'cosim check --help')\n",
+        ),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(argv)
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.err == message
+    assert "Traceback" not in captured.err + captured.out
+
+
+def test_check_prints_the_execution_order(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", str(SERVO)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "diagram 'servo_tf' (gauss-seidel): 4 blocks, 4 connections, signal width 4"
+    order = [line.split(". ", 1)[1].split(" ")[0] for line in out if line[:4].strip().endswith(".")]
+    assert order == ["ref", "joint", "err", "ctl"]
+    assert out[-1] == f"ok: {SERVO} is valid"
+
+
+def test_help_of_every_command_has_an_example(capsys: pytest.CaptureFixture[str]) -> None:
+    for cmd in (["run"], ["check"], ["verify", "ik"], ["verify", "dynamics"]):
+        with pytest.raises(SystemExit) as info:
+            main([*cmd, "--help"])
+        assert info.value.code == 0
+        assert "example" in capsys.readouterr().out
