@@ -184,3 +184,19 @@ def test_settings_and_text_are_kept(tmp_path: Path) -> None:
     assert d.file == str(path)
     r = simulate(d)
     assert r.metadata["diagram_text"] == GOOD
+
+
+def test_paths_are_relative_to_the_diagram_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "ref.csv").write_text("t,q\n0,0\n1,2\n")
+    (tmp_path / "d.toml").write_text(
+        "connections = []\n[simulation]\nt_end = 1.0\ndt = 0.5\n"
+        '[blocks.ref]\ntype = "Table"\nfile = "data/ref.csv"\nmethod = "linear"\n'
+    )
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    r = simulate(load_diagram(Path("..") / "d.toml"))
+    np.testing.assert_array_equal(r["ref.y"][:, 0], [0.0, 1.0, 2.0])
