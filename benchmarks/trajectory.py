@@ -5,8 +5,11 @@ Run from the repository root (about half a minute on 2 cores; never run by the t
     python benchmarks/trajectory.py
 
 Part 1 — a 6-joint rest-to-rest quintic sampled at 10,000 times (q, qd, qdd, each
-(10000, 6)): ``JointTrajectory.sample`` (validation + allocation + the numba kernel),
-the raw ``pp_eval`` kernel into preallocated outputs, and per sample ``pp_eval_one``
+(10000, 6)): ``JointTrajectory.sample`` (validation + allocation + the numba kernel;
+results dropped, so the allocator reuses the memory), the same keeping every result
+(each call then touches 1.4 MB of fresh pages: the page-fault cost of this machine),
+``sample(t, out=...)`` and the raw ``pp_eval`` kernel into preallocated outputs, and
+per sample ``pp_eval_one``
 from a compiled loop (what the planner block does every tick); against scipy's ``PPoly``
 (three calls: position and two derivatives), a plain vectorised numpy closed form, and
 roboticstoolbox ``jtraj`` at 100 and 10,000 steps.
@@ -75,9 +78,26 @@ def part1(rows: list[list[str]]) -> float:
     ref = PPoly(traj.coefs[:, ::-1, :].transpose(1, 0, 2), traj.breaks)
     dref, ddref = ref.derivative(1), ref.derivative(2)
 
+    def discard(fn):  # type: ignore[no-untyped-def]
+        """Time ``fn`` without keeping its result (freed memory is reused)."""
+
+        def run() -> None:
+            fn()
+
+        return run
+
+    kept: list[object] = []
     timings = {
-        "cosim JointTrajectory.sample": measure(lambda: traj.sample(t), repeats=300, warmup=5),
-        "cosim pp_eval (preallocated)": measure(
+        "cosim JointTrajectory.sample": measure(
+            discard(lambda: traj.sample(t)), repeats=300, warmup=5
+        ),
+        "cosim sample, keeping every result (fresh pages)": measure(
+            lambda: kept.append(traj.sample(t)), repeats=100, warmup=5
+        ),
+        "cosim sample(t, out=...) (preallocated)": measure(
+            discard(lambda: traj.sample(t, out=(out[0], out[1], out[2]))), repeats=300, warmup=5
+        ),
+        "cosim pp_eval kernel (preallocated)": measure(
             lambda: pp_eval(traj.breaks, traj.coefs, t, out[0], out[1], out[2]),
             repeats=300,
             warmup=5,
@@ -88,10 +108,13 @@ def part1(rows: list[list[str]]) -> float:
             warmup=5,
         ),
         "scipy PPoly (q, qd, qdd)": measure(
-            lambda: (ref(t), dref(t), ddref(t)), repeats=100, warmup=2
+            discard(lambda: (ref(t), dref(t), ddref(t))), repeats=100, warmup=2
         ),
-        "numpy closed form": measure(lambda: _numpy_closed_form(t, T), repeats=100, warmup=2),
+        "numpy closed form": measure(
+            discard(lambda: _numpy_closed_form(t, T)), repeats=100, warmup=2
+        ),
     }
+    kept.clear()
     # the numbers agree before they are compared
     q, qd, qdd = traj.sample(t)
     for a, b in zip((q, qd, qdd), _numpy_closed_form(t, T), strict=True):
@@ -102,10 +125,10 @@ def part1(rows: list[list[str]]) -> float:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             timings["roboticstoolbox jtraj, 100 steps"] = measure(
-                lambda: rtb.jtraj(Q0, QF, 100), repeats=100, warmup=2
+                discard(lambda: rtb.jtraj(Q0, QF, 100)), repeats=100, warmup=2
             )
             timings["roboticstoolbox jtraj, 10,000 steps"] = measure(
-                lambda: rtb.jtraj(Q0, QF, m), repeats=50, warmup=2
+                discard(lambda: rtb.jtraj(Q0, QF, m)), repeats=50, warmup=2
             )
             jt = rtb.jtraj(Q0, QF, np.linspace(0, T, m))
         assert np.abs(jt.q - q).max() < 1e-9
@@ -125,14 +148,14 @@ def part2(rows: list[list[str]]) -> float:
     T1[:3, 3] += [0.1, -0.15, 0.05]
     T1[:3, :3] = Rotation.from_euler("xyz", [0.2, -0.1, 0.3]).as_matrix() @ T0[:3, :3]
     m = 1000
+    line = cartesian_line(arm, T0, T1, Q_A, duration=2.0, samples=m)
     timings = {
         "cosim cartesian_line (with IK)": measure(
-            lambda: cartesian_line(arm, T0, T1, Q_A, duration=2.0, samples=m),
+            lambda: cartesian_line(arm, T0, T1, Q_A, duration=2.0, samples=m) and None,
             repeats=30,
             warmup=2,
         )
     }
-    line = timings["cosim cartesian_line (with IK)"].results[0]
 
     def python_loop() -> np.ndarray:
         q = np.empty((m, 6))
@@ -152,10 +175,10 @@ def part2(rows: list[list[str]]) -> float:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             timings["roboticstoolbox ctraj, 100 poses (no IK)"] = measure(
-                lambda: rtb.ctraj(S0, S1, 100), repeats=30, warmup=2
+                lambda: rtb.ctraj(S0, S1, 100) and None, repeats=30, warmup=2
             )
             timings["roboticstoolbox ctraj, 1,000 poses (no IK)"] = measure(
-                lambda: rtb.ctraj(S0, S1, 1000), repeats=10, warmup=1
+                lambda: rtb.ctraj(S0, S1, 1000) and None, repeats=10, warmup=1
             )
             ur5 = rtb.models.DH.UR5()
             poses = rtb.ctraj(S0, S1, 100)

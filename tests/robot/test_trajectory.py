@@ -78,6 +78,20 @@ def test_kernel_matches_scipy_ppoly_with_derivatives():
     np.testing.assert_array_equal(one, out[:, 3])
 
 
+def test_sample_into_preallocated_outputs():
+    traj = quintic(Q0, QF, 1.5)
+    t = np.linspace(-0.5, 2.0, 77)
+    out = np.full((3, 77, 6), np.nan)
+    got = traj.sample(t, out=(out[0], out[1], out[2]))
+    assert got[0] is out[0] or np.shares_memory(got[0], out)
+    for a, b in zip(out, traj.sample(t), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(InputError, match="out"):
+        traj.sample(t, out=(out[0], out[0], out[1]))
+    with pytest.raises(InputError, match="out"):
+        traj.sample(t, out=(out[0], out[1], np.empty((77, 5))))
+
+
 def test_lower_degree_coefficients_are_padded_and_scalar_t_gives_vectors():
     traj = JointTrajectory([0.0, 2.0], [[[1.0, 2.0], [3.0, 4.0]]])  # K = 2: linear pieces
     assert traj.coefs.shape == (1, 6, 2)

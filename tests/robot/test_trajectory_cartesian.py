@@ -97,6 +97,19 @@ def test_joint_path_is_continuous_and_rates_match_finite_differences(arm):
     assert np.abs(cross).max() < 1e-9
 
 
+def test_jdot_qd_matches_a_central_difference_of_the_jacobian(arm):
+    from cosim.robot.trajectory._cartesian import jdot_qd
+
+    rng = np.random.default_rng(4)
+    h = 1e-6
+    for _ in range(50):
+        q, qd = rng.uniform(-3, 3, 6), rng.normal(size=6)
+        ref = (arm.jacobian(q + h * qd) - arm.jacobian(q - h * qd)) @ qd / (2 * h)
+        out = np.empty(6)
+        jdot_qd(arm.jacobian(q), qd, out)
+        np.testing.assert_allclose(out, ref, rtol=0, atol=1e-8)
+
+
 def test_joint_trajectory_interpolates_the_samples(arm):
     line = cartesian_line(arm, arm.fk(Q_A), _end_pose(arm), Q_A, duration=2.0, samples=200)
     traj = line.joint_trajectory()

@@ -15,8 +15,8 @@ axes with rows ``[v; ω]`` like the geometric Jacobian, is ::
 from IK at every sample (damped least squares, :func:`cosim.robot.ik.dls_kernel`),
 warm-started from the previous sample's solution (``q_start`` for the first), without
 random restarts so the solver cannot wander to another branch. Velocities and
-accelerations solve ``J qd = ξ`` and ``J qdd = ξ̇ - J̇ qd``, where ``J̇ qd`` is the
-central difference ``(J(q + h qd) - J(q - h qd)) qd / (2h)`` with ``h = 1e-6 s``.
+accelerations solve ``J qd = ξ`` and ``J qdd = ξ̇ - J̇ qd``, with ``J̇ qd`` in closed
+form from the Jacobian and ``qd`` (:func:`jdot_qd`).
 
 Branch continuity
 -----------------
@@ -68,8 +68,6 @@ IK_MAX_ITERATIONS = 100
 IK_ORIENTATION_WEIGHT = 0.2
 IK_DAMPING_FLOOR = 1e-12
 IK_MAX_STEP = 0.5
-
-_H_JDOT = 1e-6  # s, the central-difference step of J̇ qd
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,42 +238,78 @@ def _lu_solve(A: Array, b: Array, x: Array, piv: NDArray[np.int64]) -> bool:
 
 
 @njit(cache=True)
-def _jdot_qd(chain: Array, q: Array, qd: Array, h: float, out: Array) -> None:
-    """``out`` (6,) = ``(J(q + h qd) - J(q - h qd)) qd / (2h)`` ≈ ``J̇ qd``."""
-    n = q.shape[0]
-    Jp = np.empty((6, n))
-    Jm = np.empty((6, n))
-    T = np.empty((4, 4))
-    qp = np.empty(n)
-    qm = np.empty(n)
-    for j in range(n):
-        qp[j] = q[j] + h * qd[j]
-        qm[j] = q[j] - h * qd[j]
-    jacobian_kernel(chain, qp, Jp, T)
-    jacobian_kernel(chain, qm, Jm, T)
+def jdot_qd(J: Array, qd: Array, out: Array) -> None:
+    """``out`` (6,) = ``J̇ qd`` of a revolute chain, from its geometric Jacobian alone.
+
+    With ``z_i = J[3:, i]`` (axis) and ``a_i = J[:3, i] = z_i × r_i``, take
+    ``r_i = a_i × z_i`` (the lever arm from the axis to the flange, any point of the axis
+    gives the same result) and, with ``ω_{i-1} = Σ_{k<i} z_k qd_k``::
+
+        ż_i = ω_{i-1} × z_i
+        ṙ_i = ω_{i-1} × r_i + Σ_{k>=i} a_k qd_k
+        J̇ qd = Σ_i [ż_i × r_i + z_i × ṙ_i;  ż_i] qd_i
+
+    Parameters
+    ----------
+    J : (6, n)
+        Geometric Jacobian, rows ``[v; ω]``, base-frame axes.
+    qd : (n,)
+    out : (6,)
+    """
+    n = J.shape[1]
+    # tail velocity sums: v_tail = Σ_{k>=i} a_k qd_k, built from the last joint down
+    vx = 0.0
+    vy = 0.0
+    vz = 0.0
+    for k in range(n):
+        vx += J[0, k] * qd[k]
+        vy += J[1, k] * qd[k]
+        vz += J[2, k] * qd[k]
+    wx = 0.0
+    wy = 0.0
+    wz = 0.0
     for r in range(6):
-        acc = 0.0
-        for j in range(n):
-            acc += (Jp[r, j] - Jm[r, j]) * qd[j]
-        out[r] = acc / (2.0 * h)
+        out[r] = 0.0
+    for i in range(n):
+        zx, zy, zz = J[3, i], J[4, i], J[5, i]
+        ax, ay, az = J[0, i], J[1, i], J[2, i]
+        rx = ay * zz - az * zy  # r = a × z
+        ry = az * zx - ax * zz
+        rz = ax * zy - ay * zx
+        dzx = wy * zz - wz * zy  # ż = ω × z
+        dzy = wz * zx - wx * zz
+        dzz = wx * zy - wy * zx
+        drx = wy * rz - wz * ry + vx  # ṙ = ω × r + v_tail
+        dry = wz * rx - wx * rz + vy
+        drz = wx * ry - wy * rx + vz
+        c = qd[i]
+        out[0] += c * ((dzy * rz - dzz * ry) + (zy * drz - zz * dry))
+        out[1] += c * ((dzz * rx - dzx * rz) + (zz * drx - zx * drz))
+        out[2] += c * ((dzx * ry - dzy * rx) + (zx * dry - zy * drx))
+        out[3] += c * dzx
+        out[4] += c * dzy
+        out[5] += c * dzz
+        vx -= ax * c
+        vy -= ay * c
+        vz -= az * c
+        wx += zx * c
+        wy += zy * c
+        wz += zz * c
 
 
 @njit(cache=True)
 def _joint_rates(
-    chain: Array,
-    q: Array,
     J: Array,
     sd: Array,
     sdd: Array,
     axis: Array,
-    h: float,
     qd: Array,
     qdd: Array,
     ok: NDArray[np.bool_],
 ) -> None:
     """``J qd = axis ṡ`` and ``J qdd = axis s̈ - J̇ qd`` for every square, regular ``J``
     (``ok[i]`` False where ``J[i]`` is numerically singular: left to least squares)."""
-    m, n = q.shape
+    m, n = qd.shape
     A = np.empty((n, n))
     b = np.empty(n)
     jdq = np.empty(6)
@@ -288,7 +322,7 @@ def _joint_rates(
         ok[i] = _lu_solve(A, b, qd[i], piv)
         if not ok[i]:
             continue
-        _jdot_qd(chain, q[i], qd[i], h, jdq)
+        jdot_qd(J[i], qd[i], jdq)
         for r in range(n):
             b[r] = axis[r] * sdd[i] - jdq[r]
             for c in range(n):
@@ -444,11 +478,11 @@ def cartesian_line(
     qdd = np.zeros((m, n))
     ok = np.zeros(m, dtype=np.bool_)
     if n == 6:
-        _joint_rates(chain, q, J, sd, sdd, axis, _H_JDOT, qd, qdd, ok)
+        _joint_rates(J, sd, sdd, axis, qd, qdd, ok)
     jdq = np.empty(6)
     for k in np.flatnonzero(~ok):  # singular (or redundant) samples: least squares
         qd[k] = np.linalg.lstsq(J[k], axis * sd[k], rcond=None)[0]
-        _jdot_qd(chain, q[k], qd[k], _H_JDOT, jdq)
+        jdot_qd(J[k], qd[k], jdq)
         qdd[k] = np.linalg.lstsq(J[k], axis * sdd[k] - jdq, rcond=None)[0]
     return CartesianPath(
         t=t, s=s, q=q, qd=qd, qdd=qdd, poses=poses, position_error=pos_err,

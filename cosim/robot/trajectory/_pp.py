@@ -270,7 +270,9 @@ class JointTrajectory:
 
     # ------------------------------------------------------------------ sampling
 
-    def sample(self, t: ArrayLike) -> tuple[Array, Array, Array]:
+    def sample(
+        self, t: ArrayLike, out: tuple[Array, Array, Array] | None = None
+    ) -> tuple[Array, Array, Array]:
         """Positions, velocities and accelerations at the times ``t``.
 
         Parameters
@@ -278,6 +280,9 @@ class JointTrajectory:
         t : float or (m,) array
             Times [s], any order; outside ``[0, duration]`` the end state is held
             (position constant, ``qd = qdd = 0``).
+        out : (q, qd, qdd), optional
+            Preallocated C-contiguous float64 ``(m, n)`` arrays to fill (1-D arrays
+            only); saves the allocation when sampling repeatedly.
 
         Returns
         -------
@@ -290,11 +295,29 @@ class JointTrajectory:
         if not np.isfinite(t1).all():
             raise InputError("t: contains NaN or inf")
         m = t1.shape[0]
-        out = np.empty((3, m, self.n))
-        pp_eval(self.breaks, self.coefs, t1, out[0], out[1], out[2])
+        if out is not None:
+            if ta.ndim == 0 or len(out) != 3:
+                raise InputError("out: expected (q, qd, qdd) arrays for a 1-D t")
+            for a in out:
+                if not (
+                    isinstance(a, np.ndarray)
+                    and a.shape == (m, self.n)
+                    and a.dtype == np.float64
+                    and a.flags.c_contiguous
+                    and a.flags.writeable
+                ):
+                    raise InputError(
+                        f"out: expected writeable C-contiguous float64 arrays ({m}, {self.n})"
+                    )
+            if any(np.may_share_memory(out[i], out[k]) for i, k in ((0, 1), (0, 2), (1, 2))):
+                raise InputError("out: the three arrays must not overlap")
+            pp_eval(self.breaks, self.coefs, t1, out[0], out[1], out[2])
+            return out[0], out[1], out[2]
+        buf = np.empty((3, m, self.n))
+        pp_eval(self.breaks, self.coefs, t1, buf[0], buf[1], buf[2])
         if ta.ndim == 0:
-            return out[0, 0], out[1, 0], out[2, 0]
-        return out[0], out[1], out[2]
+            return buf[0, 0], buf[1, 0], buf[2, 0]
+        return buf[0], buf[1], buf[2]
 
     # ------------------------------------------------------------------ analysis
 
