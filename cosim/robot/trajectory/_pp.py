@@ -28,9 +28,12 @@ standing arm, not an extrapolation).
 Kernels
 -------
 :func:`pp_eval_one` evaluates one time into ``(n,)`` output vectors and :func:`pp_eval`
-evaluates an array of times into ``(m, n)`` outputs by calling it; both are
-``numba.njit(cache=True)`` functions of plain arrays, so a compiled tick loop (the
-planner block) can call them directly with preallocated outputs.
+an array of times into ``(m, n)`` outputs; both locate the piece, form the powers of the
+local time and evaluate the polynomial with the same three compiled helpers
+(``_locate``, ``_powers``, ``_poly5``). They are ``numba.njit(cache=True)`` functions of
+plain arrays, so a compiled tick loop (the planner block) can call them directly with
+preallocated outputs, e.g. ``pp_eval_one(traj.breaks, traj.coefs, t, q, qd, qdd)``.
+Times must be finite (the Python :meth:`JointTrajectory.sample` checks them).
 """
 
 from __future__ import annotations
@@ -206,8 +209,8 @@ class JointTrajectory:
         kind: str = "piecewise",
         waypoint_times: ArrayLike | None = None,
     ):
-        b = np.ascontiguousarray(breaks, dtype=np.float64)
-        c = np.ascontiguousarray(coefs, dtype=np.float64)
+        b = np.array(breaks, dtype=np.float64)  # copies: the arrays are frozen below
+        c = np.array(coefs, dtype=np.float64)
         if b.ndim != 1 or b.shape[0] < 2:
             raise InputError(f"breaks: expected shape (S+1,) with S >= 1, got {b.shape}")
         bad_shape = c.ndim != 3 or c.shape[0] != b.shape[0] - 1 or c.shape[2] < 1
