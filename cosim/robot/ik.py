@@ -183,7 +183,7 @@ def _transform_error(name: str, code: int, value: float) -> InputError:
 
 def check_transform(T: object, name: str = "T") -> Array:
     """``T`` as a float ``(4, 4)`` array, or InputError naming ``name`` (module docstring)."""
-    T = np.asarray(T, dtype=np.float64)
+    T = np.ascontiguousarray(T, dtype=np.float64)
     if T.shape != (4, 4):
         raise InputError(f"{name}: expected a 4x4 transform, got shape {T.shape}")
     code, value = transform_status(T)
@@ -547,10 +547,10 @@ def ik(
         ``T`` not a finite rigid 4x4 transform, ``q0`` of the wrong shape, not finite or
         outside the limits, or invalid options.
     """
-    Tt = np.asarray(T, dtype=np.float64)
+    Tt = np.ascontiguousarray(T, dtype=np.float64)
     if Tt.shape != (4, 4):
         raise InputError(f"T: expected a 4x4 transform, got shape {Tt.shape}")
-    q0a = np.asarray(q0, dtype=np.float64)
+    q0a = np.ascontiguousarray(q0, dtype=np.float64)
     if q0a.shape != (model.n,):
         raise InputError(f"q0: expected shape ({model.n},), got {q0a.shape}")
     if not (tol_position > 0 and tol_orientation > 0 and max_iterations >= 1 and restarts >= 0
@@ -632,7 +632,7 @@ def ik_all(
         Solutions may lie outside the joint limits (see :func:`ik_best`).
     """
     g = ur_geometry(model)
-    Ts = np.asarray(T, dtype=np.float64)
+    Ts = np.ascontiguousarray(T, dtype=np.float64)
     single = Ts.shape == (4, 4)
     if not single and not (Ts.ndim == 3 and Ts.shape[1:] == (4, 4)):
         raise InputError(f"T: expected shape (4, 4) or (N, 4, 4), got {Ts.shape}")

@@ -39,7 +39,10 @@ __all__ = [
     "fk_batch_kernel",
     "fk_kernel",
     "frames",
+    "frames_batch_kernel",
+    "frames_kernel",
     "jacobian",
+    "jacobian_batch_kernel",
     "jacobian_kernel",
     "manipulability",
     "pose_error",
@@ -187,6 +190,27 @@ def jacobian_kernel(chain: Array, q: Array, J: Array, T: Array) -> bool:
 
 
 @njit(cache=True)
+def frames_batch_kernel(chain: Array, q: Array, out: Array) -> int:
+    """:func:`frames_kernel` over ``q`` (N, n) into ``out`` (N, n + 1, 4, 4); returns -1 or
+    the first non-finite row."""
+    for k in range(q.shape[0]):
+        if not frames_kernel(chain, q[k], out[k]):
+            return k
+    return -1
+
+
+@njit(cache=True)
+def jacobian_batch_kernel(chain: Array, q: Array, J: Array) -> int:
+    """:func:`jacobian_kernel` over ``q`` (N, n) into ``J`` (N, 6, n); returns -1 or the
+    first non-finite row."""
+    T = np.empty((4, 4))
+    for k in range(q.shape[0]):
+        if not jacobian_kernel(chain, q[k], J[k], T):
+            return k
+    return -1
+
+
+@njit(cache=True)
 def rotation_angle(Ra: Array, Rb: Array) -> float:
     """Angle [rad] of ``R = Ra.T @ Rb`` by ``atan2(|vee(R - R.T)| / 2, (tr R - 1) / 2)``.
 
@@ -229,7 +253,8 @@ def _pose_error_batch(Ta: Array, Tb: Array, pos: Array, ori: Array) -> bool:
 
 
 def _as_q(model: ArmModel, q: object, name: str = "q") -> Array:
-    q = np.asarray(q, dtype=np.float64)
+    # contiguous, so that the kernels keep their one compiled ('C' layout) specialisation
+    q = np.ascontiguousarray(q, dtype=np.float64)
     n = model.n
     if q.shape == (n,) or (q.ndim == 2 and q.shape[1] == n):
         return q
@@ -261,7 +286,7 @@ def fk(model: ArmModel, q: object) -> Array:
     InputError
         Wrong shape or a non-finite angle.
     """
-    q = np.asarray(q, dtype=np.float64)
+    q = np.ascontiguousarray(q, dtype=np.float64)
     chain = _CHAINS.get(model)
     if chain is None:
         chain = chain_arrays(model)
@@ -288,9 +313,9 @@ def frames(model: ArmModel, q: object) -> Array:
     chain = chain_arrays(model)
     qs = q.reshape(-1, model.n)
     out = np.empty((qs.shape[0], model.n + 1, 4, 4))
-    for k in range(qs.shape[0]):
-        if not frames_kernel(chain, qs[k], out[k]):
-            raise _not_finite("q", k if q.ndim == 2 else -1)
+    bad = frames_batch_kernel(chain, qs, out)
+    if bad >= 0:
+        raise _not_finite("q", bad if q.ndim == 2 else -1)
     return out[0] if q.ndim == 1 else out
 
 
@@ -305,10 +330,9 @@ def jacobian(model: ArmModel, q: object) -> Array:
     chain = chain_arrays(model)
     qs = q.reshape(-1, model.n)
     out = np.empty((qs.shape[0], 6, model.n))
-    T = np.empty((4, 4))
-    for k in range(qs.shape[0]):
-        if not jacobian_kernel(chain, qs[k], out[k], T):
-            raise _not_finite("q", k if q.ndim == 2 else -1)
+    bad = jacobian_batch_kernel(chain, qs, out)
+    if bad >= 0:
+        raise _not_finite("q", bad if q.ndim == 2 else -1)
     return out[0] if q.ndim == 1 else out
 
 
@@ -338,8 +362,8 @@ def pose_error(T_a: object, T_b: object) -> tuple[float, float] | tuple[Array, A
     ``T_a`` and ``T_b`` are ``(4, 4)`` (floats returned) or ``(N, 4, 4)`` (arrays ``(N,)``);
     one of them may be a single pose broadcast against a batch.
     """
-    Ta = np.asarray(T_a, dtype=np.float64)
-    Tb = np.asarray(T_b, dtype=np.float64)
+    Ta = np.ascontiguousarray(T_a, dtype=np.float64)
+    Tb = np.ascontiguousarray(T_b, dtype=np.float64)
     for name, T in (("T_a", Ta), ("T_b", Tb)):
         if T.ndim not in (2, 3) or T.shape[-2:] != (4, 4):
             raise InputError(f"{name}: expected shape (4, 4) or (N, 4, 4), got {T.shape}")

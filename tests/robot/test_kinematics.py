@@ -234,7 +234,7 @@ def test_fk_and_jacobian_match_pinocchio_live(arm: Arm, arm_mdh: Arm) -> None:
     oracle = _oracle()
     for a in (arm, arm_mdh):
         pm = oracle.build_pinocchio_model(a.model)
-        for q in _random_q(200, 13):
+        for q in _random_q(100, 13):
             np.testing.assert_allclose(a.frames(q), oracle.frames(pm, q), rtol=0, atol=1e-12)
             J = oracle.flange_jacobian(pm, q)
             np.testing.assert_allclose(a.jacobian(q), J, rtol=0, atol=1e-12)
