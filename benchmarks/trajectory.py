@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +50,10 @@ Q_A = np.array([0.3, -1.2, 1.4, -1.6, 1.2, 0.4])
 
 
 @njit(cache=True)
-def _tick_loop(breaks, coefs, t, q, qd, qdd):  # type: ignore[no-untyped-def]
+def _tick_loop(
+    breaks: np.ndarray, coefs: np.ndarray, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+    qdd: np.ndarray,
+) -> float:  # fmt: skip
     """What a compiled planner block does: one pp_eval_one per tick into its buffers."""
     acc = 0.0
     for k in range(t.shape[0]):
@@ -78,7 +82,7 @@ def part1(rows: list[list[str]]) -> float:
     ref = PPoly(traj.coefs[:, ::-1, :].transpose(1, 0, 2), traj.breaks)
     dref, ddref = ref.derivative(1), ref.derivative(2)
 
-    def discard(fn):  # type: ignore[no-untyped-def]
+    def discard(fn: Callable[[], object]) -> Callable[[], None]:
         """Time ``fn`` without keeping its result (freed memory is reused)."""
 
         def run() -> None:
