@@ -29,17 +29,19 @@ vanishing at convergence down to the floor ``λ_floor``), scales ``Δq`` so that
 if ``E`` decreases (then ``μ`` is halved, not below 1); otherwise ``μ`` grows eightfold and
 the step is retried. An attempt ends when the tolerances are met, after
 ``max_iterations`` iterations, when stalled (12 rejections in a row, or ``E`` not halved
-over 10 iterations: a local minimum, typically the stretched elbow q3 = 0 reaching for a
-target on the other shoulder side, or a joint limit), or on a non-finite value. Failed
+over 10 iterations while ``E > 1e-10``: a local minimum, typically the stretched elbow
+q3 = 0 reaching for a target on the other shoulder side, or a joint limit; closer to the
+target slow progress is allowed to go on, as near singular targets), or on a non-finite
+value. Failed
 attempts restart from configurations drawn uniformly within the joint limits (clipped to
 ±π) by ``np.random.default_rng(seed)`` (:func:`restart_configurations`); the attempt that
 converged, else the one with the least ``E``, is returned.
 
 Defaults (``w = 0.2`` m/rad, ``λ_floor = 1e-12``, ``max_step = 0.5`` rad, 100 iterations
-per attempt, 20 restarts) were tuned on 1,000 random UR5e targets from one fixed seed
+per attempt, 40 restarts) were tuned on random UR5e targets from one fixed seed
 configuration: about 20 iterations on average, 10 % of the targets need a restart (those
-near the workspace boundary or a singular pose), none fail. A larger floor slows the
-final convergence near singular targets (where ``σ_min² ~ λ_floor``).
+near the workspace boundary or a singular pose), and about 1 in 40,000 fails. A larger
+floor slows the final convergence near singular targets (where ``σ_min² ~ λ_floor``).
 """
 
 from __future__ import annotations
@@ -338,7 +340,7 @@ def _dls_attempt(
             status = _STALLED
             break
         if it % 10 == 0 and it > 0:
-            if 0.5 * E_mark < E:
+            if 0.5 * E_mark < E and E > 1e-10:
                 status = _STALLED
                 break
             E_mark = E
@@ -502,7 +504,7 @@ def ik(
     tol_position: float = 1e-10,
     tol_orientation: float = 1e-9,
     max_iterations: int = 100,
-    restarts: int = 20,
+    restarts: int = 40,
     seed: int = 0,
     orientation_weight: float = 0.2,
     damping_floor: float = 1e-12,
