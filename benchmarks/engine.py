@@ -1,0 +1,649 @@
+"""Engine benchmark: the co-simulation master against an inline loop and its peers.
+
+Run from the repository root (about 2-3 minutes on 2 cores; never run by the tests)::
+
+    python benchmarks/engine.py
+
+Part 1 — a single-joint loop, 10 s at 1 kHz (10,001 ticks), built with the API::
+
+    ref = Step  ->  err = Sum("+-")  ->  ctl = TransferFunction  ->  plant = TransferFunction
+                         ^-------------------------------------------------------'
+
+    C(s) = (kd s + kp) / (tf s + 1)      kd = 2, kp = 10, tf = 0.01 s (PD, filtered)
+    P(s) = 1 / (J s^2 + b s)             J = 0.05, b = 1 (an inertia with viscous friction)
+
+timed through the compiled engine (warm; the one-off compile and the cached load of a
+fresh process are measured in subprocesses with temporary ``COSIM_CACHE_DIR`` /
+``NUMBA_CACHE_DIR``, once more with ``OPENBLAS_NUM_THREADS=1``), the
+interpreted engine, a hand-written inline Python loop of the same arithmetic (the blocks'
+own zero-order-hold matrices from ``kernel_params``, the same gauss-seidel order; its
+output must equal the engine's), bdsim 1.4 on the same diagram (continuous blocks
+integrated by ``solve_ivp``; bdsim has no fixed-step solver, so it runs RK45 with
+``max_step`` = 1 ms and, separately, with its default ``max_step`` = T/100, both
+reporting on a 1 ms grid), and python-control's ``forced_response`` and
+``input_output_response`` of the loop discretised with zero-order hold.
+
+Part 2 — engine overhead per block per tick: a Constant feeding a chain of B
+pass-through blocks (Gain, k = 1) for B in {1, 10, 50}, through both engines, and a chain
+of trivial Python blocks (``outputs`` copies u to y) through the interpreted engine. The
+overhead is ``(t(B) - t(1)) / ((B - 1) * ticks)`` and the least-squares slope of t(B),
+from the loop time the master reports (``metadata["wall_time_s"]``: initialize + tick
+loop, without the per-run set-up).
+
+A diagnostic table shows where the interpreted engine's time goes: the cost of one
+``outputs()`` / ``advance()`` call per block, of its kernel called through numba's
+dispatcher, and of the same compiled function called directly (``entry_point``).
+
+Targets (issue 5): engine <= 3x the inline loop, >= 50x faster than bdsim, <= 2 µs per
+block per tick. Every time printed is a median of repeated runs in this one process. The
+first run on a machine also compiles the chains' loops (about 15 s for B = 50, once; they
+are cached in ``$COSIM_CACHE_DIR``, default ``~/.cache/cosim``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from _common import Timing, fmt_time, measure, median, table
+from numpy.typing import NDArray
+
+from cosim.blocks.continuous import TransferFunction
+from cosim.blocks.math import Gain, Sum
+from cosim.blocks.sources import TIME_EPS, Constant, Step
+from cosim.core.block import Block, KernelBlock
+from cosim.core.diagram import Diagram, Settings
+from cosim.core.master import simulate
+from cosim.core.results import Results
+
+Array = NDArray[np.float64]
+
+T_END = 10.0  # [s]
+DT = 1e-3  # [s]
+TICKS = round(T_END / DT) + 1  # k = 0 .. n: 10,001
+KP, KD, TF = 10.0, 2.0, 0.01  # controller C(s) = (kd s + kp) / (tf s + 1)
+J, B_VISC = 0.05, 1.0  # plant P(s) = 1 / (J s^2 + b s)
+CHAIN = (1, 10, 50)
+SIGNALS = ("ref.y", "plant.y", "err.y", "ctl.y")
+COMMAND = "python benchmarks/engine.py"
+
+
+# ---------------------------------------------------------------------------- diagrams
+
+
+def single_joint_loop() -> Diagram:
+    """Step reference -> PD with filter -> second-order plant, unity feedback."""
+    d = Diagram("single-joint", settings=Settings(t_end=T_END, dt=DT))
+    d.add(
+        Step("ref", time=0.0, before=0.0, after=1.0),
+        Sum("err", signs="+-"),
+        TransferFunction("ctl", num=[KD, KP], den=[TF, 1.0]),
+        TransferFunction("plant", num=[1.0], den=[J, B_VISC, 0.0]),
+    )
+    for c in ("ref.y -> err.u1", "plant.y -> err.u2", "err.y -> ctl.u", "ctl.y -> plant.u"):
+        d.connect(c)
+    return d
+
+
+class Copy(Block):
+    """A trivial Python block: ``y = u`` (width 1, direct feedthrough).
+
+    ====  =========  =====  ====
+    port  direction  width  unit
+    ====  =========  =====  ====
+    u     in         1      any
+    y     out        1      u's
+    ====  =========  =====  ====
+    """
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.u = self.declare_input("u", 1)
+        self.y = self.declare_output("y", 1, feedthrough=True)
+
+    def outputs(self, k: int, t: float) -> None:
+        self.y.value[:] = self.u.value
+
+
+def chain(n_blocks: int, python: bool = False) -> Diagram:
+    """``Constant -> b0 -> b1 -> ... -> b{B-1}`` of Gain(k=1) or :class:`Copy` blocks."""
+    d = Diagram(f"chain-{n_blocks}", settings=Settings(t_end=T_END, dt=DT))
+    make: Callable[[str], Block] = Copy if python else (lambda name: Gain(name, k=1.0))
+    d.add(Constant("c", value=1.0), *(make(f"b{i}") for i in range(n_blocks)))
+    d.connect("c.y -> b0.u")
+    for i in range(1, n_blocks):
+        d.connect(f"b{i - 1}.y -> b{i}.u")
+    return d
+
+
+# ---------------------------------------------------------------------------- baselines
+
+
+def inline_loop(d: Diagram) -> Callable[[], dict[str, list[float]]]:
+    """A hand-written loop of the engine's arithmetic for :func:`single_joint_loop`.
+
+    Scalar Python floats, the blocks' own discretised matrices (``kernel_params``), the
+    plan's gauss-seidel order (ref, plant, err, ctl; then advance plant and ctl with the
+    inputs of the tick) and the kernels' order of floating-point operations, so its
+    output should equal the engine's bit for bit. Records the four outputs every tick.
+    """
+    d.build()  # setup: resolves widths, fills the source's parameter vectors
+    ref, ctl, plant = d["ref"], d["ctl"], d["plant"]
+    assert isinstance(ref, Step)
+    assert isinstance(ctl, TransferFunction)
+    assert isinstance(plant, TransferFunction)
+    s_time, s_before, s_after = (float(v[0]) for v in ref.kernel_params(DT))
+    cA, cB, cC, cD, _ = ctl.kernel_params(DT)
+    pA, pB, pC, pD, _ = plant.kernel_params(DT)
+    assert cA.shape == (1, 1)
+    assert pA.shape == (2, 2)
+    ca, cb, cc, cd = float(cA[0, 0]), float(cB[0]), float(cC[0]), float(cD[0])
+    a00, a01, a10, a11 = (float(v) for v in pA.ravel())
+    b0, b1, c0, c1, dp = float(pB[0]), float(pB[1]), float(pC[0]), float(pC[1]), float(pD[0])
+    threshold = s_time - TIME_EPS * abs(s_time)
+    n, t0, dt = TICKS - 1, 0.0, DT
+
+    def run() -> dict[str, list[float]]:
+        rec_r, rec_y, rec_e, rec_u = [0.0] * TICKS, [0.0] * TICKS, [0.0] * TICKS, [0.0] * TICKS
+        x0 = x1 = xc = 0.0
+        u = 0.0  # ctl.y of the previous tick: what plant's (zero) feedthrough term reads
+        for k in range(TICKS):
+            t = t0 + k * dt
+            r = s_after if t >= threshold else s_before
+            y = dp * u + c0 * x0 + c1 * x1
+            e = r - y
+            u = cd * e + cc * xc
+            rec_r[k], rec_y[k], rec_e[k], rec_u[k] = r, y, e, u
+            if k == n:
+                break
+            x0, x1 = b0 * u + a00 * x0 + a01 * x1, b1 * u + a10 * x0 + a11 * x1
+            xc = cb * e + ca * xc
+        return {"ref.y": rec_r, "plant.y": rec_y, "err.y": rec_e, "ctl.y": rec_u}
+
+    return run
+
+
+def bdsim_loop(max_step: float | None) -> Callable[[], Array]:
+    """bdsim 1.4: the same diagram with STEP, SUM, LTI_SISO; returns plant y on the grid."""
+    import bdsim
+
+    sim = bdsim.BDSim(
+        banner=False, toolboxes=False, sysargs=False, graphics=False, progress=False, quiet=True
+    )
+    bd = sim.blockdiagram()
+    ref = bd.STEP(T=0.0)
+    err = bd.SUM("+-")
+    ctl = bd.LTI_SISO([KD, KP], [TF, 1.0])
+    plant = bd.LTI_SISO([1.0], [J, B_VISC, 0.0])
+    bd.connect(ref, err[0])
+    bd.connect(plant, err[1])
+    bd.connect(err, ctl)
+    bd.connect(ctl, plant)
+    bd.compile(report=False)
+    kwargs: dict[str, Any] = {"dt": DT}
+    if max_step is not None:
+        kwargs["max_step"] = max_step
+
+    def run() -> Array:
+        out = sim.run(bd, T=T_END, watch=[plant], **kwargs)
+        assert out.t.shape == (TICKS,), out.t.shape
+        return np.asarray(out.y)[:, 0]
+
+    return run
+
+
+def control_references(time_: Array) -> dict[str, Callable[[], Array]]:
+    """python-control: the loop discretised with zero-order hold, and the continuous loop."""
+    import control
+
+    C = control.tf([KD, KP], [TF, 1.0])
+    P = control.tf([1.0], [J, B_VISC, 0.0])
+    Cd, Pd = control.sample_system(C, DT, "zoh"), control.sample_system(P, DT, "zoh")
+    closed_d = control.feedback(Pd * Cd, 1)
+    ctl = control.ss(Cd, inputs="e", outputs="u", name="ctl")
+    plant = control.ss(Pd, inputs="u", outputs="y", name="plant")
+    err = control.summing_junction(inputs=["r", "-y"], output="e", dt=DT)
+    loop_io = control.interconnect([ctl, plant, err], inputs="r", outputs="y")
+    closed_c = control.feedback(P * C, 1)
+    U = np.ones_like(time_)
+
+    def forced() -> Array:
+        return np.asarray(control.forced_response(closed_d, T=time_, U=U).outputs)
+
+    def io() -> Array:
+        return np.asarray(control.input_output_response(loop_io, T=time_, U=U).outputs)
+
+    def continuous() -> Array:
+        return np.asarray(control.forced_response(closed_c, T=time_, U=U).outputs)
+
+    return {"forced": forced, "io": io, "continuous": continuous}
+
+
+# ---------------------------------------------------------------------------- compile cost
+
+
+def _child() -> None:
+    """In a fresh process: time the first, second and later compiled runs; print JSON."""
+    from cosim.core import compiled
+
+    d = single_joint_loop()
+    plan = d.build()
+    before = compiled.is_cached(plan, False)
+    t = time.perf_counter()
+    simulate(d, engine="compiled")
+    first = time.perf_counter() - t
+    t = time.perf_counter()
+    simulate(d, engine="compiled")
+    second = time.perf_counter() - t
+    warm = measure(lambda: simulate(d, engine="compiled"), repeats=7, warmup=0)
+    after = compiled.is_cached(plan, False)
+    auto = simulate(d).metadata["engine"]
+    out = {"first": first, "second": second, "warm": warm.median}
+    print(json.dumps({**out, "cached_before": before, "cached_after": after, "auto": auto}))
+
+
+def compile_costs() -> list[tuple[str, dict[str, Any]]]:
+    """Fresh processes: fully cold, cold loop (kernels cached by numba), cached load."""
+    script = os.path.abspath(__file__)
+    rows: list[tuple[str, dict[str, Any]]] = []
+    with tempfile.TemporaryDirectory(prefix="cosim-bench-") as tmp:
+        base = {k: v for k, v in os.environ.items() if k not in ("COSIM_CACHE_DIR",)}
+        cold_numba = os.path.join(tmp, "numba")
+        scenarios = [
+            (
+                "fully cold (fresh COSIM_CACHE_DIR and NUMBA_CACHE_DIR)",
+                {"COSIM_CACHE_DIR": os.path.join(tmp, "a"), "NUMBA_CACHE_DIR": cold_numba},
+            ),
+            (
+                "cold loop (fresh COSIM_CACHE_DIR, block kernels in numba's cache)",
+                {"COSIM_CACHE_DIR": os.path.join(tmp, "b")},
+            ),
+            (
+                "cached load (the same COSIM_CACHE_DIR again)",
+                {"COSIM_CACHE_DIR": os.path.join(tmp, "b")},
+            ),
+            (
+                "cached load, OPENBLAS_NUM_THREADS=1",
+                {"COSIM_CACHE_DIR": os.path.join(tmp, "b"), "OPENBLAS_NUM_THREADS": "1"},
+            ),
+        ]
+        for label, extra in scenarios:
+            env = {**base, **extra}  # a NUMBA_CACHE_DIR of ours is kept: kernels cached
+            t = time.perf_counter()
+            proc = subprocess.run(
+                [sys.executable, script, "--child"], env=env, capture_output=True, text=True
+            )
+            wall = time.perf_counter() - t
+            if proc.returncode != 0:
+                raise RuntimeError(f"child '{label}' failed:\n{proc.stderr}")
+            data = json.loads(proc.stdout.strip().splitlines()[-1])
+            rows.append((label, {**data, "process": wall}))
+    return rows
+
+
+# ---------------------------------------------------------------------------- measurements
+
+
+def _loop_time(t: Timing) -> float:
+    """Median of the loop time the master reports for each timed run [s]."""
+    return median([r.metadata["wall_time_s"] for r in t.results])
+
+
+def _max_diff(a: Array | list[float], b: Array | list[float]) -> float:
+    return float(np.max(np.abs(np.asarray(a, dtype=float).ravel() - np.asarray(b).ravel())))
+
+
+def _ratio(x: float) -> str:
+    return f"{x:,.0f}x" if x >= 100 else f"{x:.3g}x"
+
+
+def _verdict(ok: bool) -> str:
+    return "meets" if ok else "MISSES"
+
+
+def _row(what: str, t: Timing, inline: float, note: str = "") -> list[str]:
+    ratio = _ratio(t.median / inline)
+    return [what, fmt_time(t.median), fmt_time(t.best), str(t.n), ratio, note]
+
+
+class Part1:
+    """The single-joint loop through both engines, the inline loop and the peers."""
+
+    def __init__(self, repeats: int, slow: int, peers: bool):
+        d = single_joint_loop()
+        self.d = d
+        t = time.perf_counter()
+        first = simulate(d, engine="interpreted")
+        self.first_interpreted = time.perf_counter() - t
+        t = time.perf_counter()
+        simulate(d, engine="compiled")
+        self.first_compiled = time.perf_counter() - t
+        self.compiled = measure(lambda: simulate(d, engine="compiled"), repeats=repeats)
+        self.interpreted = measure(lambda: simulate(d, engine="interpreted"), repeats=repeats)
+        self.auto = simulate(d).metadata["engine"]
+        # the per-run set-up: every block's kernel_params (TransferFunction: scipy expm),
+        # timed right after a run, when it is paid in simulate()
+        setup = []
+        for _ in range(repeats):
+            simulate(d, engine="compiled")
+            t = time.perf_counter()
+            for b in d.build().order:
+                assert isinstance(b, KernelBlock)
+                b.kernel_params(DT)
+            setup.append(time.perf_counter() - t)
+        self.kernel_params = median(setup)
+        self.inline = measure(inline_loop(single_joint_loop()), repeats=repeats)
+        rc: Results = self.compiled.results[-1]
+        ri: Results = self.interpreted.results[-1]
+        same = np.array_equal(rc.data, ri.data) and np.array_equal(rc.data, first.data)
+        rec = self.inline.results[-1]
+        self.checks = [
+            ["compiled == interpreted (all recorded signals, bitwise)", str(bool(same))],
+            [
+                "inline loop vs engine, max |diff| over the 4 outputs",
+                f"{max(_max_diff(rec[s], rc[s]) for s in SIGNALS):.3g}",
+            ],
+        ]
+        self.y = rc["plant.y"][:, 0]
+        self.peer_rows: list[list[str]] = []
+        self.bdsim: dict[str, float] = {}
+        if peers:
+            self._peers(rc.time, repeats, slow)
+
+    def _peers(self, time_: Array, repeats: int, slow: int) -> None:
+        refs = control_references(time_)
+        y_cont = refs["continuous"]()
+        forced = measure(refs["forced"], repeats=repeats)
+        io = measure(refs["io"], repeats=slow, warmup=0)
+        self.checks += [
+            [
+                "engine vs continuous-time loop (ZOH coupling error, O(dt))",
+                f"{_max_diff(self.y, y_cont):.3g}",
+            ],
+            [
+                "python-control forced_response (ZOH) vs engine",
+                f"{_max_diff(forced.results[-1], self.y):.3g}",
+            ],
+            [
+                "python-control input_output_response (ZOH) vs engine",
+                f"{_max_diff(io.results[-1], self.y):.3g}",
+            ],
+        ]
+        inline = self.inline.median
+        try:
+            runs = [
+                ("bdsim 1.4, RK45, max_step = 1 ms", bdsim_loop(DT)),
+                ("bdsim 1.4, RK45, default max_step = T/100", bdsim_loop(None)),
+            ]
+        except ImportError:
+            self.peer_rows.append(["bdsim", "not installed", "", "", "", ""])
+            runs = []
+        for label, fn in runs:
+            bt = measure(fn, repeats=slow, warmup=0)
+            self.bdsim[label] = bt.median
+            note = f"vs continuous loop {_max_diff(bt.results[-1], y_cont):.2g}"
+            self.peer_rows.append(_row(label, bt, inline, note))
+        self.peer_rows.append(_row("python-control forced_response, ZOH loop", forced, inline))
+        self.peer_rows.append(
+            _row("python-control input_output_response, ZOH interconnect", io, inline)
+        )
+
+    def report(self) -> str:
+        inline = self.inline.median
+        loop_c, loop_i = _loop_time(self.compiled), _loop_time(self.interpreted)
+        rows = [
+            _row(
+                "cosim compiled (warm), simulate()",
+                self.compiled,
+                inline,
+                f"loop only {fmt_time(loop_c)}",
+            ),
+            _row(
+                "cosim interpreted, simulate()",
+                self.interpreted,
+                inline,
+                f"loop only {fmt_time(loop_i)}",
+            ),
+            _row("inline Python loop (same arithmetic)", self.inline, inline),
+            *self.peer_rows,
+        ]
+        headers = ["single-joint loop, 10,001 ticks", "median", "best", "n", "/ inline", "note"]
+        return "\n".join(
+            [
+                "PART 1 — single-joint loop: step -> PD+filter -> 1/(J s^2 + b s), 10 s at 1 kHz",
+                table(headers, rows),
+                "",
+                f"first calls in this process: interpreted {fmt_time(self.first_interpreted)}, "
+                f"compiled {fmt_time(self.first_compiled)} (compiles unless the loop is cached "
+                f"in $COSIM_CACHE_DIR, default ~/.cache/cosim); engine='auto' chose "
+                f"{self.auto!r}",
+                f"per tick: interpreted {fmt_time(loop_i / TICKS)} (4 outputs + 2 advance "
+                f"calls), compiled {fmt_time(loop_c / TICKS)}",
+                f"compiled, per-run set-up (simulate() - loop): "
+                f"{fmt_time(self.compiled.median - loop_c)}; the 4 blocks' kernel_params "
+                f"(2 x scipy.linalg.expm) alone, right after a run: "
+                f"{fmt_time(self.kernel_params)} (scipy's OpenBLAS threads waking up: see "
+                f"the OPENBLAS_NUM_THREADS=1 process below)",
+            ]
+        )
+
+
+def compile_report(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    body = [
+        [
+            label,
+            fmt_time(r["first"]),
+            fmt_time(r["second"]),
+            fmt_time(r["warm"]),
+            fmt_time(r["process"]),
+            f"{r['cached_before']}/{r['cached_after']}",
+            r["auto"],
+        ]
+        for label, r in rows
+    ]
+    headers = [
+        "scenario",
+        "1st simulate()",
+        "2nd",
+        "warm (median 7)",
+        "process",
+        "is_cached before/after",
+        "auto",
+    ]
+    return "\n".join(
+        [
+            "compiled engine in fresh processes (subprocesses, temporary cache directories)",
+            table(headers, body),
+        ]
+    )
+
+
+#: the chains of part 2
+CHAINS: dict[str, str] = {
+    "interpreted": "Gain chain, interpreted",
+    "compiled": "Gain chain, compiled",
+    "python": "Python Copy chain, interpreted",
+}
+
+
+class Part2:
+    """Chains of B pass-through blocks: overhead per block per tick."""
+
+    def __init__(self, repeats: int):
+        self.loops: dict[str, dict[int, float]] = {k: {} for k in CHAINS}
+        self.totals: dict[str, dict[int, float]] = {k: {} for k in CHAINS}
+        for n_blocks in CHAIN:
+            for kind in CHAINS:
+                dc = chain(n_blocks, python=kind == "python")
+                engine = "compiled" if kind == "compiled" else "interpreted"
+                tm = measure(lambda dc=dc, e=engine: simulate(dc, engine=e), repeats=repeats)
+                res = tm.results[-1]
+                assert res.metadata["engine"] == engine
+                assert float(res[f"b{n_blocks - 1}.y"][-1, 0]) == 1.0
+                self.loops[kind][n_blocks] = _loop_time(tm)
+                self.totals[kind][n_blocks] = tm.median
+        self.diffs: dict[str, dict[int, float]] = {}
+        self.slope: dict[str, float] = {}
+        for kind, by_b in self.loops.items():
+            self.diffs[kind] = {b: (by_b[b] - by_b[1]) / ((b - 1) * TICKS) for b in CHAIN[1:]}
+            fit = np.polyfit(list(CHAIN), [by_b[b] for b in CHAIN], 1)
+            self.slope[kind] = float(fit[0]) / TICKS
+
+    def report(self) -> str:
+        rows = []
+        for kind, label in CHAINS.items():
+            times = [
+                f"{fmt_time(self.loops[kind][b])} ({fmt_time(self.totals[kind][b])})" for b in CHAIN
+            ]
+            diffs = [fmt_time(self.diffs[kind][b]) for b in CHAIN[1:]]
+            rows.append([label, *times, *diffs, fmt_time(self.slope[kind])])
+        headers = ["chain", *(f"B={b}" for b in CHAIN)]
+        headers += [f"(t(B)-t(1))/((B-1) ticks), B={b}" for b in CHAIN[1:]] + ["slope"]
+        return "\n".join(
+            [
+                "PART 2 — engine overhead: Constant -> chain of B pass-through blocks, "
+                f"{TICKS:,} ticks",
+                "loop time (whole simulate() call in parentheses); overhead per block per "
+                "tick from the loop times",
+                table(headers, rows),
+            ]
+        )
+
+
+def call_costs(d: Diagram, calls: int = 20_000) -> str:
+    """Where the interpreted engine's time goes: the cost of one call per block.
+
+    After a run the blocks stay bound to the run's buffers, so their lifecycle methods and
+    kernels can be called alone. ``entry_point`` is the compiled function numba's
+    dispatcher picks after typing the arguments (numba internals, diagnostic only).
+    """
+    import numba
+
+    def per_call(fn: Callable[[], Any]) -> str:
+        fn()
+        t = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        return fmt_time((time.perf_counter() - t) / calls)
+
+    simulate(d, engine="interpreted")
+    rows = []
+    for b in d.build().order:
+        assert isinstance(b, KernelBlock)
+        out, adv = b.kernels()
+        args = (1e-3, b._P, b._x, b._src, b._ui, b._y)
+        sig = tuple(numba.typeof(a) for a in args)
+        entry = out.overloads[sig].entry_point
+        row = [f"{b.name} ({type(b).__name__}, P: {len(b._P)} arrays)"]
+        row += [per_call(lambda b=b: b.outputs(1, 1e-3))]
+        row += [per_call(lambda out=out, a=args: out(*a))]
+        row += [per_call(lambda e=entry, a=args: e(*a))]
+        if adv is not None:
+            row += [per_call(lambda b=b: b.advance(1, 1e-3, 1e-3))]
+        else:
+            row += ["-"]
+        rows.append(row)
+    headers = ["block", "outputs()", "kernel via dispatcher", "kernel via entry_point", "advance()"]
+    return "\n".join(
+        [
+            "where the interpreted time goes: one call, per block of the single-joint loop",
+            table(headers, rows),
+        ]
+    )
+
+
+def summary(p1: Part1, p2: Part2, compile_rows: list[tuple[str, dict[str, Any]]]) -> str:
+    tc, ti, tinl = p1.compiled.median, p1.interpreted.median, p1.inline.median
+    rows = [
+        ["compiled engine / inline loop", _ratio(tc / tinl), "<= 3x", _verdict(tc <= 3 * tinl)],
+        [
+            "interpreted engine / inline loop",
+            _ratio(ti / tinl),
+            "<= 3x",
+            _verdict(ti <= 3 * tinl),
+        ],
+    ]
+    loop_c = _loop_time(p1.compiled)
+    rows.append(["compiled engine, loop only / inline loop", _ratio(loop_c / tinl), "", ""])
+    for label, r in compile_rows:
+        if "OPENBLAS_NUM_THREADS=1" in label:
+            ratio = r["warm"] / tinl
+            rows.append(
+                ["compiled, warm, OPENBLAS_NUM_THREADS=1 process / inline", _ratio(ratio), "", ""]
+            )
+    for label, tb in p1.bdsim.items():
+        short = label.removeprefix("bdsim 1.4, RK45, ")
+        for eng, te in (("compiled", tc), ("interpreted", ti)):
+            ratio = tb / te
+            rows.append(
+                [f"bdsim ({short}) / {eng}", _ratio(ratio), ">= 50x", _verdict(ratio >= 50)]
+            )
+    for kind, label in CHAINS.items():
+        slope = p2.slope[kind]
+        rows.append(
+            [
+                f"overhead per block per tick, {label}",
+                fmt_time(slope),
+                "<= 2 µs",
+                _verdict(slope <= 2e-6),
+            ]
+        )
+    for label, r in compile_rows:
+        if label.startswith(("fully cold", "cached load (")):
+            rows.append(
+                [f"1st simulate(), {label.split(' (')[0]} process", fmt_time(r["first"]), "", ""]
+            )
+    return "\n".join(
+        [
+            "SUMMARY (medians; engine times are whole simulate() calls)",
+            table(["metric", "value", "target", ""], rows),
+        ]
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every measurement and print the tables (see the module docstring)."""
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7, help="timed runs of fast cases")
+    parser.add_argument("--slow-repeats", type=int, default=3, help="timed runs of peers > 1 s")
+    parser.add_argument("--no-peers", action="store_true", help="skip bdsim and python-control")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        _child()
+        return 0
+    import numba
+
+    wall = time.perf_counter()
+    print(f"cosim engine benchmark — {COMMAND}")
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}"
+        f", {os.cpu_count()} cores, {platform.machine()}; load average "
+        f"{os.getloadavg()[0]:.2f} at start; medians of {args.repeats} runs "
+        f"({args.slow_repeats} for peers over 1 s), wall clock\n"
+    )
+    p1 = Part1(args.repeats, args.slow_repeats, not args.no_peers)
+    print(p1.report(), end="\n\n")
+    compile_rows = compile_costs()
+    print(compile_report(compile_rows), end="\n\n")
+    print("checks\n" + table(["check", "value"], p1.checks), end="\n\n")
+    print(call_costs(single_joint_loop()), end="\n\n")
+    p2 = Part2(args.repeats)
+    print(p2.report(), end="\n\n")
+    print(summary(p1, p2, compile_rows))
+    took = time.perf_counter() - wall
+    print(f"\ncommand: {COMMAND}   (this run: {took:.0f} s, load {os.getloadavg()[0]:.2f} at end)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
