@@ -306,9 +306,11 @@ def _joint_rates(
     qd: Array,
     qdd: Array,
     ok: NDArray[np.bool_],
+    w: Array,
 ) -> None:
     """``J qd = axis ṡ`` and ``J qdd = axis s̈ - J̇ qd`` for every square, regular ``J``
-    (``ok[i]`` False where ``J[i]`` is numerically singular: left to least squares)."""
+    (``ok[i]`` False where ``J[i]`` is numerically singular: left to least squares), and
+    ``w[i] = |det J[i]|`` as the product of the LU pivots."""
     m, n = qd.shape
     A = np.empty((n, n))
     b = np.empty(n)
@@ -322,6 +324,10 @@ def _joint_rates(
         ok[i] = _lu_solve(A, b, qd[i], piv)
         if not ok[i]:
             continue
+        det = 1.0
+        for k in range(n):
+            det *= A[k, k]
+        w[i] = abs(det)
         jdot_qd(J[i], qd[i], jdq)
         for r in range(n):
             b[r] = axis[r] * sdd[i] - jdq[r]
@@ -469,18 +475,20 @@ def cartesian_line(
             t=t[i],
         )
 
-    # ---- joint velocities and accelerations
-    if n == 6:
-        w = np.abs(np.linalg.det(J))
-    else:
-        w = np.sqrt(np.maximum(np.linalg.det(J @ J.transpose(0, 2, 1)), 0.0))
+    # ---- joint velocities and accelerations; manipulability |det J| (sqrt det J Jᵀ if n != 6)
     qd = np.zeros((m, n))
     qdd = np.zeros((m, n))
     ok = np.zeros(m, dtype=np.bool_)
+    w = np.zeros(m)
     if n == 6:
-        _joint_rates(J, sd, sdd, axis, qd, qdd, ok)
+        _joint_rates(J, sd, sdd, axis, qd, qdd, ok, w)
+    bad = np.flatnonzero(~ok)
+    if bad.size and n == 6:
+        w[bad] = np.abs(np.linalg.det(J[bad]))
+    elif bad.size:
+        w[bad] = np.sqrt(np.maximum(np.linalg.det(J[bad] @ J[bad].transpose(0, 2, 1)), 0.0))
     jdq = np.empty(6)
-    for k in np.flatnonzero(~ok):  # singular (or redundant) samples: least squares
+    for k in bad:  # singular (or redundant) samples: least squares
         qd[k] = np.linalg.lstsq(J[k], axis * sd[k], rcond=None)[0]
         jdot_qd(J[k], qd[k], jdq)
         qdd[k] = np.linalg.lstsq(J[k], axis * sdd[k] - jdq, rcond=None)[0]
