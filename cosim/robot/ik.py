@@ -433,9 +433,11 @@ def dls_kernel(
     total = 0
     h = 0
     attempts = 0
+    start = np.empty(n)  # one buffer, so _dls_attempt is compiled for one array type
     for s in range(S):
         attempts += 1
-        start = q0 if s == 0 else starts[s - 1]
+        for j in range(n):
+            start[j] = q0[j] if s == 0 else starts[s - 1, j]
         status, it, pe, oe, E = _dls_attempt(chain, limits[0], limits[1], Tt, start, tol_p,
                                              tol_o, max_iter, w, floor, max_step, q, hist,
                                              h)  # fmt: skip

@@ -159,23 +159,27 @@ def jacobian_kernel(chain: Array, q: Array, J: Array, T: Array) -> bool:
     """
     n = chain.shape[0]
     local = np.empty((4, 4))
-    tmp = np.empty((4, 4))
+    a = np.empty((4, 4))  # T_link[i-1], ping-pong with b
+    b = np.empty((4, 4))
     axis = np.empty((n, 3))
     point = np.empty((n, 3))
     for r in range(4):
         for c in range(4):
-            T[r, c] = 1.0 if r == c else 0.0
+            a[r, c] = 1.0 if r == c else 0.0
     for i in range(n):
         qi = q[i]
         if not math.isfinite(qi):
             return False
         pre = chain[i, 0]
         for r in range(3):
-            axis[i, r] = T[r, 0] * pre[0, 2] + T[r, 1] * pre[1, 2] + T[r, 2] * pre[2, 2]
-            point[i, r] = T[r, 0] * pre[0, 3] + T[r, 1] * pre[1, 3] + T[r, 2] * pre[2, 3] + T[r, 3]
+            axis[i, r] = a[r, 0] * pre[0, 2] + a[r, 1] * pre[1, 2] + a[r, 2] * pre[2, 2]
+            point[i, r] = a[r, 0] * pre[0, 3] + a[r, 1] * pre[1, 3] + a[r, 2] * pre[2, 3] + a[r, 3]
         joint_local(pre, qi, chain[i, 1], local)
-        rigid_mul(T, local, tmp)
-        T[:3, :] = tmp[:3, :]
+        rigid_mul(a, local, b)
+        a, b = b, a
+    for r in range(4):
+        for c in range(4):
+            T[r, c] = a[r, c]
     px, py, pz = T[0, 3], T[1, 3], T[2, 3]
     for i in range(n):
         zx, zy, zz = axis[i, 0], axis[i, 1], axis[i, 2]
