@@ -221,6 +221,20 @@ def test_unreachable_pose_gives_empty_result_with_reason(arm: Arm) -> None:
     assert "closer to the base axis than the shoulder offset" in res.reason
 
 
+def test_ik_all_with_reason_on_a_batch(arm: Arm) -> None:
+    far = np.eye(4)
+    far[:3, 3] = [1.5, 0.0, 0.2]
+    q = np.array([0.3, -1.1, 1.3, -0.7, 0.9, 0.4])
+    res = arm.ik_all(np.stack([arm.fk(q), far]), with_reason=True)
+    assert isinstance(res, list)
+    assert [len(r) for r in res] == [8, 0]
+    assert res[0].reason == ""
+    assert res[1].reason.startswith("out of reach")
+    assert res[1].q.shape == (0, 6)
+    assert res[1].branches.shape == (0, 3)
+    np.testing.assert_array_equal(res[0].q, arm.ik_all(arm.fk(q)))
+
+
 def test_ik_all_rejects_bad_input(arm: Arm) -> None:
     with pytest.raises(
         InputError, match=r"^T: expected shape \(4, 4\) or \(N, 4, 4\), got \(3, 3\)$"
