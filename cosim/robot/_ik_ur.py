@@ -31,8 +31,13 @@ Solution (in the corrected frame ``T' = B⁻¹ T F⁻¹``; x6, y6, z6, p6 its co
   solution when ``r < |d4|``);
 * ``z1 = (sin θ1, -cos θ1, 0)``: ``cos θ5 = z6 · z1``, ``sin θ5 = σ_w |(x6 · z1, y6 · z1)|``
   (wrist ``σ_w``; the norm form keeps θ5 accurate near 0);
-* ``θ6 = atan2(-(y6 · z1) / sin θ5, (x6 · z1) / sin θ5)``; when ``|sin θ5| < 1e-12`` only
-  ``θ4 + θ6`` is determined and θ6 takes the caller's value;
+* ``θ6 = atan2(-(y6 · z1) / sin θ5, (x6 · z1) / sin θ5)``; when ``|sin θ5| < 1e-12`` the
+  wrist is singular: axes 2, 3, 4 and 6 are parallel, the solutions form a one-parameter
+  family (θ6 free, θ2, θ3, θ4 following it; "only θ4 + θ6 is determined" when the wrist
+  point stays put) and θ6 takes the caller's value -- unless that puts the wrist point
+  ``p4`` (which θ6 moves on a circle of radius d5) out of the elbow's reach, in which
+  case the θ6 nearest the caller's that puts ``p4`` at distance ``max(|a2|, |a3|)`` from
+  joint 2 is used (:func:`_free_wrist_angle`);
 * ``z4 = -(sin θ6 x6 + cos θ6 y6)``, ``x4 = cos θ5 (cos θ6 x6 - sin θ6 y6) - sin θ5 z6``,
   ``p4 = p5 - d5 z4``; in the plane of links 2-3, ``u = p4 · x1``, ``v = p4_z - d1``;
 * ``cos θ3 = (u² + v² - a2² - a3²) / (2 a2 a3)`` (elbow ``σ_e``: ``sin θ3 = σ_e √(1 -
@@ -279,6 +284,44 @@ def _correct(base_inv: Array, flange_inv: Array, T: Array, out: Array) -> None:
 
 
 @njit(cache=True)
+def _free_wrist_angle(
+    u5: float,
+    v5: float,
+    xu: float,
+    xv: float,
+    yu: float,
+    yv: float,
+    d5: float,
+    m: float,
+    t6_pref: float,
+) -> float:
+    """θ6 at a singular wrist such that the wrist point is at distance ``m`` from joint 2.
+
+    In the plane of links 2-3 the wrist point is ``p + d5 (sin θ6 e_x + cos θ6 e_y)``
+    with ``p = (u5, v5)`` the wrist centre and ``e_x = (xu, xv)``, ``e_y = (yu, yv)`` the
+    (orthonormal) in-plane flange axes. ``|p + D|² = m²`` with ``|D| = |d5|`` fixes the
+    angle between ``D`` and ``p`` (clipped when ``m`` cannot be reached); of the two
+    mirror solutions the one nearest ``t6_pref`` is returned.
+    """
+    c = math.hypot(u5, v5)
+    pu, pv = (u5 / c, v5 / c) if c > 0.0 else (1.0, 0.0)
+    kappa = (m * m - c * c - d5 * d5) / (2.0 * max(c, 1e-300) * abs(d5))
+    kappa = min(1.0, max(-1.0, kappa))
+    sk = math.sqrt(1.0 - kappa * kappa)
+    sign = 1.0 if d5 > 0.0 else -1.0
+    best = t6_pref
+    gap = np.inf
+    for side in (1.0, -1.0):
+        du = sign * (kappa * pu - side * sk * pv)
+        dv = sign * (kappa * pv + side * sk * pu)
+        t6 = math.atan2(du * xu + dv * xv, du * yu + dv * yv)
+        g = abs(_wrap(t6 - t6_pref))
+        if g < gap:
+            best, gap = t6, g
+    return best
+
+
+@njit(cache=True)
 def ik_all_kernel(
     params: Array,
     base_inv: Array,
@@ -324,23 +367,34 @@ def ik_all_kernel(
         for sw in (1, -1):
             s5 = sw * h
             t5 = math.atan2(s5, c5)
-            t6 = q6 + delta[5] if h < WRIST_SINGULAR else math.atan2(-sw * yb, sw * xa)
-            c6 = math.cos(t6)
-            s6 = math.sin(t6)
-            z4x = -(s6 * x6x + c6 * y6x)
-            z4y = -(s6 * x6y + c6 * y6y)
-            z4z = -(s6 * x6z + c6 * y6z)
+            singular = h < WRIST_SINGULAR
+            t6 = q6 + delta[5] if singular else math.atan2(-sw * yb, sw * xa)
+            for attempt in range(2):
+                c6 = math.cos(t6)
+                s6 = math.sin(t6)
+                z4x = -(s6 * x6x + c6 * y6x)
+                z4y = -(s6 * x6y + c6 * y6y)
+                z4z = -(s6 * x6z + c6 * y6z)
+                p4x = p5x - d5 * z4x
+                p4y = p5y - d5 * z4y
+                p4z = p5z - d5 * z4z
+                u = p4x * c1 + p4y * s1
+                v = p4z - d1
+                c3 = (u * u + v * v - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
+                if abs(c3) <= 1.0 + REACH_TOL or not singular or attempt == 1 or d5 == 0.0:
+                    break
+                # singular wrist: axes 2, 3, 4 and 6 are parallel and θ6 moves the wrist
+                # point p4 on a circle of radius d5; the caller's θ6 leaves it out of the
+                # elbow's reach, so take the θ6 nearest it that puts p4 mid-annulus
+                t6 = _free_wrist_angle(
+                    p5x * c1 + p5y * s1, p5z - d1, x6x * c1 + x6y * s1, x6z,
+                    y6x * c1 + y6y * s1, y6z, d5, max(abs(a2), abs(a3)), t6,
+                )  # fmt: skip
+            if abs(c3) > 1.0 + REACH_TOL:
+                continue
             x4x = c5 * (c6 * x6x - s6 * y6x) - s5 * z6x
             x4y = c5 * (c6 * x6y - s6 * y6y) - s5 * z6y
             x4z = c5 * (c6 * x6z - s6 * y6z) - s5 * z6z
-            p4x = p5x - d5 * z4x
-            p4y = p5y - d5 * z4y
-            p4z = p5z - d5 * z4z
-            u = p4x * c1 + p4y * s1
-            v = p4z - d1
-            c3 = (u * u + v * v - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-            if abs(c3) > 1.0 + REACH_TOL:
-                continue
             c3 = min(1.0, max(-1.0, c3))
             t234 = math.atan2(x4z, x4x * c1 + x4y * s1)
             for se in (1, -1):

@@ -203,6 +203,25 @@ def test_wrist_singular_uses_the_given_q6(arm: Arm) -> None:
     assert np.any(np.all(_wrapdiff(sols, q) < 1e-9, axis=1))
 
 
+def test_wrist_singular_family_on_random_configurations(arm: Arm) -> None:
+    """At q5 = 0 or π axes 2, 3, 4, 6 are parallel and q6 moves the wrist point: when the
+    caller's q6 puts it out of the elbow's reach another q6 is taken, so every such pose
+    still has solutions (about 1 in 10 with q6 = 0 would otherwise have none), all exact;
+    with the generating q6 the generating configuration is among them."""
+    Q = _random_q(400, 25)
+    Q[:200, 4] = 0.0
+    Q[200:, 4] = np.pi
+    T = _fk_ref(arm.model, Q)
+    for q6 in (0.0, 2.0):
+        sols = arm.ik_all(T, q6=q6)
+        assert min(len(s) for s in sols) >= 1
+        flat = np.concatenate(sols)
+        pos, ori = _errors(_fk_ref(arm.model, flat), np.repeat(T, [len(s) for s in sols], axis=0))
+        assert max(pos.max(), ori.max()) <= 1e-10
+    for q, Tk in zip(Q[:50], T[:50], strict=True):
+        assert np.any(np.all(_wrapdiff(arm.ik_all(Tk, q6=q[5]), q) < 1e-9, axis=1))
+
+
 def test_unreachable_pose_gives_empty_result_with_reason(arm: Arm) -> None:
     far = np.eye(4)
     far[:3, 3] = [1.5, 0.0, 0.2]
