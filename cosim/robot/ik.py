@@ -621,8 +621,9 @@ def ik_all(
     T
         ``(4, 4)`` target pose, or ``(N, 4, 4)`` for a batch (rigid transforms).
     q6
-        Joint 6's angle [rad] where the wrist is singular (``sin θ5 = 0``: only
-        ``q4 + q6`` is determined).
+        Joint 6's angle [rad] where the wrist is singular (``sin θ5 = 0``: q6 is free
+        and q2, q3, q4 follow it). If this value leaves the wrist point out of the
+        elbow's reach, the nearest q6 that does not is used (:mod:`cosim.robot._ik_ur`).
     with_reason
         Return :class:`IKSolutions` (solutions, branch signs, the reason when there is
         none) instead of the bare array.
