@@ -1,9 +1,12 @@
 """Small timing helpers shared by the benchmark scripts (never imported by cosim or tests).
 
 ``measure(fn, repeats=, warmup=)`` runs ``fn()`` ``warmup`` times untimed, then
-``repeats`` times under :func:`time.perf_counter`, and returns a :class:`Timing` (median,
-best, every sample, and every return value, so that a caller can also take the median of
-something the run reports about itself). ``table(headers, rows)`` formats a plain-text
+``repeats`` times under :func:`time.perf_counter` (wall clock) and
+:func:`time.process_time` (CPU time of the process, all its threads), and returns a
+:class:`Timing` (median, best, every sample, and every return value, so that a caller can
+also take the median of something the run reports about itself). On a shared machine the
+CPU time is the steadier of the two: it does not count the time the process waits for a
+core. ``table(headers, rows)`` formats a plain-text
 table; ``fmt_time`` prints a duration with a unit that suits it. Machines are noisy
 (medians on 2 shared cores vary by ±30 %): compare numbers taken in one process run.
 
@@ -26,6 +29,7 @@ class Timing:
 
     times: tuple[float, ...]
     results: tuple[Any, ...] = field(repr=False, default=())
+    cpu: tuple[float, ...] = ()  # process CPU time of each sample [s]
 
     @property
     def median(self) -> float:
@@ -36,6 +40,11 @@ class Timing:
     def best(self) -> float:
         """Fastest sample [s]."""
         return min(self.times)
+
+    @property
+    def cpu_median(self) -> float:
+        """Median of the CPU-time samples [s] (nan if none were taken)."""
+        return statistics.median(self.cpu) if self.cpu else float("nan")
 
     @property
     def n(self) -> int:
@@ -49,19 +58,21 @@ def measure(fn: Callable[[], Any], *, repeats: int = 5, warmup: int = 1) -> Timi
     Returns
     -------
     Timing
-        ``times`` (repeats,) in seconds and the ``results`` of the timed calls.
+        ``times`` and ``cpu`` (repeats,) in seconds and the ``results`` of the timed calls.
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     for _ in range(warmup):
         fn()
-    times, results = [], []
+    times, cpu, results = [], [], []
     for _ in range(repeats):
+        c = time.process_time()
         t = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
         results.append(out)
-    return Timing(tuple(times), tuple(results))
+    return Timing(tuple(times), tuple(results), tuple(cpu))
 
 
 def median(values: Sequence[float]) -> float:

@@ -302,6 +302,11 @@ def _max_diff(a: Array | list[float], b: Array | list[float]) -> float:
     return float(np.max(np.abs(np.asarray(a, dtype=float).ravel() - np.asarray(b).ravel())))
 
 
+def _slope(by_b: dict[int, float]) -> float:
+    """Least-squares slope of a time over the chain length B, per tick [s]."""
+    return float(np.polyfit(list(by_b), list(by_b.values()), 1)[0]) / TICKS
+
+
 def _ratio(x: float) -> str:
     return f"{x:,.0f}x" if x >= 100 else f"{x:.3g}x"
 
@@ -310,9 +315,18 @@ def _verdict(ok: bool) -> str:
     return "meets" if ok else "MISSES"
 
 
-def _row(what: str, t: Timing, inline: float, note: str = "") -> list[str]:
-    ratio = _ratio(t.median / inline)
-    return [what, fmt_time(t.median), fmt_time(t.best), str(t.n), ratio, note]
+def _row(what: str, t: Timing, inline: Timing, note: str = "") -> list[str]:
+    wall, cpu = _ratio(t.median / inline.median), _ratio(t.cpu_median / inline.cpu_median)
+    return [
+        what,
+        fmt_time(t.median),
+        fmt_time(t.best),
+        fmt_time(t.cpu_median),
+        str(t.n),
+        wall,
+        cpu,
+        note,
+    ]
 
 
 class Part1:
@@ -355,7 +369,7 @@ class Part1:
         ]
         self.y = rc["plant.y"][:, 0]
         self.peer_rows: list[list[str]] = []
-        self.bdsim: dict[str, float] = {}
+        self.bdsim: dict[str, Timing] = {}
         if peers:
             self._peers(rc.time, repeats, slow)
 
@@ -378,18 +392,18 @@ class Part1:
                 f"{_max_diff(io.results[-1], self.y):.3g}",
             ],
         ]
-        inline = self.inline.median
+        inline = self.inline
         try:
             runs = [
                 ("bdsim 1.4, RK45, max_step = 1 ms", bdsim_loop(DT)),
                 ("bdsim 1.4, RK45, default max_step = T/100", bdsim_loop(None)),
             ]
         except ImportError:
-            self.peer_rows.append(["bdsim", "not installed", "", "", "", ""])
+            self.peer_rows.append(["bdsim", "not installed", "", "", "", "", "", ""])
             runs = []
         for label, fn in runs:
             bt = measure(fn, repeats=slow, warmup=0)
-            self.bdsim[label] = bt.median
+            self.bdsim[label] = bt
             note = f"vs continuous loop {_max_diff(bt.results[-1], y_cont):.2g}"
             self.peer_rows.append(_row(label, bt, inline, note))
         self.peer_rows.append(_row("python-control forced_response, ZOH loop", forced, inline))
@@ -398,7 +412,7 @@ class Part1:
         )
 
     def report(self) -> str:
-        inline = self.inline.median
+        inline = self.inline
         loop_c, loop_i = _loop_time(self.compiled), _loop_time(self.interpreted)
         rows = [
             _row(
@@ -416,7 +430,16 @@ class Part1:
             _row("inline Python loop (same arithmetic)", self.inline, inline),
             *self.peer_rows,
         ]
-        headers = ["single-joint loop, 10,001 ticks", "median", "best", "n", "/ inline", "note"]
+        headers = [
+            "single-joint loop, 10,001 ticks",
+            "median",
+            "best",
+            "cpu",
+            "n",
+            "/ inline",
+            "cpu / inline",
+            "note",
+        ]
         return "\n".join(
             [
                 "PART 1 — single-joint loop: step -> PD+filter -> 1/(J s^2 + b s), 10 s at 1 kHz",
@@ -481,6 +504,7 @@ class Part2:
     def __init__(self, repeats: int):
         self.loops: dict[str, dict[int, float]] = {k: {} for k in CHAINS}
         self.totals: dict[str, dict[int, float]] = {k: {} for k in CHAINS}
+        self.cpu: dict[str, dict[int, float]] = {k: {} for k in CHAINS}
         for n_blocks in CHAIN:
             for kind in CHAINS:
                 dc = chain(n_blocks, python=kind == "python")
@@ -491,12 +515,14 @@ class Part2:
                 assert float(res[f"b{n_blocks - 1}.y"][-1, 0]) == 1.0
                 self.loops[kind][n_blocks] = _loop_time(tm)
                 self.totals[kind][n_blocks] = tm.median
+                self.cpu[kind][n_blocks] = tm.cpu_median
         self.diffs: dict[str, dict[int, float]] = {}
         self.slope: dict[str, float] = {}
+        self.cpu_slope: dict[str, float] = {}
         for kind, by_b in self.loops.items():
             self.diffs[kind] = {b: (by_b[b] - by_b[1]) / ((b - 1) * TICKS) for b in CHAIN[1:]}
-            fit = np.polyfit(list(CHAIN), [by_b[b] for b in CHAIN], 1)
-            self.slope[kind] = float(fit[0]) / TICKS
+            self.slope[kind] = _slope(by_b)
+            self.cpu_slope[kind] = _slope(self.cpu[kind])
 
     def report(self) -> str:
         rows = []
@@ -505,9 +531,11 @@ class Part2:
                 f"{fmt_time(self.loops[kind][b])} ({fmt_time(self.totals[kind][b])})" for b in CHAIN
             ]
             diffs = [fmt_time(self.diffs[kind][b]) for b in CHAIN[1:]]
-            rows.append([label, *times, *diffs, fmt_time(self.slope[kind])])
+            slopes = [fmt_time(self.slope[kind]), fmt_time(self.cpu_slope[kind])]
+            rows.append([label, *times, *diffs, *slopes])
         headers = ["chain", *(f"B={b}" for b in CHAIN)]
-        headers += [f"(t(B)-t(1))/((B-1) ticks), B={b}" for b in CHAIN[1:]] + ["slope"]
+        headers += [f"(t(B)-t(1))/((B-1) ticks), B={b}" for b in CHAIN[1:]]
+        headers += ["slope", "slope, cpu of whole calls"]
         return "\n".join(
             [
                 "PART 2 — engine overhead: Constant -> chain of B pass-through blocks, "
@@ -519,93 +547,150 @@ class Part2:
         )
 
 
-def call_costs(d: Diagram, calls: int = 20_000) -> str:
+def call_costs(d: Diagram, cpu_per_tick: float, calls: int = 20_000) -> str:
     """Where the interpreted engine's time goes: the cost of one call per block.
 
-    After a run the blocks stay bound to the run's buffers, so their lifecycle methods and
-    kernels can be called alone. ``entry_point`` is the compiled function numba's
-    dispatcher picks after typing the arguments (numba internals, diagnostic only).
+    After a run the blocks stay bound to the run's buffers, so the functions the engine
+    calls each tick (``tick_functions``), the ``outputs()`` method and the kernels can be
+    called alone. ``entry_point`` is the compiled function numba's dispatcher picks after
+    typing the arguments. What is left of the run's CPU time per tick (``cpu_per_tick``)
+    is the master's own work (the tick loop, the nan/inf check, recording).
     """
     import numba
 
-    def per_call(fn: Callable[[], Any]) -> str:
+    def per_call(fn: Callable[[], Any]) -> float:
         fn()
         t = time.perf_counter()
         for _ in range(calls):
             fn()
-        return fmt_time((time.perf_counter() - t) / calls)
+        return (time.perf_counter() - t) / calls
+
+    def cost(x: float | None) -> str:
+        return "-" if x is None else fmt_time(x)
 
     simulate(d, engine="interpreted")
-    rows = []
+    rows, per_tick = [], 0.0
     for b in d.build().order:
         assert isinstance(b, KernelBlock)
-        out, adv = b.kernels()
+        tick = getattr(b, "tick_functions", None)  # what the interpreted engine calls
+        out_fn, adv_fn = tick() if tick is not None else (b.outputs, b.advance)
+        t_out = per_call(lambda f=out_fn: f(1, 1e-3))
+        t_adv = None if not b.has_state else per_call(lambda f=adv_fn: f(1, 1e-3, 1e-3))
+        per_tick += t_out + (t_adv or 0.0)
+        out, _ = b.kernels()
         args = (1e-3, b._P, b._x, b._src, b._ui, b._y)
-        sig = tuple(numba.typeof(a) for a in args)
-        entry = out.overloads[sig].entry_point
-        row = [f"{b.name} ({type(b).__name__}, P: {len(b._P)} arrays)"]
-        row += [per_call(lambda b=b: b.outputs(1, 1e-3))]
-        row += [per_call(lambda out=out, a=args: out(*a))]
-        row += [per_call(lambda e=entry, a=args: e(*a))]
-        if adv is not None:
-            row += [per_call(lambda b=b: b.advance(1, 1e-3, 1e-3))]
-        else:
-            row += ["-"]
-        rows.append(row)
-    headers = ["block", "outputs()", "kernel via dispatcher", "kernel via entry_point", "advance()"]
+        entry = out.compile(tuple(numba.typeof(a) for a in args))
+        rows.append(
+            [
+                f"{b.name} ({type(b).__name__}, P: {len(b._P)} arrays)",
+                cost(t_out),
+                cost(t_adv),
+                cost(per_call(lambda b=b: b.outputs(1, 1e-3))),
+                cost(per_call(lambda out=out, a=args: out(*a))),
+                cost(per_call(lambda e=entry, a=args: e(*a))),
+            ]
+        )
+    dc = chain(1, python=True)
+    simulate(dc, engine="interpreted")
+    copy = dc["b0"]
+    rows.append(["b0 (Python Copy block)", cost(per_call(lambda: copy.outputs(1, 1e-3))), "-"])
+    rows[-1] += ["", "", ""]
+    headers = [
+        "block",
+        "tick outputs",
+        "tick advance",
+        "outputs() method",
+        "kernel via dispatcher",
+        "kernel via entry_point",
+    ]
+    rest = cpu_per_tick - per_tick
     return "\n".join(
         [
             "where the interpreted time goes: one call, per block of the single-joint loop",
             table(headers, rows),
+            f"interpreted run, CPU time per tick {fmt_time(cpu_per_tick)} = block calls "
+            f"{fmt_time(per_tick)} + the master's own work {fmt_time(rest)} (tick loop, "
+            f"nan/inf check, recording, per-run set-up)",
         ]
     )
 
 
 def summary(p1: Part1, p2: Part2, compile_rows: list[tuple[str, dict[str, Any]]]) -> str:
-    tc, ti, tinl = p1.compiled.median, p1.interpreted.median, p1.inline.median
-    rows = [
-        ["compiled engine / inline loop", _ratio(tc / tinl), "<= 3x", _verdict(tc <= 3 * tinl)],
-        [
-            "interpreted engine / inline loop",
-            _ratio(ti / tinl),
-            "<= 3x",
-            _verdict(ti <= 3 * tinl),
-        ],
-    ]
-    loop_c = _loop_time(p1.compiled)
-    rows.append(["compiled engine, loop only / inline loop", _ratio(loop_c / tinl), "", ""])
+    """Every target with its wall-clock and CPU-time value."""
+    inline = p1.inline
+
+    def both(t: Timing, base: Timing) -> tuple[float, float]:
+        return t.median / base.median, t.cpu_median / base.cpu_median
+
+    def verdict(ok: tuple[bool, bool]) -> str:
+        return "/".join("meets" if x else "MISSES" for x in ok)
+
+    rows = []
+    for label, t in (("compiled", p1.compiled), ("interpreted", p1.interpreted)):
+        w, c = both(t, inline)
+        rows.append(
+            [
+                f"{label} engine / inline loop",
+                _ratio(w),
+                _ratio(c),
+                "<= 3x",
+                verdict((w <= 3, c <= 3)),
+            ]
+        )
+    loop_c = _loop_time(p1.compiled) / inline.median
+    rows.append(["compiled engine, loop only / inline loop", _ratio(loop_c), "", "", ""])
     for label, r in compile_rows:
         if "OPENBLAS_NUM_THREADS=1" in label:
-            ratio = r["warm"] / tinl
+            ratio = r["warm"] / inline.median
             rows.append(
-                ["compiled, warm, OPENBLAS_NUM_THREADS=1 process / inline", _ratio(ratio), "", ""]
+                [
+                    "compiled, warm, OPENBLAS_NUM_THREADS=1 process / inline",
+                    _ratio(ratio),
+                    "",
+                    "",
+                    "",
+                ]
             )
     for label, tb in p1.bdsim.items():
         short = label.removeprefix("bdsim 1.4, RK45, ")
-        for eng, te in (("compiled", tc), ("interpreted", ti)):
-            ratio = tb / te
+        for eng, te in (("compiled", p1.compiled), ("interpreted", p1.interpreted)):
+            w, c = both(tb, te)
             rows.append(
-                [f"bdsim ({short}) / {eng}", _ratio(ratio), ">= 50x", _verdict(ratio >= 50)]
+                [
+                    f"bdsim ({short}) / {eng}",
+                    _ratio(w),
+                    _ratio(c),
+                    ">= 50x",
+                    verdict((w >= 50, c >= 50)),
+                ]
             )
     for kind, label in CHAINS.items():
-        slope = p2.slope[kind]
+        w, c = p2.slope[kind], p2.cpu_slope[kind]
         rows.append(
             [
                 f"overhead per block per tick, {label}",
-                fmt_time(slope),
+                fmt_time(w),
+                fmt_time(c),
                 "<= 2 µs",
-                _verdict(slope <= 2e-6),
+                verdict((w <= 2e-6, c <= 2e-6)),
             ]
         )
     for label, r in compile_rows:
         if label.startswith(("fully cold", "cached load (")):
             rows.append(
-                [f"1st simulate(), {label.split(' (')[0]} process", fmt_time(r["first"]), "", ""]
+                [
+                    f"1st simulate(), {label.split(' (')[0]} process",
+                    fmt_time(r["first"]),
+                    "",
+                    "",
+                    "",
+                ]
             )
     return "\n".join(
         [
-            "SUMMARY (medians; engine times are whole simulate() calls)",
-            table(["metric", "value", "target", ""], rows),
+            "SUMMARY (medians; engine times are whole simulate() calls; cpu = process CPU time,"
+            " which does not count waiting for a core on a shared machine)",
+            table(["metric", "wall", "cpu", "target", "wall/cpu"], rows),
         ]
     )
 
@@ -636,7 +721,7 @@ def main(argv: list[str] | None = None) -> int:
     compile_rows = compile_costs()
     print(compile_report(compile_rows), end="\n\n")
     print("checks\n" + table(["check", "value"], p1.checks), end="\n\n")
-    print(call_costs(single_joint_loop()), end="\n\n")
+    print(call_costs(single_joint_loop(), p1.interpreted.cpu_median / TICKS), end="\n\n")
     p2 = Part2(args.repeats)
     print(p2.report(), end="\n\n")
     print(summary(p1, p2, compile_rows))
