@@ -4,29 +4,34 @@ Everything here works on plain float64 arrays so that a numba-compiled tick loop
 the kernels directly; :mod:`cosim.robot.dynamics` re-exports the public ones and documents
 the argument conventions. Nothing here validates beyond reporting non-finite numbers.
 
-Frames and symbols (world = base frame of the arm, all vectors in world coordinates)
----------------------------------------------------------------------------------
-For joint ``i`` (0-based) of the canonical chain of :mod:`cosim.robot.model`:
+Recursive Newton–Euler, in link frames
+-------------------------------------
+Joint ``i`` (0-based) of the canonical chain of :mod:`cosim.robot.model` has the local
+transform ``A_i = pre_i Rz(q_i + offset_i) post_i = [R_i, t_i]`` from link frame ``i-1``
+to link frame ``i``. Its axis passes through the point ``s_i`` (translation of ``pre_i``,
+parent axes, fixed in the parent); in link-``i`` axes the axis is ``u_i = R_postᵀ e_z`` and
+the vector from the axis point to the link origin is ``r_i = R_postᵀ t_post`` (both
+constant). With every vector of link ``i`` in its own axes, ``a_i`` the acceleration of
+its origin and gravity entering as the base acceleration ``a_{-1} = −g``::
 
-* ``z[i]``  unit axis of joint ``i`` (z axis of ``T_link[i-1] @ joint_pre[i]``);
-* ``p[i]``  a point on that axis (origin of ``T_link[i-1] @ joint_pre[i]``). It is fixed in
-  body ``i - 1`` and in body ``i``;
-* ``c[i]``  centre of mass of link ``i``; ``Iw[i]`` its inertia about ``c[i]`` in world
-  axes, ``R_i I_i R_iᵀ``.
+    a_P  = a_{i-1} + ω̇_{i-1} × s_i + ω_{i-1} × (ω_{i-1} × s_i)       (axis point, parent)
+    ω_i  = R_iᵀ ω_{i-1} + u_i q̇_i
+    ω̇_i  = R_iᵀ ω̇_{i-1} + u_i q̈_i + (R_iᵀ ω_{i-1}) × u_i q̇_i
+    a_i  = R_iᵀ a_P + ω̇_i × r_i + ω_i × (ω_i × r_i)
+    F_i  = m_i (a_i + ω̇_i × c_i + ω_i × (ω_i × c_i)),   N_i = I_i ω̇_i + ω_i × (I_i ω_i)
+    f_i  = F_i + R_{i+1} f_{i+1}
+    n_i  = N_i + c_i × F_i + R_{i+1} n_{i+1} + t_{i+1} × (R_{i+1} f_{i+1})  (about origin i)
+    τ_i  = u_i · (n_i + r_i × f_i) + Ia_i q̈_i + b_i q̇_i + τc_i tanh(q̇_i / w_i)
 
-Recursive Newton–Euler (gravity enters as a base acceleration ``-g``)::
+(``c_i``, ``I_i``: COM and inertia about it in link axes), with ``Ia = N² Jm`` the
+reflected rotor inertia (armature), ``b`` the viscous and ``τc`` the Coulomb coefficient,
+``w`` the Coulomb velocity width.
 
-    ω_i  = ω_{i-1} + z_i q̇_i
-    ω̇_i  = ω̇_{i-1} + z_i q̈_i + ω_{i-1} × z_i q̇_i
-    a_{p_i} = a_{p_{i-1}} + ω̇_{i-1} × (p_i − p_{i-1}) + ω_{i-1} × (ω_{i-1} × (p_i − p_{i-1}))
-    a_{c_i} = a_{p_i} + ω̇_i × (c_i − p_i) + ω_i × (ω_i × (c_i − p_i))
-    F_i = m_i a_{c_i},   N_i = Iw_i ω̇_i + ω_i × (Iw_i ω_i)
-    f_i = F_i + f_{i+1}
-    n_i = N_i + (c_i − p_i) × F_i + n_{i+1} + (p_{i+1} − p_i) × f_{i+1}     (moment about p_i)
-    τ_i = z_i · n_i + Ia_i q̈_i + b_i q̇_i + τc_i tanh(q̇_i / w_i)
-
-with ``Ia = N² Jm`` the reflected rotor inertia (armature), ``b`` the viscous and ``τc``
-the Coulomb coefficient, ``w`` the Coulomb velocity width.
+World-frame quantities (mass matrix, Coriolis, energy)
+----------------------------------------------------
+``z[i]`` is the unit axis of joint ``i`` and ``p[i]`` its axis point, in base axes (z axis
+and origin of ``T_link[i-1] @ pre_i``, fixed in bodies ``i-1`` and ``i``); ``c[i]`` the COM
+of link ``i`` and ``Iw[i] = R I_i Rᵀ`` its inertia in base axes.
 
 Composite-rigid-body mass matrix, in Plücker coordinates at the world origin: the motion
 of joint ``i`` is ``S_i = (z_i, p_i × z_i)``; the composite of links ``i..n-1`` has mass
@@ -178,6 +183,12 @@ def _world(
                 v = b0 * Ti[s, 0] + b1 * Ti[s, 1] + b2 * Ti[s, 2]
                 Iw[i, r, s] = v
                 Iw[i, s, r] = v
+
+
+# Not-inlined twins for the loops that are not hot (mass matrix, Coriolis, energy): the same
+# functions, compiled once as calls, which keeps the cold-start compile time short.
+_local_call = njit(cache=True)(_local.py_func)
+_world_call = njit(cache=True)(_world.py_func)
 
 
 # -------------------------------------------------------------------------- RNEA core
@@ -392,261 +403,14 @@ def _cholesky_solve(M: Array, b: Array, out: Array) -> bool:
     return True
 
 
-# ----------------------------------------------------------------- workspace + checks
+# ----------------------------------------------------------------- velocity products
 
 
 @njit(cache=True, inline="always")
-def _workspace(n: int):  # type: ignore[no-untyped-def]
-    T = np.empty((n, 4, 4))
-    A = np.empty((n, 4, 4))
-    z = np.empty((n, 3))
-    p = np.empty((n, 3))
-    c = np.empty((n, 3))
-    Iw = np.empty((n, 3, 3))
-    F = np.empty((n, 3))
-    N = np.empty((n, 3))
-    return T, A, z, p, c, Iw, F, N
-
-
-@njit(cache=True, inline="always")
-def _check3(q: Array, qd: Array, qdd: Array) -> int:
-    if not _all_finite(q):
-        return BAD_Q
-    if not _all_finite(qd):
-        return BAD_QD
-    if not _all_finite(qdd):
-        return BAD_QDD
-    return OK
-
-
-# ------------------------------------------------------------ public single kernels
-
-
-@njit(cache=True)
-def rnea_kernel(
-    pre: Array,
-    post: Array,
-    offset: Array,
-    mass: Array,
-    com: Array,
-    inertia: Array,
-    armature: Array,
-    viscous: Array,
-    coulomb: Array,
-    coulomb_velocity: Array,
-    q: Array,
-    qd: Array,
-    qdd: Array,
-    gravity: Array,
-    out: Array,
-) -> int:
-    """Inverse dynamics ``out = M(q) q̈ + C(q, q̇) q̇ + g(q) + τ_f(q̇)``; returns a status."""
-    st = _check3(q, qd, qdd)
-    if st != OK:
-        return st
-    n = q.shape[0]
-    A = np.empty((n, 4, 4))
-    F = np.empty((n, 3))
-    N = np.empty((n, 3))
-    _local(pre, post, offset, q, A)
-    _rnea_core(pre, post, mass, com, inertia, armature, viscous, coulomb, coulomb_velocity, A,
-               qd, qdd, gravity, F, N, out)  # fmt: skip
-    return OK if _all_finite(out) else BAD_RESULT
-
-
-@njit(cache=True)
-def mass_matrix_kernel(
-    pre: Array,
-    post: Array,
-    offset: Array,
-    mass: Array,
-    com: Array,
-    inertia: Array,
-    armature: Array,
-    q: Array,
-    out: Array,
-) -> int:
-    """Joint-space mass matrix ``out = M(q)`` (n, n), armature on the diagonal; status."""
-    if not _all_finite(q):
-        return BAD_Q
-    n = q.shape[0]
-    T, A, z, p, c, Iw, _F, _N = _workspace(n)
-    _local(pre, post, offset, q, A)
-    _world(pre, com, inertia, A, T, z, p, c, Iw)
-    _crba_core(mass, armature, z, p, c, Iw, out)
-    return OK
-
-
-@njit(cache=True)
-def forward_dynamics_kernel(
-    pre: Array,
-    post: Array,
-    offset: Array,
-    mass: Array,
-    com: Array,
-    inertia: Array,
-    armature: Array,
-    viscous: Array,
-    coulomb: Array,
-    coulomb_velocity: Array,
-    q: Array,
-    qd: Array,
-    tau: Array,
-    gravity: Array,
-    out: Array,
-) -> int:
-    """Forward dynamics ``out = q̈ = M⁻¹ (τ − C q̇ − g − τ_f)`` by Cholesky; returns a status."""
-    st = _check3(q, qd, tau)
-    if st != OK:
-        return st
-    n = q.shape[0]
-    T, A, z, p, c, Iw, F, N = _workspace(n)
-    M = np.empty((n, n))
-    rhs = np.empty(n)
-    return _fd_core(pre, post, offset, mass, com, inertia, armature, viscous, coulomb,
-                    coulomb_velocity, q, qd, tau, gravity, T, A, z, p, c, Iw, F, N, M, rhs,
-                    out)  # fmt: skip
-
-
-@njit(cache=True, inline="always")
-def _fd_core(
-    pre: Array,
-    post: Array,
-    offset: Array,
-    mass: Array,
-    com: Array,
-    inertia: Array,
-    armature: Array,
-    viscous: Array,
-    coulomb: Array,
-    cvel: Array,
-    q: Array,
-    qd: Array,
-    tau: Array,
-    gravity: Array,
-    T: Array,
-    A: Array,
-    z: Array,
-    p: Array,
-    c: Array,
-    Iw: Array,
-    F: Array,
-    N: Array,
-    M: Array,
-    rhs: Array,
-    out: Array,
-) -> int:
-    n = q.shape[0]
-    _local(pre, post, offset, q, A)
-    _world(pre, com, inertia, A, T, z, p, c, Iw)
-    for i in range(n):
-        out[i] = 0.0
-    _rnea_core(pre, post, mass, com, inertia, armature, viscous, coulomb, cvel, A, qd, out,
-               gravity, F, N, rhs)  # fmt: skip
-    for i in range(n):
-        rhs[i] = tau[i] - rhs[i]
-    _crba_core(mass, armature, z, p, c, Iw, M)
-    if not _cholesky_solve(M, rhs, out):
-        return NOT_PD
-    return OK if _all_finite(out) else BAD_RESULT
-
-
-@njit(cache=True)
-def rk4_step_kernel(
-    pre: Array,
-    post: Array,
-    offset: Array,
-    mass: Array,
-    com: Array,
-    inertia: Array,
-    armature: Array,
-    viscous: Array,
-    coulomb: Array,
-    coulomb_velocity: Array,
-    q: Array,
-    qd: Array,
-    tau: Array,
-    gravity: Array,
-    dt: float,
-    q_out: Array,
-    qd_out: Array,
-) -> int:
-    """One classical RK4 step of ``q̈ = FD(q, q̇, τ)`` over ``dt`` with ``τ`` held; status.
-
-    ``q_out``/``qd_out`` may alias ``q``/``qd`` (the stages are kept in scratch arrays).
-    """
-    st = _check3(q, qd, tau)
-    if st != OK:
-        return st
-    n = q.shape[0]
-    T, A, z, p, c, Iw, F, N = _workspace(n)
-    M = np.empty((n, n))
-    rhs = np.empty(n)
-    k = np.empty((4, n))  # qdd at the four stages
-    v = np.empty((4, n))  # qd at the four stages
-    qs = np.empty(n)
-    vs = np.empty(n)
-    for i in range(n):
-        qs[i] = q[i]
-        vs[i] = qd[i]
-    for s in range(4):
-        if s > 0:
-            h = 0.5 * dt if s < 3 else dt
-            for i in range(n):
-                qs[i] = q[i] + h * v[s - 1, i]
-                vs[i] = qd[i] + h * k[s - 1, i]
-        for i in range(n):
-            v[s, i] = vs[i]
-        st = _fd_core(pre, post, offset, mass, com, inertia, armature, viscous, coulomb,
-                      coulomb_velocity, qs, vs, tau, gravity, T, A, z, p, c, Iw, F, N, M, rhs,
-                      k[s])  # fmt: skip
-        if st != OK:
-            return st
-    w = dt / 6.0
-    for i in range(n):
-        qn = q[i] + w * (v[0, i] + 2.0 * v[1, i] + 2.0 * v[2, i] + v[3, i])
-        vn = qd[i] + w * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
-        q_out[i] = qn
-        qd_out[i] = vn
-    return OK
-
-
-@njit(cache=True)
-def coriolis_kernel(
-    pre: Array,
-    post: Array,
-    offset: Array,
-    mass: Array,
-    com: Array,
-    inertia: Array,
-    q: Array,
-    qd: Array,
-    out: Array,
-) -> int:
-    """Coriolis/centrifugal matrix ``out = C(q, q̇)`` (n, n) with ``Ṁ − 2C`` skew; status.
-
-    ``C`` is the Christoffel-symbol matrix ``C_ij = Σ_k Γ_ijk q̇_k``,
-    ``Γ_ijk = ½ (∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i)`` (the one that is linear in q̇
-    with ``C(q, u) v = C(q, v) u``; pinocchio's ``computeCoriolisMatrix`` gives the same),
-    computed without derivatives of ``M`` from the link Jacobians::
-
-        C = Σ_i  m_i J_{v,i}ᵀ J̇_{v,i} + J_{ω,i}ᵀ (Iw_i J̇_{ω,i} + B(ω_i) J_{ω,i})
-        B(ω) = ½ ([ω]ₓ Iw − Iw [ω]ₓ − [Iw ω]ₓ)
-
-    with the COM Jacobian columns ``J_{v,i}[:, k] = z_k × (c_i − p_k)``, ``J_{ω,i}[:, k] = z_k``
-    (k <= i), ``ż_k = ω_k × z_k`` and ``J̇_{v,i}[:, k] = ż_k × (c_i − p_k) + z_k × (v_{c_i} −
-    v_{p_k})``. Then ``C q̇`` is the velocity-product torque of RNEA (``B(ω) ω = ω × Iw ω``)
-    and ``Ṁ − 2C = Σ m (J̇ᵥᵀJᵥ − JᵥᵀJ̇ᵥ) + (J̇_ωᵀ Iw J_ω − J_ωᵀ Iw J̇_ω) + J_ωᵀ [Iw ω]ₓ J_ω``
-    is skew-symmetric term by term.
-    """
-    if not _all_finite(q):
-        return BAD_Q
-    if not _all_finite(qd):
-        return BAD_QD
-    n = q.shape[0]
-    T, A, z, p, c, Iw, _F, _N = _workspace(n)
-    _local(pre, post, offset, q, A)
-    _world(pre, com, inertia, A, T, z, p, c, Iw)
+def _coriolis_core(mass: Array, z: Array, p: Array, c: Array, Iw: Array, qd: Array,
+                   out: Array) -> None:  # fmt: skip
+    """Christoffel Coriolis matrix on world kinematics (formula: :func:`coriolis_kernel`)."""
+    n = qd.shape[0]
     w = np.empty((n, 3))  # ω_i
     vp = np.empty((n, 3))  # velocity of p_i
     vc = np.empty((n, 3))  # velocity of c_i
@@ -726,40 +490,13 @@ def coriolis_kernel(
                     + z[j, 1] * h1
                     + z[j, 2] * h2
                 )
-    for a in range(n):
-        for b in range(n):
-            if not np.isfinite(out[a, b]):
-                return BAD_RESULT
-    return OK
 
 
-@njit(cache=True)
-def energy_kernel(
-    pre: Array,
-    post: Array,
-    offset: Array,
-    mass: Array,
-    com: Array,
-    inertia: Array,
-    armature: Array,
-    q: Array,
-    qd: Array,
-    gravity: Array,
-    out: Array,
-) -> int:
-    """``out[0]`` kinetic, ``out[1]`` potential energy [J]; returns a status.
-
-    ``T = ½ Σ_i (m_i |v_{c_i}|² + ω_iᵀ Iw_i ω_i) + ½ Σ_i Ia_i q̇_i²`` from the link
-    velocities (not from ``M``), and ``V = −Σ_i m_i gᵀ c_i`` (zero at the base origin).
-    """
-    if not _all_finite(q):
-        return BAD_Q
-    if not _all_finite(qd):
-        return BAD_QD
-    n = q.shape[0]
-    T, A, z, p, c, Iw, _F, _N = _workspace(n)
-    _local(pre, post, offset, q, A)
-    _world(pre, com, inertia, A, T, z, p, c, Iw)
+@njit(cache=True, inline="always")
+def _energy_core(mass: Array, armature: Array, z: Array, p: Array, c: Array, Iw: Array,
+                 qd: Array, gravity: Array, out: Array) -> None:  # fmt: skip
+    """Kinetic and potential energy on world kinematics (formula: :func:`energy_kernel`)."""
+    n = qd.shape[0]
     wx = wy = wz = 0.0
     vx = vy = vz = 0.0
     kin = 0.0
@@ -787,14 +524,379 @@ def energy_kernel(
         pot -= mass[i] * (gravity[0] * c[i, 0] + gravity[1] * c[i, 1] + gravity[2] * c[i, 2])
     out[0] = 0.5 * kin
     out[1] = pot
-    return OK if np.isfinite(out[0]) and np.isfinite(out[1]) else BAD_RESULT
+
+
+# ------------------------------------------------------------------- sample loops
+# Every formula is compiled exactly once, inside one loop over samples whose arguments
+# are C-contiguous float64 arrays; the single-call kernels, the batches and the public
+# plain-array kernels all reach it through these loops. The building blocks above are
+# inlined into the loops (no per-joint call overhead) and the loops are not inlined into
+# their callers (each is compiled once, which keeps the cold-start compile time short).
+#
+# Workspace: one allocation per loop call, carved into views.
+
+
+@njit(cache=True, inline="always")
+def _carve(W: Array, n: int):  # type: ignore[no-untyped-def]
+    A = W[0 : 16 * n].reshape((n, 4, 4))
+    T = W[16 * n : 32 * n].reshape((n, 4, 4))
+    z = W[32 * n : 35 * n].reshape((n, 3))
+    p = W[35 * n : 38 * n].reshape((n, 3))
+    c = W[38 * n : 41 * n].reshape((n, 3))
+    Iw = W[41 * n : 50 * n].reshape((n, 3, 3))
+    F = W[50 * n : 53 * n].reshape((n, 3))
+    N = W[53 * n : 56 * n].reshape((n, 3))
+    M = W[56 * n : 56 * n + n * n].reshape((n, n))
+    rhs = W[56 * n + n * n : 57 * n + n * n]
+    return A, T, z, p, c, Iw, F, N, M, rhs
+
+
+@njit(cache=True, inline="always")
+def _workspace(n: int) -> Array:
+    return np.empty(57 * n + n * n)
+
+
+@njit(cache=True, inline="always")
+def _check_rows(Q: Array, QD: Array, QDD: Array, k: int) -> int:
+    if not _all_finite(Q[k]):
+        return BAD_Q
+    if not _all_finite(QD[k]):
+        return BAD_QD
+    if not _all_finite(QDD[k]):
+        return BAD_QDD
+    return OK
+
+
+@njit(cache=True)
+def _id_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, inertia: Array,
+             armature: Array, viscous: Array, coulomb: Array, cvel: Array, Q: Array, QD: Array,
+             QDD: Array, gravity: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
+    """RNEA on every row of ``Q, QD, QDD`` (B, n) into ``OUT``; ``(status, first bad row)``."""
+    B, n = Q.shape
+    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)  # noqa: RUF059
+    for k in range(B):
+        st = _check_rows(Q, QD, QDD, k)
+        if st != OK:
+            return st, k
+        _local(pre, post, offset, Q[k], A)
+        _rnea_core(pre, post, mass, com, inertia, armature, viscous, coulomb, cvel, A, QD[k],
+                   QDD[k], gravity, F, N, OUT[k])  # fmt: skip
+        if not _all_finite(OUT[k]):
+            return BAD_RESULT, k
+    return OK, -1
+
+
+@njit(cache=True)
+def _mm_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, inertia: Array,
+             armature: Array, Q: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
+    """CRBA on every row of ``Q`` (B, n) into ``OUT`` (B, n, n)."""
+    B, n = Q.shape
+    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)  # noqa: RUF059
+    for k in range(B):
+        if not _all_finite(Q[k]):
+            return BAD_Q, k
+        _local_call(pre, post, offset, Q[k], A)
+        _world_call(pre, com, inertia, A, T, z, p, c, Iw)
+        _crba_core(mass, armature, z, p, c, Iw, OUT[k])
+    return OK, -1
+
+
+@njit(cache=True)
+def _fd_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, inertia: Array,
+             armature: Array, viscous: Array, coulomb: Array, cvel: Array, Q: Array, QD: Array,
+             TAU: Array, gravity: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
+    """``q̈ = M⁻¹ (τ − h)`` on every row: one RNEA pass at q̈ = 0 for ``h``, CRBA on the
+    same local transforms, Cholesky."""
+    B, n = Q.shape
+    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)
+    for k in range(B):
+        st = _check_rows(Q, QD, TAU, k)
+        if st != OK:
+            return st, k
+        out = OUT[k]
+        _local_call(pre, post, offset, Q[k], A)
+        _world_call(pre, com, inertia, A, T, z, p, c, Iw)
+        for i in range(n):
+            out[i] = 0.0
+        _rnea_core(pre, post, mass, com, inertia, armature, viscous, coulomb, cvel, A, QD[k],
+                   out, gravity, F, N, rhs)  # fmt: skip
+        for i in range(n):
+            rhs[i] = TAU[k, i] - rhs[i]
+        _crba_core(mass, armature, z, p, c, Iw, M)
+        if not _cholesky_solve(M, rhs, out):
+            return NOT_PD, k
+        if not _all_finite(out):
+            return BAD_RESULT, k
+    return OK, -1
+
+
+@njit(cache=True)
+def _cor_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, inertia: Array,
+              Q: Array, QD: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
+    B, n = Q.shape
+    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)  # noqa: RUF059
+    for k in range(B):
+        if not _all_finite(Q[k]):
+            return BAD_Q, k
+        if not _all_finite(QD[k]):
+            return BAD_QD, k
+        _local_call(pre, post, offset, Q[k], A)
+        _world_call(pre, com, inertia, A, T, z, p, c, Iw)
+        _coriolis_core(mass, z, p, c, Iw, QD[k], OUT[k])
+        for a in range(n):
+            if not _all_finite(OUT[k, a]):
+                return BAD_RESULT, k
+    return OK, -1
+
+
+@njit(cache=True)
+def _en_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, inertia: Array,
+             armature: Array, Q: Array, QD: Array, gravity: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
+    B, n = Q.shape
+    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)  # noqa: RUF059
+    for k in range(B):
+        if not _all_finite(Q[k]):
+            return BAD_Q, k
+        if not _all_finite(QD[k]):
+            return BAD_QD, k
+        _local_call(pre, post, offset, Q[k], A)
+        _world_call(pre, com, inertia, A, T, z, p, c, Iw)
+        _energy_core(mass, armature, z, p, c, Iw, QD[k], gravity, OUT[k])
+        if not _all_finite(OUT[k]):
+            return BAD_RESULT, k
+    return OK, -1
+
+
+# ------------------------------------------------------------ public single kernels
+# Thin: copy the arguments into C-contiguous scratch (checking they are finite on the way
+# in the loop), run the loop on one row, copy the answer out. Inlined into numba callers.
+
+
+@njit(cache=True, inline="always")
+def _one(x: Array, y: Array, z_: Array, n: int) -> Array:
+    X = np.empty((3, 1, n))
+    for i in range(n):
+        X[0, 0, i] = x[i]
+        X[1, 0, i] = y[i]
+        X[2, 0, i] = z_[i]
+    return X
+
+
+@njit(cache=True, inline="always")
+def _vec3(g: Array) -> Array:
+    G = np.empty(3)
+    G[0] = g[0]
+    G[1] = g[1]
+    G[2] = g[2]
+    return G
+
+
+@njit(cache=True, inline="always")
+def rnea_kernel(
+    pre: Array,
+    post: Array,
+    offset: Array,
+    mass: Array,
+    com: Array,
+    inertia: Array,
+    armature: Array,
+    viscous: Array,
+    coulomb: Array,
+    coulomb_velocity: Array,
+    q: Array,
+    qd: Array,
+    qdd: Array,
+    gravity: Array,
+    out: Array,
+) -> int:
+    """Inverse dynamics ``out = M(q) q̈ + C(q, q̇) q̇ + g(q) + τ_f(q̇)``; returns a status."""
+    n = q.shape[0]
+    X = _one(q, qd, qdd, n)
+    Y = np.empty((1, n))
+    st, _k = _id_loop(pre, post, offset, mass, com, inertia, armature, viscous, coulomb,
+                      coulomb_velocity, X[0], X[1], X[2], _vec3(gravity), Y)  # fmt: skip
+    for i in range(n):
+        out[i] = Y[0, i]
+    return st
+
+
+@njit(cache=True, inline="always")
+def mass_matrix_kernel(
+    pre: Array,
+    post: Array,
+    offset: Array,
+    mass: Array,
+    com: Array,
+    inertia: Array,
+    armature: Array,
+    q: Array,
+    out: Array,
+) -> int:
+    """Joint-space mass matrix ``out = M(q)`` (n, n), armature on the diagonal; status."""
+    n = q.shape[0]
+    X = np.empty((1, n))
+    for i in range(n):
+        X[0, i] = q[i]
+    Y = np.empty((1, n, n))
+    st, _k = _mm_loop(pre, post, offset, mass, com, inertia, armature, X, Y)
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = Y[0, i, j]
+    return st
+
+
+@njit(cache=True, inline="always")
+def forward_dynamics_kernel(
+    pre: Array,
+    post: Array,
+    offset: Array,
+    mass: Array,
+    com: Array,
+    inertia: Array,
+    armature: Array,
+    viscous: Array,
+    coulomb: Array,
+    coulomb_velocity: Array,
+    q: Array,
+    qd: Array,
+    tau: Array,
+    gravity: Array,
+    out: Array,
+) -> int:
+    """Forward dynamics ``out = q̈ = M⁻¹ (τ − C q̇ − g − τ_f)`` by Cholesky; returns a status."""
+    n = q.shape[0]
+    X = _one(q, qd, tau, n)
+    Y = np.empty((1, n))
+    st, _k = _fd_loop(pre, post, offset, mass, com, inertia, armature, viscous, coulomb,
+                      coulomb_velocity, X[0], X[1], X[2], _vec3(gravity), Y)  # fmt: skip
+    for i in range(n):
+        out[i] = Y[0, i]
+    return st
+
+
+@njit(cache=True, inline="always")
+def rk4_step_kernel(
+    pre: Array,
+    post: Array,
+    offset: Array,
+    mass: Array,
+    com: Array,
+    inertia: Array,
+    armature: Array,
+    viscous: Array,
+    coulomb: Array,
+    coulomb_velocity: Array,
+    q: Array,
+    qd: Array,
+    tau: Array,
+    gravity: Array,
+    dt: float,
+    q_out: Array,
+    qd_out: Array,
+) -> int:
+    """One classical RK4 step of ``q̈ = FD(q, q̇, τ)`` over ``dt`` with ``τ`` held; status.
+
+    ``q_out``/``qd_out`` may alias ``q``/``qd`` (the stages are kept in scratch arrays).
+    """
+    n = q.shape[0]
+    S = _one(q, qd, tau, n)  # stage state (q, qd) and the held torque
+    K = np.empty((4, 1, n))  # qdd at the four stages
+    V = np.empty((4, n))  # qd at the four stages
+    G = _vec3(gravity)
+    for s in range(4):
+        if s > 0:
+            h = 0.5 * dt if s < 3 else dt
+            for i in range(n):
+                S[0, 0, i] = q[i] + h * V[s - 1, i]
+                S[1, 0, i] = qd[i] + h * K[s - 1, 0, i]
+        for i in range(n):
+            V[s, i] = S[1, 0, i]
+        st, _k = _fd_loop(pre, post, offset, mass, com, inertia, armature, viscous, coulomb,
+                          coulomb_velocity, S[0], S[1], S[2], G, K[s])  # fmt: skip
+        if st != OK:
+            return st
+    w = dt / 6.0
+    for i in range(n):
+        qn = q[i] + w * (V[0, i] + 2.0 * V[1, i] + 2.0 * V[2, i] + V[3, i])
+        vn = qd[i] + w * (K[0, 0, i] + 2.0 * K[1, 0, i] + 2.0 * K[2, 0, i] + K[3, 0, i])
+        q_out[i] = qn
+        qd_out[i] = vn
+    return OK
+
+
+@njit(cache=True, inline="always")
+def coriolis_kernel(
+    pre: Array,
+    post: Array,
+    offset: Array,
+    mass: Array,
+    com: Array,
+    inertia: Array,
+    q: Array,
+    qd: Array,
+    out: Array,
+) -> int:
+    """Coriolis/centrifugal matrix ``out = C(q, q̇)`` (n, n) with ``Ṁ − 2C`` skew; status.
+
+    ``C`` is the Christoffel-symbol matrix ``C_ij = Σ_k Γ_ijk q̇_k``,
+    ``Γ_ijk = ½ (∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i)`` (the one that is linear in q̇
+    with ``C(q, u) v = C(q, v) u``; pinocchio's ``computeCoriolisMatrix`` gives the same),
+    computed without derivatives of ``M`` from the link Jacobians::
+
+        C = Σ_i  m_i J_{v,i}ᵀ J̇_{v,i} + J_{ω,i}ᵀ (Iw_i J̇_{ω,i} + B(ω_i) J_{ω,i})
+        B(ω) = ½ ([ω]ₓ Iw − Iw [ω]ₓ − [Iw ω]ₓ)
+
+    with the COM Jacobian columns ``J_{v,i}[:, k] = z_k × (c_i − p_k)``, ``J_{ω,i}[:, k] = z_k``
+    (k <= i), ``ż_k = ω_k × z_k`` and ``J̇_{v,i}[:, k] = ż_k × (c_i − p_k) + z_k × (v_{c_i} −
+    v_{p_k})``. Then ``C q̇`` is the velocity-product torque of RNEA (``B(ω) ω = ω × Iw ω``)
+    and ``Ṁ − 2C = Σ m (J̇ᵥᵀJᵥ − JᵥᵀJ̇ᵥ) + (J̇_ωᵀ Iw J_ω − J_ωᵀ Iw J̇_ω) + J_ωᵀ [Iw ω]ₓ J_ω``
+    is skew-symmetric term by term.
+    """
+    n = q.shape[0]
+    X = _one(q, qd, qd, n)
+    Y = np.empty((1, n, n))
+    st, _k = _cor_loop(pre, post, offset, mass, com, inertia, X[0], X[1], Y)
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = Y[0, i, j]
+    return st
+
+
+@njit(cache=True, inline="always")
+def energy_kernel(
+    pre: Array,
+    post: Array,
+    offset: Array,
+    mass: Array,
+    com: Array,
+    inertia: Array,
+    armature: Array,
+    q: Array,
+    qd: Array,
+    gravity: Array,
+    out: Array,
+) -> int:
+    """``out[0]`` kinetic, ``out[1]`` potential energy [J]; returns a status.
+
+    ``T = ½ Σ_i (m_i |v_{c_i}|² + ω_iᵀ Iw_i ω_i) + ½ Σ_i Ia_i q̇_i²`` from the link
+    velocities (not from ``M``), and ``V = −Σ_i m_i gᵀ c_i`` (zero at the base origin).
+    """
+    n = q.shape[0]
+    X = _one(q, qd, qd, n)
+    Y = np.empty((1, 2))
+    st, _k = _en_loop(pre, post, offset, mass, com, inertia, armature, X[0], X[1],
+                      _vec3(gravity), Y)  # fmt: skip
+    out[0] = Y[0, 0]
+    out[1] = Y[0, 1]
+    return st
 
 
 # ------------------------------------------------- packed and batched entry points
 # The Python layer passes the model as one flat pack: numba unboxes every array argument
 # at a cost of ~0.1 µs, so ten parameter arrays would cost more than the arithmetic.
 # ``prm = unpack(P, n)`` is (pre, post, offset, mass, com, inertia, armature, viscous,
-# coulomb, coulomb_velocity).
+# coulomb, coulomb_velocity). Batch arguments are C-contiguous (the Python layer makes
+# them so).
 
 
 @njit(cache=True)
@@ -802,28 +904,17 @@ def rnea_packed(P: Array, q: Array, qd: Array, qdd: Array, gravity: Array, out: 
     n = P.shape[0] // PACK_WIDTH
     if q.shape[0] != n or qd.shape[0] != n or qdd.shape[0] != n or out.shape[0] != n:
         return BAD_SHAPE
-    prm = unpack(P, n)
-    return rnea_kernel(*prm, q, qd, qdd, gravity, out)
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, n)
+    return rnea_kernel(pre, post, off, mass, com, inertia, arm, vis, cou, cv, q, qd, qdd,
+                       gravity, out)  # fmt: skip
 
 
 @njit(cache=True)
 def rnea_batch(P: Array, Q: Array, QD: Array, QDD: Array, gravity: Array, OUT: Array):  # type: ignore[no-untyped-def]
     """Rows of ``Q, QD, QDD`` (B, n) -> ``OUT`` (B, n); returns ``(status, first bad row)``."""
-    B, n = Q.shape
-    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, n)
-    A = np.empty((n, 4, 4))
-    F = np.empty((n, 3))
-    N = np.empty((n, 3))
-    for k in range(B):
-        st = _check3(Q[k], QD[k], QDD[k])
-        if st != OK:
-            return st, k
-        _local(pre, post, off, Q[k], A)
-        _rnea_core(pre, post, mass, com, inertia, arm, vis, cou, cv, A, QD[k], QDD[k], gravity,
-                   F, N, OUT[k])  # fmt: skip
-        if not _all_finite(OUT[k]):
-            return BAD_RESULT, k
-    return OK, -1
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, Q.shape[1])
+    return _id_loop(pre, post, off, mass, com, inertia, arm, vis, cou, cv, Q, QD, QDD,
+                    _vec3(gravity), OUT)  # fmt: skip
 
 
 @njit(cache=True)
@@ -831,22 +922,14 @@ def mass_matrix_packed(P: Array, q: Array, out: Array) -> int:
     n = P.shape[0] // PACK_WIDTH
     if q.shape[0] != n or out.shape[0] != n or out.shape[1] != n:
         return BAD_SHAPE
-    prm = unpack(P, n)
-    return mass_matrix_kernel(prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], q, out)
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, n)  # noqa: RUF059
+    return mass_matrix_kernel(pre, post, off, mass, com, inertia, arm, q, out)
 
 
 @njit(cache=True)
 def mass_matrix_batch(P: Array, Q: Array, OUT: Array):  # type: ignore[no-untyped-def]
-    B, n = Q.shape
-    pre, post, off, mass, com, inertia, arm, _vis, _cou, _cv = unpack(P, n)
-    T, A, z, p, c, Iw, _F, _N = _workspace(n)
-    for k in range(B):
-        if not _all_finite(Q[k]):
-            return BAD_Q, k
-        _local(pre, post, off, Q[k], A)
-        _world(pre, com, inertia, A, T, z, p, c, Iw)
-        _crba_core(mass, arm, z, p, c, Iw, OUT[k])
-    return OK, -1
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, Q.shape[1])  # noqa: RUF059
+    return _mm_loop(pre, post, off, mass, com, inertia, arm, Q, OUT)
 
 
 @njit(cache=True)
@@ -855,51 +938,29 @@ def forward_dynamics_packed(P: Array, q: Array, qd: Array, tau: Array, gravity: 
     n = P.shape[0] // PACK_WIDTH
     if q.shape[0] != n or qd.shape[0] != n or tau.shape[0] != n or out.shape[0] != n:
         return BAD_SHAPE
-    prm = unpack(P, n)
-    return forward_dynamics_kernel(*prm, q, qd, tau, gravity, out)
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, n)
+    return forward_dynamics_kernel(pre, post, off, mass, com, inertia, arm, vis, cou, cv, q,
+                                   qd, tau, gravity, out)  # fmt: skip
 
 
 @njit(cache=True)
 def forward_dynamics_batch(P: Array, Q: Array, QD: Array, TAU: Array, gravity: Array,
                            OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
-    B, n = Q.shape
-    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, n)
-    T, A, z, p, c, Iw, F, N = _workspace(n)
-    M = np.empty((n, n))
-    rhs = np.empty(n)
-    for k in range(B):
-        st = _check3(Q[k], QD[k], TAU[k])
-        if st != OK:
-            return st, k
-        st = _fd_core(pre, post, off, mass, com, inertia, arm, vis, cou, cv, Q[k], QD[k],
-                      TAU[k], gravity, T, A, z, p, c, Iw, F, N, M, rhs, OUT[k])  # fmt: skip
-        if st != OK:
-            return st, k
-    return OK, -1
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, Q.shape[1])
+    return _fd_loop(pre, post, off, mass, com, inertia, arm, vis, cou, cv, Q, QD, TAU,
+                    _vec3(gravity), OUT)  # fmt: skip
 
 
 @njit(cache=True)
 def coriolis_batch(P: Array, Q: Array, QD: Array, OUT: Array):  # type: ignore[no-untyped-def]
-    B, n = Q.shape
-    prm = unpack(P, n)
-    for k in range(B):
-        st = coriolis_kernel(prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], Q[k], QD[k],
-                             OUT[k])  # fmt: skip
-        if st != OK:
-            return st, k
-    return OK, -1
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, Q.shape[1])  # noqa: RUF059
+    return _cor_loop(pre, post, off, mass, com, inertia, Q, QD, OUT)
 
 
 @njit(cache=True)
 def energy_batch(P: Array, Q: Array, QD: Array, gravity: Array, OUT: Array):  # type: ignore[no-untyped-def]
-    B, n = Q.shape
-    prm = unpack(P, n)
-    for k in range(B):
-        st = energy_kernel(prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], Q[k], QD[k],
-                           gravity, OUT[k])  # fmt: skip
-        if st != OK:
-            return st, k
-    return OK, -1
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, Q.shape[1])  # noqa: RUF059
+    return _en_loop(pre, post, off, mass, com, inertia, arm, Q, QD, _vec3(gravity), OUT)
 
 
 @njit(cache=True)
@@ -923,12 +984,13 @@ def rk4_run(P: Array, q0: Array, qd0: Array, tau: Array, gravity: Array, dt: flo
     """``steps`` RK4 steps from ``(q0, qd0)`` with ``τ`` held; ``Q, QD`` (steps + 1, n)
     receive the states. Returns ``(status, failing step)``."""
     n = q0.shape[0]
-    prm = unpack(P, n)
+    pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, n)
     for i in range(n):
         Q[0, i] = q0[i]
         QD[0, i] = qd0[i]
     for k in range(steps):
-        st = rk4_step_kernel(*prm, Q[k], QD[k], tau, gravity, dt, Q[k + 1], QD[k + 1])
+        st = rk4_step_kernel(pre, post, off, mass, com, inertia, arm, vis, cou, cv, Q[k], QD[k],
+                             tau, gravity, dt, Q[k + 1], QD[k + 1])  # fmt: skip
         if st != OK:
             return st, k
     return OK, -1

@@ -186,9 +186,17 @@ def _build(model: ArmModel, motors: bool) -> KernelParams:
     else:
         armature, viscous, coulomb = np.zeros(n), np.zeros(n), np.zeros(n)
     parts = (
-        model.joint_pre, model.joint_post, model.theta_offset, mass, com, inertia, armature,
-        viscous, coulomb, model.coulomb_velocity,
-    )  # fmt: skip
+        model.joint_pre,
+        model.joint_post,
+        model.theta_offset,
+        mass,
+        com,
+        inertia,
+        armature,
+        viscous,
+        coulomb,
+        model.coulomb_velocity,
+    )
     pack = np.concatenate([np.ascontiguousarray(x, dtype=np.float64).ravel() for x in parts])
     assert pack.shape == (_k.PACK_WIDTH * n,)
     views = _k.unpack(pack, n)  # the named arrays are views into the pack: one copy only
@@ -268,11 +276,19 @@ def _fail(status: int, row: int, names: tuple[str, ...]) -> InputError:
 
 
 def _rows(a: Array) -> Array:
-    return np.ascontiguousarray(a.reshape(-1, a.shape[-1]))
+    """(..., n) -> C-contiguous, writable (B, n): the one array type the batch kernels are
+    compiled for."""
+    return np.require(a.reshape(-1, a.shape[-1]), np.float64, ("C", "W"))
 
 
-def _batched(kernel, pack: Array, arrays: list[Array], extra: tuple, out_tail: tuple[int, ...],
-             names: tuple[str, ...]) -> Array:  # type: ignore[no-untyped-def]  # fmt: skip
+def _batched(
+    kernel,
+    pack: Array,
+    arrays: list[Array],
+    extra: tuple,
+    out_tail: tuple[int, ...],
+    names: tuple[str, ...],
+) -> Array:  # type: ignore[no-untyped-def]
     """Run a batch kernel over the rows of ``arrays`` (..., n); output (..., *out_tail)."""
     lead = arrays[0].shape[:-1]
     out = np.empty((math.prod(lead), *out_tail))
@@ -519,14 +535,24 @@ def integrate_rk4(
     P = e[0] if motors else e[1]
     Q = np.empty((int(steps) + 1, n))
     QD = np.empty((int(steps) + 1, n))
-    st, k = _k.rk4_run(P, np.ascontiguousarray(q0), np.ascontiguousarray(qd0),
-                       np.ascontiguousarray(tau), _gravity(gravity), float(dt), int(steps), Q,
-                       QD)  # fmt: skip
+    st, k = _k.rk4_run(
+        P,
+        np.ascontiguousarray(q0),
+        np.ascontiguousarray(qd0),
+        np.ascontiguousarray(tau),
+        _gravity(gravity),
+        float(dt),
+        int(steps),
+        Q,
+        QD,
+    )
     if st:
         if st in (_k.BAD_Q, _k.BAD_QD, _k.BAD_QDD) and k == 0:
             raise _fail(st, -1, ("q0", "qd0", "tau"))
-        raise InputError(f"integration diverged at step {k} (t = {k * dt:g} s): the state "
-                         "is no longer finite; reduce dt")  # fmt: skip
+        raise InputError(
+            f"integration diverged at step {k} (t = {k * dt:g} s): the state "
+            "is no longer finite; reduce dt"
+        )
     return Q, QD
 
 
@@ -554,8 +580,10 @@ class TorqueCheck:
     def __str__(self) -> str:
         state = "within" if self.ok else "EXCEEDS"
         row = "" if len(self.worst) == 1 else f" row {self.worst[:-1]}"
-        return (f"torque {state} limits: max |tau|/tau_max = {self.max_ratio:.3g} at joint "
-                f"{self.worst[-1] + 1}{row}")  # fmt: skip
+        return (
+            f"torque {state} limits: max |tau|/tau_max = {self.max_ratio:.3g} at joint "
+            f"{self.worst[-1] + 1}{row}"
+        )
 
 
 def check_torque_limits(model: ArmModel, tau: ArrayLike) -> TorqueCheck:
