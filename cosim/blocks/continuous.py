@@ -64,6 +64,28 @@ def discretize(
     return Ad, Bd
 
 
+class _Linear(KernelBlock):
+    """Shared by StateSpace and TransferFunction: ``A, B`` discretised once per step size.
+
+    Subclasses set ``A``, ``B``, ``domain``, ``method`` and ``substeps`` in ``__init__``.
+    """
+
+    A: Array
+    B: Array
+    domain: str
+    method: str
+    substeps: int
+
+    def discrete_matrices(self, h: float) -> tuple[Array, Array]:
+        """``(Ad, Bd)`` over the block step ``h`` (cached: runs with the same dt reuse it)."""
+        if self.domain == "z" or self.A.shape[0] == 0:
+            return self.A, self.B
+        cache: dict[float, tuple[Array, Array]] = self.__dict__.setdefault("_discrete", {})
+        if h not in cache:
+            cache[h] = discretize(self.A, self.B, h, self.method, self.substeps)
+        return cache[h]
+
+
 # ---------------------------------------------------------------------------- Integrator
 
 
@@ -145,7 +167,7 @@ def _matrix(block: str, name: str, value: Any) -> Array:
     return np.atleast_2d(arr) if arr.ndim < 2 else arr
 
 
-class StateSpace(KernelBlock):
+class StateSpace(_Linear):
     """A linear state-space system (continuous by default).
 
     ====  =========  =====  ====
@@ -219,10 +241,7 @@ class StateSpace(KernelBlock):
         self.y = self.declare_output("y", p, unit, feedthrough=bool(np.any(self.D)))
 
     def kernel_params(self, h: float) -> Params:
-        if self.domain == "z":
-            Ad, Bd = self.A, self.B
-        else:
-            Ad, Bd = discretize(self.A, self.B, h, self.method, self.substeps)
+        Ad, Bd = self.discrete_matrices(h)
         n = self.A.shape[0]
         return (
             np.ascontiguousarray(Ad),
@@ -266,7 +285,7 @@ def _tf_advance(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) 
             x[base + i] = tmp[i]
 
 
-class TransferFunction(KernelBlock):
+class TransferFunction(_Linear):
     """A SISO transfer function, applied channel by channel.
 
     ====  =========  =====  ====
@@ -338,10 +357,7 @@ class TransferFunction(KernelBlock):
         return int(self.A.shape[0])
 
     def kernel_params(self, h: float) -> Params:
-        if self.domain == "z" or self.order == 0:
-            Ad, Bd = self.A, self.B
-        else:
-            Ad, Bd = discretize(self.A, self.B, h, self.method, self.substeps)
+        Ad, Bd = self.discrete_matrices(h)
         n = self.order
         return (
             np.ascontiguousarray(Ad),

@@ -370,8 +370,8 @@ class KernelBlock(Block):
         self,
     ) -> tuple[Callable[[int, float], None], Callable[[int, float, float], None] | None]:
         P, x, src, ui, y = self._P, self._x, self._src, self._ui, self._y
-        out = _entry_point(self._out, (0.0, P, x, src, ui, y))
-        adv = None if self._adv is None else _entry_point(self._adv, (0.0, 0.0, P, x, src, ui))
+        out = entry_point(self._out, (0.0, P, x, src, ui, y))
+        adv = None if self._adv is None else entry_point(self._adv, (0.0, 0.0, P, x, src, ui))
 
         def outputs(k: int, t: float) -> None:
             out(t, P, x, src, ui, y)
@@ -403,7 +403,7 @@ class KernelBlock(Block):
         self._x[:] = state
 
 
-def _entry_point(kernel: Any, args: tuple[Any, ...]) -> Any:
+def entry_point(kernel: Any, args: tuple[Any, ...]) -> Any:
     """The compiled entry point of ``kernel`` for the types of ``args``.
 
     Calling it skips numba's per-call type dispatch (about half the cost of a call from

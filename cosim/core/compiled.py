@@ -103,21 +103,30 @@ def run(k0, k1, n, t0, dt, dec, all_cols, m, sig, src, rec, cols, {", ".join(par
 '''
 
 
-def _path(code: str) -> Path:
-    digest = hashlib.sha256(code.encode()).hexdigest()[:20]
-    return cache_dir() / f"loop_{digest}.py"
+def _source_and_path(plan: Plan, jacobi: bool) -> tuple[str, Path]:
+    key = f"compiled-source-{jacobi}"
+    if key not in plan.memo:  # generated once per plan, not once per run
+        code = source(plan, jacobi)
+        digest = hashlib.sha256(code.encode()).hexdigest()[:20]
+        plan.memo[key] = (code, cache_dir() / f"loop_{digest}.py")
+    return plan.memo[key]  # type: ignore[no-any-return]
+
+
+def _marker(path: Path) -> Path:
+    # written after a successful compilation; numba's own cache may live elsewhere
+    # (NUMBA_CACHE_DIR), so its files are not looked for
+    return path.with_suffix(".compiled")
 
 
 def is_cached(plan: Plan, jacobi: bool) -> bool:
     """Whether the loop for this structure was compiled before (on this machine)."""
-    path = _path(source(plan, jacobi))
-    return path.exists() and any((path.parent / "__pycache__").glob(f"{path.stem}.*.nbi"))
+    _, path = _source_and_path(plan, jacobi)
+    return path.stem in _loaded or _marker(path).exists()
 
 
 def loop_for(plan: Plan, jacobi: bool) -> Callable[..., tuple[int, int, int, int]]:
     """The compiled loop for ``plan`` (generated, written and imported on first use)."""
-    code = source(plan, jacobi)
-    path = _path(code)
+    code, path = _source_and_path(plan, jacobi)
     fn = _loaded.get(path.stem)
     if fn is not None:
         return fn
@@ -133,9 +142,23 @@ def loop_for(plan: Plan, jacobi: bool) -> Callable[..., tuple[int, int, int, int
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
-    fn = module.run
+    fn = _Compiling(module.run, path)
     _loaded[path.stem] = fn
     return fn
+
+
+class _Compiling:
+    """Calls the loop; after its first call (the compilation) leaves the marker file."""
+
+    def __init__(self, fn: Callable[..., tuple[int, int, int, int]], path: Path):
+        self.fn, self.path, self.marked = fn, path, _marker(path).exists()
+
+    def __call__(self, *args: Any) -> tuple[int, int, int, int]:
+        out = self.fn(*args)
+        if not self.marked:
+            _marker(self.path).touch()
+            self.marked = True
+        return out
 
 
 def arguments(

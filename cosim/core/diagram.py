@@ -20,7 +20,7 @@ Error messages name the file (when the diagram came from one), the block and the
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -99,6 +99,7 @@ class Plan:
     width: int  # total width of the signal buffer
     source: dict[Port, tuple[int, int]]  # input port -> (column, width) it reads
     block_columns: dict[str, tuple[int, int]]  # block -> (first column, total output width)
+    memo: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)  # engines'
 
 
 @dataclass

@@ -27,7 +27,7 @@ Two engines run this same loop and give bit-identical results:
   (:mod:`cosim.core.compiled`), generated and cached on disk per diagram structure.
 
 ``engine="auto"`` compiles when every block has kernels and the run is long enough to
-repay the compilation (or its loop is already cached).
+repay the compilation, or its loop is already cached (:func:`compile_pays`).
 
 A block that raises, produces nan/inf, or a Ctrl-C stops the run at that tick: the
 :class:`~cosim.errors.SimulationError` names the block, port, tick and time and carries
@@ -45,7 +45,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.core.block import KernelBlock, Port
+from cosim.core._tick import check_and_record
+from cosim.core.block import KernelBlock, Port, entry_point
 from cosim.core.diagram import SCHEMES, Diagram, Endpoint, Plan
 from cosim.core.results import Results
 from cosim.errors import DiagramError, InputError, SimulationError
@@ -56,8 +57,23 @@ Progress = Callable[[int, int], None]
 
 #: ticks between progress reports (and chances for Ctrl-C in the compiled engine)
 CHUNK = 4096
-#: auto engine: compile when (ticks x blocks) is at least this, or this/10 when cached
-COMPILE_WORK = 200_000
+#: auto engine, measured on 2 slow cores (benchmarks/engine.py): the interpreted engine
+#: costs about this per block and tick ...
+INTERPRETED_SECONDS_PER_BLOCK_TICK = 3e-6
+#: ... and compiling a loop of B blocks about 4 s + 0.006 s * B² (it grows faster than B)
+COMPILE_SECONDS = (4.0, 0.006)
+#: a loop compiled before loads in ~0.1 s: worth it above this many block-ticks
+CACHED_WORK = 20_000
+
+
+def compile_pays(blocks: int, ticks: int, cached: bool) -> bool:
+    """The auto engine's rule: compile when the interpreted run would take at least twice
+    as long as compiling (or the loop is cached and the run is not tiny)."""
+    work = blocks * ticks
+    if cached:
+        return work >= CACHED_WORK
+    base, per_square = COMPILE_SECONDS
+    return work * INTERPRETED_SECONDS_PER_BLOCK_TICK >= 2.0 * (base + per_square * blocks**2)
 
 
 @dataclass
@@ -279,10 +295,8 @@ class _Run:
             return "interpreted"
         from cosim.core import compiled
 
-        work = (self.spec.n + 1) * len(blocks)
-        if work >= COMPILE_WORK or (
-            work >= COMPILE_WORK // 10 and compiled.is_cached(self.plan, self.jacobi)
-        ):
+        cached = compiled.is_cached(self.plan, self.jacobi)
+        if compile_pays(len(blocks), self.spec.n + 1, cached):
             return "compiled"
         return "interpreted"
 
@@ -299,11 +313,11 @@ class _Run:
         adv_fns = [a for _, a, _ in advs]
         adv_h = dt
         all_cols, jacobi, prev = self.all_columns, self.jacobi, self.src
-        isfinite, dot = math.isfinite, np.dot
+        tick = entry_point(check_and_record, (sig, rec, 0, cols, all_cols, True))
         m = self.m
         k = 0
         phase, current = "outputs", None
-        # non-finite values become a SimulationError below, not numpy warnings
+        # non-finite values become a SimulationError, not numpy warnings
         errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
         errstate.__enter__()
         try:
@@ -317,14 +331,10 @@ class _Run:
                     for r, current in outs:
                         if k % r == 0:
                             current(k, t)
-                if not isfinite(dot(sig, sig)):
+                status = tick(sig, rec, m, cols, all_cols, k % dec == 0)
+                if status < 0:
                     self._check_finite(k, t)
-                if k % dec == 0:
-                    if all_cols:
-                        rec[m] = sig
-                    else:
-                        np.take(sig, cols, out=rec[m])
-                    m += 1
+                m = status
                 if k == n:
                     break
                 phase = "advance"
@@ -387,10 +397,8 @@ class _Run:
         return f"{what} at tick {k} (t = {t:.9g} s); results up to tick {k - 1} kept"
 
     def _check_finite(self, k: int, t: float) -> None:
+        """Raise the SimulationError naming where the first nan/inf of tick ``k`` is."""
         bad = np.flatnonzero(~np.isfinite(self.sig))
-        if bad.size == 0:
-            return  # the quick sum-of-squares check overflowed on finite values
-        col = int(bad[0])
         for block in self.plan.order:  # the first in plan order is where it started
             for port in block.out_ports.values():
                 o = self.plan.out_offset[port]
@@ -404,7 +412,7 @@ class _Run:
                             k, f"block '{block.name}' output '{port.name}{channel}' is {value}"
                         )
                     )
-        raise SimulationError(self._at(k, f"signal column {col} is not finite"))  # unreachable
+        raise AssertionError(f"no non-finite signal at tick {k}")  # callers checked first
 
     def results(self, engine: str, wall: float, error: str | None = None) -> Results:
         import cosim
