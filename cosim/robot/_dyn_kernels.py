@@ -533,27 +533,17 @@ def _energy_core(mass: Array, armature: Array, z: Array, p: Array, c: Array, Iw:
 # inlined into the loops (no per-joint call overhead) and the loops are not inlined into
 # their callers (each is compiled once, which keeps the cold-start compile time short).
 #
-# Workspace: one allocation per loop call, carved into views.
+# Scratch: a few stacked allocations per loop call, indexed on their first axis (integer
+# indexing is free; reshaped views of one flat buffer cost ~25 ns each).
 
 
 @njit(cache=True, inline="always")
-def _carve(W: Array, n: int):  # type: ignore[no-untyped-def]
-    A = W[0 : 16 * n].reshape((n, 4, 4))
-    T = W[16 * n : 32 * n].reshape((n, 4, 4))
-    z = W[32 * n : 35 * n].reshape((n, 3))
-    p = W[35 * n : 38 * n].reshape((n, 3))
-    c = W[38 * n : 41 * n].reshape((n, 3))
-    Iw = W[41 * n : 50 * n].reshape((n, 3, 3))
-    F = W[50 * n : 53 * n].reshape((n, 3))
-    N = W[53 * n : 56 * n].reshape((n, 3))
-    M = W[56 * n : 56 * n + n * n].reshape((n, n))
-    rhs = W[56 * n + n * n : 57 * n + n * n]
-    return A, T, z, p, c, Iw, F, N, M, rhs
-
-
-@njit(cache=True, inline="always")
-def _workspace(n: int) -> Array:
-    return np.empty(57 * n + n * n)
+def _world_ws(n: int):  # type: ignore[no-untyped-def]
+    """Scratch for the world-frame loops: A, T (n, 4, 4); z, p, c (n, 3); Iw (n, 3, 3).
+    Stacked allocations indexed on their first axis (reshaping views costs more)."""
+    AT = np.empty((2, n, 4, 4))
+    V = np.empty((3, n, 3))
+    return AT[0], AT[1], V[0], V[1], V[2], np.empty((n, 3, 3))
 
 
 @njit(cache=True, inline="always")
@@ -573,7 +563,10 @@ def _id_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, in
              QDD: Array, gravity: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
     """RNEA on every row of ``Q, QD, QDD`` (B, n) into ``OUT``; ``(status, first bad row)``."""
     B, n = Q.shape
-    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)  # noqa: RUF059
+    A = np.empty((n, 4, 4))
+    FN = np.empty((2, n, 3))
+    F = FN[0]
+    N = FN[1]
     for k in range(B):
         st = _check_rows(Q, QD, QDD, k)
         if st != OK:
@@ -591,7 +584,7 @@ def _mm_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, in
              armature: Array, Q: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
     """CRBA on every row of ``Q`` (B, n) into ``OUT`` (B, n, n)."""
     B, n = Q.shape
-    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)  # noqa: RUF059
+    A, T, z, p, c, Iw = _world_ws(n)
     for k in range(B):
         if not _all_finite(Q[k]):
             return BAD_Q, k
@@ -608,7 +601,12 @@ def _fd_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, in
     """``q̈ = M⁻¹ (τ − h)`` on every row: one RNEA pass at q̈ = 0 for ``h``, CRBA on the
     same local transforms, Cholesky."""
     B, n = Q.shape
-    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)
+    A, T, z, p, c, Iw = _world_ws(n)
+    FN = np.empty((2, n, 3))
+    F = FN[0]
+    N = FN[1]
+    M = np.empty((n, n))
+    rhs = np.empty(n)
     for k in range(B):
         st = _check_rows(Q, QD, TAU, k)
         if st != OK:
@@ -634,7 +632,7 @@ def _fd_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, in
 def _cor_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, inertia: Array,
               Q: Array, QD: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
     B, n = Q.shape
-    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)  # noqa: RUF059
+    A, T, z, p, c, Iw = _world_ws(n)
     for k in range(B):
         if not _all_finite(Q[k]):
             return BAD_Q, k
@@ -653,7 +651,7 @@ def _cor_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, i
 def _en_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, inertia: Array,
              armature: Array, Q: Array, QD: Array, gravity: Array, OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
     B, n = Q.shape
-    A, T, z, p, c, Iw, F, N, M, rhs = _carve(_workspace(n), n)  # noqa: RUF059
+    A, T, z, p, c, Iw = _world_ws(n)
     for k in range(B):
         if not _all_finite(Q[k]):
             return BAD_Q, k
@@ -674,7 +672,9 @@ def _en_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, in
 
 @njit(cache=True, inline="always")
 def _one(x: Array, y: Array, z_: Array, n: int) -> Array:
-    X = np.empty((3, 1, n))
+    """``(4, 1, n)`` scratch: rows 0-2 the three arguments (C-contiguous copies), row 3
+    for the answer."""
+    X = np.empty((4, 1, n))
     for i in range(n):
         X[0, 0, i] = x[i]
         X[1, 0, i] = y[i]
@@ -712,11 +712,11 @@ def rnea_kernel(
     """Inverse dynamics ``out = M(q) q̈ + C(q, q̇) q̇ + g(q) + τ_f(q̇)``; returns a status."""
     n = q.shape[0]
     X = _one(q, qd, qdd, n)
-    Y = np.empty((1, n))
+    Y = X[3]
     st, _k = _id_loop(pre, post, offset, mass, com, inertia, armature, viscous, coulomb,
                       coulomb_velocity, X[0], X[1], X[2], _vec3(gravity), Y)  # fmt: skip
     for i in range(n):
-        out[i] = Y[0, i]
+        out[i] = X[3, 0, i]
     return st
 
 
@@ -766,11 +766,11 @@ def forward_dynamics_kernel(
     """Forward dynamics ``out = q̈ = M⁻¹ (τ − C q̇ − g − τ_f)`` by Cholesky; returns a status."""
     n = q.shape[0]
     X = _one(q, qd, tau, n)
-    Y = np.empty((1, n))
+    Y = X[3]
     st, _k = _fd_loop(pre, post, offset, mass, com, inertia, armature, viscous, coulomb,
                       coulomb_velocity, X[0], X[1], X[2], _vec3(gravity), Y)  # fmt: skip
     for i in range(n):
-        out[i] = Y[0, i]
+        out[i] = X[3, 0, i]
     return st
 
 
@@ -914,7 +914,7 @@ def rnea_batch(P: Array, Q: Array, QD: Array, QDD: Array, gravity: Array, OUT: A
     """Rows of ``Q, QD, QDD`` (B, n) -> ``OUT`` (B, n); returns ``(status, first bad row)``."""
     pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, Q.shape[1])
     return _id_loop(pre, post, off, mass, com, inertia, arm, vis, cou, cv, Q, QD, QDD,
-                    _vec3(gravity), OUT)  # fmt: skip
+                    gravity, OUT)  # fmt: skip
 
 
 @njit(cache=True)
@@ -948,7 +948,7 @@ def forward_dynamics_batch(P: Array, Q: Array, QD: Array, TAU: Array, gravity: A
                            OUT: Array):  # type: ignore[no-untyped-def]  # fmt: skip
     pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, Q.shape[1])
     return _fd_loop(pre, post, off, mass, com, inertia, arm, vis, cou, cv, Q, QD, TAU,
-                    _vec3(gravity), OUT)  # fmt: skip
+                    gravity, OUT)  # fmt: skip
 
 
 @njit(cache=True)
@@ -960,7 +960,7 @@ def coriolis_batch(P: Array, Q: Array, QD: Array, OUT: Array):  # type: ignore[n
 @njit(cache=True)
 def energy_batch(P: Array, Q: Array, QD: Array, gravity: Array, OUT: Array):  # type: ignore[no-untyped-def]
     pre, post, off, mass, com, inertia, arm, vis, cou, cv = unpack(P, Q.shape[1])  # noqa: RUF059
-    return _en_loop(pre, post, off, mass, com, inertia, arm, Q, QD, _vec3(gravity), OUT)
+    return _en_loop(pre, post, off, mass, com, inertia, arm, Q, QD, gravity, OUT)
 
 
 @njit(cache=True)

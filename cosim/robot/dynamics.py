@@ -26,12 +26,14 @@ Algorithms (formulas in :mod:`cosim.robot._dyn_kernels`): recursive Newton–Eul
 ``τ``, the composite-rigid-body algorithm for ``M``, both on world-frame joint axes; the
 Christoffel-symbol Coriolis matrix (``Ṁ − 2C`` skew-symmetric, as pinocchio's).
 
-Forward dynamics is ``q̈ = M⁻¹ (τ − h)`` with ``h = C q̇ + g + τ_f`` from one RNEA pass,
-``M`` from CRBA on the same kinematics, and a hand-written 6x6 Cholesky solve. It was
-chosen over the articulated-body algorithm by measurement (``benchmarks/dynamics.py``
-runs both): for six joints the two share the kinematics, RNEA + CRBA + Cholesky costs
-fewer operations than ABA's three passes of 6x6 articulated inertias, and the measured
-kernel times were FD_CHOLESKY_ABA_NUMBERS.
+Forward dynamics is ``q̈ = M⁻¹ (τ − h)`` with ``h = C q̇ + g + τ_f`` from one RNEA pass
+at ``q̈ = 0``, ``M`` from CRBA on the same joint transforms, and a hand-written Cholesky
+solve. It was chosen over the articulated-body algorithm by measurement: part 3 of
+``benchmarks/dynamics.py`` runs both, written in the same style (numba, link frames, the
+same inlined chain primitives), in one compiled loop over 10,000 states; they agree to
+3e-13 relative, and M⁻¹(τ − h) took 1.55 µs per state against 2.37 µs for ABA (RNEA alone
+0.84 µs). For six joints the O(n³) Cholesky of a 6x6 matrix is cheap, while ABA's
+6x6 articulated-inertia updates and transforms cost more than CRBA's 3x3 composite sums.
 
 Numba kernels
 -------------
@@ -61,6 +63,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import types as _nt
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
@@ -216,6 +219,7 @@ def _entry(model: ArmModel) -> tuple[Array, Array, int, KernelParams, KernelPara
             raise InputError(f"model: expected an ArmModel, got {type(model).__name__}")
         full, rigid = _build(model, True), _build(model, False)
         e = (full.pack, rigid.pack, model.n, full, rigid)
+        _prepare_fast_path()
         _ENTRIES[id(model)] = e
         weakref.finalize(model, _ENTRIES.pop, id(model), None)
     return e
@@ -301,23 +305,28 @@ def _batched(
 # ------------------------------------------------------------------------ functions
 
 _ND = np.ndarray
-_F64 = np.dtype(np.float64)
+
+# The fast path hands the caller's arrays straight to a packed kernel compiled for exactly
+# one signature -- read-only, any-layout 1-D float64 inputs (every 1-D float64 array
+# converts to it), C-contiguous output -- and closed to further compilation. numba's
+# dispatcher then does the type check in C (no Python-side dtype or layout tests); the
+# kernel checks the lengths and finiteness. Anything else (another dtype, a list, a batch
+# in qd only) raises TypeError there and takes the general path.
+_RO1 = _nt.Array(_nt.float64, 1, "A", readonly=True)
+_C1 = _nt.Array(_nt.float64, 1, "C")
+_C2 = _nt.Array(_nt.float64, 2, "C")
+_FAST_SIGNATURES = (
+    (_k.rnea_packed, _nt.int64(_C1, _RO1, _RO1, _RO1, _RO1, _C1)),
+    (_k.forward_dynamics_packed, _nt.int64(_C1, _RO1, _RO1, _RO1, _RO1, _C1)),
+    (_k.mass_matrix_packed, _nt.int64(_C1, _RO1, _C2)),
+)
 
 
-def _vectors3(a: object, b: object, c: object) -> bool:
-    """Whether ``a, b, c`` are 1-D float64 arrays: the fast path's numba signature (the
-    packed kernel checks their lengths; any other input takes the general path)."""
-    return (
-        type(a) is _ND
-        and type(b) is _ND
-        and type(c) is _ND
-        and a.ndim == 1  # type: ignore[attr-defined]
-        and b.ndim == 1  # type: ignore[attr-defined]
-        and c.ndim == 1  # type: ignore[attr-defined]
-        and a.dtype is _F64  # type: ignore[attr-defined]
-        and b.dtype is _F64  # type: ignore[attr-defined]
-        and c.dtype is _F64  # type: ignore[attr-defined]
-    )
+def _prepare_fast_path() -> None:
+    for dispatcher, sig in _FAST_SIGNATURES:
+        if not dispatcher.signatures:
+            dispatcher.compile(sig)
+            dispatcher.disable_compile()
 
 
 _ID_NAMES = ("q", "qd", "qdd")
@@ -354,10 +363,13 @@ def inverse_dynamics(
     """
     e = _ENTRIES.get(id(model)) or _entry(model)
     g = _G_DEFAULT if gravity is None else _gravity(gravity)
-    if _vectors3(q, qd, qdd):  # fast path: one state as float64 vectors
+    if type(q) is _ND and q.ndim == 1:  # fast path (see _FAST_SIGNATURES)
         out = np.empty(e[2])
-        if _k.rnea_packed(e[0] if motors else e[1], q, qd, qdd, g, out) == 0:
-            return out
+        try:
+            if _k.rnea_packed(e[0] if motors else e[1], q, qd, qdd, g, out) == 0:
+                return out
+        except TypeError:
+            pass
     arrays = _args(e[2], _ID_NAMES, (q, qd, qdd))
     tau = _batched(_k.rnea_batch, e[0] if motors else e[1], arrays, (g,), (e[2],), _ID_NAMES)
     return tau
@@ -402,10 +414,13 @@ def mass_matrix(model: ArmModel, q: ArrayLike, *, motors: bool = True) -> Array:
     """
     e = _ENTRIES.get(id(model)) or _entry(model)
     n = e[2]
-    if type(q) is _ND and q.ndim == 1 and q.dtype is _F64:
+    if type(q) is _ND and q.ndim == 1:
         out = np.empty((n, n))
-        if _k.mass_matrix_packed(e[0] if motors else e[1], q, out) == 0:
-            return out
+        try:
+            if _k.mass_matrix_packed(e[0] if motors else e[1], q, out) == 0:
+                return out
+        except TypeError:
+            pass
     (qa,) = _args(n, ("q",), (q,))
     return _batched(_k.mass_matrix_batch, e[0] if motors else e[1], [qa], (), (n, n), ("q",))
 
@@ -437,10 +452,13 @@ def forward_dynamics(
     """
     e = _ENTRIES.get(id(model)) or _entry(model)
     g = _G_DEFAULT if gravity is None else _gravity(gravity)
-    if _vectors3(q, qd, tau):
+    if type(q) is _ND and q.ndim == 1:
         out = np.empty(e[2])
-        if _k.forward_dynamics_packed(e[0] if motors else e[1], q, qd, tau, g, out) == 0:
-            return out
+        try:
+            if _k.forward_dynamics_packed(e[0] if motors else e[1], q, qd, tau, g, out) == 0:
+                return out
+        except TypeError:
+            pass
     arrays = _args(e[2], _FD_NAMES, (q, qd, tau))
     pack = e[0] if motors else e[1]
     return _batched(_k.forward_dynamics_batch, pack, arrays, (g,), (e[2],), _FD_NAMES)
