@@ -9,7 +9,7 @@ functions, which only compute.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal, overload
+from typing import TYPE_CHECKING, Literal, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,6 +19,9 @@ from cosim.robot import ik as _ik
 from cosim.robot import kinematics as _kin
 from cosim.robot.ik import IKResult, IKSolutions
 from cosim.robot.model import ArmModel, Payload, load_arm_model
+
+if TYPE_CHECKING:
+    from cosim.robot.selection import IKSelection
 
 
 class Arm:
@@ -98,12 +101,16 @@ class Arm:
         q_now: object,
         criterion: str = "travel",
         weights: object | None = None,
-    ) -> NDArray[np.float64]:
-        """The closed-form solution with the least weighted travel from ``q_now`` (6,).
+        *,
+        with_costs: bool = False,
+    ) -> NDArray[np.float64] | IKSelection:
+        """The closed-form solution (6,) with the least weighted travel from ``q_now``, or
+        with ``criterion="energy"`` the least ``∫ τᵀτ dt`` over the quintic move to it.
 
-        See :func:`cosim.robot.ik.ik_best`; ``criterion="energy"`` arrives with dynamics.
+        See :func:`cosim.robot.ik.ik_best` and :mod:`cosim.robot.selection`;
+        ``with_costs=True`` returns the choice with every candidate's costs.
         """
-        return _ik.ik_best(self.model, T, q_now, criterion, weights)
+        return _ik.ik_best(self.model, T, q_now, criterion, weights, with_costs=with_costs)
 
     # ------------------------------------------------------------------ dynamics
     # Free functions: cosim.robot.dynamics (inverse_dynamics, mass_matrix, ...); these

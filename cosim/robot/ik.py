@@ -49,7 +49,7 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
-from typing import Literal, NamedTuple, overload
+from typing import TYPE_CHECKING, Literal, NamedTuple, overload
 
 import numpy as np
 from numba import njit
@@ -59,6 +59,9 @@ from cosim.errors import CosimError, InputError
 from cosim.robot._ik_ur import REASONS, ik_all_kernel, ur_geometry
 from cosim.robot.kinematics import chain_arrays, jacobian_kernel
 from cosim.robot.model import ArmModel
+
+if TYPE_CHECKING:
+    from cosim.robot.selection import IKSelection
 
 Array = NDArray[np.float64]
 
@@ -743,18 +746,24 @@ def ik_best(
     q_now: object,
     criterion: str = "travel",
     weights: object | None = None,
-) -> Array:
+    *,
+    with_costs: bool = False,
+) -> Array | IKSelection:
     """The closed-form solution that is best from ``q_now``.
 
     ``criterion="travel"``: every candidate of :func:`ik_all` (with the free wrist angle
     ``q6 = q_now[5]`` at a wrist singularity) has each joint moved to its 2π-equivalent
     nearest ``q_now`` within the joint limits (candidates with no such equivalent are
     dropped), and the one with the least ``Δqᵀ W Δq``, ``W = diag(weights)`` (default all
-    ones), is returned. ``criterion="energy"`` arrives with the dynamics work.
+    ones), is returned. ``criterion="energy"``: the same candidates, the one whose
+    rest-to-rest quintic move from ``q_now`` (duration from the joint speed limits) needs
+    the least ``∫ τᵀτ dt``; see :mod:`cosim.robot.selection`. ``with_costs=True`` returns
+    a :class:`~cosim.robot.selection.IKSelection` with every candidate's travel and energy
+    costs (either criterion).
 
     Returns
     -------
-    ndarray
+    ndarray or IKSelection
         ``(6,)`` joint angles within the limits (not wrapped: near ``q_now``).
 
     Raises
@@ -762,11 +771,11 @@ def ik_best(
     InputError
         Bad arguments, or no candidate: ``T`` out of reach, or every solution outside the
         joint limits (the message says which).
-    NotImplementedError
-        ``criterion="energy"``.
     """
-    if criterion == "energy":
-        raise NotImplementedError("criterion='energy' arrives with the dynamics work")
+    if criterion == "energy" or (with_costs and criterion == "travel"):
+        from cosim.robot.selection import select  # selection imports this module
+
+        return select(model, T, q_now, criterion, weights, with_costs=with_costs)
     if criterion != "travel":
         raise InputError(f"criterion: must be 'travel' or 'energy', got {criterion!r}")
     qn = _check_q(model, q_now, "q_now")

@@ -510,8 +510,9 @@ def test_ik_best_drops_candidates_outside_the_limits() -> None:
 
 def test_ik_best_criteria_and_bad_input(arm: Arm) -> None:
     T = arm.fk(SEED_Q0)
-    with pytest.raises(NotImplementedError, match=r"^criterion='energy' arrives with the dynamics work$"):  # fmt: skip  # noqa: E501
-        arm.ik_best(T, SEED_Q0, criterion="energy")
+    # criterion="energy" (tests/robot/test_dynamics_selection.py): from the pose itself
+    # the (numerically) no-move candidate costs almost nothing
+    np.testing.assert_allclose(arm.ik_best(T, SEED_Q0, criterion="energy"), SEED_Q0, atol=1e-9)
     with pytest.raises(InputError, match=r"^criterion: must be 'travel' or 'energy', got 'fast'$"):
         arm.ik_best(T, SEED_Q0, criterion="fast")
     with pytest.raises(InputError, match=r"^weights: expected 6 finite numbers >= 0$"):
