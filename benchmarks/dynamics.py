@@ -532,7 +532,7 @@ def main() -> None:
     tc = measure(lambda: K._fd_loop(*prm, Q3, QD3, T3, G, O_chol), repeats=9)
     ta = measure(lambda: _aba_loop(*prm, Q3, QD3, T3, G, O_aba), repeats=9)
     tr = measure(lambda: K._id_loop(*prm, Q3, QD3, T3, G, O_aba), repeats=9)
-    print("Part 3 -- forward dynamics algorithm, one compiled loop over 10,000 states (per state)")
+    print("\nPart 3 -- forward dynamics algorithm, one compiled loop over 10,000 states, per state")
     print(
         table(
             ["", "wall", "cpu", "ratio"],
