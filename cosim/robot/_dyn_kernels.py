@@ -185,8 +185,9 @@ def _world(
                 Iw[i, s, r] = v
 
 
-# Not-inlined twins for the loops that are not hot (mass matrix, Coriolis, energy): the same
-# functions, compiled once as calls, which keeps the cold-start compile time short.
+# Not-inlined twins of the two kinematics passes, compiled once as calls, for every loop but
+# inverse dynamics (the hottest): it keeps the cold-start compile time short, and one call
+# per sample was measured to cost nothing visible (forward dynamics was even faster).
 _local_call = njit(cache=True)(_local.py_func)
 _world_call = njit(cache=True)(_world.py_func)
 

@@ -22,9 +22,10 @@ trajectory, time-major) gives one per row. Arguments are validated (shape, finit
 named in the :class:`~cosim.errors.InputError`); ``motors=False`` drops the armature and
 friction; ``gravity=`` overrides the gravity vector.
 
-Algorithms (formulas in :mod:`cosim.robot._dyn_kernels`): recursive Newton–Euler for
-``τ``, the composite-rigid-body algorithm for ``M``, both on world-frame joint axes; the
-Christoffel-symbol Coriolis matrix (``Ṁ − 2C`` skew-symmetric, as pinocchio's).
+Algorithms (formulas in :mod:`cosim.robot._dyn_kernels`): recursive Newton–Euler in link
+frames for ``τ``; the composite-rigid-body algorithm on world-frame joint axes for ``M``;
+the Christoffel-symbol Coriolis matrix (``Ṁ − 2C`` skew-symmetric; pinocchio's
+``computeCoriolisMatrix`` is the same matrix); energies from the link velocities.
 
 Forward dynamics is ``q̈ = M⁻¹ (τ − h)`` with ``h = C q̇ + g + τ_f`` from one RNEA pass
 at ``q̈ = 0``, ``M`` from CRBA on the same joint transforms, and a hand-written Cholesky
@@ -52,13 +53,18 @@ validation; they return an int status, 0 = ok, see :mod:`cosim.robot._dyn_kernel
                   q, qd, gravity, out)                                # out[0] T, out[1] V
 
 with ``pre``, ``post`` (n, 4, 4), ``com`` (n, 3), ``inertia`` (n, 3, 3) about the COM in
-link axes, everything else (n,) and ``gravity`` (3,).
+link axes, everything else (n,) and ``gravity`` (3,), all float64. The kernels are small
+(they copy their arguments into C-contiguous scratch and run the one compiled loop of
+each formula) and inline into the numba function that calls them; pass the
+C-contiguous arrays of :func:`kernel_params` so that every caller shares that loop.
+``q_out``/``qd_out`` of the RK4 step may alias ``q``/``qd``.
 """
 
 from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -99,6 +105,7 @@ __all__ = [
     "kernel_params",
     "mass_matrix",
     "mass_matrix_kernel",
+    "merge_payload",
     "nonlinear_effects",
     "rk4_step_kernel",
     "rnea_kernel",
@@ -107,7 +114,6 @@ __all__ = [
 #: Default gravity [m/s²] in the base frame.
 GRAVITY: tuple[float, float, float] = (0.0, 0.0, -9.81)
 _G_DEFAULT = np.array(GRAVITY)
-_G_ZERO = np.zeros(3)
 
 
 # ------------------------------------------------------------------ parameter packs
@@ -286,13 +292,13 @@ def _rows(a: Array) -> Array:
 
 
 def _batched(
-    kernel,
+    kernel: Callable[..., tuple[int, int]],
     pack: Array,
     arrays: list[Array],
-    extra: tuple,
+    extra: tuple[Array, ...],
     out_tail: tuple[int, ...],
     names: tuple[str, ...],
-) -> Array:  # type: ignore[no-untyped-def]
+) -> Array:
     """Run a batch kernel over the rows of ``arrays`` (..., n); output (..., *out_tail)."""
     lead = arrays[0].shape[:-1]
     out = np.empty((math.prod(lead), *out_tail))
