@@ -41,8 +41,9 @@ of joint ``i`` is ``S_i = (z_i, p_i × z_i)``; the composite of links ``i..n-1``
 for ``j <= i``; the armature adds ``Ia_i`` to ``M_ii``.
 
 Status codes returned by the kernels: 0 ok, 1 ``q`` not finite, 2 ``qd`` not finite,
-3 ``qdd`` (or ``tau``) not finite, 4 the result is not finite (inputs too large),
-5 the mass matrix is not positive definite, 6 an argument has the wrong length.
+3 ``qdd`` (or ``tau``) not finite (1, 2, 3: the first, second, third state argument),
+4 the result is not finite (inputs too large), 5 the mass matrix is not positive
+definite, 6 an argument has the wrong length.
 """
 
 from __future__ import annotations
@@ -973,7 +974,7 @@ def friction_batch(P: Array, QD: Array, OUT: Array):  # type: ignore[no-untyped-
     cv = prm[9]
     for k in range(B):
         if not _all_finite(QD[k]):
-            return BAD_QD, k
+            return BAD_Q, k  # the first (only) state argument
         for i in range(n):
             OUT[k, i] = _friction(vis[i], cou[i], cv[i], QD[k, i])
     return OK, -1

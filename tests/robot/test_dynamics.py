@@ -425,6 +425,10 @@ def test_other_entry_points_name_their_bad_arguments() -> None:
         arm.coriolis(z, np.full(6, np.nan))
     with pytest.raises(InputError, match=r"^qd: shape \(3, 6\) does not match q \(6,\)"):
         arm.energy(z, np.zeros((3, 6)))
+    with pytest.raises(InputError, match=r"^qd: must be finite \(nan or inf\) \(row 1\)$"):
+        arm.friction(np.array([[0.0] * 6, [np.nan] * 6]))
+    with pytest.raises(InputError, match=r"^q0: must be finite"):
+        dyn.integrate_rk4(arm.model, np.full(6, np.nan), z, z, 1e-3, 10)
     with pytest.raises(InputError, match=r"^model: expected an ArmModel"):
         dyn.inverse_dynamics("ur5e", z, z, z)  # type: ignore[arg-type]
     with pytest.raises(InputError, match=r"^dt: must be a finite number > 0"):
