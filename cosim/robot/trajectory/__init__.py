@@ -31,7 +31,12 @@ from cosim.robot.trajectory._cartesian import CartesianPath, cartesian_line
 from cosim.robot.trajectory._errors import BranchJumpError, CartesianPathError, TrajectoryError
 from cosim.robot.trajectory._limits import Limits
 from cosim.robot.trajectory._multi import multi_segment
-from cosim.robot.trajectory._pp import JointTrajectory, pp_eval, pp_eval_one
+from cosim.robot.trajectory._pp import (
+    JointTrajectory,
+    pp_eval,
+    pp_eval_one,
+    pp_eval_synchronised,
+)
 from cosim.robot.trajectory._profiles import cubic, quintic, scurve, trapezoid
 
 __all__ = [
@@ -46,6 +51,7 @@ __all__ = [
     "multi_segment",
     "pp_eval",
     "pp_eval_one",
+    "pp_eval_synchronised",
     "quintic",
     "scurve",
     "trapezoid",

@@ -34,6 +34,12 @@ local time and evaluate the polynomial with the same three compiled helpers
 plain arrays, so a compiled tick loop (the planner block) can call them directly with
 preallocated outputs, e.g. ``pp_eval_one(traj.breaks, traj.coefs, t, q, qd, qdd)``.
 Times must be finite (the Python :meth:`JointTrajectory.sample` checks them).
+
+A synchronised move (every single move: one normalised time law scaled per joint, so
+``coefs[s, k, j] = [k == 0] q0[j] + delta[j] profile[s, k]``) is detected when the
+trajectory is built and sampled by :func:`pp_eval_synchronised`, which evaluates the
+profile once per time instead of once per joint (the results agree with :func:`pp_eval`
+to rounding, about 1e-15 relative).
 """
 
 from __future__ import annotations
@@ -172,6 +178,70 @@ def pp_eval(
                 qdd_out[i, j] = 0.0
 
 
+@njit(cache=True)
+def pp_eval_synchronised(
+    breaks: Array,
+    profile: Array,
+    q0: Array,
+    delta: Array,
+    t: Array,
+    q_out: Array,
+    qd_out: Array,
+    qdd_out: Array,
+) -> None:
+    """:func:`pp_eval` for a synchronised move: every joint on one normalised profile.
+
+    When ``coefs[s, k, j] = [k == 0] q0[j] + delta[j] profile[s, k]`` (what every
+    single rest-to-rest move is: one time law scaled per joint), the polynomial and its
+    derivatives are evaluated once per time and mapped to the joints,
+    ``q = q0 + delta p``, ``qd = delta p'``, ``qdd = delta p''``: the same formula
+    (:func:`_poly5`) with a sixth of the work.
+
+    Parameters
+    ----------
+    breaks : (S+1,) float64
+    profile : (S, 6) float64
+        Ascending-power coefficients of the normalised profile ``p``.
+    q0, delta : (n,) float64
+    t : (m,) float64
+    q_out, qd_out, qdd_out : (m, n) float64
+        Outputs, overwritten.
+    """
+    n = q0.shape[0]
+    for i in range(t.shape[0]):
+        s, x, hold = _locate(breaks, t[i])
+        w = _powers(x)
+        p, dp, ddp = _poly5(
+            profile[s, 0], profile[s, 1], profile[s, 2],
+            profile[s, 3], profile[s, 4], profile[s, 5], w,
+        )  # fmt: skip
+        if hold:
+            dp = 0.0
+            ddp = 0.0
+        for j in range(n):
+            q_out[i, j] = q0[j] + delta[j] * p
+            qd_out[i, j] = delta[j] * dp
+            qdd_out[i, j] = delta[j] * ddp
+
+
+def synchronised_profile(coefs: Array) -> tuple[Array, Array, Array] | None:
+    """``(profile (S, 6), q0 (n,), delta (n,))`` if ``coefs`` is one profile scaled per
+    joint (to 1e-14 of each joint's largest coefficient), else ``None``."""
+    q0 = coefs[0, 0, :].copy()
+    rest = coefs.copy()
+    rest[:, 0, :] -= q0
+    mag = np.abs(rest).max(axis=(0, 1))
+    jm = int(np.argmax(mag))
+    if mag[jm] == 0.0:
+        return None  # a standing trajectory: nothing to share
+    p = rest[..., jm]
+    delta = np.einsum("skj,sk->j", rest, p) / np.einsum("sk,sk->", p, p)
+    err = np.abs(rest - p[..., None] * delta).max(axis=(0, 1))
+    if np.all(err <= 1e-14 * np.maximum(mag, np.finfo(float).tiny)):
+        return np.ascontiguousarray(p), q0, delta
+    return None
+
+
 class JointTrajectory:
     """A joint-space trajectory: one piecewise polynomial for all joints.
 
@@ -200,7 +270,7 @@ class JointTrajectory:
     kind : str
     """
 
-    __slots__ = ("breaks", "coefs", "kind", "waypoint_times")
+    __slots__ = ("_sync", "breaks", "coefs", "kind", "waypoint_times")
 
     def __init__(
         self,
@@ -237,6 +307,19 @@ class JointTrajectory:
         self.coefs: Array = c
         self.kind = kind
         self.waypoint_times: Array = w
+        self._sync = synchronised_profile(c)
+
+    @property
+    def synchronised(self) -> bool:
+        """Whether all joints follow one normalised profile (sampled by
+        :func:`pp_eval_synchronised`, a sixth of the arithmetic of :func:`pp_eval`)."""
+        return self._sync is not None
+
+    def _eval(self, t: Array, q: Array, qd: Array, qdd: Array) -> None:
+        if self._sync is not None:
+            pp_eval_synchronised(self.breaks, *self._sync, t, q, qd, qdd)
+        else:
+            pp_eval(self.breaks, self.coefs, t, q, qd, qdd)
 
     # ------------------------------------------------------------------ properties
 
@@ -314,10 +397,10 @@ class JointTrajectory:
                     )
             if any(np.may_share_memory(out[i], out[k]) for i, k in ((0, 1), (0, 2), (1, 2))):
                 raise InputError("out: the three arrays must not overlap")
-            pp_eval(self.breaks, self.coefs, t1, out[0], out[1], out[2])
+            self._eval(t1, out[0], out[1], out[2])
             return out[0], out[1], out[2]
         buf = np.empty((3, m, self.n))
-        pp_eval(self.breaks, self.coefs, t1, buf[0], buf[1], buf[2])
+        self._eval(t1, buf[0], buf[1], buf[2])
         if ta.ndim == 0:
             return buf[0, 0], buf[1, 0], buf[2, 0]
         return buf[0], buf[1], buf[2]
