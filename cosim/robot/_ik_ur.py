@@ -60,6 +60,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from cosim.errors import ConfigError
+from cosim.robot._validate import as_model
 from cosim.robot.kinematics import chain_arrays, fk_kernel
 from cosim.robot.model import ArmModel
 
@@ -188,6 +189,7 @@ def ur_geometry(model: ArmModel) -> URGeometry:
     ConfigError
         The chain is not UR-type (naming the reason, the file and key ``dh``).
     """
+    model = as_model(model)
     g = _GEOMETRIES.get(model)
     if g is None:
         g = _derive(model)

@@ -16,7 +16,8 @@ the same model). Gravity ``g`` is a vector in the base frame, default ``[0, 0, -
 m/s²; the payload of the model (:class:`~cosim.robot.model.Payload`) is merged into the
 last link as one rigid body.
 
-Every function takes an :class:`~cosim.robot.model.ArmModel` and arrays whose last axis
+Every function takes an :class:`~cosim.robot.model.ArmModel` (or an
+:class:`~cosim.robot.arm.Arm`) and arrays whose last axis
 is the joint axis ``n``: ``q`` of shape ``(n,)`` gives one answer, ``(..., n)`` (a
 trajectory, time-major) gives one per row. Arguments are validated (shape, finiteness,
 named in the :class:`~cosim.errors.InputError`); ``motors=False`` drops the armature and
@@ -82,6 +83,7 @@ from cosim.robot._dyn_kernels import (
     rk4_step_kernel,
     rnea_kernel,
 )
+from cosim.robot._validate import as_model
 from cosim.robot.model import ArmModel
 
 Array = NDArray[np.float64]
@@ -165,6 +167,7 @@ def merge_payload(model: ArmModel) -> tuple[Array, Array, Array]:
             m' = m + m_p,  c' = (m c + m_p c_p) / m'
             I' = I + m (|d|² 1 − d dᵀ) + I_p + m_p (|d_p|² 1 − d_p d_pᵀ)
     """
+    model = as_model(model)
     mass = np.array(model.mass, dtype=np.float64)
     com = np.array(model.com, dtype=np.float64)
     inertia = np.array(model.inertia, dtype=np.float64)
@@ -221,8 +224,9 @@ _ENTRIES: dict[int, tuple[Array, Array, int, KernelParams, KernelParams]] = {}
 def _entry(model: ArmModel) -> tuple[Array, Array, int, KernelParams, KernelParams]:
     e = _ENTRIES.get(id(model))
     if e is None:
-        if not isinstance(model, ArmModel):
-            raise InputError(f"model: expected an ArmModel, got {type(model).__name__}")
+        m = as_model(model)
+        if m is not model:  # an Arm: the entry of its model
+            return _entry(m)
         full, rigid = _build(model, True), _build(model, False)
         e = (full.pack, rigid.pack, model.n, full, rigid)
         _prepare_fast_path()
@@ -612,6 +616,7 @@ class TorqueCheck:
 
 def check_torque_limits(model: ArmModel, tau: ArrayLike) -> TorqueCheck:
     """Compare joint torques (n,) or (..., n) with the model's ``tau_max``."""
+    model = as_model(model)
     t = _arg(tau, model.n, "tau")
     if not np.all(np.isfinite(t)):
         raise InputError("tau: must be finite (nan or inf)")

@@ -57,6 +57,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import CosimError, InputError
 from cosim.robot._ik_ur import REASONS, ik_all_kernel, ur_geometry
+from cosim.robot._validate import as_model
 from cosim.robot.kinematics import chain_arrays, jacobian_kernel
 from cosim.robot.model import ArmModel
 
@@ -486,6 +487,7 @@ def restart_configurations(model: ArmModel, restarts: int, seed: int) -> Array:
     They depend only on the model, the count and the seed, so they are drawn once and
     cached (read-only).
     """
+    model = as_model(model)
     cache = _context(model).starts
     key = (restarts, seed)
     starts = cache.get(key)
@@ -520,7 +522,7 @@ def ik(
     Parameters
     ----------
     model
-        The arm.
+        The arm: an ArmModel or an Arm.
     T
         ``(4, 4)`` target base->flange pose (a rigid transform).
     q0
@@ -554,6 +556,7 @@ def ik(
         ``T`` not a finite rigid 4x4 transform, ``q0`` of the wrong shape, not finite or
         outside the limits, or invalid options.
     """
+    model = as_model(model)
     Tt = np.ascontiguousarray(T, dtype=np.float64)
     if Tt.shape != (4, 4):
         raise InputError(f"T: expected a 4x4 transform, got shape {Tt.shape}")
@@ -620,7 +623,7 @@ def ik_all(
     Parameters
     ----------
     model
-        A UR-type arm (either D-H convention); otherwise ConfigError.
+        A UR-type arm (either D-H convention; an ArmModel or an Arm); otherwise ConfigError.
     T
         ``(4, 4)`` target pose, or ``(N, 4, 4)`` for a batch (rigid transforms).
     q6
@@ -639,6 +642,7 @@ def ik_all(
         reach (``with_reason=True`` says why). A batch gives a list of N such results.
         Solutions may lie outside the joint limits (see :func:`ik_best`).
     """
+    model = as_model(model)
     g = ur_geometry(model)
     Ts = np.ascontiguousarray(T, dtype=np.float64)
     single = Ts.shape == (4, 4)
@@ -728,6 +732,7 @@ def nearest_equivalents(model: ArmModel, candidates: Array, q_now: Array) -> tup
     Returns ``(q, ok)``: ``q`` (k, n) the moved candidates and ``ok`` (k,) bool, False where
     some joint has no equivalent within its limits.
     """
+    model = as_model(model)
     c = np.asarray(candidates, dtype=np.float64).reshape(-1, model.n)
     base = q_now + np.remainder(c - q_now + np.pi, 2 * np.pi) - np.pi  # nearest, any limits
     shifts = np.array([0.0, -2 * np.pi, 2 * np.pi, -4 * np.pi, 4 * np.pi])
@@ -772,6 +777,7 @@ def ik_best(
         Bad arguments, or no candidate: ``T`` out of reach, or every solution outside the
         joint limits (the message says which).
     """
+    model = as_model(model)
     if criterion == "energy" or (with_costs and criterion == "travel"):
         from cosim.robot.selection import select  # selection imports this module
 

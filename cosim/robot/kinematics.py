@@ -1,8 +1,9 @@
 """Forward kinematics, link frames, the geometric Jacobian and pose errors.
 
-Every function takes the :class:`~cosim.robot.model.ArmModel` first (pinocchio style) and
-accepts one configuration ``q`` of shape ``(n,)`` or a batch ``(N, n)`` over a leading
-axis. The chain is the canonical one of :mod:`cosim.robot.model`::
+Every function takes the :class:`~cosim.robot.model.ArmModel` (or an
+:class:`~cosim.robot.arm.Arm`) first (pinocchio style) and accepts one configuration
+``q`` of shape ``(n,)`` or a batch ``(N, n)`` over a leading axis. The chain is the
+canonical one of :mod:`cosim.robot.model`::
 
     T_link[i] = T_link[i-1] @ joint_pre[i] @ Rz(q[i] + theta_offset[i]) @ joint_post[i]
 
@@ -28,6 +29,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import InputError
 from cosim.robot._chain import joint_local, rigid_mul
+from cosim.robot._validate import as_model
 from cosim.robot.model import ArmModel
 
 Array = NDArray[np.float64]
@@ -59,6 +61,7 @@ def chain_arrays(model: ArmModel) -> Array:
     joint_post[i]``, so that ``T_link[i] = T_link[i-1] @ chain[i, 0] @ Rz(q[i]) @
     chain[i, 1]``. Computed once per model (the model is immutable) and cached.
     """
+    model = as_model(model)
     chain = _CHAINS.get(model)
     if chain is None:
         chain = np.empty((model.n, 2, 4, 4))
@@ -276,7 +279,7 @@ def fk(model: ArmModel, q: object) -> Array:
     Parameters
     ----------
     model
-        The arm.
+        The arm: an ArmModel or an Arm.
     q
         Joint angles [rad], shape ``(n,)`` or ``(N, n)``.
 
@@ -290,6 +293,8 @@ def fk(model: ArmModel, q: object) -> Array:
     InputError
         Wrong shape or a non-finite angle.
     """
+    if type(model) is not ArmModel:
+        model = as_model(model)
     q = np.ascontiguousarray(q, dtype=np.float64)
     chain = _CHAINS.get(model)
     if chain is None:
@@ -313,6 +318,7 @@ def frames(model: ArmModel, q: object) -> Array:
     Returns ``(n + 1, 4, 4)``: the base frame (identity) then ``T_link[0..n-1]`` (the last
     is the flange); ``(N, n + 1, 4, 4)`` for ``q`` of shape ``(N, n)``.
     """
+    model = as_model(model)
     q = _as_q(model, q)
     chain = chain_arrays(model)
     qs = q.reshape(-1, model.n)
@@ -330,6 +336,7 @@ def jacobian(model: ArmModel, q: object) -> Array:
     flange's angular velocity; column ``i`` is ``[z_i × (p_flange - p_i); z_i]`` (see
     :func:`jacobian_kernel`). Returns ``(6, n)``, or ``(N, 6, n)`` for a batch.
     """
+    model = as_model(model)
     q = _as_q(model, q)
     chain = chain_arrays(model)
     qs = q.reshape(-1, model.n)
@@ -426,6 +433,7 @@ def branch_signs(model: ArmModel, q: object) -> NDArray[np.int64]:
     """
     from cosim.robot._ik_ur import branch_signs_kernel, ur_geometry
 
+    model = as_model(model)
     q = _as_q(model, q)
     g = ur_geometry(model)
     chain = chain_arrays(model)

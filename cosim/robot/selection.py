@@ -47,6 +47,7 @@ from cosim.errors import InputError
 from cosim.robot import costs as _costs
 from cosim.robot import dynamics as _dyn
 from cosim.robot import ik as _ik
+from cosim.robot._validate import as_model
 from cosim.robot.model import ArmModel
 from cosim.robot.trajectory import quintic
 
@@ -115,6 +116,7 @@ class IKSelection:
 
 def move_duration(model: ArmModel, q0: ArrayLike, qf: ArrayLike) -> float:
     """The duration rule of the module docstring [s] (0 for ``qf == q0``)."""
+    model = as_model(model)
     return float(quintic(q0, qf, duration=None, limits=model).duration)
 
 
@@ -147,6 +149,7 @@ def evaluate_candidates(
     samples
         Samples of each move, both ends included (>= 3).
     """
+    model = as_model(model)
     qn = np.asarray(q_now, dtype=np.float64)
     C = np.asarray(candidates, dtype=np.float64).reshape(-1, model.n)
     w = _weights(model, weights)
@@ -223,6 +226,7 @@ def select(
     InputError
         Bad arguments; ``T`` out of reach; every solution outside the joint limits.
     """
+    model = as_model(model)
     if criterion not in ("energy", "travel"):
         raise InputError(f"criterion: must be 'travel' or 'energy', got {criterion!r}")
     qn = np.asarray(q_now, dtype=np.float64)

@@ -40,6 +40,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from cosim.errors import ConfigError, InputError
 from cosim.robot._ik_ur import branch_signs_kernel, ur_geometry
+from cosim.robot._validate import as_model
 from cosim.robot.arm import Arm
 from cosim.robot.ik import check_transform, dls_kernel
 from cosim.robot.kinematics import branch_signs, chain_arrays, fk, jacobian_kernel, pose_error
@@ -385,9 +386,7 @@ def cartesian_line(
     BranchJumpError
         A sample left the start branch or a joint stepped more than ``max_joint_step``.
     """
-    model = arm.model if isinstance(arm, Arm) else arm
-    if not isinstance(model, ArmModel):
-        raise InputError(f"arm: expected an Arm or ArmModel, got {type(arm).__name__}")
+    model = as_model(arm, "arm")
     n = model.n
     T0 = check_transform(T_start, "T_start")
     T1 = check_transform(T_end, "T_end")

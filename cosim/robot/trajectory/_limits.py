@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
+from cosim.robot._validate import as_model
 from cosim.robot.arm import Arm
 from cosim.robot.model import ArmModel
 
@@ -69,7 +70,7 @@ class Limits:
     @classmethod
     def from_arm(cls, arm: Arm | ArmModel) -> Limits:
         """The arm's ``qd_max`` and ``qdd_max`` (no jerk limit)."""
-        model = arm.model if isinstance(arm, Arm) else arm
+        model = as_model(arm, "arm")
         return cls.of(model.qd_max, model.qdd_max, np.inf, n=model.n)
 
     @property
