@@ -8,7 +8,15 @@ failed, see :class:`SimulationError`).
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
 from typing import Any
+
+
+def did_you_mean(name: str, valid: Iterable[str]) -> str:
+    """``" (did you mean 'x'?)"`` for the closest of ``valid`` to ``name``, or ``""``."""
+    close = difflib.get_close_matches(str(name), sorted(valid), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 class CosimError(Exception):
@@ -50,6 +58,7 @@ class SimulationError(CosimError):
     ``result`` holds everything recorded up to the failing tick (marked incomplete).
     """
 
-    def __init__(self, message: str, *, result: Any = None):
+    def __init__(self, message: str, *, result: Any = None, interrupted: bool = False):
         self.result = result
+        self.interrupted = interrupted  # stopped by Ctrl-C
         super().__init__(message)

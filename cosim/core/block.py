@@ -15,6 +15,12 @@ Ports are numpy views: an output port's ``value`` is its slice of the diagram's 
 buffer, an input port's ``value`` is the slice of its source (zero copy). ``outputs`` writes
 ``port.value[...]`` in place and never rebinds it.
 
+Feedthrough is declared per output but scheduled per block: ``outputs`` computes all of
+a block's outputs in one call, so a block with any feedthrough output is placed after the
+sources of all its inputs. A loop that passes through a block's state-only output while
+another of its outputs has feedthrough is therefore reported as an algebraic loop; split
+such a block in two.
+
 Widths and units may be left open (``None``) at declaration and are then resolved from the
 connections: ports declared with ``inherit_width=True`` (resp. ``inherit_unit=True``) form a
 group that takes one common width (resp. unit) — the rule of element-wise blocks.
@@ -25,7 +31,6 @@ only of them can run in a single compiled loop (see :mod:`cosim.core.compiled`).
 
 from __future__ import annotations
 
-import difflib
 import inspect
 import re
 from collections.abc import Callable
@@ -35,7 +40,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.errors import DiagramError
+from cosim.errors import DiagramError, InputError, did_you_mean
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
@@ -52,10 +57,8 @@ def normalize_unit(unit: str | None) -> str | None:
     return " ".join(unit.replace("·", " ").replace("*", " ").split())
 
 
-def suggest(name: str, valid: list[str] | tuple[str, ...] | set[str] | dict[str, Any]) -> str:
-    """``" (did you mean 'x'?)"`` for the closest valid name, or ``""``."""
-    close = difflib.get_close_matches(name, sorted(valid), n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
+#: ``" (did you mean 'x'?)"`` for the closest valid name, or ``""``
+suggest = did_you_mean
 
 
 @dataclass(eq=False)
@@ -116,6 +119,7 @@ class Block:
         self.in_ports: dict[str, Port] = {}
         self.out_ports: dict[str, Port] = {}
         self.parameters: dict[str, Any] = {}
+        self._has_run = False  # set by the master: a block that ran is reset before rerunning
 
     # ------------------------------------------------------------------ declaration
 
@@ -190,7 +194,11 @@ class Block:
         return port
 
     def declare_parameter(self, name: str, value: Any) -> Any:
-        """Record a parameter (shown by ``cosim check``, settable by overrides and sweeps)."""
+        """Record a constructor parameter, for display and run metadata.
+
+        Parameters are fixed once a block is built; overrides (``--set``) and sweeps
+        build the block anew with the new value.
+        """
         self.parameters[name] = value
         return value
 
@@ -250,7 +258,11 @@ class Block:
         """Release resources (hook); called after every run, also after a failure."""
 
     def reset(self) -> None:
-        """Return to the state after ``setup`` so the block can run again (hook)."""
+        """Return to the state after ``setup`` so the block can run again (hook).
+
+        The master calls it before ``initialize`` on every run after the first (an FMU
+        block resets its instance instead of instantiating a new one).
+        """
 
     @property
     def has_state(self) -> bool:
@@ -397,7 +409,7 @@ class KernelBlock(Block):
     def set_state(self, state: Any) -> None:
         state = np.asarray(state, dtype=np.float64)
         if state.shape != self._x.shape:
-            raise DiagramError(
+            raise InputError(
                 f"block '{self.name}': state has shape {self._x.shape}, got {state.shape}"
             )
         self._x[:] = state

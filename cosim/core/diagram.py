@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from cosim.core.block import Block, Port, suggest
-from cosim.errors import DiagramError
+from cosim.errors import ConfigError, DiagramError
 
 Scheme = Literal["gauss-seidel", "jacobi"]
 SCHEMES: tuple[str, ...] = ("gauss-seidel", "jacobi")
@@ -143,6 +143,8 @@ class Diagram:
         self.settings = settings or Settings()
         self.blocks: dict[str, Block] = {}
         self.connections: list[Connection] = []
+        #: the ``block.param`` overrides it was built with (kept in the run metadata)
+        self.overrides: dict[str, Any] = {}
         self._plans: dict[str, Plan] = {}
 
     # ------------------------------------------------------------------ construction
@@ -261,6 +263,9 @@ class Diagram:
         for block in self.blocks.values():
             try:
                 block.setup()
+            except ConfigError as exc:  # a parameter that does not fit the resolved widths
+                key = exc.key if exc.key is None or not self.file else f"blocks.{exc.key}"
+                raise ConfigError(exc.reason, file=self.file, key=key) from None
             except DiagramError as exc:
                 raise DiagramError(self._where(str(exc))) from None
         order = self._order(incoming) if scheme == "gauss-seidel" else list(self.blocks.values())
@@ -388,7 +393,10 @@ class Diagram:
                 indeg[dst.block.name] += 1
             elif dst.block.feedthrough:  # a feedthrough block fed by itself
                 raise DiagramError(
-                    self._where(f"algebraic loop: {conn.src.path} -> {dst.path} -> {conn.src.path}")
+                    self._where(
+                        "algebraic loop (a cycle of direct-feedthrough ports): "
+                        f"{conn.src_text} -> {dst.path} -> {conn.src_text}"
+                    )
                 )
         ready = sorted((index[n] for n, d in indeg.items() if d == 0))
         order: list[Block] = []

@@ -64,11 +64,12 @@ Every format stores the same *header*, a JSON object::
 Signal names
 ------------
 A signal is a whole port, ``block.port``, or a recorded selection of its channels,
-``block.port[i]`` (one channel) or ``block.port[i:j]`` (channels ``i .. j-1``; the
-master names a ``record=["arm.q[1:3]"]`` entry so). ``block`` and ``port`` are non-empty,
-with no whitespace and none of ``. , [ ] " # :`` (the characters the CSV header and the
-channel syntax reserve). Lookups use the port's own channel numbers whatever was
-recorded: with ``arm.q[1:3]`` recorded, ``result["arm.q[2]"]`` is its second column.
+``block.port[i]`` (one channel) or ``block.port[i:j]`` (channels ``i .. j-1``; results
+built by hand may hold such selections — the master records whole ports). ``block`` and
+``port`` are non-empty, with no whitespace and none of ``. , [ ] " # :`` (the characters
+the CSV header and the channel syntax reserve). Lookups use the port's own channel
+numbers whatever was recorded: with ``arm.q[1:3]`` recorded, ``result["arm.q[2]"]`` is
+its second column.
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ from typing import Any, Literal, NoReturn
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.errors import ConfigError, CosimError, InputError
+from cosim.errors import ConfigError, CosimError, InputError, did_you_mean
 
 Array = NDArray[np.float64]
 Format = Literal["npz", "csv", "mat"]
@@ -563,9 +564,7 @@ def _check_units(
             out[name] = unit
     for name in units:
         if name not in index:
-            close = difflib.get_close_matches(str(name), list(index), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise InputError(f"units: unknown signal {name!r}{hint}")
+            raise InputError(f"units: unknown signal {name!r}{did_you_mean(name, index)}")
     return out
 
 
@@ -598,8 +597,7 @@ def _normalise_metadata(metadata: Mapping[str, Any] | None) -> dict[str, Any]:
 def _format(path: Path, format: str | None) -> str:
     if format is not None:
         if format not in FORMATS:
-            close = difflib.get_close_matches(str(format), FORMATS, n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            hint = did_you_mean(format, FORMATS)
             raise InputError(f"format: unknown format {format!r}{hint}; use one of npz, csv, mat")
         return format
     suffix = path.suffix.lower().lstrip(".")

@@ -65,7 +65,7 @@ def test_division_by_zero_stops_the_run_naming_the_block(engine: str) -> None:
     with pytest.raises(SimulationError) as info:
         simulate(d, 1.0, 0.25, engine=engine)
     assert str(info.value) == (
-        "block 'p' output 'y' is inf at tick 2 (t = 0.5 s); results up to tick 1 kept"
+        "block 'p' output 'y' is inf at tick 2 (t = 0.5 s); 2 samples kept"
     )
     result = info.value.result
     assert not result.complete

@@ -6,21 +6,29 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
-from cosim.blocks.continuous import Integrator
+from cosim.blocks.continuous import Integrator, TransferFunction
 from cosim.blocks.math import Gain
 from cosim.blocks.sources import Constant, Ramp, Step
-from cosim.core.block import Block
+from cosim.core.block import Block, KernelBlock
 from cosim.core.diagram import Diagram, Settings
-from cosim.core.master import simulate
+from cosim.core.master import check, simulate
 from cosim.errors import DiagramError, InputError, SimulationError
 
 
 class Log(Block):
     """A Python block (no kernels) that logs its lifecycle and passes u to y."""
 
-    def __init__(self, name: str, log: list[tuple[str, int]], *, fail_at: int | None = None,
-                 exc: type[BaseException] = RuntimeError, nan_at: int | None = None):  # fmt: skip
+    def __init__(
+        self,
+        name: str,
+        log: list[tuple[str, int]],
+        *,
+        fail_at: int | None = None,
+        exc: type[BaseException] = RuntimeError,
+        nan_at: int | None = None,
+    ):
         super().__init__(name)
         self.log, self.fail_at, self.exc, self.nan_at = log, fail_at, exc, nan_at
         self.u = self.declare_input("u", 1)
@@ -76,8 +84,7 @@ def test_block_that_raises_stops_the_run_and_keeps_results() -> None:
     with pytest.raises(SimulationError) as info:
         simulate(_diagram(log, fail_at=5))
     assert str(info.value) == (
-        "block 'm' raised RuntimeError in outputs: boom at tick 5 (t = 0.625 s); "
-        "results up to tick 4 kept"
+        "block 'm' raised RuntimeError in outputs: boom at tick 5 (t = 0.625 s); 5 samples kept"
     )
     r = info.value.result
     assert not r.complete
@@ -90,7 +97,7 @@ def test_ctrl_c_stops_the_run_the_same_way() -> None:
     with pytest.raises(SimulationError) as info:
         simulate(_diagram([], fail_at=3, exc=KeyboardInterrupt))
     assert str(info.value) == (
-        "interrupted (Ctrl-C) in outputs at tick 3 (t = 0.375 s); results up to tick 2 kept"
+        "interrupted (Ctrl-C) in outputs at tick 3 (t = 0.375 s); 3 samples kept"
     )
     assert len(info.value.result) == 3
 
@@ -99,9 +106,7 @@ def test_nan_names_the_block_where_it_started() -> None:
     with pytest.raises(SimulationError) as info:
         simulate(_diagram([], nan_at=2))
     # g receives the nan too, but m comes first in the plan: it is the origin
-    assert str(info.value) == (
-        "block 'm' output 'y' is nan at tick 2 (t = 0.25 s); results up to tick 1 kept"
-    )
+    assert str(info.value) == ("block 'm' output 'y' is nan at tick 2 (t = 0.25 s); 2 samples kept")
     assert len(info.value.result) == 2
 
 
@@ -112,9 +117,7 @@ def test_overflow_to_inf_is_caught_in_both_engines(engine: str) -> None:
     d.connect("c.y -> i.u")
     with pytest.raises(SimulationError) as info:
         simulate(d, engine=engine)  # type: ignore[arg-type]
-    assert str(info.value) == (
-        "block 'i' output 'y[1]' is inf at tick 2 (t = 2 s); results up to tick 1 kept"
-    )
+    assert str(info.value) == ("block 'i' output 'y[1]' is inf at tick 2 (t = 2 s); 2 samples kept")
     r = info.value.result
     np.testing.assert_array_equal(r["i.y"], [[0.0, 0.0], [1.0, 1e308]])
 
@@ -183,8 +186,9 @@ def test_progress_is_reported_and_ends_at_n() -> None:
 
 
 def test_rerun_gives_identical_results() -> None:
-    d = Diagram(settings=Settings(t_end=1.0, dt=0.01)).add(Constant("c", value=1.0),
-                                                           Integrator("i"))  # fmt: skip
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.01)).add(
+        Constant("c", value=1.0), Integrator("i")
+    )
     d.connect("c.y -> i.u")
     a, b = simulate(d), simulate(d)
     np.testing.assert_array_equal(a.data, b.data)
@@ -201,3 +205,154 @@ def test_metadata() -> None:
     import cosim
 
     assert m["cosim_version"] == cosim.__version__
+
+
+# ------------------------------------------------------------------ failures in the compiled engine
+
+
+@njit(cache=True)
+def _raising_out(
+    t: float, P: tuple, x: np.ndarray, src: np.ndarray, ui: np.ndarray, y: np.ndarray
+) -> None:
+    if t >= 0.25:
+        raise ValueError("kernel boom")
+    y[0] = t
+
+
+class Raising(KernelBlock):
+    """A kernel block whose output kernel raises from t = 0.25 s on."""
+
+    output_kernel = _raising_out
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.declare_output("y", 1)
+
+
+@pytest.mark.parametrize("engine", ["interpreted", "compiled"])
+def test_a_raising_kernel_is_named_and_results_are_kept(engine: str) -> None:
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.125)).add(Raising("r"), Gain("g"))
+    d.connect("r.y -> g.u")
+    with pytest.raises(SimulationError) as info:
+        simulate(d, engine=engine)  # type: ignore[arg-type]
+    assert str(info.value) == (
+        "block 'r' raised ValueError in outputs: kernel boom at tick 2 (t = 0.25 s); 2 samples kept"
+    )
+    np.testing.assert_array_equal(info.value.result["g.y"][:, 0], [0.0, 0.125])
+
+
+# ------------------------------------------------------------------ lifecycle around the loop
+
+
+class Lifecycle(Block):
+    """Counts resets; can fail in initialize or terminate."""
+
+    def __init__(self, name: str, *, fail_in: str | None = None):
+        super().__init__(name)
+        self.fail_in, self.resets, self.terminated = fail_in, 0, 0
+        self.declare_output("y", 1)
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def initialize(self, t0: float) -> None:
+        if self.fail_in == "initialize":
+            raise OSError("no licence")
+
+    def outputs(self, k: int, t: float) -> None:
+        self.port("y").value[0] = t
+
+    def terminate(self) -> None:
+        self.terminated += 1
+        if self.fail_in == "terminate":
+            raise RuntimeError("cleanup failed")
+
+
+def test_blocks_are_reset_before_every_rerun() -> None:
+    b = Lifecycle("b")
+    d = Diagram(settings=Settings(t_end=0.5, dt=0.25)).add(b)
+    simulate(d)
+    assert b.resets == 0  # a fresh block is initialised directly
+    simulate(d)
+    simulate(d)
+    assert b.resets == 2
+    assert b.terminated == 3
+
+
+def test_initialize_failure_is_typed_and_every_started_block_terminates() -> None:
+    ok, bad = Lifecycle("ok"), Lifecycle("bad", fail_in="initialize")
+    d = Diagram(settings=Settings(t_end=0.5, dt=0.25)).add(ok, bad)
+    with pytest.raises(SimulationError) as info:
+        simulate(d)
+    assert str(info.value) == (
+        "block 'bad' raised OSError in initialize: no licence at tick 0 (t = 0 s); 0 samples kept"
+    )
+    assert ok.terminated == 1
+    assert bad.terminated == 1
+
+
+def test_terminate_failure_does_not_hide_the_results_or_skip_the_others() -> None:
+    bad, ok = Lifecycle("bad", fail_in="terminate"), Lifecycle("ok")
+    d = Diagram(settings=Settings(t_end=0.5, dt=0.25)).add(bad, ok)
+    with pytest.raises(SimulationError) as info:
+        simulate(d)
+    assert str(info.value) == (
+        "block 'bad' raised RuntimeError in terminate: cleanup failed; 3 samples kept"
+    )
+    assert ok.terminated == 1
+    assert len(info.value.result) == 3
+
+
+def test_a_failing_progress_callback_is_not_blamed_on_a_block() -> None:
+    def progress(k: int, n: int) -> None:
+        raise RuntimeError("display gone")
+
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.125)).add(Ramp("r"), Gain("g"))
+    d.connect("r.y -> g.u")
+    with pytest.raises(SimulationError) as info:
+        simulate(d, engine="interpreted", progress=progress)
+    assert str(info.value).startswith(
+        "the progress callback raised RuntimeError in progress: display gone at tick 0"
+    )
+
+
+# ------------------------------------------------------------------ state, reruns, metadata
+
+
+def test_state_round_trip_and_shape_check() -> None:
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.5)).add(
+        Constant("c", value=[1.0, 2.0]), Integrator("i")
+    )
+    d.connect("c.y -> i.u")
+    simulate(d)
+    block = d["i"]
+    np.testing.assert_array_equal(block.get_state(), [1.0, 2.0])  # x(1) = 1 s * u
+    block.set_state([5.0, 6.0])
+    np.testing.assert_array_equal(block.get_state(), [5.0, 6.0])
+    with pytest.raises(InputError, match=r"state has shape \(2,\), got \(3,\)"):
+        block.set_state([1.0, 2.0, 3.0])
+
+
+def test_rerun_with_another_dt_rediscretises() -> None:
+    def loop() -> Diagram:
+        d = Diagram(settings=Settings(t_end=1.0, dt=0.01))
+        d.add(Step("s"), TransferFunction("p", num=[1.0], den=[0.2, 1.0]))
+        d.connect("s.y -> p.u")
+        return d
+
+    reused = loop()
+    simulate(reused, dt=0.01)
+    a = simulate(reused, dt=0.005)
+    b = simulate(loop(), dt=0.005)
+    np.testing.assert_array_equal(a.data, b.data)
+    # and the answer is the exact step response of the first-order lag
+    np.testing.assert_allclose(a["p.y"][:, 0], 1 - np.exp(-a.time / 0.2), atol=1e-12)
+
+
+def test_check_validates_what_run_would_without_running() -> None:
+    d = _simple()
+    assert check(d).n == 4
+    with pytest.raises(InputError, match="is not a whole number of steps"):
+        check(d, t_end=1.1)
+    with pytest.raises(DiagramError, match=r"^d\.toml: record: block 'g' has no port 'z'"):
+        check(d, record=["g.z"])

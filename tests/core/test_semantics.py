@@ -75,9 +75,12 @@ _X0 = np.array([0.2, -0.1])
 
 def _oscillator(method: str, dt: float) -> np.ndarray:
     d = Diagram(settings=Settings(t_end=2.0, dt=dt))
-    d.add(Constant("u", value=1.0),
-          StateSpace("ss", A=_A.tolist(), B=_B.tolist(), C=np.eye(2).tolist(), x0=_X0.tolist(),
-                     method=method))  # fmt: skip
+    d.add(
+        Constant("u", value=1.0),
+        StateSpace(
+            "ss", A=_A.tolist(), B=_B.tolist(), C=np.eye(2).tolist(), x0=_X0.tolist(), method=method
+        ),
+    )
     d.connect("u.y -> ss.u")
     r = simulate(d, engine="interpreted")
     # exact solution under a constant input: x(t) = e^{At} x0 + A^{-1} (e^{At} - I) B
@@ -147,8 +150,12 @@ def test_closed_loop_of_transfer_functions_matches_python_control() -> None:
 def test_multi_rate_blocks_hold_their_outputs() -> None:
     dt = 0.01
     d = Diagram(settings=Settings(t_end=0.5, dt=dt))
-    d.add(Ramp("t"), Gain("slow", k=1.0, rate=4), Constant("one", value=1.0),
-          Integrator("int", rate=4))  # fmt: skip
+    d.add(
+        Ramp("t"),
+        Gain("slow", k=1.0, rate=4),
+        Constant("one", value=1.0),
+        Integrator("int", rate=4),
+    )
     d.connect("t.y -> slow.u").connect("one.y -> int.u")
     r = simulate(d, engine="interpreted")
     k = np.arange(len(r))
@@ -171,9 +178,78 @@ def test_engines_give_bit_identical_results(scheme: str) -> None:
 
 def test_engines_agree_on_a_multi_rate_diagram() -> None:
     d = Diagram(settings=Settings(t_end=0.2, dt=0.001))
-    d.add(Sine("s", frequency=3.0), Gain("slow", k=2.0, rate=3), Integrator("i", rate=5),
-          UnitDelay("z", rate=2))  # fmt: skip
+    d.add(
+        Sine("s", frequency=3.0),
+        Gain("slow", k=2.0, rate=3),
+        Integrator("i", rate=5),
+        UnitDelay("z", rate=2),
+    )
     d.connect("s.y -> slow.u").connect("slow.y -> i.u").connect("i.y -> z.u")
     a = simulate(d, engine="interpreted")
     b = simulate(d, engine="compiled")
     np.testing.assert_array_equal(a.data, b.data)
+
+
+def test_jacobi_steps_with_the_inputs_of_the_same_tick() -> None:
+    """Under jacobi a block without feedthrough steps with u_k = y_k (FMI's parallel
+    scheme): a ramp integrated under both schemes gives the same left Riemann sum, while a
+    feedthrough gain on the same ramp lags one tick; a recorded input is the value the
+    step used."""
+    dt = 0.125
+    results = {}
+    for scheme in ("gauss-seidel", "jacobi"):
+        d = Diagram(settings=Settings(t_end=1.0, dt=dt, scheme=scheme))  # type: ignore[arg-type]
+        d.add(Ramp("r"), Integrator("i"), Gain("g"))
+        d.connect("r.y -> i.u").connect("r.y -> g.u")
+        results[scheme] = simulate(d, engine="interpreted", record=["r.y", "i.u", "i.y", "g.y"])
+    gs, ja = results["gauss-seidel"], results["jacobi"]
+    k = np.arange(len(gs))
+    np.testing.assert_allclose(ja["i.y"][:, 0], dt * dt * k * (k - 1) / 2, atol=1e-15)
+    np.testing.assert_array_equal(ja["i.y"], gs["i.y"])
+    np.testing.assert_array_equal(ja["i.u"], ja["r.y"])
+    np.testing.assert_array_equal(ja["g.y"][1:, 0], gs["g.y"][:-1, 0])
+    assert ja["g.y"][0, 0] == 0.0
+
+
+def _multi_rate_loop(scheme: str) -> Diagram:
+    """A slow feedthrough controller inside a loop with a fast plant, and a slow block
+    feeding fast ones."""
+    d = Diagram(settings=Settings(t_end=0.3, dt=0.001, scheme=scheme))  # type: ignore[arg-type]
+    d.add(
+        Step("ref", time=0.01),
+        Sum("err", signs="+-", rate=5),
+        TransferFunction("ctl", num=[80.0, 1500.0], den=[0.002, 1.0], rate=5),
+        TransferFunction("plant", num=[1.0], den=[1.5, 5.0, 0.0]),
+        Gain("fast_monitor", k=2.0),
+    )
+    for c in (
+        "ref.y -> err.u1",
+        "plant.y -> err.u2",
+        "err.y -> ctl.u",
+        "ctl.y -> plant.u",
+        "ctl.y -> fast_monitor.u",
+    ):
+        d.connect(c)
+    return d
+
+
+@pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
+def test_engines_agree_on_multi_rate_loops_with_recording_options(scheme: str) -> None:
+    d = _multi_rate_loop(scheme)
+    for kw in ({}, {"record": ["plant.y", "ctl.u", "fast_monitor.y"], "decimation": 7}):
+        a = simulate(d, engine="interpreted", **kw)  # type: ignore[arg-type]
+        b = simulate(d, engine="compiled", **kw)  # type: ignore[arg-type]
+        np.testing.assert_array_equal(a.data, b.data)
+        np.testing.assert_array_equal(a.time, b.time)
+    r = simulate(d)
+    ctl = r["ctl.y"][:, 0]
+    k = np.arange(len(r))
+    held = (k % 5) != 0
+    np.testing.assert_array_equal(ctl[held], ctl[k[held] - k[held] % 5])  # held between ticks
+    monitor = r["fast_monitor.y"][:, 0]
+    if scheme == "gauss-seidel":
+        np.testing.assert_array_equal(monitor, 2 * ctl)
+    else:  # a feedthrough link lags one tick
+        np.testing.assert_array_equal(monitor[1:], 2 * ctl[:-1])
+    if scheme == "gauss-seidel":  # (under jacobi the extra lags leave it still ringing)
+        assert abs(r["plant.y"][-1, 0] - 1.0) < 0.05  # the sampled loop tracks
