@@ -17,7 +17,12 @@ from cosim.errors import (
     SimulationError,
 )
 
-__version__ = "0.1.0"
+try:  # one source of truth: the installed distribution's metadata (pyproject.toml)
+    from importlib.metadata import PackageNotFoundError, version
+
+    __version__ = version("armcosim")
+except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = "0.0.0+unknown"
 
 _LAZY = {
     "Arm": "cosim.robot.arm",

@@ -64,6 +64,18 @@ def discretize(
     return Ad, Bd
 
 
+def _integration(name: str, method: Any, substeps: Any, domain: Any) -> tuple[str, int, str]:
+    """Check ``method``, ``substeps`` and ``domain`` together: none may be silently unused."""
+    method = prm.choice(name, "method", method, METHODS)
+    substeps = prm.integer(name, "substeps", substeps)
+    domain = prm.choice(name, "domain", domain, DOMAINS)
+    if domain == "z" and method != "zoh":
+        raise ConfigError("applies to continuous systems only (domain = 's')", key=f"{name}.method")
+    if substeps != 1 and (method != "rk4" or domain == "z"):
+        raise ConfigError("applies to method = 'rk4' only", key=f"{name}.substeps")
+    return method, substeps, domain
+
+
 class _Linear(KernelBlock):
     """Shared by StateSpace and TransferFunction: ``A, B`` discretised once per step size.
 
@@ -234,9 +246,7 @@ class StateSpace(_Linear):
         self.x0 = prm.broadcast(
             name, "x0", prm.vector(name, "x0", x0), n, what=("the number of states", "state")
         )
-        self.method = prm.choice(name, "method", method, METHODS)
-        self.substeps = prm.integer(name, "substeps", substeps)
-        self.domain = prm.choice(name, "domain", domain, DOMAINS)
+        self.method, self.substeps, self.domain = _integration(name, method, substeps, domain)
         self.u = self.declare_input("u", m)
         self.y = self.declare_output("y", p, unit, feedthrough=bool(np.any(self.D)))
 
@@ -338,9 +348,7 @@ class TransferFunction(_Linear):
                 f"{den_a.size - 1}",
                 key=f"{name}.num",
             )
-        self.method = prm.choice(name, "method", method, METHODS)
-        self.substeps = prm.integer(name, "substeps", substeps)
-        self.domain = prm.choice(name, "domain", domain, DOMAINS)
+        self.method, self.substeps, self.domain = _integration(name, method, substeps, domain)
         A, B, C, D = scipy.signal.tf2ss(num_a, den_a)
         self.A, self.B = np.atleast_2d(A), np.atleast_2d(B)
         self.C, self.D = np.atleast_2d(C), np.atleast_2d(D)

@@ -3,7 +3,8 @@
 Every command lives in its own module of this package and registers itself through a
 ``register(subparsers)`` function. Errors the user can fix (a bad file, key or argument)
 print one line and exit with code 2; a run that started and failed exits with code 1
-after saving what it computed; Ctrl-C exits with 130. No traceback reaches the user.
+after saving what it computed; Ctrl-C exits with 130 (a run that was interrupted saves
+what it computed first). No traceback reaches the user.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or EXIT_OK)
     except SimulationError as exc:
         print(f"cosim: error: {exc}", file=sys.stderr)
-        return EXIT_FAILED_RUN
+        return EXIT_INTERRUPTED if exc.interrupted else EXIT_FAILED_RUN
     except CosimError as exc:
         print(f"cosim: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

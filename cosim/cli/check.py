@@ -16,8 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "check",
         help="validate a diagram file and print the execution order",
         description="Validate a diagram file without running it: keys, block types and "
-        "parameters, wiring, widths, units and algebraic loops; print the blocks in "
-        "execution order with their ports.",
+        "parameters, wiring, widths, units, algebraic loops, run settings and recorded "
+        "signals; print the blocks in execution order with their ports.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -27,8 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def main(args: argparse.Namespace) -> int:
     from cosim.config import load_diagram
+    from cosim.core.master import check
 
     diagram = load_diagram(args.diagram, overrides(args))
+    check(diagram, scheme=args.scheme)  # settings and recorded signals too, as run would
     print(diagram.describe(args.scheme))
     print(f"ok: {args.diagram} is valid")
     return 0

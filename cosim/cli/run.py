@@ -144,7 +144,10 @@ def main(args: argparse.Namespace) -> int:
 def summary(result: Any, path: Path, figures: list[Path]) -> str:
     """The one-screen summary printed after a run."""
     m = result.metadata
-    sim_time = m["t_end"] - m["t0"] if result.complete else float(result.time[-1] - m["t0"])
+    if result.complete:
+        sim_time = m["t_end"] - m["t0"]
+    else:
+        sim_time = float(result.time[-1] - m["t0"]) if len(result) else 0.0
     wall = m["wall_time_s"]
     rtf = sim_time / wall if wall > 0 else float("inf")
     blocks = ", ".join(f"{n}" + (f" (every {r})" if r > 1 else "") for n, r in m["rates"].items())

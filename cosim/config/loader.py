@@ -35,7 +35,6 @@ the file and the key: ``servo.toml: blocks.pid.kpp: unknown parameter (did you m
 
 from __future__ import annotations
 
-import difflib
 import math
 import tomllib
 from collections.abc import Mapping
@@ -44,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.blocks.registry import REQUIRED, block_type, parameters_of_type
-from cosim.core.block import Block
+from cosim.core.block import Block, suggest
 from cosim.core.diagram import SCHEMES, Diagram, Settings
 from cosim.errors import ConfigError, DiagramError
 
@@ -72,11 +71,10 @@ class DiagramSpec:
     settings: Settings
     blocks: tuple[BlockSpec, ...]
     connections: tuple[str, ...]
+    overrides: Mapping[str, Any] = field(default_factory=dict)  # applied on top of the file
 
 
-def _suggest(key: str, valid: Any) -> str:
-    close = difflib.get_close_matches(key, sorted(valid), n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
+_suggest = suggest
 
 
 # --------------------------------------------------------------------------- parsing
@@ -254,7 +252,8 @@ def apply_overrides(spec: DiagramSpec, overrides: Mapping[str, Any]) -> DiagramS
     if sim:
         current = {k: getattr(settings, k) for k in _SIM_KEYS if getattr(settings, k) is not None}
         settings = _settings({**current, **sim}, spec.file)
-    return replace(spec, blocks=tuple(blocks.values()), settings=settings)
+    applied = {**spec.overrides, **overrides}
+    return replace(spec, blocks=tuple(blocks.values()), settings=settings, overrides=applied)
 
 
 # --------------------------------------------------------------------------- building
@@ -263,6 +262,7 @@ def apply_overrides(spec: DiagramSpec, overrides: Mapping[str, Any]) -> DiagramS
 def build_diagram(spec: DiagramSpec) -> Diagram:
     """Construct the blocks and wire them; the result is checked by ``Diagram.build``."""
     diagram = Diagram(spec.name, file=spec.file, text=spec.text, settings=replace(spec.settings))
+    diagram.overrides = dict(spec.overrides)
     for b in spec.blocks:
         diagram.add(_make_block(b, spec))
     for c in spec.connections:

@@ -1,8 +1,9 @@
 """Figures, drawn with matplotlib without global state.
 
-Every function builds a :class:`matplotlib.figure.Figure` on an Agg canvas (no
-``pyplot``), returns it, and leaves saving to the caller (``fig.savefig(path)``);
-matplotlib is imported inside the functions, so ``import cosim`` never loads it.
+Every plotting function builds a :class:`matplotlib.figure.Figure` on an Agg canvas (no
+``pyplot``) and returns it for the caller to save (``fig.savefig(path)``); the ``save_*``
+helpers draw and write PNG files in one call. matplotlib is imported inside the
+functions, so ``import cosim`` never loads it.
 
 Modules
 -------

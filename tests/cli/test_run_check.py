@@ -43,8 +43,21 @@ def test_run_saves_results_figures_and_prints_a_summary(
 
 @pytest.mark.parametrize("fmt", ["csv", "mat"])
 def test_run_other_formats_without_plot(tmp_path: Path, fmt: str) -> None:
-    code = main(["run", str(SERVO), "--out", str(tmp_path), "--format", fmt, "--no-plot",
-                 "--t-end", "0.2", "--scheme", "jacobi"])  # fmt: skip
+    code = main(
+        [
+            "run",
+            str(SERVO),
+            "--out",
+            str(tmp_path),
+            "--format",
+            fmt,
+            "--no-plot",
+            "--t-end",
+            "0.2",
+            "--scheme",
+            "jacobi",
+        ]
+    )
     assert code == 0
     r = Results.load(tmp_path / f"servo_tf.{fmt}")
     assert r.metadata["scheme"] == "jacobi"
@@ -61,7 +74,7 @@ def test_failed_run_exits_1_and_keeps_what_it_computed(
     captured = capsys.readouterr()
     assert code == 1
     assert captured.err == (
-        "cosim: error: block 'i' output 'y' is inf at tick 2 (t = 2 s); results up to tick 1 kept\n"
+        "cosim: error: block 'i' output 'y' is inf at tick 2 (t = 2 s); 2 samples kept\n"
     )
     r = Results.load(tmp_path / "blowup.npz")
     assert not r.complete
@@ -122,3 +135,92 @@ def test_help_of_every_command_has_an_example(capsys: pytest.CaptureFixture[str]
             main([*cmd, "--help"])
         assert info.value.code == 0
         assert "example" in capsys.readouterr().out
+
+
+ZERO_DIVISOR = """
+connections = ["one.y -> p.u1", "zero.y -> p.u2"]
+[simulation]
+t_end = 1.0
+dt = 0.5
+[blocks.one]
+type = "Constant"
+value = 1.0
+[blocks.zero]
+type = "Constant"
+value = 0.0
+[blocks.p]
+type = "Product"
+ops = "*/"
+"""
+
+
+def test_failure_at_tick_0_still_prints_a_summary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "zero.toml"
+    path.write_text(ZERO_DIVISOR)
+    code = main(["run", str(path), "--out", str(tmp_path)])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert captured.err == (
+        "cosim: error: block 'p' output 'y' is inf at tick 0 (t = 0 s); 0 samples kept\n"
+    )
+    assert "0 samples" in captured.out
+    assert len(Results.load(tmp_path / "zero.npz")) == 0
+
+
+def test_check_rejects_what_run_would_reject(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = SERVO.read_text().replace('scheme = "gauss-seidel"', 'record = ["joint.z"]')
+    path = tmp_path / "bad_record.toml"
+    path.write_text(text)
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"cosim: error: {path}: record: block 'joint' has no port 'z'; ports: u, y\n"
+    assert main(["check", str(SERVO), "--set", "simulation.dt=0.0003"]) == 2
+    assert "is not a whole number of steps" in capsys.readouterr().err
+
+
+def test_overrides_are_kept_in_the_results(tmp_path: Path) -> None:
+    assert (
+        main(
+            [
+                "run",
+                str(SERVO),
+                "--out",
+                str(tmp_path),
+                "--no-plot",
+                "--set",
+                "ref.after=0.25",
+                "--set",
+                "ctl.num=[40, 750]",
+            ]
+        )
+        == 0
+    )
+    meta = Results.load(tmp_path / "servo_tf.npz").metadata
+    assert meta["overrides"] == {"ref.after": 0.25, "ctl.num": [40, 750]}
+
+
+def test_ctrl_c_exits_130_after_saving(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import cosim.core.master as master
+
+    real = master.simulate
+
+    def interrupted(*args: object, **kwargs: object) -> Results:
+        def progress(k: int, n: int) -> None:
+            if k > 0:
+                raise KeyboardInterrupt
+
+        kwargs["progress"] = progress
+        kwargs["engine"] = "interpreted"
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(master, "simulate", interrupted)
+    code = main(["run", str(SERVO), "--out", str(tmp_path), "--no-plot", "--t-end", "1"])
+    assert code == 130
+    assert capsys.readouterr().err.startswith("cosim: error: interrupted (Ctrl-C) in progress")
+    assert not Results.load(tmp_path / "servo_tf.npz").complete

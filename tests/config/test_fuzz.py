@@ -87,25 +87,40 @@ def mutated(draw: st.DrawFn) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _load_and_run(text: str) -> None:
+def _load_and_run(text: str) -> bool:
+    """Load, build and run a few ticks; True if it ran, False on a CosimError (anything
+    else propagates and fails the test)."""
     try:
         d = loads_diagram(text, file="fuzz.toml")
         d.build()
         simulate(d, t_end=4 * (d.settings.dt or 0.01), dt=d.settings.dt or 0.01)
     except CosimError:
-        pass
+        return False
+    return True
 
 
-@FUZZ
-@given(st.text(max_size=200))
-def test_random_text(text: str) -> None:
-    _load_and_run(text)
+def _fuzz(strategy: st.SearchStrategy[str]) -> list[bool]:
+    outcomes: list[bool] = []
+
+    @FUZZ
+    @given(strategy)
+    def run(text: str) -> None:
+        outcomes.append(_load_and_run(text))
+
+    run()
+    return outcomes
 
 
-@FUZZ
-@given(mutated())
-def test_mutated_shipped_files(text: str) -> None:
-    _load_and_run(text)
+def test_random_text() -> None:
+    outcomes = _fuzz(st.text(max_size=200))
+    assert len(outcomes) >= 100
+
+
+def test_mutated_shipped_files() -> None:
+    outcomes = _fuzz(mutated())
+    # not vacuous: mild mutations still run, the others were refused with a CosimError
+    assert sum(outcomes) >= 10
+    assert len(outcomes) - sum(outcomes) >= 10
 
 
 @st.composite
@@ -132,7 +147,7 @@ def random_values(draw: st.DrawFn) -> str:
     return "\n".join(out) + "\n"
 
 
-@FUZZ
-@given(random_values())
-def test_structurally_valid_files_with_random_values(text: str) -> None:
-    _load_and_run(text)
+def test_structurally_valid_files_with_random_values() -> None:
+    outcomes = _fuzz(random_values())
+    assert sum(outcomes) >= 1
+    assert len(outcomes) - sum(outcomes) >= 10

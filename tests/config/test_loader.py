@@ -200,3 +200,13 @@ def test_paths_are_relative_to_the_diagram_file(
     monkeypatch.chdir(elsewhere)
     r = simulate(load_diagram(Path("..") / "d.toml"))
     np.testing.assert_array_equal(r["ref.y"][:, 0], [0.0, 1.0, 2.0])
+
+
+def test_errors_found_when_blocks_are_set_up_name_the_file_and_key() -> None:
+    text = (
+        'connections = ["c.y -> s.u"]\n[blocks.c]\ntype = "Constant"\nvalue = [1.0, 2.0]\n'
+        '[blocks.s]\ntype = "Saturation"\nlower = 2.0\nupper = 1.0\n'
+    )
+    with pytest.raises(ConfigError) as info:
+        loads_diagram(text, file="d.toml").build()
+    assert str(info.value).startswith("d.toml: blocks.s.lower: ")

@@ -81,7 +81,7 @@ def test_selection_by_block_signal_and_channel():
 
 
 def test_recorded_channel_selections_keep_their_channel_numbers():
-    # what the master records for record=["arm.q[3:5]", "arm.qd", "arm.qd[4]"]
+    # channel selections as Results accepts them (hand-built; the master records whole ports)
     rng = np.random.default_rng(3)
     data = rng.standard_normal((N, 2 + 6 + 1))
     r = Results(
