@@ -110,3 +110,18 @@ def unit(block: str, value: Any) -> str | None:
     if value is not None and not isinstance(value, str):
         raise ConfigError(f"must be a string, got {value!r}", key=_key(block, "unit"))
     return value
+
+
+def common_width(block: str, values: dict[str, Array]) -> int | None:
+    """The width the vector parameters imply (their common length), or ``None`` when all
+    are scalars (the width is then inferred from the connections)."""
+    sizes = {a.size for a in values.values()} - {1}
+    if len(sizes) > 1:
+        detail = ", ".join(f"{k} has {a.size}" for k, a in values.items() if a.size > 1)
+        raise ConfigError(f"vector parameters differ in length ({detail})", key=block)
+    return sizes.pop() if sizes else None
+
+
+def broadcast_all(block: str, values: dict[str, Array], width: int) -> dict[str, Array]:
+    """Every parameter of ``values`` as one value per channel (see :func:`broadcast`)."""
+    return {k: broadcast(block, k, a, width) for k, a in values.items()}

@@ -39,11 +39,7 @@ class _ElementWise(KernelBlock):
         for key, val in params.items():
             self.declare_parameter(key, val)
         self._raw = {k: prm.vector(name, k, v, allow_inf=k in infinite) for k, v in params.items()}
-        sizes = {a.size for a in self._raw.values()} - {1}
-        if len(sizes) > 1:
-            detail = ", ".join(f"{k} has {a.size}" for k, a in self._raw.items() if a.size > 1)
-            raise ConfigError(f"vector parameters differ in length ({detail})", key=name)
-        width = sizes.pop() if sizes else None
+        width = prm.common_width(name, self._raw)
         self.u = self.declare_input("u", width, inherit_width=True)
         self.y = self.declare_output("y", width, feedthrough=True, inherit_width=True)
         self.values: dict[str, Array] = {}
@@ -51,7 +47,7 @@ class _ElementWise(KernelBlock):
     def setup(self) -> None:
         assert self.u.width is not None
         w = self.u.width
-        self.values = {k: prm.broadcast(self.name, k, a, w) for k, a in self._raw.items()}
+        self.values = prm.broadcast_all(self.name, self._raw, w)
 
     def _check_order(self, low: str, high: str) -> None:
         lo, hi = self.values[low], self.values[high]

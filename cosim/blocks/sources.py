@@ -15,17 +15,20 @@ from numba import njit
 
 from cosim.blocks import _params as prm
 from cosim.core.block import Array, Index, KernelBlock, Params
-from cosim.errors import ConfigError
 
-#: a time parameter is reached at the first tick with t_k >= time - TIME_EPS * |time|,
-#: so that t_k = t0 + k*dt computed in floating point does not miss its tick
+#: a time is reached at the first tick with t_k + TIME_EPS * |t_k| >= time (see
+#: :func:`reached`), so that t_k = t0 + k*dt computed in floating point does not miss its tick
 TIME_EPS = 1e-12
+
+
+@njit(cache=True)
+def reached(t: float, time: float) -> bool:
+    """Whether ``time`` is reached at ``t``: the one rule of Step, Table and every event."""
+    return t + TIME_EPS * abs(t) >= time
 
 
 class _Source(KernelBlock):
     """One output ``y`` whose width comes from the vector parameters (or scalar expansion)."""
-
-    has_inputs = False
 
     def __init__(self, name: str, params: dict[str, Any], *, unit: str | None, rate: int):
         super().__init__(name, rate=rate)
@@ -33,11 +36,7 @@ class _Source(KernelBlock):
         for k, v in params.items():
             self.declare_parameter(k, v)
         self.declare_parameter("unit", prm.unit(name, unit))
-        sizes = {a.size for a in self._raw.values()} - {1}
-        if len(sizes) > 1:
-            detail = ", ".join(f"{k} has {a.size}" for k, a in self._raw.items() if a.size > 1)
-            raise ConfigError(f"vector parameters differ in length ({detail})", key=name)
-        width = sizes.pop() if sizes else None
+        width = prm.common_width(name, self._raw)
         self.y = self.declare_output("y", width, unit, inherit_width=False, inherit_unit=False)
         self.values: dict[str, Array] = {}
 
@@ -50,7 +49,7 @@ class _Source(KernelBlock):
     def setup(self) -> None:
         assert self.y.width is not None
         w = self.y.width
-        self.values = {k: prm.broadcast(self.name, k, a, w) for k, a in self._raw.items()}
+        self.values = prm.broadcast_all(self.name, self._raw, w)
 
 
 # ---------------------------------------------------------------------------- Constant
@@ -91,7 +90,7 @@ class Constant(_Source):
 def _step_out(t: float, P: Params, x: Array, src: Array, ui: Index, y: Array) -> None:
     time, before, after = P[0], P[1], P[2]
     for i in range(y.shape[0]):
-        if t >= time[i] - TIME_EPS * abs(time[i]):
+        if reached(t, time[i]):
             y[i] = after[i]
         else:
             y[i] = before[i]

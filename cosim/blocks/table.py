@@ -21,7 +21,7 @@ METHODS = ("zoh", "linear")
 
 @njit(cache=True)
 def _segment(time: Array, t: float) -> int:
-    """Index of the last sample at or before ``t`` (to TIME_EPS relative), -1 if none."""
+    """Index of the last sample at or before ``t`` (as :func:`reached` decides), -1 if none."""
     return int(np.searchsorted(time, t + TIME_EPS * abs(t), side="right")) - 1
 
 
