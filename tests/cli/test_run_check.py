@@ -224,3 +224,22 @@ def test_ctrl_c_exits_130_after_saving(
     assert code == 130
     assert capsys.readouterr().err.startswith("cosim: error: interrupted (Ctrl-C) in progress")
     assert not Results.load(tmp_path / "servo_tf.npz").complete
+
+
+def test_progress_bar_waits_then_reports_every_tenth_in_a_log() -> None:
+    import io
+
+    from cosim.cli.run import ProgressBar
+
+    stream = io.StringIO()  # not a tty: one line per 10 %
+    bar = ProgressBar(stream, delay=0.0)
+    for k in range(0, 1001, 50):
+        bar(k, 1000)
+    lines = stream.getvalue().splitlines()
+    assert [int(line.split("]")[1].split("%")[0]) for line in lines] == list(range(0, 101, 10))
+    assert lines[-1].startswith("[#########################] 100%  tick 1000/1000")
+
+    quiet = io.StringIO()
+    slow = ProgressBar(quiet, delay=3600.0)  # a run shorter than the delay shows nothing
+    slow(500, 1000)
+    assert quiet.getvalue() == ""
