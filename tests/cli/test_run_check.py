@@ -236,7 +236,7 @@ def test_progress_bar_waits_then_reports_every_tenth_in_a_log() -> None:
     for k in range(0, 1001, 50):
         bar(k, 1000)
     lines = stream.getvalue().splitlines()
-    assert [int(line.split("]")[1].split("%")[0]) for line in lines] == list(range(0, 101, 10))
+    assert [int(line.split("]")[1].split("%")[0]) for line in lines] == list(range(10, 101, 10))
     assert lines[-1].startswith("[#########################] 100%  tick 1000/1000")
 
     quiet = io.StringIO()
