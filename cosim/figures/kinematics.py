@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cosim.errors import InputError
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -129,15 +131,25 @@ def ik_convergence(
     Figure
         Two axes sharing the iteration axis: position and orientation error. Exact zeros
         are drawn at 1e-18.
+
+    Raises
+    ------
+    InputError
+        A number of labels other than one per history, or a history not of shape (k, 2).
     """
+    names = list(labels) if labels is not None else [f"run {i + 1}" for i in range(len(histories))]
+    if len(names) != len(histories):
+        raise InputError(f"labels: expected {len(histories)} (one per history), got {len(names)}")
+    arrays = [np.asarray(h, dtype=np.float64) for h in histories]
+    for i, h in enumerate(arrays):
+        if h.ndim != 2 or h.shape[1] != 2:
+            raise InputError(f"histories[{i}]: expected shape (k, 2), got {h.shape}")
     fig = _figure(10.0, 4.0)
     axes = fig.subplots(1, 2, sharex=True)
-    names = list(labels) if labels is not None else [f"run {i + 1}" for i in range(len(histories))]
     from matplotlib import colormaps
 
     cmap = colormaps["tab10" if len(names) <= 10 else "tab20"]
-    for i, (h, name) in enumerate(zip(histories, names, strict=True)):
-        h = np.asarray(h, dtype=np.float64)
+    for i, (h, name) in enumerate(zip(arrays, names, strict=True)):
         it = np.arange(h.shape[0])
         for k in range(2):
             axes[k].plot(it, np.maximum(h[:, k], ZERO_FLOOR), linewidth=1.2, label=name,

@@ -7,8 +7,8 @@ so bad input gives the same one-line :class:`~cosim.errors.InputError` everywher
 * ``"<name>: must be real, got complex values"`` -- never silently truncated;
 * ``"<name>: must be finite (no nan or inf)"`` (:data:`NOT_FINITE`), optionally followed by
   ``" (row k)"`` for the first bad row of a batch;
-* ``"<name>: must be a real number, got ..."`` -- scalars: ``numbers.Real`` (numpy scalars
-  included), not ``bool``;
+* ``"<name>: must be a real number, got ..."`` (``"... an integer ..."``) -- scalars:
+  ``numbers.Real`` (``numbers.Integral``), numpy scalars included, not ``bool``;
 * ``"model: expected an ArmModel or an Arm, got ..."`` -- :func:`as_model`.
 
 The helpers only convert and check; shapes are checked by the callers, which know them.
@@ -16,18 +16,18 @@ The helpers only convert and check; shapes are checked by the callers, which kno
 
 from __future__ import annotations
 
+import math
 import numbers
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cosim.errors import InputError
-
-if TYPE_CHECKING:
-    from cosim.robot.model import ArmModel
+from cosim.robot.model import ArmModel
 
 Array = NDArray[np.float64]
+
+_F64 = np.dtype(np.float64)
 
 #: The one wording of a non-finite argument.
 NOT_FINITE = "must be finite (no nan or inf)"
@@ -55,7 +55,7 @@ def floats(x: object, name: str) -> Array:
     InputError
         ``x`` is not numeric (strings, ``None``, ragged nesting) or is complex.
     """
-    if type(x) is np.ndarray and x.dtype == np.float64:
+    if type(x) is np.ndarray and x.dtype is _F64:
         return x
     try:
         a = np.asarray(x)
@@ -80,17 +80,28 @@ def finite_floats(x: object, name: str) -> Array:
 def real(x: object, name: str) -> float:
     """A real scalar as a float: ``numbers.Real`` (Python or numpy, not ``bool``) or a 0-d
     real array."""
-    if isinstance(x, numbers.Real) and not isinstance(x, bool):
+    t = type(x)
+    if t is float or t is int:  # the common cases, before the (slower) ABC check
+        return float(x)
+    if isinstance(x, numbers.Real) and t is not bool:
         return float(x)
     if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "fiu":
         return float(x)
     raise InputError(f"{name}: must be a real number, got {describe(x)}")
 
 
+def integer(x: object, name: str) -> int:
+    """An integer scalar as an int: ``numbers.Integral`` (Python or numpy, not ``bool``)."""
+    t = type(x)
+    if t is int or (isinstance(x, numbers.Integral) and t is not bool):
+        return int(x)
+    raise InputError(f"{name}: must be an integer, got {describe(x)}")
+
+
 def finite_real(x: object, name: str) -> float:
     """:func:`real`, and finite."""
     v = real(x, name)
-    if not np.isfinite(v):
+    if not math.isfinite(v):
         raise not_finite(name)
     return v
 
@@ -98,9 +109,7 @@ def finite_real(x: object, name: str) -> float:
 def as_model(x: object, name: str = "model") -> ArmModel:
     """The :class:`~cosim.robot.model.ArmModel` of ``x`` (an ArmModel or an
     :class:`~cosim.robot.arm.Arm`), else InputError naming ``name``."""
-    from cosim.robot.model import ArmModel
-
-    if isinstance(x, ArmModel):
+    if type(x) is ArmModel or isinstance(x, ArmModel):
         return x
     from cosim.robot.arm import Arm  # arm imports the algorithm modules: import late
 

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
+from cosim.robot._validate import floats, not_finite
 
 Array = NDArray[np.float64]
 
@@ -42,14 +43,11 @@ __all__ = [
 
 
 def _time(t: ArrayLike, lead: tuple[int, ...], N: int) -> Array:
-    try:
-        ta = np.asarray(t, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError("t: must be an array of numbers") from None
+    ta = floats(t, "t")
     if ta.ndim == 0 or ta.shape[-1] != N:
         raise InputError(f"t: expected {N} sample times (the rows of tau), got shape {ta.shape}")
     if not np.all(np.isfinite(ta)):
-        raise InputError("t: must be finite (nan or inf)")
+        raise not_finite("t")
     try:
         ta = np.broadcast_to(ta, (*lead, N))
     except ValueError:
@@ -60,16 +58,13 @@ def _time(t: ArrayLike, lead: tuple[int, ...], N: int) -> Array:
 
 
 def _samples(x: ArrayLike, name: str, min_ndim: int = 2) -> Array:
-    try:
-        a = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: must be an array of numbers") from None
+    a = floats(x, name)
     if a.ndim < min_ndim:
         raise InputError(f"{name}: expected shape (N, n) or (..., N, n), got {a.shape}")
     if a.shape[-2] < 2:
         raise InputError(f"{name}: needs at least 2 samples, got {a.shape[-2]}")
     if not np.all(np.isfinite(a)):
-        raise InputError(f"{name}: must be finite (nan or inf)")
+        raise not_finite(name)
     return a
 
 
@@ -152,7 +147,7 @@ class TrajectoryCosts:
 def trajectory_costs(t: ArrayLike, tau: ArrayLike, qd: ArrayLike) -> TrajectoryCosts:
     """All three costs of a sampled trajectory (quadrature: module docstring)."""
     times, p = _power(t, tau, qd)
-    ta_ = np.asarray(tau, dtype=np.float64)
+    ta_ = floats(tau, "tau")
     jtt = _trapezoid(times, np.sum(ta_ * ta_, axis=-1))
     pos = _positive_part_integral(times, p)
     neg = _positive_part_integral(times, -p)

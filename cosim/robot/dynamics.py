@@ -83,7 +83,7 @@ from cosim.robot._dyn_kernels import (
     rk4_step_kernel,
     rnea_kernel,
 )
-from cosim.robot._validate import as_model
+from cosim.robot._validate import as_model, floats, integer, not_finite, real
 from cosim.robot.model import ArmModel
 
 Array = NDArray[np.float64]
@@ -250,10 +250,7 @@ _ARG_OF_STATUS = {_k.BAD_Q: 0, _k.BAD_QD: 1, _k.BAD_QDD: 2}
 
 
 def _arg(x: ArrayLike, n: int, name: str) -> Array:
-    try:
-        a = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: must be an array of numbers") from None
+    a = floats(x, name)
     if a.ndim == 0 or a.shape[-1] != n:
         raise InputError(f"{name}: expected shape ({n},) or (N, {n}), got {a.shape}")
     return a
@@ -271,11 +268,10 @@ def _args(n: int, names: tuple[str, ...], values: tuple[ArrayLike, ...]) -> list
 def _gravity(gravity: ArrayLike | None) -> Array:
     if gravity is None:
         return _G_DEFAULT
-    try:
-        g = np.array(gravity, dtype=np.float64)  # a private, writable, contiguous copy
-    except (TypeError, ValueError):
-        raise InputError("gravity: must be 3 numbers") from None
-    if g.shape != (3,) or not np.all(np.isfinite(g)):
+    g = np.array(floats(gravity, "gravity"))  # a private, writable, contiguous copy
+    if g.shape != (3,):
+        raise InputError(f"gravity: expected 3 finite numbers, got shape {g.shape}")
+    if not np.all(np.isfinite(g)):
         raise InputError(f"gravity: expected 3 finite numbers, got {np.array2string(g)}")
     return g
 
@@ -283,7 +279,7 @@ def _gravity(gravity: ArrayLike | None) -> Array:
 def _fail(status: int, row: int, names: tuple[str, ...]) -> InputError:
     at = f" (row {row})" if row >= 0 else ""
     if status in _ARG_OF_STATUS and _ARG_OF_STATUS[status] < len(names):
-        return InputError(f"{names[_ARG_OF_STATUS[status]]}: must be finite (nan or inf){at}")
+        return not_finite(names[_ARG_OF_STATUS[status]], row)
     if status == _k.NOT_PD:
         return InputError(f"mass matrix is not positive definite{at}: check the model inertias")
     return InputError(f"result is not finite{at}: inputs too large ({', '.join(names)})")
@@ -556,9 +552,10 @@ def integrate_rk4(
     for name, a in (("q0", q0), ("qd0", qd0), ("tau", tau)):
         if a.ndim != 1:
             raise InputError(f"{name}: expected shape ({n},), got {a.shape}")
-    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0.0):
+    h = real(dt, "dt")
+    if not (math.isfinite(h) and h > 0.0):
         raise InputError(f"dt: must be a finite number > 0, got {dt!r}")
-    if not (isinstance(steps, int | np.integer) and steps >= 0):
+    if integer(steps, "steps") < 0:
         raise InputError(f"steps: must be an integer >= 0, got {steps!r}")
     P = e[0] if motors else e[1]
     Q = np.empty((int(steps) + 1, n))
@@ -569,7 +566,7 @@ def integrate_rk4(
         np.ascontiguousarray(qd0),
         np.ascontiguousarray(tau),
         _gravity(gravity),
-        float(dt),
+        h,
         int(steps),
         Q,
         QD,
@@ -578,7 +575,7 @@ def integrate_rk4(
         if st in (_k.BAD_Q, _k.BAD_QD, _k.BAD_QDD) and k == 0:
             raise _fail(st, -1, ("q0", "qd0", "tau"))
         raise InputError(
-            f"integration diverged at step {k} (t = {k * dt:g} s): the state "
+            f"integration diverged at step {k} (t = {k * h:g} s): the state "
             "is no longer finite; reduce dt"
         )
     return Q, QD
@@ -618,8 +615,10 @@ def check_torque_limits(model: ArmModel, tau: ArrayLike) -> TorqueCheck:
     """Compare joint torques (n,) or (..., n) with the model's ``tau_max``."""
     model = as_model(model)
     t = _arg(tau, model.n, "tau")
+    if t.size == 0:
+        raise InputError(f"tau: needs at least one sample, got shape {t.shape}")
     if not np.all(np.isfinite(t)):
-        raise InputError("tau: must be finite (nan or inf)")
+        raise not_finite("tau")
     ratio = np.abs(t) / model.tau_max
     idx = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
     worst = tuple(int(i) for i in idx)

@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import CosimError, InputError
 from cosim.robot._ik_ur import REASONS, ik_all_kernel, ur_geometry
-from cosim.robot._validate import as_model
+from cosim.robot._validate import as_model, finite_floats, finite_real, floats, integer, real
 from cosim.robot.kinematics import chain_arrays, jacobian_kernel
 from cosim.robot.model import ArmModel
 
@@ -189,7 +189,7 @@ def _transform_error(name: str, code: int, value: float) -> InputError:
 
 def check_transform(T: object, name: str = "T") -> Array:
     """``T`` as a float ``(4, 4)`` array, or InputError naming ``name`` (module docstring)."""
-    T = np.ascontiguousarray(T, dtype=np.float64)
+    T = np.ascontiguousarray(floats(T, name))
     if T.shape != (4, 4):
         raise InputError(f"{name}: expected a 4x4 transform, got shape {T.shape}")
     code, value = transform_status(T)
@@ -199,12 +199,20 @@ def check_transform(T: object, name: str = "T") -> Array:
 
 
 def _check_q(model: ArmModel, q: object, name: str) -> Array:
-    q = np.asarray(q, dtype=np.float64)
+    q = floats(q, name)
     if q.shape != (model.n,):
         raise InputError(f"{name}: expected shape ({model.n},), got {q.shape}")
-    if not np.isfinite(q).all():
-        raise InputError(f"{name}: must be finite (no nan or inf)")
-    return q
+    return finite_floats(q, name)
+
+
+def _check_candidates(model: ArmModel, candidates: object) -> Array:
+    """Joint vectors ``(k, n)`` (one ``(n,)`` vector is ``k = 1``), finite."""
+    c = finite_floats(candidates, "candidates")
+    if c.ndim == 1:
+        c = c[None]
+    if c.ndim != 2 or c.shape[1] != model.n:
+        raise InputError(f"candidates: expected shape (k, {model.n}), got {c.shape}")
+    return c
 
 
 # ----------------------------------------------------------------------------- DLS kernel
@@ -557,24 +565,27 @@ def ik(
         outside the limits, or invalid options.
     """
     model = as_model(model)
-    Tt = np.ascontiguousarray(T, dtype=np.float64)
+    Tt = np.ascontiguousarray(floats(T, "T"))
     if Tt.shape != (4, 4):
         raise InputError(f"T: expected a 4x4 transform, got shape {Tt.shape}")
-    q0a = np.ascontiguousarray(q0, dtype=np.float64)
+    q0a = np.ascontiguousarray(floats(q0, "q0"))
     if q0a.shape != (model.n,):
         raise InputError(f"q0: expected shape ({model.n},), got {q0a.shape}")
-    if not (tol_position > 0 and tol_orientation > 0 and max_iterations >= 1 and restarts >= 0
-            and orientation_weight > 0 and damping_floor >= 0 and max_step > 0):  # fmt: skip
+    tol_p, tol_o = real(tol_position, "tol_position"), real(tol_orientation, "tol_orientation")
+    w, floor = real(orientation_weight, "orientation_weight"), real(damping_floor, "damping_floor")
+    step = real(max_step, "max_step")
+    iters_max, n_restarts = integer(max_iterations, "max_iterations"), integer(restarts, "restarts")
+    if not (tol_p > 0 and tol_o > 0 and iters_max >= 1 and n_restarts >= 0 and w > 0
+            and floor >= 0 and step > 0 and integer(seed, "seed") >= 0):  # fmt: skip
         raise InputError(
             "ik options: tolerances, orientation_weight and max_step must be > 0, "
-            "max_iterations >= 1, restarts >= 0, damping_floor >= 0"
+            "max_iterations >= 1, restarts, seed and damping_floor >= 0"
         )
     ctx = _context(model)
-    starts = restart_configurations(model, restarts, seed)
+    starts = restart_configurations(model, n_restarts, int(seed))
     q = np.empty(model.n)
     code, value, status, iters, attempts, pe, oe, hist = dls_kernel(
-        ctx.chain, ctx.limits, Tt, q0a, starts, float(tol_position), float(tol_orientation),
-        int(max_iterations), float(orientation_weight), float(damping_floor), float(max_step), q,
+        ctx.chain, ctx.limits, Tt, q0a, starts, tol_p, tol_o, iters_max, w, floor, step, q,
     )  # fmt: skip
     if code:
         if code < 10:
@@ -644,13 +655,11 @@ def ik_all(
     """
     model = as_model(model)
     g = ur_geometry(model)
-    Ts = np.ascontiguousarray(T, dtype=np.float64)
+    Ts = np.ascontiguousarray(floats(T, "T"))
     single = Ts.shape == (4, 4)
     if not single and not (Ts.ndim == 3 and Ts.shape[1:] == (4, 4)):
         raise InputError(f"T: expected shape (4, 4) or (N, 4, 4), got {Ts.shape}")
-    q6 = float(q6)
-    if not math.isfinite(q6):
-        raise InputError("q6: must be finite (no nan or inf)")
+    q6 = finite_real(q6, "q6")
     if single and not with_reason:  # the per-call fast path
         one = np.empty((8, 6))
         br1 = np.empty((8, 3), dtype=np.int64)
@@ -733,7 +742,8 @@ def nearest_equivalents(model: ArmModel, candidates: Array, q_now: Array) -> tup
     some joint has no equivalent within its limits.
     """
     model = as_model(model)
-    c = np.asarray(candidates, dtype=np.float64).reshape(-1, model.n)
+    q_now = _check_q(model, q_now, "q_now")
+    c = _check_candidates(model, candidates)
     base = q_now + np.remainder(c - q_now + np.pi, 2 * np.pi) - np.pi  # nearest, any limits
     shifts = np.array([0.0, -2 * np.pi, 2 * np.pi, -4 * np.pi, 4 * np.pi])
     options = base[..., None] + shifts  # (k, n, 5), nearest first

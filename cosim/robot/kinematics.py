@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import InputError
 from cosim.robot._chain import joint_local, rigid_mul
-from cosim.robot._validate import as_model
+from cosim.robot._validate import as_model, floats, not_finite
 from cosim.robot.model import ArmModel
 
 Array = NDArray[np.float64]
@@ -261,16 +261,11 @@ def _pose_error_batch(Ta: Array, Tb: Array, pos: Array, ori: Array) -> bool:
 
 def _as_q(model: ArmModel, q: object, name: str = "q") -> Array:
     # contiguous, so that the kernels keep their one compiled ('C' layout) specialisation
-    q = np.ascontiguousarray(q, dtype=np.float64)
+    q = np.ascontiguousarray(floats(q, name))
     n = model.n
     if q.shape == (n,) or (q.ndim == 2 and q.shape[1] == n):
         return q
     raise InputError(f"{name}: expected shape ({n},) or (N, {n}), got {q.shape}")
-
-
-def _not_finite(name: str, row: int = -1) -> InputError:
-    where = f" (row {row})" if row >= 0 else ""
-    return InputError(f"{name}: must be finite (no nan or inf){where}")
 
 
 def fk(model: ArmModel, q: object) -> Array:
@@ -295,7 +290,7 @@ def fk(model: ArmModel, q: object) -> Array:
     """
     if type(model) is not ArmModel:
         model = as_model(model)
-    q = np.ascontiguousarray(q, dtype=np.float64)
+    q = np.ascontiguousarray(floats(q, "q"))
     chain = _CHAINS.get(model)
     if chain is None:
         chain = chain_arrays(model)
@@ -303,12 +298,12 @@ def fk(model: ArmModel, q: object) -> Array:
         out = np.empty((4, 4))
         if fk_kernel(chain, q, out):
             return out
-        raise _not_finite("q")
+        raise not_finite("q")
     q = _as_q(model, q)
     out = np.empty((q.shape[0], 4, 4))
     bad = fk_batch_kernel(chain, q, out)
     if bad >= 0:
-        raise _not_finite("q", bad)
+        raise not_finite("q", bad)
     return out
 
 
@@ -325,7 +320,7 @@ def frames(model: ArmModel, q: object) -> Array:
     out = np.empty((qs.shape[0], model.n + 1, 4, 4))
     bad = frames_batch_kernel(chain, qs, out)
     if bad >= 0:
-        raise _not_finite("q", bad if q.ndim == 2 else -1)
+        raise not_finite("q", bad if q.ndim == 2 else -1)
     return out[0] if q.ndim == 1 else out
 
 
@@ -343,7 +338,7 @@ def jacobian(model: ArmModel, q: object) -> Array:
     out = np.empty((qs.shape[0], 6, model.n))
     bad = jacobian_batch_kernel(chain, qs, out)
     if bad >= 0:
-        raise _not_finite("q", bad if q.ndim == 2 else -1)
+        raise not_finite("q", bad if q.ndim == 2 else -1)
     return out[0] if q.ndim == 1 else out
 
 
@@ -363,6 +358,17 @@ def manipulability(model: ArmModel, q: object) -> float | Array:
     return float(w) if np.ndim(w) == 0 else w
 
 
+def _batch_pair(a: Array, b: Array, names: str) -> tuple[Array, Array]:
+    """Broadcast two batches of matrices (..., k, k) over their one leading axis; a single
+    matrix (or a batch of one) goes with every member of the other batch."""
+    a = a.reshape(-1, *a.shape[-2:])
+    b = b.reshape(-1, *b.shape[-2:])
+    if a.shape[0] != b.shape[0] and 1 not in (a.shape[0], b.shape[0]):
+        raise InputError(f"{names}: batches of different lengths ({a.shape[0]} and {b.shape[0]})")
+    a, b = np.broadcast_arrays(a, b)
+    return np.ascontiguousarray(a), np.ascontiguousarray(b)
+
+
 def pose_error(T_a: object, T_b: object) -> tuple[float, float] | tuple[Array, Array]:
     """Distance between two poses: (position error [m], orientation error [rad]).
 
@@ -371,47 +377,50 @@ def pose_error(T_a: object, T_b: object) -> tuple[float, float] | tuple[Array, A
     certifies errors down to 1e-16 rad (arccos of the trace cannot go below ~1.5e-8).
 
     ``T_a`` and ``T_b`` are ``(4, 4)`` (floats returned) or ``(N, 4, 4)`` (arrays ``(N,)``);
-    one of them may be a single pose broadcast against a batch.
+    one of them may be a single pose broadcast against a batch. Batches of different
+    lengths raise InputError.
     """
-    Ta = np.ascontiguousarray(T_a, dtype=np.float64)
-    Tb = np.ascontiguousarray(T_b, dtype=np.float64)
+    Ta = np.ascontiguousarray(floats(T_a, "T_a"))
+    Tb = np.ascontiguousarray(floats(T_b, "T_b"))
     for name, T in (("T_a", Ta), ("T_b", Tb)):
         if T.ndim not in (2, 3) or T.shape[-2:] != (4, 4):
             raise InputError(f"{name}: expected shape (4, 4) or (N, 4, 4), got {T.shape}")
     if Ta.ndim == 2 and Tb.ndim == 2:
         p, o = pose_error_kernel(Ta, Tb)
         if not (math.isfinite(p) and math.isfinite(o)):
-            raise InputError("T_a, T_b: must be finite (no nan or inf)")
+            raise not_finite("T_a, T_b")
         return p, o
-    Ta, Tb = np.broadcast_arrays(Ta.reshape(-1, 4, 4), Tb.reshape(-1, 4, 4))
+    Ta, Tb = _batch_pair(Ta, Tb, "T_a, T_b")
     pos = np.empty(Ta.shape[0])
     ori = np.empty(Ta.shape[0])
-    if not _pose_error_batch(np.ascontiguousarray(Ta), np.ascontiguousarray(Tb), pos, ori):
-        raise InputError("T_a, T_b: must be finite (no nan or inf)")
+    if not _pose_error_batch(Ta, Tb, pos, ori):
+        raise not_finite("T_a, T_b")
     return pos, ori
 
 
 def rotation_error(R_a: object, R_b: object) -> float | Array:
     """Angle [rad] of ``R_aᵀ R_b`` by the atan2 formula of :func:`pose_error`.
 
-    ``R_a``, ``R_b``: ``(3, 3)`` (or 4x4 transforms) or batches ``(N, 3, 3)``.
+    ``R_a``, ``R_b``: rotations ``(3, 3)`` or transforms ``(4, 4)`` (their rotation part
+    is used), or batches ``(N, 3, 3)`` / ``(N, 4, 4)``; a single one is broadcast against
+    a batch. Returns a float, or ``(N,)`` for a batch.
     """
-    Ra = np.asarray(R_a, dtype=np.float64)
-    Rb = np.asarray(R_b, dtype=np.float64)
+    Ra = floats(R_a, "R_a")
+    Rb = floats(R_b, "R_b")
     for name, R in (("R_a", Ra), ("R_b", Rb)):
         if R.ndim not in (2, 3) or R.shape[-2:] not in ((3, 3), (4, 4)):
-            raise InputError(f"{name}: expected shape (3, 3) or (N, 3, 3), got {R.shape}")
+            raise InputError(
+                f"{name}: expected shape (3, 3), (4, 4), (N, 3, 3) or (N, 4, 4), got {R.shape}"
+            )
     if Ra.ndim == 2 and Rb.ndim == 2:
         angle = rotation_angle(Ra, Rb)
         if not math.isfinite(angle):
-            raise InputError("R_a, R_b: must be finite (no nan or inf)")
+            raise not_finite("R_a, R_b")
         return angle
-    Ra = Ra[..., :3, :3].reshape(-1, 3, 3)
-    Rb = Rb[..., :3, :3].reshape(-1, 3, 3)
-    Ra, Rb = np.broadcast_arrays(Ra, Rb)
+    Ra, Rb = _batch_pair(Ra[..., :3, :3], Rb[..., :3, :3], "R_a, R_b")
     out = np.array([rotation_angle(a, b) for a, b in zip(Ra, Rb, strict=True)])
     if not np.all(np.isfinite(out)):
-        raise InputError("R_a, R_b: must be finite (no nan or inf)")
+        raise not_finite("R_a, R_b")
     return out
 
 
@@ -442,5 +451,5 @@ def branch_signs(model: ArmModel, q: object) -> NDArray[np.int64]:
     for k in range(qs.shape[0]):
         if not branch_signs_kernel(chain, g.params, g.base_inv, g.flange_inv, g.delta, qs[k],
                                    out[k]):  # fmt: skip
-            raise _not_finite("q", k if q.ndim == 2 else -1)
+            raise not_finite("q", k if q.ndim == 2 else -1)
     return out[0] if q.ndim == 1 else out

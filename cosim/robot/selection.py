@@ -38,6 +38,7 @@ returns an :class:`IKSelection` with every candidate's costs (whichever the crit
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +48,7 @@ from cosim.errors import InputError
 from cosim.robot import costs as _costs
 from cosim.robot import dynamics as _dyn
 from cosim.robot import ik as _ik
-from cosim.robot._validate import as_model
+from cosim.robot._validate import as_model, real
 from cosim.robot.model import ArmModel
 from cosim.robot.trajectory import quintic
 
@@ -150,20 +151,21 @@ def evaluate_candidates(
         Samples of each move, both ends included (>= 3).
     """
     model = as_model(model)
-    qn = np.asarray(q_now, dtype=np.float64)
-    C = np.asarray(candidates, dtype=np.float64).reshape(-1, model.n)
+    qn = _ik._check_q(model, q_now, "q_now")
+    C = _ik._check_candidates(model, candidates)
     w = _weights(model, weights)
-    if not (isinstance(samples, int | np.integer) and samples >= 3):
+    if isinstance(samples, bool) or not (isinstance(samples, numbers.Integral) and samples >= 3):
         raise InputError(f"samples: must be an integer >= 3, got {samples!r}")
-    if duration is not None and not (math.isfinite(duration) and duration > 0.0):
+    d = None if duration is None else real(duration, "duration")
+    if d is not None and not (math.isfinite(d) and d > 0.0):
         raise InputError(f"duration: must be a finite number > 0, got {duration!r}")
     out = []
     for qf in C:
         travel = float(((qf - qn) ** 2 * w).sum())
-        if duration is None:
+        if d is None:
             traj = quintic(qn, qf, duration=None, limits=model)
         else:
-            traj = quintic(qn, qf, duration=float(duration))
+            traj = quintic(qn, qf, duration=d)
         T = float(traj.duration)
         if T == 0.0:
             out.append(CandidateCost(qf.copy(), travel, 0.0, 0.0, 0.0, 0.0, 0.0))

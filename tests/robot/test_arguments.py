@@ -84,3 +84,174 @@ def test_cartesian_line_names_its_arm_argument(arm: Arm) -> None:
     with pytest.raises(InputError, match=r"^arm: expected an ArmModel or an Arm, got NoneType$"):
         cartesian_line(None, np.eye(4), np.eye(4), Q)  # type: ignore[arg-type]
     assert issubclass(InputError, CosimError)
+
+
+# --------------------------------------------------------- non-numeric, complex, empty
+
+BAD_Q = ["abc", [0.1, "a", 0, 0, 0, 0], None, [[0.0] * 6, [0.0] * 5], {"q": 1}]
+
+
+def _calls(arm: Arm) -> dict[str, Callable[[Any], Any]]:
+    """Public entry points, each with one argument left open (its name is the key)."""
+    m = arm.model
+    T = kin.fk(m, Q)
+    z = np.zeros(6)
+    return {
+        "fk q": lambda x: kin.fk(m, x),
+        "frames q": lambda x: kin.frames(m, x),
+        "jacobian q": lambda x: kin.jacobian(m, x),
+        "manipulability q": lambda x: kin.manipulability(m, x),
+        "branch_signs q": lambda x: kin.branch_signs(m, x),
+        "pose_error T_a": lambda x: kin.pose_error(x, T),
+        "rotation_error R_b": lambda x: kin.rotation_error(T, x),
+        "ik T": lambda x: ikmod.ik(m, x, Q0),
+        "ik q0": lambda x: ikmod.ik(m, T, x),
+        "ik_all T": lambda x: ikmod.ik_all(m, x),
+        "ik_best q_now": lambda x: ikmod.ik_best(m, T, x),
+        "ik_best T": lambda x: ikmod.ik_best(m, x, Q0),
+        "nearest_equivalents candidates": lambda x: ikmod.nearest_equivalents(m, x, Q0),
+        "check_transform T": lambda x: ikmod.check_transform(x),
+        "inverse_dynamics q": lambda x: dyn.inverse_dynamics(m, x, z, z),
+        "inverse_dynamics qdd": lambda x: dyn.inverse_dynamics(m, z, z, x),
+        "forward_dynamics tau": lambda x: dyn.forward_dynamics(m, z, z, x),
+        "mass_matrix q": lambda x: dyn.mass_matrix(m, x),
+        "energy qd": lambda x: dyn.energy(m, z, x),
+        "friction_torque qd": lambda x: dyn.friction_torque(m, x),
+        "check_torque_limits tau": lambda x: dyn.check_torque_limits(m, x),
+        "integrate_rk4 q0": lambda x: dyn.integrate_rk4(m, x, z, z, 1e-3, 2),
+        "evaluate_candidates q_now": lambda x: selection.evaluate_candidates(m, x, Q),
+        "evaluate_candidates candidates": lambda x: selection.evaluate_candidates(m, Q0, x),
+        "cartesian_line q_start": lambda x: cartesian_line(m, T, T, x, samples=3),
+    }
+
+
+@pytest.mark.parametrize("bad", BAD_Q, ids=["str", "mixed list", "None", "ragged", "dict"])
+def test_non_numeric_arguments_are_named_input_errors(arm: Arm, bad: object) -> None:
+    """Before: raw ValueError/TypeError from numpy's conversion (or a silent '1' -> 1.0)."""
+    for key, call in _calls(arm).items():
+        name = key.split()[1]
+        with pytest.raises(InputError) as err:
+            call(bad)
+        msg = str(err.value)
+        assert msg.startswith(f"{name}: "), (key, msg)
+        assert "\n" not in msg
+
+
+def test_complex_arguments_are_rejected_not_truncated(arm: Arm) -> None:
+    """Before: complex q was cast to its real part with a ComplexWarning and computed."""
+    for key, call in _calls(arm).items():
+        name = key.split()[1]
+        size = 16 if name in ("T", "T_a", "R_b") else 6
+        bad = np.zeros(size, dtype=complex) + 1j
+        if size == 16:
+            bad = (np.eye(4) + 0j).copy()
+            bad[0, 3] = 1j
+        with pytest.raises(InputError, match=rf"^{name}: must be real, got complex values$"):
+            call(bad)
+
+
+def test_non_finite_arguments_share_one_wording(arm: Arm) -> None:
+    """One message everywhere (was: 'no nan or inf', 'nan or inf', 'contains NaN or inf')."""
+    from cosim.robot import costs
+    from cosim.robot.trajectory import JointTrajectory, multi_segment, quintic
+
+    m = arm.model
+    nan6 = np.full(6, np.nan)
+    z = np.zeros(6)
+    calls: dict[str, Callable[[], Any]] = {
+        "q": lambda: kin.fk(m, nan6),
+        "q0": lambda: ikmod.ik(m, kin.fk(m, Q), nan6),
+        "q_now": lambda: ikmod.ik_best(m, kin.fk(m, Q), nan6),
+        "q6": lambda: ikmod.ik_all(m, np.eye(4), q6=np.nan),
+        "qd": lambda: dyn.inverse_dynamics(m, z, nan6, z),
+        "tau": lambda: dyn.check_torque_limits(m, nan6),
+        "t": lambda: costs.torque_squared([0.0, np.inf], np.zeros((2, 6))),
+        "qf": lambda: quintic(z, nan6),
+        "waypoints": lambda: multi_segment([z, nan6], 1.0),
+        "coefs": lambda: JointTrajectory([0.0, 1.0], np.full((1, 6, 2), np.inf)),
+        "candidates": lambda: selection.evaluate_candidates(m, Q0, nan6),
+    }
+    for name, call in calls.items():
+        with pytest.raises(InputError, match=rf"^{name}: must be finite \(no nan or inf\)$"):
+            call()
+
+
+def test_batches_of_different_lengths_in_pose_and_rotation_error(arm: Arm) -> None:
+    """Before: numpy's broadcast ValueError; a single pose (or a batch of one) broadcasts."""
+    Ta, Tb = kin.fk(arm, np.zeros((3, 6))), kin.fk(arm, np.zeros((5, 6)))
+    with pytest.raises(InputError, match=r"^T_a, T_b: batches of different lengths \(3 and 5\)$"):
+        kin.pose_error(Ta, Tb)
+    with pytest.raises(InputError, match=r"^R_a, R_b: batches of different lengths \(3 and 5\)$"):
+        kin.rotation_error(Ta[:, :3, :3], Tb)
+    pos, ori = kin.pose_error(Ta[:1], Tb)
+    assert pos.shape == ori.shape == (5,)
+    assert kin.rotation_error(Ta[0], Tb).shape == (5,)
+    # the shape message says what is accepted (4x4 transforms are)
+    with pytest.raises(
+        InputError, match=r"^R_a: expected shape \(3, 3\), \(4, 4\), \(N, 3, 3\) or \(N, 4, 4\)"
+    ):
+        kin.rotation_error(np.eye(2), np.eye(3))
+
+
+def test_empty_torque_batch_is_an_input_error(arm: Arm) -> None:
+    """Before: numpy's 'attempt to get argmax of an empty sequence'."""
+    with pytest.raises(InputError, match=r"^tau: needs at least one sample, got shape \(0, 6\)$"):
+        arm.check_torque(np.zeros((0, 6)))
+
+
+def test_evaluate_candidates_validates_q_now(arm: Arm) -> None:
+    """Before: a wrong-length q_now broadcast or died in numpy; NaN went into the costs."""
+    with pytest.raises(InputError, match=r"^q_now: expected shape \(6,\), got \(5,\)$"):
+        selection.evaluate_candidates(arm.model, Q0[:5], Q)
+    with pytest.raises(InputError, match=r"^q_now: must be finite \(no nan or inf\)$"):
+        selection.evaluate_candidates(arm.model, np.full(6, np.nan), Q)
+    with pytest.raises(InputError, match=r"^candidates: expected shape \(k, 6\), got \(2, 5\)$"):
+        selection.evaluate_candidates(arm.model, Q0, np.zeros((2, 5)))
+
+
+def test_ik_convergence_needs_one_label_per_history(arm: Arm) -> None:
+    """Before: zip(strict=True)'s raw ValueError."""
+    from cosim.figures.kinematics import ik_convergence
+
+    h = arm.ik(arm.fk(Q), Q0).history
+    with pytest.raises(InputError, match=r"^labels: expected 2 \(one per history\), got 1$"):
+        ik_convergence([h, h], ["only one"])
+    with pytest.raises(InputError, match=r"^histories\[1\]: expected shape \(k, 2\)"):
+        ik_convergence([h, h[:, 0]])
+
+
+def test_scalar_options_are_typed(arm: Arm) -> None:
+    m = arm.model
+    T = kin.fk(m, Q)
+    with pytest.raises(InputError, match=r"^q6: must be a real number, got 'x'$"):
+        ikmod.ik_all(m, T, q6="x")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"^max_step: must be a real number, got '0.1'$"):
+        ikmod.ik(m, T, Q0, max_step="0.1")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"^restarts: must be an integer, got 2.5$"):
+        ikmod.ik(m, T, Q0, restarts=2.5)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"^dt: must be a real number, got True$"):
+        dyn.integrate_rk4(m, Q, np.zeros(6), np.zeros(6), True, 1)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"^duration: must be a real number, got '2'$"):
+        selection.evaluate_candidates(m, Q0, Q, duration="2")  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------- numpy scalars
+
+
+def test_numpy_scalars_are_accepted_where_numbers_are(arm: Arm) -> None:
+    """Before: integrate_rk4(dt=np.float32(...)) and cartesian_line(max_joint_step=
+    np.int64(...)) were rejected by isinstance(x, int | float)."""
+    from cosim.robot.trajectory import quintic
+
+    m = arm.model
+    z = np.zeros(6)
+    Q32, _ = dyn.integrate_rk4(m, Q, z, z, np.float32(0.0078125), np.int64(3))
+    Q64, _ = dyn.integrate_rk4(m, Q, z, z, 0.0078125, 3)  # 2⁻⁷: exact in float32
+    np.testing.assert_array_equal(Q32, Q64)
+    T0, T1 = kin.fk(m, Q), kin.fk(m, Q + 0.01)
+    a = cartesian_line(m, T0, T1, Q, np.float32(1.0), np.int64(5), max_joint_step=np.int64(1))
+    b = cartesian_line(m, T0, T1, Q, 1.0, 5, max_joint_step=1.0)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert quintic(z, Q, np.float64(2.0)).duration == 2.0
+    assert ikmod.ik(m, T1, Q, max_step=np.float32(0.25), restarts=np.int64(0)).success
+    np.testing.assert_array_equal(ikmod.ik_all(m, T0, q6=np.float32(0.5)), ikmod.ik_all(m, T0, 0.5))

@@ -393,11 +393,14 @@ def test_motors_false_and_gravity_override() -> None:
     [
         ((np.zeros(5), np.zeros(6), np.zeros(6)), "q: expected shape (6,) or (N, 6), got (5,)"),
         ((np.zeros(6), np.zeros((2, 6)), np.zeros(6)), "qd: shape (2, 6) does not match q (6,)"),
-        ((np.zeros(6), np.full(6, np.nan), np.zeros(6)), "qd: must be finite (nan or inf)"),
-        ((np.zeros(6), np.zeros(6), [0, 0, 0, 0, 0, np.inf]), "qdd: must be finite (nan or inf)"),
+        ((np.zeros(6), np.full(6, np.nan), np.zeros(6)), "qd: must be finite (no nan or inf)"),
+        (
+            (np.zeros(6), np.zeros(6), [0, 0, 0, 0, 0, np.inf]),
+            "qdd: must be finite (no nan or inf)",
+        ),
         (
             (np.zeros((3, 6)), np.zeros((3, 6)), np.eye(3, 6) * np.nan),
-            "qdd: must be finite (nan or inf) (row 0)",
+            "qdd: must be finite (no nan or inf) (row 0)",
         ),
         ((np.zeros(6), np.zeros(6), "abc"), "qdd: must be an array of numbers"),
         ((np.zeros(6), np.full(6, 1e200), np.zeros(6)), "result is not finite"),
@@ -425,7 +428,7 @@ def test_other_entry_points_name_their_bad_arguments() -> None:
         arm.coriolis(z, np.full(6, np.nan))
     with pytest.raises(InputError, match=r"^qd: shape \(3, 6\) does not match q \(6,\)"):
         arm.energy(z, np.zeros((3, 6)))
-    with pytest.raises(InputError, match=r"^qd: must be finite \(nan or inf\) \(row 1\)$"):
+    with pytest.raises(InputError, match=r"^qd: must be finite \(no nan or inf\) \(row 1\)$"):
         arm.friction(np.array([[0.0] * 6, [np.nan] * 6]))
     with pytest.raises(InputError, match=r"^q0: must be finite"):
         dyn.integrate_rk4(arm.model, np.full(6, np.nan), z, z, 1e-3, 10)

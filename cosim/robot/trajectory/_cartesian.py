@@ -40,7 +40,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from cosim.errors import ConfigError, InputError
 from cosim.robot._ik_ur import branch_signs_kernel, ur_geometry
-from cosim.robot._validate import as_model
+from cosim.robot._validate import as_model, real
 from cosim.robot.arm import Arm
 from cosim.robot.ik import check_transform, dls_kernel
 from cosim.robot.kinematics import branch_signs, chain_arrays, fk, jacobian_kernel, pose_error
@@ -396,7 +396,7 @@ def cartesian_line(
         raise InputError(f"samples: expected an integer >= 2, got {samples!r}")
     for name, val in (("max_joint_step", max_joint_step), ("singular_tol", singular_tol),
                       ("start_tol", start_tol)):  # fmt: skip
-        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+        if not (math.isfinite(real(val, name)) and val > 0):
             raise InputError(f"{name}: must be a finite number > 0, got {val!r}")
     if np.any(q0 < model.q_min) or np.any(q0 > model.q_max):
         j = int(np.flatnonzero((q0 < model.q_min) | (q0 > model.q_max))[0])

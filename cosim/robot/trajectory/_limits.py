@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
-from cosim.robot._validate import as_model
+from cosim.robot._validate import as_model, floats, not_finite, real
 from cosim.robot.arm import Arm
 from cosim.robot.model import ArmModel
 
@@ -48,7 +48,7 @@ class Limits:
     ) -> Limits:
         """Limits from scalars or ``(n,)`` arrays (scalars are broadcast to ``n`` joints)."""
         fields = {"qd_max": qd_max, "qdd_max": qdd_max, "qddd_max": qddd_max}
-        arrays = {k: np.asarray(v, dtype=np.float64) for k, v in fields.items()}
+        arrays = {k: floats(v, f"limits.{k}") for k, v in fields.items()}
         if n is None:
             sizes = {a.shape[0] for a in arrays.values() if a.ndim == 1}
             if len(sizes) > 1:
@@ -99,10 +99,7 @@ def resolve_limits(limits: Any, n: int) -> Limits:
 
 def joint_vector(value: ArrayLike, name: str, n: int | None = None) -> Array:
     """``value`` as a finite float64 ``(n,)`` vector (a scalar is one joint)."""
-    try:
-        a = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: not a numeric array ({exc})") from None
+    a = np.array(floats(value, name))  # a private copy
     if a.ndim == 0:
         a = a.reshape(1)
     if a.ndim != 1 or a.shape[0] == 0:
@@ -110,16 +107,13 @@ def joint_vector(value: ArrayLike, name: str, n: int | None = None) -> Array:
     if n is not None and a.shape[0] != n:
         raise InputError(f"{name}: expected {n} joints, got {a.shape[0]}")
     if not np.all(np.isfinite(a)):
-        raise InputError(f"{name}: contains NaN or inf: {a}")
+        raise not_finite(name)
     return a
 
 
 def positive_duration(value: Any, name: str = "duration") -> float:
     """``value`` as a finite float > 0."""
-    try:
-        T = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number of seconds, got {value!r}") from None
+    T = real(value, name)
     if not np.isfinite(T) or T <= 0.0:
         raise InputError(f"{name}: must be finite and > 0, got {value!r}")
     return T
@@ -127,10 +121,7 @@ def positive_duration(value: Any, name: str = "duration") -> float:
 
 def fraction(value: Any, name: str, upper: float = 0.5) -> float:
     """``value`` as a float in ``(0, upper]``."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
+    x = real(value, name)
     if not (0.0 < x <= upper):
         raise InputError(f"{name}: must be in (0, {upper:g}], got {value!r}")
     return x

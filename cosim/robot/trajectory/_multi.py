@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
+from cosim.robot._validate import floats, not_finite
 from cosim.robot.trajectory._limits import Limits, positive_duration, resolve_limits
 from cosim.robot.trajectory._pp import JointTrajectory, concatenate
 from cosim.robot.trajectory._profiles import (
@@ -72,11 +73,11 @@ def multi_segment(
     ``λ = max_j max(peak|qd_j| / qd_max_j, sqrt(peak|qdd_j| / qdd_max_j))`` from the
     exact peaks, so the limiting joint reaches its limit exactly.
     """
-    W = np.array(waypoints, dtype=np.float64)
+    W = np.array(floats(waypoints, "waypoints"))  # a private copy
     if W.ndim != 2 or W.shape[0] < 2 or W.shape[1] < 1:
         raise InputError(f"waypoints: expected shape (m+1, n) with m >= 1, got {W.shape}")
     if not np.all(np.isfinite(W)):
-        raise InputError("waypoints: contain NaN or inf")
+        raise not_finite("waypoints")
     m, n = W.shape[0] - 1, W.shape[1]
     if mode not in ("stop", "through"):
         raise InputError(f"mode: expected 'stop' or 'through', got {mode!r}")
@@ -125,7 +126,7 @@ def multi_segment(
 def _durations(durations: ArrayLike | None, m: int) -> Array | None:
     if durations is None:
         return None
-    d = np.asarray(durations, dtype=np.float64)
+    d = floats(durations, "durations")
     if d.ndim == 0:
         d = np.full(m, positive_duration(d, "durations"))
     if d.shape != (m,):

@@ -51,6 +51,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
+from cosim.robot._validate import floats, not_finite
 
 Array = NDArray[np.float64]
 
@@ -279,8 +280,8 @@ class JointTrajectory:
         kind: str = "piecewise",
         waypoint_times: ArrayLike | None = None,
     ):
-        b = np.array(breaks, dtype=np.float64)  # copies: the arrays are frozen below
-        c = np.array(coefs, dtype=np.float64)
+        b = np.array(floats(breaks, "breaks"))  # copies: the arrays are frozen below
+        c = np.array(floats(coefs, "coefs"))
         if b.ndim != 1 or b.shape[0] < 2:
             raise InputError(f"breaks: expected shape (S+1,) with S >= 1, got {b.shape}")
         bad_shape = c.ndim != 3 or c.shape[0] != b.shape[0] - 1 or c.shape[2] < 1
@@ -291,14 +292,16 @@ class JointTrajectory:
             )
         if c.shape[1] < K:  # zero-pad to the kernel's quintic layout
             c = np.concatenate([c, np.zeros((c.shape[0], K - c.shape[1], c.shape[2]))], axis=1)
-        if not (np.all(np.isfinite(b)) and np.all(np.isfinite(c))):
-            raise InputError("breaks/coefs: contain NaN or inf")
+        if not np.all(np.isfinite(b)):
+            raise not_finite("breaks")
+        if not np.all(np.isfinite(c)):
+            raise not_finite("coefs")
         if b[0] != 0.0 or np.any(np.diff(b) < 0.0):
             raise InputError(f"breaks: must start at 0 and be non-decreasing, got {b}")
         if waypoint_times is None:
             w = np.array([0.0, b[-1]])
         else:
-            w = np.array(waypoint_times, dtype=np.float64)
+            w = np.array(floats(waypoint_times, "waypoint_times"))
             if w.ndim != 1 or not np.all(np.isin(w, b)):
                 raise InputError("waypoint_times: expected a 1-D subset of breaks")
         for a in (b, c, w):
@@ -374,12 +377,12 @@ class JointTrajectory:
         -------
         q, qd, qdd : (m, n) arrays (time-major), or (n,) each for a scalar ``t``.
         """
-        ta = np.asarray(t, dtype=np.float64)
+        ta = floats(t, "t")
         if ta.ndim > 1:
             raise InputError(f"t: expected a scalar or a 1-D array of times, got {ta.shape}")
         t1 = np.ascontiguousarray(ta.reshape(-1))
         if not np.isfinite(t1).all():
-            raise InputError("t: contains NaN or inf")
+            raise not_finite("t")
         m = t1.shape[0]
         if out is not None:
             if ta.ndim == 0 or len(out) != 3:
