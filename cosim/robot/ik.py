@@ -794,19 +794,43 @@ def ik_best(
         return select(model, T, q_now, criterion, weights, with_costs=with_costs)
     if criterion != "travel":
         raise InputError(f"criterion: must be 'travel' or 'energy', got {criterion!r}")
-    qn = _check_q(model, q_now, "q_now")
+    qn, candidates = _candidates(model, T, q_now)
+    w = _weights(model, weights)
+    return candidates[int(np.argmin(((candidates - qn) ** 2 * w).sum(axis=1)))]
+
+
+def _weights(model: ArmModel, weights: object | None) -> Array:
+    """The travel weights ``W`` (n,) of :func:`ik_best`: default all ones."""
     if weights is None:
-        w = np.ones(model.n)
-    else:
-        w = np.asarray(weights, dtype=np.float64)
-        if w.shape != (model.n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise InputError(f"weights: expected {model.n} finite numbers >= 0")
-    sols = ik_all(model, T, q6=float(qn[5]), with_reason=True)
-    assert isinstance(sols, IKSolutions)
+        return np.ones(model.n)
+    w = floats(weights, "weights")
+    if w.shape != (model.n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise InputError(f"weights: expected {model.n} finite numbers >= 0")
+    return w
+
+
+def _candidates(model: ArmModel, T: object, q_now: object) -> tuple[Array, Array]:
+    """The candidates of :func:`ik_best` (both criteria; :mod:`cosim.robot.selection`).
+
+    Validates ``T`` (one rigid 4x4 transform) and ``q_now``, then takes every solution of
+    :func:`ik_all` (free wrist angle ``q6 = q_now[5]``) moved to its 2π-equivalent nearest
+    ``q_now`` within the joint limits (:func:`nearest_equivalents`), dropping those with
+    no such equivalent. Returns ``(q_now (n,), candidates (k, n))``, ``k >= 1``.
+
+    Raises
+    ------
+    ConfigError
+        The arm is not UR-type.
+    InputError
+        Bad ``T`` or ``q_now``; ``T`` out of reach; every solution outside the limits.
+    """
+    ur_geometry(model)  # not UR-type: ConfigError before any argument is judged
+    Tt = check_transform(T, "T")
+    qn = _check_q(model, q_now, "q_now")
+    sols = ik_all(model, Tt, q6=float(qn[5]), with_reason=True)
     if len(sols) == 0:
         raise InputError(f"T: no IK solution: {sols.reason}")
     q, ok = nearest_equivalents(model, sols.q, qn)
     if not np.any(ok):
         raise InputError(f"T: all {len(sols)} IK solutions are outside the joint limits")
-    cost = np.where(ok, ((q - qn) ** 2 * w).sum(axis=1), np.inf)
-    return q[int(np.argmin(cost))]
+    return qn, q[ok]

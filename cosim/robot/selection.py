@@ -121,15 +121,6 @@ def move_duration(model: ArmModel, q0: ArrayLike, qf: ArrayLike) -> float:
     return float(quintic(q0, qf, duration=None, limits=model).duration)
 
 
-def _weights(model: ArmModel, weights: object | None) -> Array:
-    if weights is None:
-        return np.ones(model.n)
-    w = np.asarray(weights, dtype=np.float64)
-    if w.shape != (model.n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise InputError(f"weights: expected {model.n} finite numbers >= 0")
-    return w
-
-
 def evaluate_candidates(
     model: ArmModel,
     q_now: ArrayLike,
@@ -153,7 +144,7 @@ def evaluate_candidates(
     model = as_model(model)
     qn = _ik._check_q(model, q_now, "q_now")
     C = _ik._check_candidates(model, candidates)
-    w = _weights(model, weights)
+    w = _ik._weights(model, weights)
     if isinstance(samples, bool) or not (isinstance(samples, numbers.Integral) and samples >= 3):
         raise InputError(f"samples: must be an integer >= 3, got {samples!r}")
     d = None if duration is None else real(duration, "duration")
@@ -231,18 +222,9 @@ def select(
     model = as_model(model)
     if criterion not in ("energy", "travel"):
         raise InputError(f"criterion: must be 'travel' or 'energy', got {criterion!r}")
-    qn = np.asarray(q_now, dtype=np.float64)
-    if qn.shape != (model.n,) or not np.all(np.isfinite(qn)):
-        raise InputError(f"q_now: expected {model.n} finite numbers, got shape {qn.shape}")
-    sols = _ik.ik_all(model, T, q6=float(qn[5]), with_reason=True)
-    assert isinstance(sols, _ik.IKSolutions)
-    if len(sols) == 0:
-        raise InputError(f"T: no IK solution: {sols.reason}")
-    q, ok = _ik.nearest_equivalents(model, sols.q, qn)
-    if not np.any(ok):
-        raise InputError(f"T: all {len(sols)} IK solutions are outside the joint limits")
+    qn, candidates = _ik._candidates(model, T, q_now)
     cands = evaluate_candidates(
-        model, qn, q[ok], weights=weights, duration=duration, samples=samples
+        model, qn, candidates, weights=weights, duration=duration, samples=samples
     )
     key = [c.torque_squared if criterion == "energy" else c.travel for c in cands]
     best = int(np.argmin(key))

@@ -141,7 +141,7 @@ def test_bad_input(arm: Arm) -> None:
     far[:3, 3] = [1.5, 0.0, 0.2]
     with pytest.raises(InputError, match=r"^T: no IK solution"):
         arm.ik_best(far, q_now, criterion="energy")
-    with pytest.raises(InputError, match=r"^q_now: expected 6 finite numbers"):
+    with pytest.raises(InputError, match=r"^q_now: expected shape \(6,\), got \(5,\)$"):
         arm.ik_best(T, np.zeros(5), criterion="energy")
     with pytest.raises(InputError, match=r"^criterion: must be 'travel' or 'energy'"):
         selection.select(arm.model, T, q_now, criterion="fast")

@@ -523,6 +523,43 @@ def test_ik_best_criteria_and_bad_input(arm: Arm) -> None:
         arm.ik_best(far, SEED_Q0)
 
 
+@pytest.mark.parametrize("criterion", ["travel", "energy"])
+def test_ik_best_validates_its_arguments_alike_for_both_criteria(arm: Arm, criterion: str) -> None:
+    """One candidate helper validates T first: a batch of poses used to die on a bare
+    AssertionError, and the two criteria worded their q_now errors differently."""
+    T = arm.fk(SEED_Q0)
+    cases: list[tuple[Any, Any, Any, str]] = [
+        (np.stack([T, T]), SEED_Q0, None, r"^T: expected a 4x4 transform, got shape \(2, 4, 4\)$"),
+        (T[:3], SEED_Q0, None, r"^T: expected a 4x4 transform, got shape \(3, 4\)$"),
+        (2 * T, SEED_Q0, None, r"^T: is not a rigid transform"),
+        ("T", SEED_Q0, None, r"^T: must be an array of numbers, got 'T'$"),
+        (T, SEED_Q0[:5], None, r"^q_now: expected shape \(6,\), got \(5,\)$"),
+        (T, np.full(6, np.nan), None, r"^q_now: must be finite \(no nan or inf\)$"),
+        (T, SEED_Q0, [1.0] * 5, r"^weights: expected 6 finite numbers >= 0$"),
+        (T, SEED_Q0, [-1.0] * 6, r"^weights: expected 6 finite numbers >= 0$"),
+        (T, SEED_Q0, ["a"] * 6, r"^weights: must be an array of numbers"),
+    ]
+    for target, q_now, weights, message in cases:
+        with pytest.raises(InputError, match=message):
+            arm.ik_best(target, q_now, criterion, weights)
+
+
+def test_ik_best_travel_choice_is_the_cost_tables_choice(arm: Arm) -> None:
+    """The travel path and the cost table (selection.select) share one candidate list:
+    the same choice, and each candidate's travel is Δqᵀ W Δq."""
+    rng = np.random.default_rng(26)
+    for q in _random_q(4, 27):
+        q_now = np.clip(q + rng.normal(scale=0.8, size=6), arm.model.q_min, arm.model.q_max)
+        T = _fk_ref(arm.model, q)[0]
+        w = rng.uniform(0.5, 3.0, size=6)
+        best = arm.ik_best(T, q_now, weights=w)
+        table = arm.ik_best(T, q_now, weights=w, with_costs=True)
+        np.testing.assert_array_equal(table.q, best)
+        for c in table.candidates:
+            assert c.travel == pytest.approx(float(np.sum(w * (c.q - q_now) ** 2)), rel=1e-14)
+        assert min(c.travel for c in table.candidates) == table.candidates[table.index].travel
+
+
 def test_nearest_equivalents_moves_each_joint_by_whole_turns(arm: Arm) -> None:
     c = np.array([[3.0, -3.0, 0.5, 0.0, -1.0, -1.0]])
     q_now = np.array([-3.0, 3.0, 6.0, 0.1, 5.0, -6.0])  # limits ±2π
