@@ -188,7 +188,8 @@ def merge_payload(model: ArmModel) -> tuple[Array, Array, Array]:
     return mass, com, inertia
 
 
-def _build(model: ArmModel, motors: bool) -> KernelParams:
+def _build(model: ArmModel, motors: bool) -> tuple[KernelParams, Array]:
+    """The kernel parameters (read-only) and the writable pack they view."""
     n = model.n
     mass, com, inertia = merge_payload(model)
     if motors:
@@ -211,8 +212,14 @@ def _build(model: ArmModel, motors: bool) -> KernelParams:
     )
     pack = np.concatenate([np.ascontiguousarray(x, dtype=np.float64).ravel() for x in parts])
     assert pack.shape == (_k.PACK_WIDTH * n,)
-    views = _k.unpack(pack, n)  # the named arrays are views into the pack: one copy only
-    return KernelParams(*views, pack)
+    # The named arrays are views into the pack (one copy only), read-only because every call
+    # on this model shares them. The pack itself stays writable for the packed kernels (numba
+    # dispatches read-only arrays ~0.1 µs slower); KernelParams.pack is a read-only view of
+    # it and nothing else hands it out.
+    views = (*_k.unpack(pack, n), pack.view())
+    for a in views:
+        a.setflags(write=False)
+    return KernelParams(*views), pack
 
 
 # model id -> (pack with motors, pack without, n, params with, params without). Keyed by
@@ -227,8 +234,8 @@ def _entry(model: ArmModel) -> tuple[Array, Array, int, KernelParams, KernelPara
         m = as_model(model)
         if m is not model:  # an Arm: the entry of its model
             return _entry(m)
-        full, rigid = _build(model, True), _build(model, False)
-        e = (full.pack, rigid.pack, model.n, full, rigid)
+        (full, full_pack), (rigid, rigid_pack) = _build(model, True), _build(model, False)
+        e = (full_pack, rigid_pack, model.n, full, rigid)
         _prepare_fast_path()
         _ENTRIES[id(model)] = e
         weakref.finalize(model, _ENTRIES.pop, id(model), None)
@@ -236,7 +243,8 @@ def _entry(model: ArmModel) -> tuple[Array, Array, int, KernelParams, KernelPara
 
 
 def kernel_params(model: ArmModel, *, motors: bool = True) -> KernelParams:
-    """The kernel arrays of ``model`` (cached per model; treat them as read-only).
+    """The kernel arrays of ``model`` (cached per model, read-only: every call on the model
+    shares them).
 
     ``motors=False`` gives zero armature and friction.
     """

@@ -45,7 +45,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.errors import ConfigError
+from cosim.errors import ConfigError, InputError
 
 Array = NDArray[np.float64]
 
@@ -78,11 +78,29 @@ _MOTOR_DEFAULTS = {
 @dataclass(frozen=True, eq=False)
 class Payload:
     """A rigid tool at the flange: mass [kg], centre of mass [m] and inertia about it [kg m²],
-    both in the flange frame."""
+    both in the flange frame.
+
+    Immutable: ``com`` (3,) and ``inertia`` (3, 3) are read-only float64 copies of the
+    arguments (the caller's arrays are neither kept nor frozen) and ``mass`` is a float.
+    Non-numeric arguments or wrong shapes raise InputError; the physical checks (mass >=
+    0, inertia symmetric positive semi-definite) happen when a model takes the payload
+    (:meth:`ArmModel.with_payload`, the arm file), as ConfigError.
+    """
 
     mass: float
     com: Array
     inertia: Array
+
+    def __post_init__(self) -> None:
+        from cosim.robot._validate import floats, real  # _validate imports this module
+
+        object.__setattr__(self, "mass", real(self.mass, "payload.mass"))
+        for name, shape in (("com", (3,)), ("inertia", (3, 3))):
+            arr = np.array(floats(getattr(self, name), f"payload.{name}"))  # a private copy
+            if arr.shape != shape:
+                raise InputError(f"payload.{name}: expected shape {shape}, got {arr.shape}")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
 
     @staticmethod
     def none() -> Payload:
@@ -122,15 +140,21 @@ class ArmModel:
     joint_post: Array = field(init=False, repr=False)  # (n, 4, 4)
 
     def __post_init__(self) -> None:
-        pre, post = _canonical_chain(self.convention, self.a, self.d, self.alpha)
-        object.__setattr__(self, "joint_pre", pre)
-        object.__setattr__(self, "joint_post", post)
         for name in (
             "a", "d", "alpha", "theta_offset", "mass", "com", "inertia", "q_min", "q_max",
             "qd_max", "qdd_max", "tau_max", "gear_ratio", "rotor_inertia", "viscous",
-            "coulomb", "coulomb_velocity", "joint_pre", "joint_post",
+            "coulomb", "coulomb_velocity",
         ):  # fmt: skip
-            getattr(self, name).setflags(write=False)
+            # a private read-only copy: the caller's array (dataclasses.replace(model,
+            # viscous=v)) is neither kept nor frozen
+            arr = np.array(getattr(self, name), dtype=np.float64)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        pre, post = _canonical_chain(self.convention, self.a, self.d, self.alpha)
+        pre.setflags(write=False)
+        post.setflags(write=False)
+        object.__setattr__(self, "joint_pre", pre)
+        object.__setattr__(self, "joint_post", post)
 
     @property
     def n(self) -> int:
@@ -146,6 +170,8 @@ class ArmModel:
         """A copy of this model carrying ``payload`` at the flange (``None`` removes it)."""
         if payload is None:
             payload = Payload.none()
+        if not isinstance(payload, Payload):
+            raise InputError(f"payload: expected a Payload or None, got {type(payload).__name__}")
         _check_payload(payload, file=self.source, key="payload")
         return replace(self, payload=payload)
 
@@ -231,13 +257,13 @@ def _check_inertia(inertia: Array, file: str | None, key: str, *, allow_zero: bo
 
 
 def _check_payload(p: Payload, *, file: str | None, key: str) -> None:
+    # Payload itself guarantees a float mass, com (3,) and inertia (3, 3)
     if not (math.isfinite(p.mass) and p.mass >= 0.0):
         raise ConfigError("payload mass must be finite and >= 0", file=file, key=f"{key}.mass")
-    com = np.asarray(p.com, dtype=np.float64)
-    if com.shape != (3,) or not np.all(np.isfinite(com)):
+    com, inertia = p.com, p.inertia
+    if not np.all(np.isfinite(com)):
         raise ConfigError("payload com must be 3 finite numbers", file=file, key=f"{key}.com")
-    inertia = np.asarray(p.inertia, dtype=np.float64)
-    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
+    if not np.all(np.isfinite(inertia)):
         raise ConfigError("payload inertia must be 3x3 and finite", file=file, key=f"{key}.inertia")
     if not np.allclose(inertia, inertia.T, rtol=0, atol=1e-15):
         raise ConfigError("payload inertia must be symmetric", file=file, key=f"{key}.inertia")

@@ -440,6 +440,21 @@ def test_other_entry_points_name_their_bad_arguments() -> None:
         dyn.integrate_rk4(arm.model, z, z, z, 1e-3, -1)
 
 
+def test_kernel_params_are_read_only() -> None:
+    """Before: writable views into the packed parameters every later call shares, so one
+    stray write changed the dynamics of the model for good."""
+    model = load_arm_model("ur5e_motors")
+    q, qd, qdd = np.array([0.3, -1.1, 1.3, -0.7, 0.9, 0.4]), np.full(6, 0.2), np.ones(6)
+    tau = dyn.inverse_dynamics(model, q, qd, qdd)
+    for motors in (True, False):
+        P = dyn.kernel_params(model, motors=motors)
+        for name, a in P._asdict().items():
+            assert not a.flags.writeable, name
+            with pytest.raises(ValueError, match="read-only"):
+                a.reshape(-1)[0] = 1e3
+    np.testing.assert_array_equal(dyn.inverse_dynamics(model, q, qd, qdd), tau)
+
+
 def test_kernels_are_callable_from_numba_compiled_code() -> None:
     """A tick loop compiled with numba calls the exported kernels with plain arrays."""
     model = load_arm_model("ur5e_motors").with_payload(_maker().PAYLOAD)

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from cosim.errors import ConfigError
+from cosim.errors import ConfigError, InputError
 from cosim.robot.model import ArmModel, Payload, load_arm_model
 
 
@@ -177,3 +178,56 @@ def test_payload_from_file_and_at_run_time(data: dict[str, Any]) -> None:
     assert m.payload.mass == 2.0  # immutable: with_payload made a new model
     with pytest.raises(ConfigError, match="payload mass must be finite and >= 0"):
         m.with_payload(Payload(-1.0, np.zeros(3), np.zeros((3, 3))))
+
+
+def test_payload_keeps_read_only_copies_of_its_arrays() -> None:
+    """Before: Payload kept (and let anyone write) the caller's arrays."""
+    com, inertia = np.array([0.0, 0.0, 0.05]), np.eye(3) * 1e-3
+    p = Payload(2, com, inertia)
+    com[2] = 9.0
+    inertia[0, 0] = 9.0
+    assert p.com[2] == 0.05
+    assert p.inertia[0, 0] == 1e-3
+    assert type(p.mass) is float
+    assert com.flags.writeable  # the caller's arrays are not frozen either
+    for a in (p.com, p.inertia):
+        assert a.dtype == np.float64
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 1.0
+    assert Payload(1.0, [0, 0, 0.1], [[1e-3, 0, 0], [0, 1e-3, 0], [0, 0, 1e-3]]).com[2] == 0.1
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("2", np.zeros(3), np.zeros((3, 3))), r"^payload.mass: must be a real number, got '2'$"),
+        ((1.0, "abc", np.zeros((3, 3))), r"^payload.com: must be an array of numbers"),
+        ((1.0, np.zeros(2), np.zeros((3, 3))), r"^payload.com: expected shape \(3,\), got \(2,\)$"),
+        (
+            (1.0, np.zeros(3), np.zeros(6)),
+            r"^payload.inertia: expected shape \(3, 3\), got \(6,\)$",
+        ),
+        ((1.0, np.zeros(3), np.zeros((3, 3)) + 1j), r"^payload.inertia: must be real"),
+    ],
+)
+def test_payload_rejects_non_numeric_input_with_typed_errors(args: tuple, message: str) -> None:
+    """Before: Payload("2", ...) was accepted and failed later inside math.isfinite."""
+    with pytest.raises(InputError, match=message):
+        Payload(*args)
+
+
+def test_with_payload_rejects_what_is_not_a_payload(data: dict[str, Any]) -> None:
+    with pytest.raises(InputError, match=r"^payload: expected a Payload or None, got dict$"):
+        ArmModel.from_dict(data).with_payload({"mass": 1.0})  # type: ignore[arg-type]
+
+
+def test_model_arrays_are_private_read_only_copies(data: dict[str, Any]) -> None:
+    """dataclasses.replace(model, viscous=v): the model copies v, and v stays the caller's."""
+    m = ArmModel.from_dict(data)
+    v = np.full(m.n, 0.5)
+    m2 = replace(m, viscous=v)
+    v[0] = 99.0
+    assert v.flags.writeable
+    assert m2.viscous[0] == 0.5
+    for name in ("viscous", "a", "com", "inertia", "joint_pre", "q_max"):
+        assert not getattr(m2, name).flags.writeable, name
