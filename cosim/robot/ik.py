@@ -57,7 +57,15 @@ from numpy.typing import NDArray
 
 from cosim.errors import CosimError, InputError
 from cosim.robot._ik_ur import REASONS, ik_all_kernel, ur_geometry
-from cosim.robot._validate import as_model, finite_floats, finite_real, floats, integer, real
+from cosim.robot._validate import (
+    as_model,
+    finite_floats,
+    finite_real,
+    floats,
+    integer,
+    not_finite,
+    real,
+)
 from cosim.robot.kinematics import chain_arrays, jacobian_kernel
 from cosim.robot.model import ArmModel
 
@@ -72,6 +80,8 @@ __all__ = ["IKResult", "IKSolutions", "check_transform", "ik", "ik_all", "ik_bes
 RIGID_TOL = 1e-9
 
 _CONVERGED, _MAX_ITER, _STALLED, _NONFINITE = 0, 1, 2, 3
+#: :func:`dls_kernel` codes for a bad seed (1-4 are :func:`transform_status` codes of T).
+Q0_NOT_FINITE, Q0_OUTSIDE_LIMITS = 10, 20
 _STATUS = {
     _MAX_ITER: "iteration limit reached",
     _STALLED: "stalled (local minimum or joint limit)",
@@ -415,7 +425,7 @@ def dls_kernel(
     floor: float,
     max_step: float,
     q_out: Array,
-) -> tuple[int, float, int, int, int, float, float, Array]:
+) -> tuple[int, int, float, int, int, int, float, float, Array]:
     """Validated DLS from ``q0`` (n,), then from each row of ``starts`` (S, n) in turn
     until one converges (algorithm: module docstring).
 
@@ -423,20 +433,21 @@ def dls_kernel(
     (``w`` the orientation weight, ``floor`` the damping floor). ``q_out`` (n,) receives
     the converged (else the lowest-error) configuration.
 
-    Returns ``(code, value, status, iterations, attempts, position error, orientation
-    error, history)``: ``code`` is 0, a :func:`transform_status` code of ``Tt`` (value as
-    there), 10 + j when ``q0[j]`` is not finite or 20 + j when it is outside the limits;
-    ``status`` that of the attempt kept; ``history`` (rows used, 2).
+    Returns ``(code, joint, value, status, iterations, attempts, position error,
+    orientation error, history)``: ``code`` is 0, a :func:`transform_status` code of
+    ``Tt`` (``value`` as there), :data:`Q0_NOT_FINITE` or :data:`Q0_OUTSIDE_LIMITS` (then
+    ``joint`` is the 0-based index of the bad entry of ``q0`` and ``value`` that entry;
+    else ``joint`` is -1); ``status`` that of the attempt kept; ``history`` (rows used, 2).
     """
     n = chain.shape[0]
     code, value = transform_status(Tt)
     if code:
-        return code, value, _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
+        return code, -1, value, _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
     for j in range(n):
         if not math.isfinite(q0[j]):
-            return 10 + j, q0[j], _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
+            return Q0_NOT_FINITE, j, q0[j], _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
         if q0[j] < limits[0, j] or q0[j] > limits[1, j]:
-            return 20 + j, q0[j], _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
+            return Q0_OUTSIDE_LIMITS, j, q0[j], _NONFINITE, 0, 0, np.inf, np.inf, np.empty((0, 2))
     S = starts.shape[0] + 1
     hist = np.empty((S * (max_iter + 1), 2))
     q = np.empty(n)
@@ -462,7 +473,7 @@ def dls_kernel(
                 q_out[i] = q[i]
         if status == _CONVERGED:
             break
-    return 0, 0.0, best_status, total, attempts, best_p, best_o, hist[:h]
+    return 0, -1, 0.0, best_status, total, attempts, best_p, best_o, hist[:h]
 
 
 class _Context:
@@ -584,17 +595,16 @@ def ik(
     ctx = _context(model)
     starts = restart_configurations(model, n_restarts, int(seed))
     q = np.empty(model.n)
-    code, value, status, iters, attempts, pe, oe, hist = dls_kernel(
+    code, j, value, status, iters, attempts, pe, oe, hist = dls_kernel(
         ctx.chain, ctx.limits, Tt, q0a, starts, tol_p, tol_o, iters_max, w, floor, step, q,
     )  # fmt: skip
-    if code:
-        if code < 10:
-            raise _transform_error("T", code, value)
-        j = code % 10
-        if code < 20:
-            raise InputError("q0: must be finite (no nan or inf)")
+    if code == Q0_NOT_FINITE:
+        raise not_finite("q0")
+    if code == Q0_OUTSIDE_LIMITS:
         raise InputError(f"q0: joint {j + 1} = {value:.6g} rad is outside its limits "
                          f"[{model.q_min[j]:.6g}, {model.q_max[j]:.6g}]")  # fmt: skip
+    if code:
+        raise _transform_error("T", code, value)
     if status == _CONVERGED:
         reason = "converged"
     else:

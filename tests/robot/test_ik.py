@@ -452,6 +452,41 @@ def test_ik_rejects_bad_input(arm: Arm) -> None:
         arm.ik(T, SEED_Q0, tolerance=1e-3)  # unknown options are not ignored
 
 
+def _chain_arm(n: int) -> Arm:
+    """A generic n-joint chain (not UR-type) with joint limits ±π."""
+    alpha = [np.pi / 2 if i % 2 else -np.pi / 2 for i in range(n)]
+    return Arm(ArmModel.from_dict({
+        "dh": {"a": [0.1] * n, "d": [0.05] * n, "alpha": alpha},
+        "links": {"mass": [1.0] * n, "com": [[0.0, 0.0, 0.0]] * n,
+                  "inertia": [[0.01, 0, 0, 0.01, 0, 0.01]] * n},
+        "limits": {"q_min": [-np.pi] * n, "q_max": [np.pi] * n, "qd_max": [1.0] * n,
+                   "tau_max": [10.0] * n},
+    }))  # fmt: skip
+
+
+def test_ik_names_the_bad_seed_joint_on_long_chains() -> None:
+    """Before: the seed's status was coded 10 + j (not finite) or 20 + j (outside the
+    limits), so on an 11-joint chain a NaN in joint 11 read as 'joint 1 outside its
+    limits', and joint 11 outside its limits as joint 1."""
+    a = _chain_arm(11)
+    q0 = np.full(11, 0.2)
+    T = a.fk(q0 + 0.05)
+    bad = q0.copy()
+    bad[10] = np.nan
+    with pytest.raises(InputError, match=r"^q0: must be finite \(no nan or inf\)$"):
+        a.ik(T, bad)
+    bad[10] = 4.0
+    with pytest.raises(InputError, match=r"^q0: joint 11 = 4 rad is outside its limits"):
+        a.ik(T, bad)
+    bad[10], bad[9] = 0.2, -4.0
+    with pytest.raises(InputError, match=r"^q0: joint 10 = -4 rad is outside its limits"):
+        a.ik(T, bad)
+    r = a.ik(T, q0)  # and the redundant chain solves
+    assert r.success
+    pos, ori = _errors(a.fk(r.q), T)
+    assert max(pos, ori) <= 1e-9
+
+
 # ------------------------------------------------------------------------------ ik_best
 
 

@@ -165,7 +165,8 @@ def _track(
 
     Fills ``q_out`` (m, n), ``J_out`` (m, 6, n), the errors and iterations up to the
     first failure. Returns ``(code, sample, detail)``: code 0 done; 1 IK did not converge
-    (detail: the solver status; 20 + j for a seed outside the joint limits); 2 the
+    (detail: the solver status, or the :func:`~cosim.robot.ik.dls_kernel` code of a bad
+    seed, :data:`~cosim.robot.ik.Q0_OUTSIDE_LIMITS`); 2 the
     branch signs changed (``signs`` holds the new ones); 3 joint ``detail`` stepped more
     than ``max_joint_step``.
     """
@@ -174,7 +175,7 @@ def _track(
     prev = q_start.copy()
     T = np.empty((4, 4))
     for i in range(m):
-        code, _, status, it, _, pe, oe, _ = dls_kernel(
+        code, _, _, status, it, _, pe, oe, _ = dls_kernel(
             chain, limits, targets[i], prev, starts, tol_p, tol_o, max_iter, w, floor,
             dls_step, q_out[i],
         )  # fmt: skip
