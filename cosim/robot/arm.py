@@ -66,7 +66,8 @@ class Arm:
         return _kin.jacobian(self.model, q)
 
     def manipulability(self, q: object) -> float | NDArray[np.float64]:
-        """``sqrt(det(J Jᵀ))``: a float for ``q`` (n,), (N,) for a batch."""
+        """Yoshikawa's ``sqrt(det(J Jᵀ))`` (``|det J|`` for six joints, ``sqrt(det(JᵀJ))``
+        below six): a float for ``q`` (n,), (N,) for a batch."""
         return _kin.manipulability(self.model, q)
 
     def branch_signs(self, q: object) -> NDArray[np.int64]:

@@ -46,6 +46,7 @@ __all__ = [
     "jacobian",
     "jacobian_batch_kernel",
     "jacobian_kernel",
+    "jacobian_manipulability",
     "manipulability",
     "pose_error",
     "rotation_error",
@@ -343,18 +344,37 @@ def jacobian(model: ArmModel, q: object) -> Array:
 
 
 def manipulability(model: ArmModel, q: object) -> float | Array:
-    """Yoshikawa's manipulability ``w = sqrt(det(J Jᵀ))`` of the geometric Jacobian.
+    """Yoshikawa's manipulability of the geometric Jacobian ``J`` (6, n) at ``q``.
 
-    For a 6-joint arm this is ``|det J|`` (computed so, which is more accurate near 0);
-    ``w = 0`` exactly at a singular configuration. ``q`` of shape ``(n,)`` gives a float,
-    ``(N, n)`` an array ``(N,)``. Units: m³ for the UR5e (three position rows).
+    ``w = sqrt(det(J Jᵀ))`` for ``n >= 6`` (``|det J|`` for ``n = 6``) and
+    ``w = sqrt(det(Jᵀ J))`` for ``n < 6`` (where ``J Jᵀ`` has rank ``n < 6`` and its
+    determinant is identically 0); see :func:`jacobian_manipulability`. ``w = 0`` exactly
+    at a singular configuration. ``q`` of shape ``(n,)`` gives a float, ``(N, n)`` an array
+    ``(N,)``. Units: m³ for the UR5e (three position rows).
     """
-    J = jacobian(model, q)
-    if model.n == 6:
+    model = as_model(model)
+    w = jacobian_manipulability(jacobian(model, q))
+    return float(w) if np.ndim(w) == 0 else w
+
+
+def jacobian_manipulability(J: object) -> float | Array:
+    """Manipulability of geometric Jacobians ``J`` (6, n) or (N, 6, n).
+
+    ``|det J|`` for ``n = 6`` (computed so: more accurate near 0 than the square root),
+    ``sqrt(det(J Jᵀ))`` for ``n > 6`` and ``sqrt(det(Jᵀ J))`` for ``n < 6``: the product of
+    the singular values of ``J`` in every case. Negative round-off under the root is
+    clipped to 0.
+    """
+    J = floats(J, "J")
+    if J.ndim not in (2, 3) or J.shape[-2] != 6:
+        raise InputError(f"J: expected shape (6, n) or (N, 6, n), got {J.shape}")
+    n = J.shape[-1]
+    if n == 6:
         w = np.abs(np.linalg.det(J))
     else:
-        JJt = J @ np.swapaxes(J, -1, -2)
-        w = np.sqrt(np.maximum(np.linalg.det(JJt), 0.0))
+        Jt = np.swapaxes(J, -1, -2)
+        G = J @ Jt if n > 6 else Jt @ J
+        w = np.sqrt(np.maximum(np.linalg.det(G), 0.0))
     return float(w) if np.ndim(w) == 0 else w
 
 

@@ -332,6 +332,33 @@ def test_manipulability_is_sqrt_det_jjt_and_vanishes_at_singularities(arm: Arm) 
     assert arm.manipulability([0.3, -1.1, 1.3, -0.7, 1.2, 0.4]) > 1e-2
 
 
+def _planar(a: list[float]) -> Arm:
+    """A planar arm: standard D-H, every axis along z, link lengths ``a``."""
+    n = len(a)
+    return Arm(ArmModel.from_dict({
+        "dh": {"a": a, "d": [0.0] * n, "alpha": [0.0] * n},
+        "links": {"mass": [1.0] * n, "com": [[0.0, 0.0, 0.0]] * n,
+                  "inertia": [[0.01, 0, 0, 0.01, 0, 0.01]] * n},
+        "limits": {"q_min": [-np.pi] * n, "q_max": [np.pi] * n, "qd_max": [1.0] * n,
+                   "tau_max": [10.0] * n},
+    }))  # fmt: skip
+
+
+def test_manipulability_of_arms_with_fewer_than_six_joints() -> None:
+    """Before: sqrt(det(J Jᵀ)) of the 6 x n Jacobian, identically 0 for n < 6. Now
+    sqrt(det(Jᵀ J)); for the planar two-link arm (J_v columns z × (p - p_i), J_ω = z)
+    that is sqrt(a1² a2² sin² q2 + a1²) in closed form."""
+    a1, a2 = 0.4, 0.3
+    arm2 = _planar([a1, a2])
+    rng = np.random.default_rng(5)
+    Q = rng.uniform(-np.pi, np.pi, (50, 2))
+    expected = np.sqrt(a1**2 * a2**2 * np.sin(Q[:, 1]) ** 2 + a1**2)
+    np.testing.assert_allclose(arm2.manipulability(Q), expected, rtol=1e-12)
+    assert isinstance(arm2.manipulability([0.3, 0.5]), float)
+    # two joints on one axis (a1 = 0): the columns coincide, J has rank 1, w = 0
+    assert _planar([0.0, 0.3]).manipulability([0.3, -0.7]) < 1e-15
+
+
 # ----------------------------------------------------------------------------- bad input
 
 

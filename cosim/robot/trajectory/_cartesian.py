@@ -43,7 +43,14 @@ from cosim.robot._ik_ur import branch_signs_kernel, ur_geometry
 from cosim.robot._validate import as_model, real
 from cosim.robot.arm import Arm
 from cosim.robot.ik import check_transform, dls_kernel
-from cosim.robot.kinematics import branch_signs, chain_arrays, fk, jacobian_kernel, pose_error
+from cosim.robot.kinematics import (
+    branch_signs,
+    chain_arrays,
+    fk,
+    jacobian_kernel,
+    jacobian_manipulability,
+    pose_error,
+)
 from cosim.robot.model import ArmModel
 from cosim.robot.trajectory._errors import BranchJumpError, CartesianPathError
 from cosim.robot.trajectory._limits import joint_vector, positive_duration
@@ -88,7 +95,8 @@ class CartesianPath:
     position_error, orientation_error : (m,)
         IK error of each sample against its planned pose [m], [rad].
     manipulability : (m,)
-        ``|det J(q)|`` [m³ for the UR5e].
+        :func:`cosim.robot.kinematics.manipulability` of every sample (``|det J(q)|``
+        for six joints) [m³ for the UR5e].
     near_singular : (m,) bool
         ``manipulability < singular_tol``.
     singular_tol : float
@@ -308,11 +316,9 @@ def _joint_rates(
     qd: Array,
     qdd: Array,
     ok: NDArray[np.bool_],
-    w: Array,
 ) -> None:
     """``J qd = axis ṡ`` and ``J qdd = axis s̈ - J̇ qd`` for every square, regular ``J``
-    (``ok[i]`` False where ``J[i]`` is numerically singular: left to least squares), and
-    ``w[i] = |det J[i]|`` as the product of the LU pivots."""
+    (``ok[i]`` False where ``J[i]`` is numerically singular: left to least squares)."""
     m, n = qd.shape
     A = np.empty((n, n))
     b = np.empty(n)
@@ -326,10 +332,6 @@ def _joint_rates(
         ok[i] = _lu_solve(A, b, qd[i], piv)
         if not ok[i]:
             continue
-        det = 1.0
-        for k in range(n):
-            det *= A[k, k]
-        w[i] = abs(det)
         jdot_qd(J[i], qd[i], jdq)
         for r in range(n):
             b[r] = axis[r] * sdd[i] - jdq[r]
@@ -475,18 +477,14 @@ def cartesian_line(
             t=t[i],
         )
 
-    # ---- joint velocities and accelerations; manipulability |det J| (sqrt det J Jᵀ if n != 6)
+    # ---- joint velocities and accelerations; manipulability (|det J| for six joints)
     qd = np.zeros((m, n))
     qdd = np.zeros((m, n))
     ok = np.zeros(m, dtype=np.bool_)
-    w = np.zeros(m)
     if n == 6:
-        _joint_rates(J, sd, sdd, axis, qd, qdd, ok, w)
+        _joint_rates(J, sd, sdd, axis, qd, qdd, ok)
+    w = np.asarray(jacobian_manipulability(J))
     bad = np.flatnonzero(~ok)
-    if bad.size and n == 6:
-        w[bad] = np.abs(np.linalg.det(J[bad]))
-    elif bad.size:
-        w[bad] = np.sqrt(np.maximum(np.linalg.det(J[bad] @ J[bad].transpose(0, 2, 1)), 0.0))
     jdq = np.empty(6)
     for k in bad:  # singular (or redundant) samples: least squares
         qd[k] = np.linalg.lstsq(J[k], axis * sd[k], rcond=None)[0]
