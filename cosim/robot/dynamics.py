@@ -560,6 +560,8 @@ def integrate_rk4(
     for name, a in (("q0", q0), ("qd0", qd0), ("tau", tau)):
         if a.ndim != 1:
             raise InputError(f"{name}: expected shape ({n},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise not_finite(name)
     h = real(dt, "dt")
     if not (math.isfinite(h) and h > 0.0):
         raise InputError(f"dt: must be a finite number > 0, got {dt!r}")
@@ -579,9 +581,7 @@ def integrate_rk4(
         Q,
         QD,
     )
-    if st:
-        if st in (_k.BAD_Q, _k.BAD_QD, _k.BAD_QDD) and k == 0:
-            raise _fail(st, -1, ("q0", "qd0", "tau"))
+    if st:  # the inputs are finite: a non-finite RK4 stage is the integration diverging
         raise InputError(
             f"integration diverged at step {k} (t = {k * h:g} s): the state "
             "is no longer finite; reduce dt"

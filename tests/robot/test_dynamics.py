@@ -440,6 +440,21 @@ def test_other_entry_points_name_their_bad_arguments() -> None:
         dyn.integrate_rk4(arm.model, z, z, z, 1e-3, -1)
 
 
+def test_integrate_rk4_reports_a_non_finite_stage_as_divergence() -> None:
+    """Before: a stage that overflowed in the first step (q̈ ~ 1e299 over dt = 1e10) was
+    blamed on the finite initial state ('qd0: must be finite'). The inputs are checked in
+    Python; a non-finite stage is the integration diverging."""
+    model = load_arm_model("ur5e")
+    z = np.zeros(6)
+    with pytest.raises(InputError, match=r"^integration diverged at step 0 \(t = 0 s\)"):
+        dyn.integrate_rk4(model, z, z, np.full(6, 1e298), 1e10, 1, gravity=np.zeros(3))
+    for k, name in enumerate(("q0", "qd0", "tau")):
+        args = [z, z, z]
+        args[k] = np.full(6, np.inf)
+        with pytest.raises(InputError, match=rf"^{name}: must be finite \(no nan or inf\)$"):
+            dyn.integrate_rk4(model, *args, 1e-3, 1)
+
+
 def test_kernel_params_are_read_only() -> None:
     """Before: writable views into the packed parameters every later call shares, so one
     stray write changed the dynamics of the model for good."""
