@@ -152,3 +152,58 @@ def test_motors_off_equals_a_model_without_motor_parameters() -> None:
         rtol=1e-12,
         atol=1e-9,
     )
+
+
+def _with_motors(**motors: list[float]) -> ArmModel:
+    with (ARMS_DIR / "ur5e.toml").open("rb") as fh:
+        raw = tomllib.load(fh)
+    raw["motors"] = motors
+    return ArmModel.from_dict(raw)
+
+
+def test_viscous_friction_is_b_qd() -> None:
+    """No shipped file has viscous friction (the motor file's is 0), so a model with b > 0:
+    the torque grows by exactly b ⊙ q̇, forward dynamics still inverts it, and
+    motors=False removes it."""
+    b = [2.0, 1.5, 1.0, 0.3, 0.2, 0.1]
+    visc = _with_motors(viscous=b)
+    rigid = load_arm_model("ur5e")
+    assert visc.has_motors
+    rng = np.random.default_rng(6)
+    q, qd, qdd = rng.uniform(-3, 3, (300, 6)), rng.normal(0, 1, (300, 6)), rng.normal(size=(300, 6))
+    d_tau = dyn.inverse_dynamics(visc, q, qd, qdd) - dyn.inverse_dynamics(rigid, q, qd, qdd)
+    np.testing.assert_allclose(d_tau, np.array(b) * qd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(dyn.friction_torque(visc, qd), np.array(b) * qd, rtol=1e-15)
+    tau = dyn.inverse_dynamics(visc, q, qd, qdd)
+    np.testing.assert_allclose(dyn.forward_dynamics(visc, q, qd, tau), qdd, rtol=0, atol=1e-10)
+    # with zero torque the viscous term is what forward dynamics sees on top of the rigid arm
+    z = np.zeros((300, 6))
+    M = dyn.mass_matrix(rigid, q)
+    diff = dyn.forward_dynamics(visc, q, qd, z) - dyn.forward_dynamics(rigid, q, qd, z)
+    np.testing.assert_allclose(np.einsum("kij,kj->ki", M, diff), -np.array(b) * qd, atol=1e-10)
+    np.testing.assert_array_equal(
+        dyn.inverse_dynamics(visc, q, qd, qdd, motors=False),
+        dyn.inverse_dynamics(rigid, q, qd, qdd),
+    )
+    # viscous and Coulomb together add up
+    both = _with_motors(viscous=b, coulomb=[1.0] * 6, coulomb_velocity=[0.05] * 6)
+    expected = np.array(b) * qd + np.tanh(qd / 0.05)
+    d_tau = dyn.inverse_dynamics(both, q, qd, qdd) - dyn.inverse_dynamics(rigid, q, qd, qdd)
+    np.testing.assert_allclose(d_tau, expected, rtol=0, atol=1e-12)
+
+
+def test_viscous_friction_dissipates_the_energy_of_a_free_motion() -> None:
+    """Gravity off, τ = 0: dE/dt = -q̇ᵀ b q̇ < 0, checked against the work the friction
+    takes, ∫ q̇ᵀ b q̇ dt, integrated by Simpson on the RK4 samples."""
+    b = np.array([0.5, 0.5, 0.5, 0.05, 0.05, 0.05])
+    model = _with_motors(viscous=b.tolist())
+    g0, z = np.zeros(3), np.zeros(6)
+    dt, steps = 1e-3, 2000
+    Q, QD = dyn.integrate_rk4(model, [0.3, -1.1, 1.3, -0.7, 0.9, 0.4], np.full(6, 0.8), z, dt,
+                              steps, gravity=g0)  # fmt: skip
+    E = dyn.energy(model, Q, QD, gravity=g0).total
+    assert np.all(np.diff(E) < 0.0)
+    p = np.sum(b * QD * QD, axis=1)  # dissipated power
+    lost = dt / 3 * (p[0] + p[-1] + 4 * p[1:-1:2].sum() + 2 * p[2:-1:2].sum())
+    assert E[0] - E[-1] == pytest.approx(lost, rel=1e-8)
+    assert E[-1] < 0.8 * E[0]
