@@ -390,6 +390,83 @@ def test_ik_is_deterministic_and_seeded(arm: Arm) -> None:
     np.testing.assert_array_equal(a.q, b.q)
     assert a.iterations == b.iterations
     assert a.success
+    # another seed draws other restart configurations, so the restarts go differently;
+    # the first attempt (from q0) is the same
+    c = arm.ik(T, SEED_Q0, seed=6)
+    draws = [ikmod.restart_configurations(arm.model, 40, s) for s in (5, 6)]
+    assert not np.any(np.isclose(draws[0], draws[1]).all(axis=1))
+    assert not np.array_equal(a.history, c.history)
+    first = ikmod.ik(arm.model, T, SEED_Q0, restarts=0)
+    k = first.history.shape[0]
+    np.testing.assert_array_equal(a.history[:k], first.history)
+    np.testing.assert_array_equal(c.history[:k], first.history)
+    assert c.success
+
+
+def _weighted_E(history: np.ndarray, w: float = 0.2) -> np.ndarray:
+    """½ eᵀ W e from the recorded errors (|log R| is the rotation angle)."""
+    return 0.5 * (history[:, 0] ** 2 + (w * history[:, 1]) ** 2)
+
+
+def test_ik_step_limiting_caps_every_joint_step(arm: Arm) -> None:
+    """max|Δq_i| <= max_step per iteration, so the solve needs at least
+    max|q - q0| / max_step iterations; with a cap far below the distance to go it stops
+    early (E is not halved over 10 iterations) having moved at most max_step per iteration."""
+    q = np.array([0.5, -1.4, 1.1, -0.9, 1.0, -0.3])
+    q0 = q + 0.3
+    T = arm.fk(q)
+    free = arm.ik(T, q0, restarts=0)
+    assert free.success
+    for max_step in (0.1, 0.05):
+        r = arm.ik(T, q0, restarts=0, max_step=max_step)
+        assert r.success
+        assert r.iterations >= np.abs(r.q - q0).max() / max_step - 1e-9
+        assert r.iterations > free.iterations
+    tiny = arm.ik(T, q0, restarts=0, max_step=1e-3)
+    assert not tiny.success
+    assert "stalled" in tiny.reason
+    moved = np.abs(tiny.q - q0).max()
+    assert moved <= tiny.iterations * 1e-3 * (1 + 1e-12)
+    assert moved >= 0.5 * tiny.iterations * 1e-3  # the capped steps were taken
+
+
+def test_ik_damping_floor_sets_the_final_convergence_rate(arm: Arm) -> None:
+    """Near the solution λ -> λ_floor, and each component of the error contracts by
+    λ / (σ_i² + λ), σ_i² the eigenvalues of Jᵀ W J: so with a floor f every iteration keeps
+    at least (f / (σ_max² + f))² of E (linear convergence), while with the default 1e-12
+    floor the last iterations cut E by many orders of magnitude (quadratic)."""
+    q = np.array([0.5, -1.4, 1.1, -0.9, 1.0, -0.3])
+    q0 = q + 0.05
+    T = arm.fk(q)
+    J = arm.jacobian(q)
+    s_max = float(np.linalg.eigvalsh(J.T @ np.diag([1, 1, 1, 0.04, 0.04, 0.04]) @ J).max())
+    fast = arm.ik(T, q0, restarts=0)
+    floor = 1e-2
+    slow = arm.ik(T, q0, restarts=0, damping_floor=floor)
+    assert fast.success
+    assert slow.success
+    assert slow.iterations > 2 * fast.iterations
+    ratio = np.diff(np.log(_weighted_E(slow.history)))
+    bound = 2 * np.log(floor / (s_max + floor))
+    assert ratio.min() >= bound - np.log(2.0)  # a factor 2 of slack for the linearisation
+    assert np.diff(np.log(_weighted_E(fast.history))).min() < bound - np.log(1e6)
+
+
+def test_ik_non_finite_guard_returns_a_finite_failed_result() -> None:
+    """A chain so long (a2 = -1e200 m) that the squared error overflows: every attempt
+    stops on the non-finite guard, and the result is a failure with finite joint angles
+    and its reason, not NaN and not an exception."""
+    raw = _raw("ur5e")
+    raw["dh"]["a"][1] = -1e200
+    a = Arm(_model(raw))
+    r = a.ik(np.eye(4), SEED_Q0, restarts=2)
+    assert not r.success
+    assert "(non-finite step)" in r.reason
+    assert np.all(np.isfinite(r.q))
+    np.testing.assert_array_equal(r.q, SEED_Q0)  # no step was ever taken
+    assert r.restarts == 2
+    assert not np.isnan(r.position_error)
+    assert not np.any(np.isnan(r.history))
 
 
 def test_ik_respects_narrow_joint_limits() -> None:
