@@ -69,13 +69,20 @@ def test_error_histogram_log_axes_and_zero_count() -> None:
 def test_ik_convergence_log_y_one_line_per_run(arm: Arm) -> None:
     T = arm.fk([0.3, -1.1, 1.3, -0.7, 0.9, 0.4])
     runs = [arm.ik(T, q0) for q0 in ([0.1, -1.2, 1.4, -1.5, 1.2, 0.3], [1.0, -2.0, 2.0, 0, 1, 0])]
-    fig = ik_convergence([r.history for r in runs], ["a", "b"])
+    # a solve with restarts draws them too
+    restarted = arm.ik(arm.fk([3.173, -0.501, 0.374, -2.282, 6.066, -1.433]),
+                       [0.1, -1.2, 1.4, -1.5, 1.2, 0.3], seed=5)  # fmt: skip
+    assert restarted.restarts > 0
+    assert restarted.history.shape[0] == restarted.iterations + restarted.restarts + 1
+    runs.append(restarted)
+    fig = ik_convergence([r.history for r in runs], ["a", "b", "c"])
     assert len(fig.axes) == 2
     for k, ax in enumerate(fig.axes):
         assert ax.get_yscale() == "log"
-        runs_drawn = [ln for ln in ax.get_lines() if ln.get_label() in ("a", "b")]
-        assert len(runs_drawn) == 2
+        runs_drawn = [ln for ln in ax.get_lines() if ln.get_label() in ("a", "b", "c")]
+        assert len(runs_drawn) == 3
         for ln, r in zip(runs_drawn, runs, strict=True):
-            np.testing.assert_array_equal(ln.get_xdata(), np.arange(r.iterations + 1))
+            # one point per history row (iterations + attempts: restarts add rows)
+            np.testing.assert_array_equal(ln.get_xdata(), np.arange(r.history.shape[0]))
             np.testing.assert_allclose(ln.get_ydata(), np.maximum(r.history[:, k], ZERO_FLOOR))
     assert fig.axes[0].get_ylabel() == "position error [m]"
