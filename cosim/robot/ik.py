@@ -80,6 +80,8 @@ __all__ = ["IKResult", "IKSolutions", "check_transform", "ik", "ik_all", "ik_bes
 RIGID_TOL = 1e-9
 
 _CONVERGED, _MAX_ITER, _STALLED, _NONFINITE = 0, 1, 2, 3
+#: An attempt stalls after this many rejected steps in a row (module docstring).
+MAX_REJECTIONS = 12
 #: :func:`dls_kernel` codes for a bad seed (1-4 are :func:`transform_status` codes of T).
 Q0_NOT_FINITE, Q0_OUTSIDE_LIMITS = 10, 20
 _STATUS = {
@@ -358,7 +360,7 @@ def _dls_attempt(
         if it >= max_iter:
             status = _MAX_ITER
             break
-        if rejects > 12:
+        if rejects >= MAX_REJECTIONS:
             status = _STALLED
             break
         if it % 10 == 0 and it > 0:

@@ -452,6 +452,24 @@ def test_ik_damping_floor_sets_the_final_convergence_rate(arm: Arm) -> None:
     assert np.diff(np.log(_weighted_E(fast.history))).min() < bound - np.log(1e6)
 
 
+def test_ik_stalls_after_twelve_rejected_steps(arm: Arm) -> None:
+    """Unreachable tolerances: the error goes down to round-off, then no step lowers it;
+    the attempt stops after 12 rejections in a row (the documented rule; it used to take
+    a 13th), each one a repeated history row."""
+    assert ikmod.MAX_REJECTIONS == 12
+    rng = np.random.default_rng(28)
+    for q in rng.uniform(-2, 2, (5, 6)):
+        r = arm.ik(arm.fk(q), q + 0.1, restarts=0, tol_position=1e-30, tol_orientation=1e-30)
+        assert not r.success
+        assert "stalled" in r.reason
+        assert r.iterations < 100
+        h = r.history
+        same = np.all(h[1:] == h[:-1], axis=1)
+        trailing = len(same) - int(np.flatnonzero(~same)[-1]) - 1
+        assert trailing == 12
+        assert max(h[-1]) < 1e-15
+
+
 def test_ik_non_finite_guard_returns_a_finite_failed_result() -> None:
     """A chain so long (a2 = -1e200 m) that the squared error overflows: every attempt
     stops on the non-finite guard, and the result is a failure with finite joint angles
