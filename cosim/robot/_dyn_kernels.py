@@ -53,6 +53,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from cosim.robot import _chain
+from cosim.robot._linalg import cholesky_solve
 
 # The chain primitives, compiled to inline into these kernels: numba passes every array
 # argument of a call as about seven scalars, so a call of a 4-array helper in the joint loop
@@ -375,36 +376,6 @@ def _crba_core(mass: Array, armature: Array, z: Array, p: Array, c: Array, Iw: A
         M[i, i] += armature[i]
 
 
-@njit(cache=True, inline="always")
-def _cholesky_solve(M: Array, b: Array, out: Array) -> bool:
-    """Solve ``M out = b`` in place of ``M`` (overwritten by its Cholesky factor L)."""
-    n = b.shape[0]
-    for j in range(n):
-        s = M[j, j]
-        for k in range(j):
-            s -= M[j, k] * M[j, k]
-        if not s > 0.0:
-            return False
-        d = np.sqrt(s)
-        M[j, j] = d
-        for i in range(j + 1, n):
-            s = M[i, j]
-            for k in range(j):
-                s -= M[i, k] * M[j, k]
-            M[i, j] = s / d
-    for i in range(n):  # L y = b
-        s = b[i]
-        for k in range(i):
-            s -= M[i, k] * out[k]
-        out[i] = s / M[i, i]
-    for i in range(n - 1, -1, -1):  # Lᵀ x = y
-        s = out[i]
-        for k in range(i + 1, n):
-            s -= M[k, i] * out[k]
-        out[i] = s / M[i, i]
-    return True
-
-
 # ----------------------------------------------------------------- velocity products
 
 
@@ -623,7 +594,7 @@ def _fd_loop(pre: Array, post: Array, offset: Array, mass: Array, com: Array, in
         for i in range(n):
             rhs[i] = TAU[k, i] - rhs[i]
         _crba_core(mass, armature, z, p, c, Iw, M)
-        if not _cholesky_solve(M, rhs, out):
+        if not cholesky_solve(M, rhs, out):
             return NOT_PD, k
         if not _all_finite(out):
             return BAD_RESULT, k

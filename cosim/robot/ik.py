@@ -57,6 +57,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import CosimError, InputError
 from cosim.robot._ik_ur import REASONS, ik_all_kernel, ur_geometry
+from cosim.robot._linalg import cholesky_solve
 from cosim.robot._validate import (
     as_model,
     finite_floats,
@@ -274,36 +275,6 @@ def _pose_residual(T: Array, Tt: Array, w: float, e: Array) -> tuple[float, floa
 
 
 @njit(cache=True)
-def _solve_spd(A: Array, b: Array, x: Array) -> bool:
-    """``x = A⁻¹ b`` by Cholesky for a small SPD ``A`` (overwritten); False if not SPD."""
-    n = A.shape[0]
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= A[j, k] * A[j, k]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        A[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / d
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= A[i, k] * x[k]
-        x[i] = s / A[i, i]
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, n):
-            s -= A[k, i] * x[k]
-        x[i] = s / A[i, i]
-    return True
-
-
-@njit(cache=True)
 def _dls_attempt(
     chain: Array,
     q_min: Array,
@@ -381,7 +352,7 @@ def _dls_attempt(
                 A[i, j] = a + w2 * b
                 A[j, i] = a + w2 * b
             A[i, i] += lam
-        if not _solve_spd(A, g, dq):
+        if not cholesky_solve(A, g, dq):
             status = _NONFINITE
             break
         big = 0.0
