@@ -67,7 +67,7 @@ from cosim.robot._validate import (
     not_finite,
     real,
 )
-from cosim.robot.kinematics import chain_arrays, jacobian_kernel
+from cosim.robot.kinematics import chain_arrays, jacobian_kernel, rotation_parts
 from cosim.robot.model import ArmModel
 
 if TYPE_CHECKING:
@@ -241,11 +241,7 @@ def _pose_residual(T: Array, Tt: Array, w: float, e: Array) -> tuple[float, floa
     for i in range(3):
         for j in range(3):
             re[i, j] = Tt[i, 0] * T[j, 0] + Tt[i, 1] * T[j, 1] + Tt[i, 2] * T[j, 2]
-    vx = 0.5 * (re[2, 1] - re[1, 2])
-    vy = 0.5 * (re[0, 2] - re[2, 0])
-    vz = 0.5 * (re[1, 0] - re[0, 1])
-    sn = math.sqrt(vx * vx + vy * vy + vz * vz)
-    cs = 0.5 * (re[0, 0] + re[1, 1] + re[2, 2] - 1.0)
+    vx, vy, vz, sn, cs = rotation_parts(re)
     angle = math.atan2(sn, cs)
     if sn > 1e-6 or cs > 0.0:
         scale = angle / sn if sn > 1e-300 else 1.0

@@ -218,11 +218,27 @@ def jacobian_batch_kernel(chain: Array, q: Array, J: Array) -> int:
     return -1
 
 
+@njit(cache=True, inline="always")
+def rotation_parts(r: Array) -> tuple[float, float, float, float, float]:
+    """``(vx, vy, vz, s, c)`` of a rotation matrix ``r`` (3, 3) of angle ``θ``, axis ``a``:
+    ``v = vee(r - rᵀ) / 2 = sin θ a``, ``s = |v| = sin θ`` and ``c = (tr r - 1) / 2 =
+    cos θ``, so that ``θ = atan2(s, c)`` -- the one formula of the rotation angle
+    (:func:`rotation_angle`, and the DLS error of :mod:`cosim.robot.ik`, which also needs
+    ``v`` for the rotation vector). Unlike ``arccos(c)`` the angle is resolved down to
+    1e-16 rad (REFERENCE §5)."""
+    vx = 0.5 * (r[2, 1] - r[1, 2])
+    vy = 0.5 * (r[0, 2] - r[2, 0])
+    vz = 0.5 * (r[1, 0] - r[0, 1])
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
+    return vx, vy, vz, s, c
+
+
 @njit(cache=True)
 def rotation_angle(Ra: Array, Rb: Array) -> float:
-    """Angle [rad] of ``R = Ra.T @ Rb`` by ``atan2(|vee(R - R.T)| / 2, (tr R - 1) / 2)``.
+    """Angle [rad] of ``R = Ra.T @ Rb``: ``atan2(|vee(R - R.T)| / 2, (tr R - 1) / 2)``
+    (:func:`rotation_parts`).
 
-    Unlike ``arccos((tr R - 1) / 2)`` this resolves angles down to 1e-16 rad (REFERENCE §5).
     Reads the top-left 3x3 blocks, so 4x4 transforms may be passed.
     """
     # R[i, j] = sum_k Ra[k, i] Rb[k, j]
@@ -230,11 +246,7 @@ def rotation_angle(Ra: Array, Rb: Array) -> float:
     for i in range(3):
         for j in range(3):
             r[i, j] = Ra[0, i] * Rb[0, j] + Ra[1, i] * Rb[1, j] + Ra[2, i] * Rb[2, j]
-    vx = r[2, 1] - r[1, 2]
-    vy = r[0, 2] - r[2, 0]
-    vz = r[1, 0] - r[0, 1]
-    s = 0.5 * math.sqrt(vx * vx + vy * vy + vz * vz)
-    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
+    _, _, _, s, c = rotation_parts(r)
     return math.atan2(s, c)
 
 

@@ -319,6 +319,24 @@ def test_rotation_error_is_symmetric_and_batched(arm: Arm) -> None:
     assert kin.rotation_error(T[0][:3, :3], T[0][:3, :3]) == pytest.approx(0.0, abs=1e-15)
 
 
+def test_rotation_parts_are_sine_axis_and_cosine() -> None:
+    """The one rotation-angle formula (used by rotation_angle and the DLS error): against
+    scipy's rotation vectors, angles from 1e-12 rad to just below π."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(17)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([10 ** rng.uniform(-12, 0, 100), rng.uniform(1, np.pi - 1e-6, 100)])
+    for a, th in zip(axes, angles, strict=True):
+        R = Rotation.from_rotvec(th * a).as_matrix()
+        vx, vy, vz, s, c = kin.rotation_parts(R)
+        np.testing.assert_allclose([vx, vy, vz], np.sin(th) * a, rtol=0, atol=1e-15)
+        assert s == pytest.approx(np.sin(th), rel=1e-9, abs=1e-16)
+        assert c == pytest.approx(np.cos(th), rel=0, abs=1e-15)
+        assert kin.rotation_angle(np.eye(3), R) == pytest.approx(th, rel=1e-9, abs=1e-16)
+
+
 def test_manipulability_is_sqrt_det_jjt_and_vanishes_at_singularities(arm: Arm) -> None:
     """Against sqrt(det(J Jᵀ)) of pinocchio's Jacobians away from the singular special
     poses (there sqrt of a rounded ~1e-18 determinant is ~1e-9: |det J| is exact to 1e-16)."""
