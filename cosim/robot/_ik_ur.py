@@ -60,6 +60,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from cosim.errors import ConfigError
+from cosim.robot._transforms import rigid_inverse, rot_x, rot_z, translation
 from cosim.robot._validate import as_model
 from cosim.robot.kinematics import chain_arrays, fk_kernel
 from cosim.robot.model import ArmModel
@@ -121,29 +122,6 @@ class URGeometry:
 _GEOMETRIES: weakref.WeakKeyDictionary[ArmModel, URGeometry] = weakref.WeakKeyDictionary()
 
 
-def _rz(t: float) -> Array:
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
-
-
-def _rx(t: float) -> Array:
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
-
-
-def _tr(x: float, y: float, z: float) -> Array:
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
-
-
-def _inv(T: Array) -> Array:
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
-
-
 def _decompose(M: Array, want: int) -> tuple[float, float, float, float, float, float]:
     """``M = Rz(β) Tz(d) Tx(a) Rx(α) Rz(γ) Tz(e)`` -> (β, d, a, α, γ, e).
 
@@ -173,9 +151,10 @@ def _decompose(M: Array, want: int) -> tuple[float, float, float, float, float, 
         yb = np.array([-xb[1], xb[0], 0.0])
         alpha = math.atan2(-float(zn @ yb), float(zn[2]))
         a, d, e = np.linalg.solve(np.column_stack([xb, [0.0, 0.0, 1.0], zn]), t)
-    Q = (_rz(beta) @ _rx(alpha))[:3, :3].T @ R
+    Q = (rot_z(beta) @ rot_x(alpha))[:3, :3].T @ R
     gamma = math.atan2(Q[1, 0], Q[0, 0])
-    rebuilt = _rz(beta) @ _tr(0, 0, d) @ _tr(a, 0, 0) @ _rx(alpha) @ _rz(gamma) @ _tr(0, 0, e)
+    rebuilt = rot_z(beta) @ translation(0, 0, d) @ translation(a, 0, 0) @ rot_x(alpha)
+    rebuilt = rebuilt @ rot_z(gamma) @ translation(0, 0, e)
     if not np.allclose(rebuilt, M, rtol=0.0, atol=1e-12):
         raise ValueError("link transform is not a D-H transform")
     return beta, float(d), float(a), alpha, gamma, float(e)
@@ -223,13 +202,13 @@ def _derive(model: ArmModel) -> URGeometry:
     delta[1:5] = gamma[:4] + beta[1:5]
     delta[5] = gamma[4]
     dd = d + np.concatenate([[0.0], e[:4]])
-    last = _tr(0, 0, e[4]) @ post[5]
+    last = translation(0, 0, e[4]) @ post[5]
     d6 = float(last[2, 3])
-    flange = _tr(0, 0, -d6) @ last
+    flange = translation(0, 0, -d6) @ last
     params = np.array([dd[0], a[1], a[2], dd[1] + dd[2] + dd[3], dd[4], d6])
     base = pre[0].copy()
     wrap = (delta + np.pi) % (2 * np.pi) - np.pi
-    g = URGeometry(params, wrap, base, _inv(base), flange, _inv(flange))
+    g = URGeometry(params, wrap, base, rigid_inverse(base), flange, rigid_inverse(flange))
     _check(model, g)
     for arr in (g.params, g.delta, g.base, g.base_inv, g.flange, g.flange_inv):
         arr.setflags(write=False)
@@ -240,10 +219,11 @@ def ur_fk(g: URGeometry, theta: Array) -> Array:
     """``B @ A1..A6(θ) @ F`` written from the table (used to check the derivation)."""
     d1, a2, a3, d4, d5, d6 = g.params
     h = np.pi / 2
-    T = g.base @ _rz(theta[0]) @ _tr(0, 0, d1) @ _rx(h)
-    T = T @ _rz(theta[1]) @ _tr(a2, 0, 0) @ _rz(theta[2]) @ _tr(a3, 0, 0)
-    T = T @ _rz(theta[3]) @ _tr(0, 0, d4) @ _rx(h) @ _rz(theta[4]) @ _tr(0, 0, d5) @ _rx(-h)
-    return T @ _rz(theta[5]) @ _tr(0, 0, d6) @ g.flange
+    T = g.base @ rot_z(theta[0]) @ translation(0, 0, d1) @ rot_x(h)
+    T = T @ rot_z(theta[1]) @ translation(a2, 0, 0) @ rot_z(theta[2]) @ translation(a3, 0, 0)
+    T = T @ rot_z(theta[3]) @ translation(0, 0, d4) @ rot_x(h)
+    T = T @ rot_z(theta[4]) @ translation(0, 0, d5) @ rot_x(-h)
+    return T @ rot_z(theta[5]) @ translation(0, 0, d6) @ g.flange
 
 
 def _check(model: ArmModel, g: URGeometry) -> None:

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import InputError
 from cosim.robot._chain import joint_local, rigid_mul
+from cosim.robot._transforms import rot_z
 from cosim.robot._validate import as_model, floats, not_finite
 from cosim.robot.model import ArmModel
 
@@ -67,9 +68,7 @@ def chain_arrays(model: ArmModel) -> Array:
     if chain is None:
         chain = np.empty((model.n, 2, 4, 4))
         for i in range(model.n):
-            c, s = math.cos(model.theta_offset[i]), math.sin(model.theta_offset[i])
-            rz = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
-            chain[i, 0] = model.joint_pre[i] @ rz
+            chain[i, 0] = model.joint_pre[i] @ rot_z(model.theta_offset[i])
             chain[i, 1] = model.joint_post[i]
         chain.setflags(write=False)
         _CHAINS[model] = chain

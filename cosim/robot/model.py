@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.errors import ConfigError, InputError
+from cosim.robot._transforms import rot_x, translation
 
 Array = NDArray[np.float64]
 
@@ -381,23 +382,6 @@ def _parse(data: dict[str, Any], file: str | None) -> ArmModel:
 # ------------------------------------------------------------------ canonical chain
 
 
-def _rx(angle: float) -> Array:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
-
-
-def _tx(x: float) -> Array:
-    t = np.eye(4)
-    t[0, 3] = x
-    return t
-
-
-def _tz(z: float) -> Array:
-    t = np.eye(4)
-    t[2, 3] = z
-    return t
-
-
 def _canonical_chain(convention: str, a: Array, d: Array, alpha: Array) -> tuple[Array, Array]:
     n = a.shape[0]
     pre = np.empty((n, 4, 4))
@@ -405,8 +389,8 @@ def _canonical_chain(convention: str, a: Array, d: Array, alpha: Array) -> tuple
     for i in range(n):
         if convention == "standard":
             pre[i] = np.eye(4)
-            post[i] = _tz(d[i]) @ _tx(a[i]) @ _rx(alpha[i])
+            post[i] = translation(z=d[i]) @ translation(x=a[i]) @ rot_x(alpha[i])
         else:
-            pre[i] = _rx(alpha[i]) @ _tx(a[i])
-            post[i] = _tz(d[i])
+            pre[i] = rot_x(alpha[i]) @ translation(x=a[i])
+            post[i] = translation(z=d[i])
     return pre, post
