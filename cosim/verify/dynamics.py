@@ -26,7 +26,6 @@ The report passes when every row does.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -37,6 +36,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import InputError
 from cosim.robot import dynamics as dyn
+from cosim.verify._sampling import joint_configurations
 
 if TYPE_CHECKING:
     from cosim.robot.arm import Arm
@@ -101,10 +101,7 @@ def random_states(arm: Arm, samples: int, seed: int) -> tuple[Array, Array, Arra
     """The seeded draw of the module docstring: ``q, qd, qdd``, each (samples, n)."""
     m = arm.model
     rng = np.random.default_rng(seed)
-    lo, hi = m.q_min.copy(), m.q_max.copy()
-    if m.n >= 3:
-        lo[2], hi[2] = max(lo[2], -math.pi), min(hi[2], math.pi)
-    q = rng.uniform(lo, hi, (samples, m.n))
+    q = joint_configurations(m, rng, samples)
     qd = rng.normal(0.0, 1.0, (samples, m.n))
     qdd = rng.normal(0.0, 2.0, (samples, m.n))
     return q, qd, qdd

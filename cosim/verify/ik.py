@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import ConfigError, InputError
 from cosim.robot.kinematics import manipulability, pose_error
+from cosim.verify._sampling import joint_configurations
 
 if TYPE_CHECKING:
     from cosim.robot.arm import Arm
@@ -140,12 +141,9 @@ class IKVerifyReport:
 
 
 def random_configurations(arm: Arm, samples: int, seed: int) -> Array:
-    """``(samples, n)`` uniform within the joint limits, joint 3 (elbow) within ±π."""
-    m = arm.model
-    lo, hi = m.q_min.copy(), m.q_max.copy()
-    if m.n >= 3:
-        lo[2], hi[2] = max(lo[2], -np.pi), min(hi[2], np.pi)
-    return np.random.default_rng(seed).uniform(lo, hi, size=(samples, m.n))
+    """``(samples, n)`` uniform within the joint limits, joint 3 (elbow) within ±π, by
+    ``np.random.default_rng(seed)`` (:func:`cosim.verify._sampling.joint_configurations`)."""
+    return joint_configurations(arm.model, np.random.default_rng(seed), samples)
 
 
 def verify_ik(

@@ -98,3 +98,18 @@ def test_command_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert out.splitlines()[0].startswith("cosim verify dynamics: UR5e, 20 random states, seed 2")
     assert "energy kept (RK4)" in out
     assert out.strip().endswith("PASSED")
+
+
+def test_both_verifications_draw_configurations_by_one_rule() -> None:
+    """verify dynamics draws q exactly as verify ik does (uniform within the limits, the
+    elbow within ±π), then the velocities and accelerations from the same generator."""
+    from cosim.verify.ik import random_configurations
+
+    arm = Arm.load("ur5e")
+    q, qd, qdd = vd.random_states(arm, 500, 9)
+    np.testing.assert_array_equal(q, random_configurations(arm, 500, 9))
+    assert np.all(np.abs(q[:, 2]) <= np.pi)
+    assert q[:, 2].max() > 0.9 * np.pi  # the elbow range is used, not just ±π/2
+    assert np.all((q >= arm.model.q_min) & (q <= arm.model.q_max))
+    assert np.abs(q[:, [0, 1, 3, 4, 5]]).max() > np.pi  # the other joints use ±2π
+    assert qd.shape == qdd.shape == (500, 6)
