@@ -26,6 +26,7 @@ S-curve        jerk-limited blends (7 phases)        see scurve  see scurve
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -260,30 +261,7 @@ def quintic(
             _check_boundary(val, lim.qd_max, name, "qd_max")
         for val, name in ((a0, "qdd0"), (af, "qddf")):
             _check_boundary(val, lim.qdd_max, name, "qdd_max")
-    if rest:
-        if lim is not None:
-            _need_finite(b - a, lim, acc=False)
-            T_min = _shape_min_time(b - a, lim, *QUINTIC_PEAKS)
-            if T is None:
-                T = T_min
-            else:
-                _check_given(T, T_min, "quintic")
-        assert T is not None
-        if T == 0.0:
-            return _hold(a, 6, "quintic")
-        return build(T)
-    if T is None:
-        assert lim is not None
-        _need_finite(np.maximum(np.abs(b - a), np.abs(v0) + np.abs(vf)), lim, acc=False)
-        T = _min_time_search(build, lim, _velocity_lower_bound(b - a, v0, vf, lim))
-        return build(T)
-    traj = build(T)
-    if lim is not None and not _feasible(traj, lim):
-        raise InputError(
-            f"duration: {T:.6g} s exceeds the limits with these boundary conditions;"
-            " pass duration=None for the minimum time"
-        )
-    return traj
+    return _timed_polynomial(a, b, v0, vf, T, lim, build, rest, QUINTIC_PEAKS, 6, "quintic")
 
 
 def cubic(
@@ -327,23 +305,46 @@ def cubic(
     if lim is not None:
         _check_boundary(v0, lim.qd_max, "qd0", "qd_max")
         _check_boundary(vf, lim.qd_max, "qdf", "qd_max")
-    if not (v0.any() or vf.any()):
+    rest = not (v0.any() or vf.any())
+    return _timed_polynomial(a, b, v0, vf, T, lim, build, rest, CUBIC_PEAKS, 4, "cubic")
+
+
+def _timed_polynomial(
+    a: Array,
+    b: Array,
+    v0: Array,
+    vf: Array,
+    T: float | None,
+    lim: Limits | None,
+    build: Callable[[float], JointTrajectory],
+    rest: bool,
+    peaks: tuple[float, float],
+    K: int,
+    kind: str,
+) -> JointTrajectory:
+    """The timing shared by :func:`quintic` and :func:`cubic` (``build(T)`` makes the
+    move of duration ``T``, ``K`` its number of coefficients).
+
+    Rest to rest: the minimum time of the normalised profile with ``peaks`` (``T = None``)
+    or a check of the given ``T`` against it, and a hold for a move of zero length. With
+    boundary velocities or accelerations: the smallest feasible ``T`` by bisection on the
+    exact peaks, or a feasibility check of the given one.
+    """
+    h = b - a
+    if rest:
         if lim is not None:
-            _need_finite(b - a, lim, acc=False)
-            T_min = _shape_min_time(b - a, lim, *CUBIC_PEAKS)
+            _need_finite(h, lim, acc=False)
+            T_min = _shape_min_time(h, lim, *peaks)
             if T is None:
                 T = T_min
             else:
-                _check_given(T, T_min, "cubic")
+                _check_given(T, T_min, kind)
         assert T is not None
-        if T == 0.0:
-            return _hold(a, 4, "cubic")
-        return build(T)
+        return _hold(a, K, kind) if T == 0.0 else build(T)
     if T is None:
         assert lim is not None
-        _need_finite(np.maximum(np.abs(b - a), np.abs(v0) + np.abs(vf)), lim, acc=False)
-        T = _min_time_search(build, lim, _velocity_lower_bound(b - a, v0, vf, lim))
-        return build(T)
+        _need_finite(np.maximum(np.abs(h), np.abs(v0) + np.abs(vf)), lim, acc=False)
+        return build(_min_time_search(build, lim, _velocity_lower_bound(h, v0, vf, lim)))
     traj = build(T)
     if lim is not None and not _feasible(traj, lim):
         raise InputError(
