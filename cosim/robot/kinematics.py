@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import InputError
 from cosim.robot._chain import joint_local, rigid_mul
+from cosim.robot._linalg import cholesky_factor, lu_factor
 from cosim.robot._transforms import rot_z
 from cosim.robot._validate import as_model, floats, not_finite
 from cosim.robot.model import ArmModel
@@ -49,6 +50,7 @@ __all__ = [
     "jacobian_kernel",
     "jacobian_manipulability",
     "manipulability",
+    "manipulability_kernel",
     "pose_error",
     "rotation_error",
 ]
@@ -369,24 +371,70 @@ def manipulability(model: ArmModel, q: object) -> float | Array:
 
 
 def jacobian_manipulability(J: object) -> float | Array:
-    """Manipulability of geometric Jacobians ``J`` (6, n) or (N, 6, n).
+    """Manipulability of geometric Jacobians ``J`` (6, n) or (N, 6, n): the product of the
+    singular values of ``J`` (:func:`manipulability_kernel`).
 
-    ``|det J|`` for ``n = 6`` (computed so: more accurate near 0 than the square root),
-    ``sqrt(det(J Jᵀ))`` for ``n > 6`` and ``sqrt(det(Jᵀ J))`` for ``n < 6``: the product of
-    the singular values of ``J`` in every case. Negative round-off under the root is
-    clipped to 0.
+    ``|det J|`` for ``n = 6``, ``sqrt(det(J Jᵀ))`` for ``n > 6`` and ``sqrt(det(Jᵀ J))``
+    for ``n < 6``. A float for one Jacobian, ``(N,)`` for a batch.
     """
-    J = floats(J, "J")
-    if J.ndim not in (2, 3) or J.shape[-2] != 6:
-        raise InputError(f"J: expected shape (6, n) or (N, 6, n), got {J.shape}")
-    n = J.shape[-1]
+    Ja = floats(J, "J")
+    if Ja.ndim not in (2, 3) or Ja.shape[-2] != 6 or Ja.shape[-1] < 1:
+        raise InputError(f"J: expected shape (6, n) or (N, 6, n), got {Ja.shape}")
+    Js = np.ascontiguousarray(Ja.reshape(-1, 6, Ja.shape[-1]))
+    out = np.empty(Js.shape[0])
+    _manipulability_batch(Js, out)
+    if not np.all(np.isfinite(out)):
+        raise not_finite("J")
+    return float(out[0]) if Ja.ndim == 2 else out
+
+
+@njit(cache=True)
+def manipulability_kernel(J: Array, A: Array, piv: NDArray[np.int64]) -> float:
+    """Yoshikawa's manipulability ``w`` of a geometric Jacobian ``J`` (6, n).
+
+    ``n = 6``: ``w = |det J| = Π |U_kk|`` of the LU factors of ``J`` (partial pivoting:
+    accurate near 0, where ``sqrt(det(J Jᵀ))`` of a rounded determinant is not).
+    ``n ≠ 6``: ``w = sqrt(det G) = Π L_ii`` of the Cholesky factor of the Gram matrix
+    ``G = Jᵀ J`` (``n < 6``; ``J Jᵀ`` has rank ``n`` and determinant 0) or ``G = J Jᵀ``
+    (``n > 6``); 0 when ``G`` is not numerically positive definite (a singular ``J``).
+    ``A`` is (k, k) scratch with ``k = min(n, 6)``, ``piv`` (k,) int64 scratch.
+    """
+    n = J.shape[1]
     if n == 6:
-        w = np.abs(np.linalg.det(J))
-    else:
-        Jt = np.swapaxes(J, -1, -2)
-        G = J @ Jt if n > 6 else Jt @ J
-        w = np.sqrt(np.maximum(np.linalg.det(G), 0.0))
-    return float(w) if np.ndim(w) == 0 else w
+        for r in range(6):
+            for c in range(6):
+                A[r, c] = J[r, c]
+        lu_factor(A, piv)
+        w = 1.0
+        for k in range(6):
+            w *= A[k, k]
+        return abs(w)
+    k = A.shape[0]
+    for i in range(k):
+        for j in range(i + 1):
+            g = 0.0
+            if n < 6:
+                for r in range(6):
+                    g += J[r, i] * J[r, j]
+            else:
+                for c in range(n):
+                    g += J[i, c] * J[j, c]
+            A[i, j] = g
+    if not cholesky_factor(A):
+        return 0.0
+    w = 1.0
+    for i in range(k):
+        w *= A[i, i]
+    return w
+
+
+@njit(cache=True)
+def _manipulability_batch(J: Array, out: Array) -> None:
+    k = min(J.shape[2], 6)
+    A = np.empty((k, k))
+    piv = np.empty(k, dtype=np.int64)
+    for s in range(J.shape[0]):
+        out[s] = manipulability_kernel(J[s], A, piv)
 
 
 def _batch_pair(a: Array, b: Array, names: str) -> tuple[Array, Array]:

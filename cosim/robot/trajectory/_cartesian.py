@@ -40,6 +40,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from cosim.errors import ConfigError, InputError
 from cosim.robot._ik_ur import branch_signs_kernel, ur_geometry
+from cosim.robot._linalg import lu_factor, lu_solve
 from cosim.robot._validate import as_model, real
 from cosim.robot.arm import Arm
 from cosim.robot.ik import check_transform, dls_kernel
@@ -209,41 +210,18 @@ def _track(
 
 
 @njit(cache=True)
-def _lu_solve(A: Array, b: Array, x: Array, piv: NDArray[np.int64]) -> bool:
-    """``x = A⁻¹ b`` by LU with partial pivoting, ``A`` (n, n) overwritten; False when a
-    pivot is below 1e-13 times the largest entry (numerically singular)."""
+def _lu_regular(A: Array, piv: NDArray[np.int64]) -> bool:
+    """LU-factor ``A`` (n, n) in place (:func:`~cosim.robot._linalg.lu_factor`); False when
+    a pivot is below 1e-13 times the largest entry of ``A`` (numerically singular)."""
     n = A.shape[0]
     scale = 0.0
     for i in range(n):
-        piv[i] = i
         for j in range(n):
             scale = max(scale, abs(A[i, j]))
-    for k in range(n):
-        p = k
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > abs(A[p, k]):
-                p = i
-        if not abs(A[p, k]) > 1e-13 * scale:
+    lu_factor(A, piv)
+    for k in range(n):  # noqa: SIM110 (a generator is slower in numba)
+        if not abs(A[k, k]) > 1e-13 * scale:
             return False
-        if p != k:
-            for j in range(n):
-                A[k, j], A[p, j] = A[p, j], A[k, j]
-            piv[k], piv[p] = piv[p], piv[k]
-        for i in range(k + 1, n):
-            f = A[i, k] / A[k, k]
-            A[i, k] = f
-            for j in range(k + 1, n):
-                A[i, j] -= f * A[k, j]
-    for i in range(n):
-        acc = b[piv[i]]
-        for j in range(i):
-            acc -= A[i, j] * x[j]
-        x[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = x[i]
-        for j in range(i + 1, n):
-            acc -= A[i, j] * x[j]
-        x[i] = acc / A[i, i]
     return True
 
 
@@ -329,15 +307,14 @@ def _joint_rates(
             b[r] = axis[r] * sd[i]
             for c in range(n):
                 A[r, c] = J[i, r, c]
-        ok[i] = _lu_solve(A, b, qd[i], piv)
+        ok[i] = _lu_regular(A, piv)
         if not ok[i]:
             continue
+        lu_solve(A, piv, b, qd[i])
         jdot_qd(J[i], qd[i], jdq)
         for r in range(n):
             b[r] = axis[r] * sdd[i] - jdq[r]
-            for c in range(n):
-                A[r, c] = J[i, r, c]
-        _lu_solve(A, b, qdd[i], piv)
+        lu_solve(A, piv, b, qdd[i])  # the same J: its factors are reused
 
 
 def cartesian_line(
