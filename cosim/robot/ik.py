@@ -67,7 +67,7 @@ from cosim.robot._validate import (
     not_finite,
     real,
 )
-from cosim.robot.kinematics import chain_arrays, jacobian_kernel, rotation_parts
+from cosim.robot.kinematics import chain_arrays, jacobian_into, rotation_parts
 from cosim.robot.model import ArmModel
 
 if TYPE_CHECKING:
@@ -232,12 +232,14 @@ def _check_candidates(model: ArmModel, candidates: object) -> Array:
 
 
 @njit(cache=True)
-def _pose_residual(T: Array, Tt: Array, w: float, e: Array) -> tuple[float, float, float]:
-    """``e`` (6,) = [p* - p; w log(R* Rᵀ)]; returns (position error, angle, E = ½|e|²)."""
+def _pose_residual(
+    T: Array, Tt: Array, w: float, e: Array, re: Array
+) -> tuple[float, float, float]:
+    """``e`` (6,) = [p* - p; w log(R* Rᵀ)]; returns (position error, angle, E = ½|e|²).
+    ``re`` (3, 3) is scratch (it receives ``R* Rᵀ``)."""
     ex = Tt[0, 3] - T[0, 3]
     ey = Tt[1, 3] - T[1, 3]
     ez = Tt[2, 3] - T[2, 3]
-    re = np.empty((3, 3))  # R* Rᵀ
     for i in range(3):
         for j in range(3):
             re[i, j] = Tt[i, 0] * T[j, 0] + Tt[i, 1] * T[j, 1] + Tt[i, 2] * T[j, 2]
@@ -305,10 +307,13 @@ def _dls_attempt(
     A = np.empty((n, n))
     g = np.empty(n)
     dq = np.empty(n)
+    W = np.empty((3, 4, 4))  # jacobian_into scratch, one allocation per attempt
+    P = np.empty((2, n, 3))
+    R3 = np.empty((3, 3))  # _pose_residual scratch
     for i in range(n):
         q[i] = min(max(q_init[i], q_min[i]), q_max[i])
-    jacobian_kernel(chain, q, J, T)
-    pe, oe, E = _pose_residual(T, Tt, w, e)
+    jacobian_into(chain, q, J, T, W, P)
+    pe, oe, E = _pose_residual(T, Tt, w, e, R3)
     hist[h0, 0] = pe
     hist[h0, 1] = oe
     w2 = w * w
@@ -360,8 +365,8 @@ def _dls_attempt(
         scale = max_step / big if big > max_step else 1.0
         for i in range(n):
             qn[i] = min(max(q[i] + scale * dq[i], q_min[i]), q_max[i])
-        jacobian_kernel(chain, qn, Jn, Tn)
-        pn, on, En = _pose_residual(Tn, Tt, w, en)
+        jacobian_into(chain, qn, Jn, Tn, W, P)
+        pn, on, En = _pose_residual(Tn, Tt, w, en, R3)
         if En < E:
             q, qn = qn, q
             J, Jn = Jn, J

@@ -47,6 +47,7 @@ __all__ = [
     "frames_kernel",
     "jacobian",
     "jacobian_batch_kernel",
+    "jacobian_into",
     "jacobian_kernel",
     "jacobian_manipulability",
     "manipulability",
@@ -160,14 +161,24 @@ def jacobian_kernel(chain: Array, q: Array, J: Array, T: Array) -> bool:
 
     where ``z_i``, ``p_i`` are the axis direction and a point of joint ``i``: the z axis and
     origin of ``T_link[i-1] @ pre[i]`` (Rz(q[i]) moves neither). Cross products are
-    written out. Returns ``False`` if ``q`` is not finite.
+    written out. Returns ``False`` if ``q`` is not finite. Allocates its scratch; loops
+    that call it repeatedly pass theirs to :func:`jacobian_into`.
     """
     n = chain.shape[0]
-    local = np.empty((4, 4))
-    a = np.empty((4, 4))  # T_link[i-1], ping-pong with b
-    b = np.empty((4, 4))
-    axis = np.empty((n, 3))
-    point = np.empty((n, 3))
+    return jacobian_into(chain, q, J, T, np.empty((3, 4, 4)), np.empty((2, n, 3)))
+
+
+@njit(cache=True)
+def jacobian_into(chain: Array, q: Array, J: Array, T: Array, W: Array, P: Array) -> bool:
+    """:func:`jacobian_kernel` with caller-provided scratch ``W`` (3, 4, 4) and ``P``
+    (2, n, 3) (as :func:`_fk_into` for FK), for the DLS loop that evaluates it at every
+    trial step."""
+    n = chain.shape[0]
+    local = W[0]
+    a = W[1]  # T_link[i-1], ping-pong with b
+    b = W[2]
+    axis = P[0]
+    point = P[1]
     for r in range(4):
         for c in range(4):
             a[r, c] = 1.0 if r == c else 0.0
@@ -213,8 +224,10 @@ def jacobian_batch_kernel(chain: Array, q: Array, J: Array) -> int:
     """:func:`jacobian_kernel` over ``q`` (N, n) into ``J`` (N, 6, n); returns -1 or the
     first non-finite row."""
     T = np.empty((4, 4))
+    W = np.empty((3, 4, 4))
+    P = np.empty((2, chain.shape[0], 3))
     for k in range(q.shape[0]):
-        if not jacobian_kernel(chain, q[k], J[k], T):
+        if not jacobian_into(chain, q[k], J[k], T, W, P):
             return k
     return -1
 
