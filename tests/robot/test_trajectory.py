@@ -465,6 +465,13 @@ def test_through_mode_passes_via_points_with_continuous_velocity_and_acceleratio
 # ---------------------------------------------------------------------- bad input
 
 
+def test_joints_are_numbered_from_1_in_messages():
+    with pytest.raises(InputError, match=r"^limits: joint 2 moves but has no finite qdd_max"):
+        trapezoid([0, 0], [0, 1], None, limits=([1.0, 1.0], [1.0, np.inf]))
+    with pytest.raises(InputError, match=r"^qd0: joint 2 value 2 exceeds qd_max 1$"):
+        quintic([0, 1], [3, 2], None, limits=(1.0, 1.0), qd0=[0.5, 2.0])
+
+
 @pytest.mark.parametrize(
     ("call", "words"),
     [

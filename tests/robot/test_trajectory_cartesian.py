@@ -170,6 +170,16 @@ def test_joint_steps_beyond_the_threshold_are_jumps(arm):
         cartesian_line(arm, arm.fk(Q_A), _end_pose(arm), Q_A, samples=50, max_joint_step=1e-3)
     assert info.value.index == first
     assert info.value.t == pytest.approx(free.t[first])
+    # joints are numbered from 1 in messages, as everywhere
+    prev = Q_A if first == 0 else free.q[first - 1]
+    j = int(np.flatnonzero(np.abs(free.q[first] - prev) > 1e-3)[0])
+    assert f"joint {j + 1} stepped" in str(info.value)
+
+
+def test_a_start_outside_the_limits_names_the_joint_from_1(arm):
+    q = np.array([0.3, -1.2, 1.4, -1.6, 1.2, 7.0])
+    with pytest.raises(InputError, match=r"^q_start: joint 6 = 7 rad is outside its limits$"):
+        cartesian_line(arm, arm.fk(q), arm.fk(q), q)
 
 
 def test_unreachable_line_is_a_path_error_naming_the_sample(arm):

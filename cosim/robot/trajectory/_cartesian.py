@@ -380,7 +380,7 @@ def cartesian_line(
             raise InputError(f"{name}: must be a finite number > 0, got {val!r}")
     if np.any(q0 < model.q_min) or np.any(q0 > model.q_max):
         j = int(np.flatnonzero((q0 < model.q_min) | (q0 > model.q_max))[0])
-        raise InputError(f"q_start: joint {j} = {q0[j]:.6g} rad is outside its limits")
+        raise InputError(f"q_start: joint {j + 1} = {q0[j]:.6g} rad is outside its limits")
     chain = chain_arrays(model)
     pe, oe = pose_error(fk(model, q0), T0)
     if pe > start_tol or oe > start_tol:
@@ -448,7 +448,7 @@ def cartesian_line(
     if code == 3:
         prev = q0 if i == 0 else q[i - 1]
         raise BranchJumpError(
-            f"joint {detail} stepped {abs(q[i, detail] - prev[detail]):.3g} rad between"
+            f"joint {detail + 1} stepped {abs(q[i, detail] - prev[detail]):.3g} rad between"
             f" samples (max_joint_step {max_joint_step:g} rad)",
             index=i,
             t=t[i],

@@ -127,7 +127,9 @@ def _need_finite(h: Array, lim: Limits, *, acc: bool, jerk: bool = False) -> Non
     bad = moving & ~ok
     if np.any(bad):
         j = int(np.flatnonzero(bad)[0])
-        raise InputError(f"limits: joint {j} moves but has no finite {what}, so no minimum time")
+        raise InputError(
+            f"limits: joint {j + 1} moves but has no finite {what}, so no minimum time"
+        )
 
 
 def _shape_min_time(h: Array, lim: Limits, sigma_v: float, sigma_a: float) -> float:
@@ -153,7 +155,7 @@ def _check_boundary(value: Array, limit: Array, name: str, limit_name: str) -> N
     if np.any(bad):
         j = int(np.flatnonzero(bad)[0])
         raise InputError(
-            f"{name}: joint {j} value {value[j]:.6g} exceeds {limit_name} {limit[j]:.6g}"
+            f"{name}: joint {j + 1} value {value[j]:.6g} exceeds {limit_name} {limit[j]:.6g}"
         )
 
 
