@@ -465,6 +465,28 @@ def test_through_mode_passes_via_points_with_continuous_velocity_and_acceleratio
 # ---------------------------------------------------------------------- bad input
 
 
+def test_concatenate_checks_that_each_part_starts_where_the_previous_ends():
+    """The docstring said so and nothing checked it: a gap would have been a jump."""
+    from cosim.robot.trajectory._pp import concatenate
+
+    a = quintic([0.0, 0.0], [1.0, 2.0], 1.0)
+    b = quintic([1.0, 2.0], [0.5, 0.0], 2.0)
+    joined = concatenate([a, b], "two")
+    assert joined.duration == 3.0
+    np.testing.assert_array_equal(joined.waypoint_times, [0.0, 1.0, 3.0])
+    np.testing.assert_allclose(joined.sample(1.5)[0], b.sample(0.5)[0], rtol=0, atol=1e-15)
+    gap = quintic([1.0, 2.5], [0.5, 0.0], 2.0)
+    with pytest.raises(
+        InputError,
+        match=r"^parts\[1\]: starts 0.5 rad from where parts\[0\] ends \(joint 2\); each part",
+    ):
+        concatenate([a, gap], "gap")
+    with pytest.raises(InputError, match=r"^parts\[1\]: has 1 joints, parts\[0\] has 2$"):
+        concatenate([a, quintic([1.0], [0.0], 1.0)], "n")
+    with pytest.raises(InputError, match=r"^parts: needs at least one trajectory$"):
+        concatenate([], "none")
+
+
 def test_joints_are_numbered_from_1_in_messages():
     with pytest.raises(InputError, match=r"^limits: joint 2 moves but has no finite qdd_max"):
         trapezoid([0, 0], [0, 1], None, limits=([1.0, 1.0], [1.0, np.inf]))

@@ -473,8 +473,36 @@ def _abs_max(coefs: Array, h: Array) -> Array:
     return best
 
 
+#: How far [rad] a part of :func:`concatenate` may start from where the previous one ends.
+JOIN_TOL = 1e-9
+
+
 def concatenate(parts: list[JointTrajectory], kind: str) -> JointTrajectory:
-    """Join trajectories end to start in time (each must start where the previous ends)."""
+    """Join trajectories end to start in time.
+
+    Each part must have the same joints and start where the previous one ends: its
+    ``q_start`` within :data:`JOIN_TOL` (times ``max(1, |q|)``) of the previous ``q_end``,
+    else InputError naming the part and the joint. Velocities are not checked (a part
+    may start from rest after one that ends moving: the joined trajectory then has a
+    velocity step there, as the planner's hold does).
+    """
+    if len(parts) == 0:
+        raise InputError("parts: needs at least one trajectory")
+    for i, p in enumerate(parts):
+        if not isinstance(p, JointTrajectory):
+            raise InputError(f"parts[{i}]: expected a JointTrajectory, got {type(p).__name__}")
+        if p.n != parts[0].n:
+            raise InputError(f"parts[{i}]: has {p.n} joints, parts[0] has {parts[0].n}")
+        if i > 0:
+            end, start = parts[i - 1].q_end, p.q_start
+            gap = np.abs(start - end)
+            bad = gap > JOIN_TOL * np.maximum(1.0, np.abs(end))
+            if np.any(bad):
+                j = int(np.flatnonzero(bad)[0])
+                raise InputError(
+                    f"parts[{i}]: starts {gap[j]:.3g} rad from where parts[{i - 1}] ends (joint "
+                    f"{j + 1}); each part must start where the previous one ends"
+                )
     breaks = [np.zeros(1)]
     coefs = []
     way = [0.0]
