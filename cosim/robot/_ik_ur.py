@@ -313,13 +313,16 @@ def ik_all_kernel(
     q6: float,
     out: Array,
     branches: NDArray[np.int64],
-) -> tuple[int, int]:
+) -> tuple[int, int, bool]:
     """Every closed-form solution of the pose ``T`` (4, 4) (formulas: module docstring).
 
     Writes up to 8 rows of ``out`` (8, 6) [rad, wrapped to (-π, π]] and of ``branches``
     (8, 3) (shoulder, elbow, wrist signs); ``q6`` is joint 6's angle where the wrist is
-    singular. Returns ``(k, reason)``: the number of solutions and, when ``k == 0``, a code
-    of :data:`REASONS`. ``T`` must be a rigid transform (validated by the caller).
+    singular. Returns ``(k, reason, q6_adjusted)``: the number of solutions, when
+    ``k == 0`` a code of :data:`REASONS`, and whether some returned solution is on a
+    singular wrist with a θ6 other than the caller's (which left the wrist point out of
+    the elbow's reach; :func:`_free_wrist_angle`). ``T`` must be a rigid transform
+    (validated by the caller).
     """
     d1, a2, a3, d4, d5, d6 = params[0], params[1], params[2], params[3], params[4], params[5]
     Tc = np.empty((4, 4))
@@ -332,11 +335,12 @@ def ik_all_kernel(
     p5z = Tc[2, 3] - d6 * z6z
     r = math.hypot(p5x, p5y)
     if r <= abs(d4) * (1.0 - REACH_TOL) or r == 0.0:
-        return 0, 1
+        return 0, 1, False
     ratio = min(1.0, max(-1.0, d4 / r))
     phi = math.atan2(p5y, p5x)
     a1 = math.acos(ratio)
     k = 0
+    adjusted = False
     theta = np.empty(6)
     for ss in (1, -1):
         t1 = phi + 0.5 * math.pi + ss * a1
@@ -406,7 +410,10 @@ def ik_all_kernel(
                     branches[k, 1] = se
                     branches[k, 2] = sw
                     k += 1
-    return k, (0 if k > 0 else 2)
+                    # t6 is exactly q6 + δ6 on a singular wrist unless it was replaced
+                    if singular and t6 != q6 + delta[5]:
+                        adjusted = True
+    return k, (0 if k > 0 else 2), adjusted
 
 
 @njit(cache=True)

@@ -91,8 +91,14 @@ class Arm:
     ) -> NDArray[np.float64] | list[NDArray[np.float64]] | IKSolutions | list[IKSolutions]:
         """Every closed-form solution (k, 6), k <= 8, wrapped to (-π, π]; (0, 6) out of reach.
 
+        At a singular wrist (q5 = 0 or π) only q4 + q6 is determined and q6 takes the
+        caller's ``q6``, unless that value puts the wrist point out of the elbow's reach:
+        then the nearest q6 that reaches is used instead, and the solutions' q6 is not
+        the one asked for (``IKSolutions.q6_adjusted`` is True).
+
         ``with_reason=True`` returns an :class:`~cosim.robot.ik.IKSolutions` (with the
-        branch signs and the reason for an empty result); see :func:`cosim.robot.ik.ik_all`.
+        branch signs, the reason for an empty result and ``q6_adjusted``); see
+        :func:`cosim.robot.ik.ik_all`.
         """
         return _ik.ik_all(self.model, T, q6, with_reason=with_reason)  # type: ignore[call-overload]
 

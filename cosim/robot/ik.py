@@ -147,11 +147,16 @@ class IKSolutions:
         :func:`cosim.robot.kinematics.branch_signs`.
     reason
         ``""`` when ``k > 0``, otherwise why there is no solution.
+    q6_adjusted
+        True when the wrist is singular and the caller's ``q6`` put the wrist point out of
+        the elbow's reach, so that some solutions carry the nearest ``q6`` that does not
+        (their ``q[:, 5]`` differs from the ``q6`` asked for; :func:`ik_all`).
     """
 
     q: Array
     branches: NDArray[np.int64]
     reason: str
+    q6_adjusted: bool = False
 
     def __len__(self) -> int:
         return int(self.q.shape[0])
@@ -598,7 +603,7 @@ def _reach_hint(model: ArmModel, T: Array) -> str:
         return ""
     out = np.empty((8, 6))
     br = np.empty((8, 3), dtype=np.int64)
-    k, code = ik_all_kernel(g.params, g.base_inv, g.flange_inv, g.delta, T, 0.0, out, br)
+    k, code, _ = ik_all_kernel(g.params, g.base_inv, g.flange_inv, g.delta, T, 0.0, out, br)
     return f"closed form: {REASONS[code]}" if k == 0 else ""
 
 
@@ -624,7 +629,9 @@ def ik_all(
     q6
         Joint 6's angle [rad] where the wrist is singular (``sin θ5 = 0``: q6 is free
         and q2, q3, q4 follow it). If this value leaves the wrist point out of the
-        elbow's reach, the nearest q6 that does not is used (:mod:`cosim.robot._ik_ur`).
+        elbow's reach, it is replaced by the nearest q6 that does not (the wrist point
+        mid-annulus; :mod:`cosim.robot._ik_ur`) and ``IKSolutions.q6_adjusted`` says so:
+        the returned ``q[:, 5]`` is then not the caller's value.
     with_reason
         Return :class:`IKSolutions` (solutions, branch signs, the reason when there is
         none) instead of the bare array.
@@ -657,8 +664,9 @@ def ik_all(
     br = np.empty((Tb.shape[0], 8, 3), dtype=np.int64)
     counts = np.empty(Tb.shape[0], dtype=np.int64)
     reasons = np.empty(Tb.shape[0], dtype=np.int64)
+    adjusted = np.empty(Tb.shape[0], dtype=np.bool_)
     bad, code, value = _ik_all_batch(g.params, g.base_inv, g.flange_inv, g.delta, Tb, q6, out,
-                                     br, counts, reasons)  # fmt: skip
+                                     br, counts, reasons, adjusted)  # fmt: skip
     if bad >= 0:
         raise _transform_error("T" if single else f"T[{bad}]", code, value)
     if with_reason:
@@ -667,6 +675,7 @@ def ik_all(
                 out[i, : counts[i]],
                 br[i, : counts[i]],
                 "" if counts[i] else REASONS[int(reasons[i])],
+                bool(adjusted[i]),
             )
             for i in range(Tb.shape[0])
         ]
@@ -690,7 +699,7 @@ def _ik_all_one(
     code, value = transform_status(T)
     if code:
         return code, value, 0
-    k, _ = ik_all_kernel(params, base_inv, flange_inv, delta, T, q6, out, branches)
+    k, _, _ = ik_all_kernel(params, base_inv, flange_inv, delta, T, q6, out, branches)
     return 0, 0.0, k
 
 
@@ -706,15 +715,18 @@ def _ik_all_batch(
     branches: NDArray[np.int64],
     counts: NDArray[np.int64],
     reasons: NDArray[np.int64],
+    adjusted: NDArray[np.bool_],
 ) -> tuple[int, int, float]:
-    """:func:`ik_all_kernel` over ``T`` (N, 4, 4); returns (first bad index or -1, its
+    """:func:`ik_all_kernel` over ``T`` (N, 4, 4) into ``out``, ``branches``, ``counts``,
+    ``reasons`` and ``adjusted`` (q6 replaced); returns (first bad index or -1, its
     :func:`transform_status` code, value)."""
     for i in range(T.shape[0]):
         code, value = transform_status(T[i])
         if code:
             return i, code, value
-        counts[i], reasons[i] = ik_all_kernel(params, base_inv, flange_inv, delta, T[i], q6,
-                                              out[i], branches[i])  # fmt: skip
+        counts[i], reasons[i], adjusted[i] = ik_all_kernel(
+            params, base_inv, flange_inv, delta, T[i], q6, out[i], branches[i]
+        )
     return -1, 0, 0.0
 
 

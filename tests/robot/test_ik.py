@@ -222,6 +222,27 @@ def test_wrist_singular_family_on_random_configurations(arm: Arm) -> None:
         assert np.any(np.all(_wrapdiff(arm.ik_all(Tk, q6=q[5]), q) < 1e-9, axis=1))
 
 
+def test_ik_solutions_flag_a_replaced_q6(arm: Arm) -> None:
+    """q6_adjusted is True exactly when some solution sits on a singular wrist with a q6
+    other than the one asked for; never for a regular pose or the generating q6."""
+    Q = _random_q(200, 29)
+    Q[:, 4] = 0.0
+    T = _fk_ref(arm.model, Q)
+    res = arm.ik_all(T, q6=0.0, with_reason=True)
+    flags = []
+    for r in res:
+        singular = np.abs(np.sin(r.q[:, 4])) < 1e-12
+        other = singular & (_wrapdiff(r.q[:, 5], np.zeros(len(r))) > 0.0)
+        assert r.q6_adjusted == bool(other.any())
+        flags.append(r.q6_adjusted)
+    assert 0 < sum(flags) < len(flags)  # about 1 in 10 poses needs another q6
+    k = flags.index(True)
+    assert not arm.ik_all(T[k], q6=Q[k, 5], with_reason=True).q6_adjusted
+    generic = arm.ik_all(arm.fk([0.3, -1.1, 1.3, -0.7, 0.9, 0.4]), q6=2.0, with_reason=True)
+    assert len(generic) == 8
+    assert not generic.q6_adjusted
+
+
 def test_unreachable_pose_gives_empty_result_with_reason(arm: Arm) -> None:
     far = np.eye(4)
     far[:3, 3] = [1.5, 0.0, 0.2]
