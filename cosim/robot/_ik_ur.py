@@ -54,6 +54,7 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -64,6 +65,9 @@ from cosim.robot._transforms import rigid_inverse, rot_x, rot_z, translation
 from cosim.robot._validate import as_model
 from cosim.robot.kinematics import chain_arrays, fk_kernel
 from cosim.robot.model import ArmModel
+
+if TYPE_CHECKING:
+    from cosim.robot.arm import Arm
 
 Array = NDArray[np.float64]
 
@@ -160,7 +164,7 @@ def _decompose(M: Array, want: int) -> tuple[float, float, float, float, float, 
     return beta, float(d), float(a), alpha, gamma, float(e)
 
 
-def ur_geometry(model: ArmModel) -> URGeometry:
+def ur_geometry(model: ArmModel | Arm) -> URGeometry:
     """Derive the Hawkins parameters of ``model`` (cached per model).
 
     Raises

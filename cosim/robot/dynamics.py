@@ -67,7 +67,7 @@ import math
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import types as _nt
@@ -85,6 +85,9 @@ from cosim.robot._dyn_kernels import (
 )
 from cosim.robot._validate import as_model, floats, integer, not_finite, real
 from cosim.robot.model import ArmModel
+
+if TYPE_CHECKING:
+    from cosim.robot.arm import Arm
 
 Array = NDArray[np.float64]
 
@@ -155,7 +158,7 @@ class KernelParams(NamedTuple):
     pack: Array
 
 
-def merge_payload(model: ArmModel) -> tuple[Array, Array, Array]:
+def merge_payload(model: ArmModel | Arm) -> tuple[Array, Array, Array]:
     """Link masses, COMs and inertias with the payload merged into the last link.
 
     Returns
@@ -242,7 +245,7 @@ def _entry(model: ArmModel) -> tuple[Array, Array, int, KernelParams, KernelPara
     return e
 
 
-def kernel_params(model: ArmModel, *, motors: bool = True) -> KernelParams:
+def kernel_params(model: ArmModel | Arm, *, motors: bool = True) -> KernelParams:
     """The kernel arrays of ``model`` (cached per model, read-only: every call on the model
     shares them).
 
@@ -348,7 +351,7 @@ _FD_NAMES = ("q", "qd", "tau")
 
 
 def inverse_dynamics(
-    model: ArmModel,
+    model: ArmModel | Arm,
     q: ArrayLike,
     qd: ArrayLike,
     qdd: ArrayLike,
@@ -390,7 +393,7 @@ def inverse_dynamics(
 
 
 def nonlinear_effects(
-    model: ArmModel,
+    model: ArmModel | Arm,
     q: ArrayLike,
     qd: ArrayLike,
     *,
@@ -403,7 +406,9 @@ def nonlinear_effects(
     return inverse_dynamics(model, q, qd, np.zeros(q.shape), gravity=gravity, motors=motors)
 
 
-def gravity_torque(model: ArmModel, q: ArrayLike, *, gravity: ArrayLike | None = None) -> Array:
+def gravity_torque(
+    model: ArmModel | Arm, q: ArrayLike, *, gravity: ArrayLike | None = None
+) -> Array:
     """Gravity torque ``g(q) = ∂V/∂q`` [N m], ``V = −Σ m_i gᵀ c_i(q)``; the shape of ``q``."""
     e = _ENTRIES.get(id(model)) or _entry(model)
     (q,) = _args(e[2], ("q",), (q,))
@@ -411,7 +416,7 @@ def gravity_torque(model: ArmModel, q: ArrayLike, *, gravity: ArrayLike | None =
     return inverse_dynamics(model, q, z, z, gravity=gravity, motors=False)
 
 
-def mass_matrix(model: ArmModel, q: ArrayLike, *, motors: bool = True) -> Array:
+def mass_matrix(model: ArmModel | Arm, q: ArrayLike, *, motors: bool = True) -> Array:
     """Joint-space mass matrix ``M(q)`` [kg m²] by the composite-rigid-body algorithm.
 
     Parameters
@@ -439,7 +444,7 @@ def mass_matrix(model: ArmModel, q: ArrayLike, *, motors: bool = True) -> Array:
     return _batched(_k.mass_matrix_batch, e[0] if motors else e[1], [qa], (), (n, n), ("q",))
 
 
-def coriolis_matrix(model: ArmModel, q: ArrayLike, qd: ArrayLike) -> Array:
+def coriolis_matrix(model: ArmModel | Arm, q: ArrayLike, qd: ArrayLike) -> Array:
     """Coriolis/centrifugal matrix ``C(q, q̇)`` [kg m²/s]: the Christoffel-symbol matrix,
     with ``C q̇`` the velocity-product torque and ``Ṁ − 2C`` skew-symmetric (formula:
     :func:`coriolis_kernel`); (n, n) or (..., n, n). The armature does not enter ``C``.
@@ -451,7 +456,7 @@ def coriolis_matrix(model: ArmModel, q: ArrayLike, qd: ArrayLike) -> Array:
 
 
 def forward_dynamics(
-    model: ArmModel,
+    model: ArmModel | Arm,
     q: ArrayLike,
     qd: ArrayLike,
     tau: ArrayLike,
@@ -491,7 +496,7 @@ class Energy(NamedTuple):
 
 
 def energy(
-    model: ArmModel,
+    model: ArmModel | Arm,
     q: ArrayLike,
     qd: ArrayLike,
     *,
@@ -520,7 +525,7 @@ def energy(
     return Energy(out[..., 0], out[..., 1])
 
 
-def friction_torque(model: ArmModel, qd: ArrayLike) -> Array:
+def friction_torque(model: ArmModel | Arm, qd: ArrayLike) -> Array:
     """Joint friction ``τ_f = b ⊙ q̇ + τc ⊙ tanh(q̇ / w)`` [N m]; the shape of ``qd``."""
     e = _ENTRIES.get(id(model)) or _entry(model)
     arrays = _args(e[2], ("qd",), (qd,))
@@ -528,7 +533,7 @@ def friction_torque(model: ArmModel, qd: ArrayLike) -> Array:
 
 
 def integrate_rk4(
-    model: ArmModel,
+    model: ArmModel | Arm,
     q0: ArrayLike,
     qd0: ArrayLike,
     tau: ArrayLike,
@@ -619,7 +624,7 @@ class TorqueCheck:
         )
 
 
-def check_torque_limits(model: ArmModel, tau: ArrayLike) -> TorqueCheck:
+def check_torque_limits(model: ArmModel | Arm, tau: ArrayLike) -> TorqueCheck:
     """Compare joint torques (n,) or (..., n) with the model's ``tau_max``."""
     model = as_model(model)
     t = _arg(tau, model.n, "tau")

@@ -71,6 +71,7 @@ from cosim.robot.kinematics import chain_arrays, jacobian_into, rotation_parts
 from cosim.robot.model import ArmModel
 
 if TYPE_CHECKING:
+    from cosim.robot.arm import Arm
     from cosim.robot.selection import IKSelection
 
 Array = NDArray[np.float64]
@@ -478,7 +479,7 @@ def _context(model: ArmModel) -> _Context:
     return ctx
 
 
-def restart_configurations(model: ArmModel, restarts: int, seed: int) -> Array:
+def restart_configurations(model: ArmModel | Arm, restarts: int, seed: int) -> Array:
     """The ``(restarts, n)`` restart seeds of :func:`ik`: uniform within the joint limits
     clipped to ±π, drawn by ``np.random.default_rng(seed)``.
 
@@ -502,7 +503,7 @@ def restart_configurations(model: ArmModel, restarts: int, seed: int) -> Array:
 
 
 def ik(
-    model: ArmModel,
+    model: ArmModel | Arm,
     T: object,
     q0: object,
     *,
@@ -609,14 +610,14 @@ def _reach_hint(model: ArmModel, T: Array) -> str:
 
 @overload
 def ik_all(
-    model: ArmModel, T: object, q6: float = ..., *, with_reason: Literal[False] = ...
+    model: ArmModel | Arm, T: object, q6: float = ..., *, with_reason: Literal[False] = ...
 ) -> Array | list[Array]: ...
 @overload
 def ik_all(
-    model: ArmModel, T: object, q6: float = ..., *, with_reason: Literal[True]
+    model: ArmModel | Arm, T: object, q6: float = ..., *, with_reason: Literal[True]
 ) -> IKSolutions | list[IKSolutions]: ...
 def ik_all(
-    model: ArmModel, T: object, q6: float = 0.0, *, with_reason: bool = False
+    model: ArmModel | Arm, T: object, q6: float = 0.0, *, with_reason: bool = False
 ) -> Array | list[Array] | IKSolutions | list[IKSolutions]:
     """Every closed-form IK solution of a UR-type arm (formulas: :mod:`cosim.robot._ik_ur`).
 
@@ -730,7 +731,9 @@ def _ik_all_batch(
     return -1, 0, 0.0
 
 
-def nearest_equivalents(model: ArmModel, candidates: Array, q_now: Array) -> tuple[Array, Array]:
+def nearest_equivalents(
+    model: ArmModel | Arm, candidates: Array, q_now: Array
+) -> tuple[Array, Array]:
     """Move every joint of every candidate to its 2π-equivalent nearest ``q_now`` within the
     joint limits.
 
@@ -752,7 +755,7 @@ def nearest_equivalents(model: ArmModel, candidates: Array, q_now: Array) -> tup
 
 
 def ik_best(
-    model: ArmModel,
+    model: ArmModel | Arm,
     T: object,
     q_now: object,
     criterion: str = "travel",

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -33,6 +34,9 @@ from cosim.robot._linalg import cholesky_factor, lu_factor
 from cosim.robot._transforms import rot_z
 from cosim.robot._validate import as_model, floats, not_finite
 from cosim.robot.model import ArmModel
+
+if TYPE_CHECKING:
+    from cosim.robot.arm import Arm
 
 Array = NDArray[np.float64]
 
@@ -59,7 +63,7 @@ __all__ = [
 _CHAINS: weakref.WeakKeyDictionary[ArmModel, Array] = weakref.WeakKeyDictionary()
 
 
-def chain_arrays(model: ArmModel) -> Array:
+def chain_arrays(model: ArmModel | Arm) -> Array:
     """The model's chain as one read-only ``(n, 2, 4, 4)`` array for the kernels.
 
     ``chain[i, 0] = joint_pre[i] @ Rz(theta_offset[i])`` and ``chain[i, 1] =
@@ -295,7 +299,7 @@ def _as_q(model: ArmModel, q: object, name: str = "q") -> Array:
     raise InputError(f"{name}: expected shape ({n},) or (N, {n}), got {q.shape}")
 
 
-def fk(model: ArmModel, q: object) -> Array:
+def fk(model: ArmModel | Arm, q: object) -> Array:
     """Base->flange pose.
 
     Parameters
@@ -334,7 +338,7 @@ def fk(model: ArmModel, q: object) -> Array:
     return out
 
 
-def frames(model: ArmModel, q: object) -> Array:
+def frames(model: ArmModel | Arm, q: object) -> Array:
     """Every frame of the chain, for drawing the arm.
 
     Returns ``(n + 1, 4, 4)``: the base frame (identity) then ``T_link[0..n-1]`` (the last
@@ -351,7 +355,7 @@ def frames(model: ArmModel, q: object) -> Array:
     return out[0] if q.ndim == 1 else out
 
 
-def jacobian(model: ArmModel, q: object) -> Array:
+def jacobian(model: ArmModel | Arm, q: object) -> Array:
     """Geometric Jacobian of the flange, base-frame axes, rows ``[v; ω]`` (analytic).
 
     ``[v; ω] = J(q) qd`` with ``v`` the velocity of the flange origin and ``ω`` the
@@ -369,7 +373,7 @@ def jacobian(model: ArmModel, q: object) -> Array:
     return out[0] if q.ndim == 1 else out
 
 
-def manipulability(model: ArmModel, q: object) -> float | Array:
+def manipulability(model: ArmModel | Arm, q: object) -> float | Array:
     """Yoshikawa's manipulability of the geometric Jacobian ``J`` (6, n) at ``q``.
 
     ``w = sqrt(det(J Jᵀ))`` for ``n >= 6`` (``|det J|`` for ``n = 6``) and
@@ -516,7 +520,7 @@ def rotation_error(R_a: object, R_b: object) -> float | Array:
     return out
 
 
-def branch_signs(model: ArmModel, q: object) -> NDArray[np.int64]:
+def branch_signs(model: ArmModel | Arm, q: object) -> NDArray[np.int64]:
     """IK branch labels (shoulder, elbow, wrist), each +1 or -1, of a UR-type arm.
 
     They are the labels of :func:`cosim.robot.ik.ik_all`: the solution of branch

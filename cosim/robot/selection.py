@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,6 +52,9 @@ from cosim.robot import ik as _ik
 from cosim.robot._validate import as_model, real
 from cosim.robot.model import ArmModel
 from cosim.robot.trajectory import quintic
+
+if TYPE_CHECKING:
+    from cosim.robot.arm import Arm
 
 Array = NDArray[np.float64]
 
@@ -115,14 +119,14 @@ class IKSelection:
         return "\n".join(lines)
 
 
-def move_duration(model: ArmModel, q0: ArrayLike, qf: ArrayLike) -> float:
+def move_duration(model: ArmModel | Arm, q0: ArrayLike, qf: ArrayLike) -> float:
     """The duration rule of the module docstring [s] (0 for ``qf == q0``)."""
     model = as_model(model)
     return float(quintic(q0, qf, duration=None, limits=model).duration)
 
 
 def evaluate_candidates(
-    model: ArmModel,
+    model: ArmModel | Arm,
     q_now: ArrayLike,
     candidates: ArrayLike,
     *,
@@ -181,7 +185,7 @@ def evaluate_candidates(
 
 
 def select(
-    model: ArmModel,
+    model: ArmModel | Arm,
     T: object,
     q_now: object,
     criterion: str = "energy",
