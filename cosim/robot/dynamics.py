@@ -191,8 +191,8 @@ def merge_payload(model: ArmModel | Arm) -> tuple[Array, Array, Array]:
     return mass, com, inertia
 
 
-def _build(model: ArmModel, motors: bool) -> tuple[KernelParams, Array]:
-    """The kernel parameters (read-only) and the writable pack they view."""
+def _build(model: ArmModel, motors: bool) -> Array:
+    """The flat parameter pack of ``model`` (layout: :func:`cosim.robot._dyn_kernels.unpack`)."""
     n = model.n
     mass, com, inertia = merge_payload(model)
     if motors:
@@ -215,30 +215,23 @@ def _build(model: ArmModel, motors: bool) -> tuple[KernelParams, Array]:
     )
     pack = np.concatenate([np.ascontiguousarray(x, dtype=np.float64).ravel() for x in parts])
     assert pack.shape == (_k.PACK_WIDTH * n,)
-    # The named arrays are views into the pack (one copy only), read-only because every call
-    # on this model shares them. The pack itself stays writable for the packed kernels (numba
-    # dispatches read-only arrays ~0.1 µs slower); KernelParams.pack is a read-only view of
-    # it and nothing else hands it out.
-    views = (*_k.unpack(pack, n), pack.view())
-    for a in views:
-        a.setflags(write=False)
-    return KernelParams(*views), pack
+    return pack
 
 
-# model id -> (pack with motors, pack without, n, params with, params without). Keyed by
-# id() rather than a WeakKeyDictionary (3x faster to look up); weakref.finalize drops the
-# entry when the model dies, so an id is never reused while its entry exists.
-_ENTRIES: dict[int, tuple[Array, Array, int, KernelParams, KernelParams]] = {}
+# model id -> (pack with motors, pack without, n). Keyed by id() rather than a
+# WeakKeyDictionary (3x faster to look up); weakref.finalize drops the entry when the model
+# dies, so an id is never reused while its entry exists. The packs never leave this module
+# (kernel_params hands out copies), so nothing can change a model's dynamics through them.
+_ENTRIES: dict[int, tuple[Array, Array, int]] = {}
 
 
-def _entry(model: ArmModel) -> tuple[Array, Array, int, KernelParams, KernelParams]:
+def _entry(model: ArmModel) -> tuple[Array, Array, int]:
     e = _ENTRIES.get(id(model))
     if e is None:
         m = as_model(model)
         if m is not model:  # an Arm: the entry of its model
             return _entry(m)
-        (full, full_pack), (rigid, rigid_pack) = _build(model, True), _build(model, False)
-        e = (full_pack, rigid_pack, model.n, full, rigid)
+        e = (_build(model, True), _build(model, False), model.n)
         _prepare_fast_path()
         _ENTRIES[id(model)] = e
         weakref.finalize(model, _ENTRIES.pop, id(model), None)
@@ -246,13 +239,20 @@ def _entry(model: ArmModel) -> tuple[Array, Array, int, KernelParams, KernelPara
 
 
 def kernel_params(model: ArmModel | Arm, *, motors: bool = True) -> KernelParams:
-    """The kernel arrays of ``model`` (cached per model, read-only: every call on the model
-    shares them).
+    """The kernel arrays of ``model``: a fresh copy per call (the named arrays are views
+    into its ``pack``), so writing them cannot change the model's dynamics.
 
-    ``motors=False`` gives zero armature and friction.
+    ``motors=False`` gives zero armature and friction. Call it once, outside the loop
+    that uses the arrays (it copies ``50 n`` values).
+
+    Why copies and not read-only views of the shared pack: numba types a read-only array
+    differently, so a compiled loop calling the kernels with read-only arrays compiles a
+    second specialisation of every dynamics loop (measured: +24 s CPU on a cold cache for
+    ID, FD and M), and read-only arrays are dispatched ~0.1 µs slower per call.
     """
     e = _entry(model)
-    return e[3] if motors else e[4]
+    pack = (e[0] if motors else e[1]).copy()
+    return KernelParams(*_k.unpack(pack, e[2]), pack)
 
 
 # ----------------------------------------------------------------------- validation

@@ -455,19 +455,26 @@ def test_integrate_rk4_reports_a_non_finite_stage_as_divergence() -> None:
             dyn.integrate_rk4(model, *args, 1e-3, 1)
 
 
-def test_kernel_params_are_read_only() -> None:
-    """Before: writable views into the packed parameters every later call shares, so one
-    stray write changed the dynamics of the model for good."""
+def test_writing_kernel_params_cannot_change_the_model() -> None:
+    """Before: kernel_params returned writable views into the packed parameters that every
+    later call shares, so one stray write changed the model's dynamics for good. Now each
+    call returns its own copy (its named arrays viewing its own pack)."""
     model = load_arm_model("ur5e_motors")
     q, qd, qdd = np.array([0.3, -1.1, 1.3, -0.7, 0.9, 0.4]), np.full(6, 0.2), np.ones(6)
     tau = dyn.inverse_dynamics(model, q, qd, qdd)
+    M = dyn.mass_matrix(model, q)
     for motors in (True, False):
         P = dyn.kernel_params(model, motors=motors)
-        for name, a in P._asdict().items():
-            assert not a.flags.writeable, name
-            with pytest.raises(ValueError, match="read-only"):
-                a.reshape(-1)[0] = 1e3
+        assert np.shares_memory(P.mass, P.pack)
+        for a in P:
+            a.reshape(-1)[:] = 1e3
+        assert np.all(P.pack == 1e3)
+        fresh = dyn.kernel_params(model, motors=motors)
+        assert not np.shares_memory(fresh.pack, P.pack)
+        assert fresh.mass[0] == model.mass[0]
     np.testing.assert_array_equal(dyn.inverse_dynamics(model, q, qd, qdd), tau)
+    np.testing.assert_array_equal(dyn.mass_matrix(model, q), M)
+    np.testing.assert_array_equal(dyn.inverse_dynamics(model, q[None], qd[None], qdd[None])[0], tau)
 
 
 def test_kernels_are_callable_from_numba_compiled_code() -> None:
