@@ -172,7 +172,8 @@ def ur_geometry(model: ArmModel | Arm) -> URGeometry:
     ConfigError
         The chain is not UR-type (naming the reason, the file and key ``dh``).
     """
-    model = as_model(model)
+    if type(model) is not ArmModel:
+        model = as_model(model)
     g = _GEOMETRIES.get(model)
     if g is None:
         g = _derive(model)

@@ -487,7 +487,14 @@ def restart_configurations(model: ArmModel | Arm, restarts: int, seed: int) -> A
     cached (read-only).
     """
     model = as_model(model)
-    cache = _context(model).starts
+    n, s = integer(restarts, "restarts"), integer(seed, "seed")
+    if n < 0 or s < 0:
+        raise InputError(f"restarts, seed: must be >= 0, got {n}, {s}")
+    return _restart_draw(model, _context(model), n, s)
+
+
+def _restart_draw(model: ArmModel, ctx: _Context, restarts: int, seed: int) -> Array:
+    cache = ctx.starts
     key = (restarts, seed)
     starts = cache.get(key)
     if starts is None:
@@ -555,25 +562,35 @@ def ik(
         ``T`` not a finite rigid 4x4 transform, ``q0`` of the wrong shape, not finite or
         outside the limits, or invalid options.
     """
-    model = as_model(model)
+    if type(model) is not ArmModel:  # the per-call cost: skip the call when it is
+        model = as_model(model)
     Tt = np.ascontiguousarray(floats(T, "T"))
     if Tt.shape != (4, 4):
         raise InputError(f"T: expected a 4x4 transform, got shape {Tt.shape}")
     q0a = np.ascontiguousarray(floats(q0, "q0"))
     if q0a.shape != (model.n,):
         raise InputError(f"q0: expected shape ({model.n},), got {q0a.shape}")
-    tol_p, tol_o = real(tol_position, "tol_position"), real(tol_orientation, "tol_orientation")
-    w, floor = real(orientation_weight, "orientation_weight"), real(damping_floor, "damping_floor")
-    step = real(max_step, "max_step")
-    iters_max, n_restarts = integer(max_iterations, "max_iterations"), integer(restarts, "restarts")
+    tol_p, tol_o, w, floor, step = (
+        tol_position, tol_orientation, orientation_weight, damping_floor, max_step
+    )  # fmt: skip
+    iters_max, n_restarts, seed_ = max_iterations, restarts, seed
+    # the per-call cost: the type checks only when the options are not plain floats/ints
+    if not (type(tol_p) is float and type(tol_o) is float and type(w) is float
+            and type(floor) is float and type(step) is float):  # fmt: skip
+        tol_p, tol_o = real(tol_p, "tol_position"), real(tol_o, "tol_orientation")
+        w, floor = real(w, "orientation_weight"), real(floor, "damping_floor")
+        step = real(step, "max_step")
+    if not (type(iters_max) is int and type(n_restarts) is int and type(seed_) is int):
+        iters_max = integer(iters_max, "max_iterations")
+        n_restarts, seed_ = integer(n_restarts, "restarts"), integer(seed_, "seed")
     if not (tol_p > 0 and tol_o > 0 and iters_max >= 1 and n_restarts >= 0 and w > 0
-            and floor >= 0 and step > 0 and integer(seed, "seed") >= 0):  # fmt: skip
+            and floor >= 0 and step > 0 and seed_ >= 0):  # fmt: skip
         raise InputError(
             "ik options: tolerances, orientation_weight and max_step must be > 0, "
             "max_iterations >= 1, restarts, seed and damping_floor >= 0"
         )
     ctx = _context(model)
-    starts = restart_configurations(model, n_restarts, int(seed))
+    starts = _restart_draw(model, ctx, n_restarts, seed_)
     q = np.empty(model.n)
     code, j, value, status, iters, attempts, pe, oe, hist = dls_kernel(
         ctx.chain, ctx.limits, Tt, q0a, starts, tol_p, tol_o, iters_max, w, floor, step, q,
@@ -645,13 +662,15 @@ def ik_all(
         reach (``with_reason=True`` says why). A batch gives a list of N such results.
         Solutions may lie outside the joint limits (see :func:`ik_best`).
     """
-    model = as_model(model)
+    if type(model) is not ArmModel:  # the per-call cost: skip the call when it is
+        model = as_model(model)
     g = ur_geometry(model)
     Ts = np.ascontiguousarray(floats(T, "T"))
     single = Ts.shape == (4, 4)
     if not single and not (Ts.ndim == 3 and Ts.shape[1:] == (4, 4)):
         raise InputError(f"T: expected shape (4, 4) or (N, 4, 4), got {Ts.shape}")
-    q6 = finite_real(q6, "q6")
+    if not (type(q6) is float and math.isfinite(q6)):
+        q6 = finite_real(q6, "q6")
     if single and not with_reason:  # the per-call fast path
         one = np.empty((8, 6))
         br1 = np.empty((8, 3), dtype=np.int64)
