@@ -231,6 +231,10 @@ def test_scalar_options_are_typed(arm: Arm) -> None:
         ikmod.ik(m, T, Q0, restarts=2.5)  # type: ignore[arg-type]
     with pytest.raises(InputError, match=r"^dt: must be a real number, got True$"):
         dyn.integrate_rk4(m, Q, np.zeros(6), np.zeros(6), True, 1)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"^restarts, seed: must be >= 0, got -1, 0$"):
+        ikmod.restart_configurations(m, -1, 0)
+    with pytest.raises(InputError, match=r"^seed: must be an integer, got 0.5$"):
+        ikmod.ik(m, T, Q0, seed=0.5)  # type: ignore[arg-type]
     with pytest.raises(InputError, match=r"^duration: must be a real number, got '2'$"):
         selection.evaluate_candidates(m, Q0, Q, duration="2")  # type: ignore[arg-type]
 
