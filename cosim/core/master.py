@@ -266,8 +266,7 @@ def _recording(diagram: Diagram, plan: Plan, record: list[str] | None) -> Record
             assert port.width is not None
             if end.hi is not None and end.hi > port.width:
                 raise DiagramError(
-                    f"{where}record: '{ref}' is out of range ('{port.path}' has width "
-                    f"{port.width})"
+                    f"{where}record: '{ref}' is out of range ('{port.path}' has width {port.width})"
                 )
             # a channel selection records its whole port (signals are whole ports)
             if all(p is not port for p in ports):
@@ -317,8 +316,9 @@ class _Run:
                 raise
             except Exception as exc:
                 raise SimulationError(
-                    self._at(0, f"block '{block.name}' raised {type(exc).__name__} in "
-                             f"initialize: {exc}")
+                    self._at(
+                        0, f"block '{block.name}' raised {type(exc).__name__} in initialize: {exc}"
+                    )
                 ) from exc
 
     def stop(self) -> SimulationError | None:

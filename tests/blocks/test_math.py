@@ -64,9 +64,7 @@ def test_division_by_zero_stops_the_run_naming_the_block(engine: str) -> None:
     d.connect("one.y -> p.u1").connect("r.y -> p.u2")
     with pytest.raises(SimulationError) as info:
         simulate(d, 1.0, 0.25, engine=engine)
-    assert str(info.value) == (
-        "block 'p' output 'y' is inf at tick 2 (t = 0.5 s); 2 samples kept"
-    )
+    assert str(info.value) == ("block 'p' output 'y' is inf at tick 2 (t = 0.5 s); 2 samples kept")
     result = info.value.result
     assert not result.complete
     assert np.array_equal(result["p.y"][:, 0], [-2.0, -4.0])
