@@ -9,10 +9,11 @@ Part 1 — a 6-joint rest-to-rest quintic sampled at 10,000 times (q, qd, qdd, e
 results dropped, so the allocator reuses the memory), the same keeping every result
 (each call then touches 1.4 MB of fresh pages: the page-fault cost of this machine),
 ``sample(t, out=...)`` and the raw ``pp_eval`` kernel into preallocated outputs, and
-per sample ``pp_eval_one``
-from a compiled loop (what the planner block does every tick); against scipy's ``PPoly``
-(three calls: position and two derivatives), a plain vectorised numpy closed form, and
-roboticstoolbox ``jtraj`` at 100 and 10,000 steps.
+per sample ``pp_eval_one`` from a compiled loop (what the planner block does every
+tick); a floor (a compiled loop that only stores the same three outputs: what this
+machine's memory allows); against scipy's ``PPoly`` (three calls: position and two
+derivatives), a plain vectorised numpy closed form, and roboticstoolbox ``jtraj`` at 100
+and 10,000 steps.
 
 Part 2 — a Cartesian straight line of 1,000 samples *including IK* on the UR5e
 (``cartesian_line``: slerp, quintic time law, warm-started DLS per sample, branch checks,
@@ -60,6 +61,18 @@ def _tick_loop(
         pp_eval_one(breaks, coefs, t[k], q, qd, qdd)
         acc += q[0]
     return acc
+
+
+@njit(cache=True)
+def _store_floor(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
+    """The hardware floor of sampling: the same 3 x (m, 6) stores, no arithmetic to speak
+    of. On a machine with slow memory this alone can exceed the 0.2 ms target."""
+    for i in range(t.shape[0]):
+        x = t[i]
+        for j in range(q.shape[1]):
+            q[i, j] = x
+            qd[i, j] = x
+            qdd[i, j] = x
 
 
 def _numpy_closed_form(t: np.ndarray, T: float) -> tuple[np.ndarray, ...]:
@@ -110,6 +123,9 @@ def part1(rows: list[list[str]]) -> float:
             lambda: _tick_loop(traj.breaks, traj.coefs, t, one[0], one[1], one[2]),
             repeats=300,
             warmup=5,
+        ),
+        "floor: numba loop storing the same 3 x (10,000, 6) outputs": measure(
+            lambda: _store_floor(t, out[0], out[1], out[2]), repeats=300, warmup=5
         ),
         "scipy PPoly (q, qd, qdd)": measure(
             discard(lambda: (ref(t), dref(t), ddref(t))), repeats=100, warmup=2
