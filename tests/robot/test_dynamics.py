@@ -127,8 +127,7 @@ def test_oracle_reproduces_golden_dynamics(case: str) -> None:
 @pytest.mark.parametrize("case", ["ur5e", "ur5e_mdh_payload", "ur5e_motors_payload"])
 def test_live_pinocchio_on_fresh_states(case: str) -> None:
     """Fresh seeded states (not those of the golden file), motors off and on."""
-    import pinocchio
-
+    pinocchio = pytest.importorskip("pinocchio")
     oracle = _oracle()
     base = _maker().case_model(case)
     rng = np.random.default_rng(77)
@@ -154,8 +153,7 @@ def test_live_pinocchio_on_fresh_states(case: str) -> None:
 def test_pinocchio_armature_enters_rnea_crba_aba_as_the_diagonal_rotor_term() -> None:
     """How pinocchio uses ``armature`` (the oracle sets it to N² Jm): rnea adds Ia ⊙ q̈,
     crba adds diag(Ia), aba solves with that M — the same model as ours."""
-    import pinocchio
-
+    pinocchio = pytest.importorskip("pinocchio")
     oracle = _oracle()
     model = load_arm_model("ur5e_motors")
     Ia = model.gear_ratio**2 * model.rotor_inertia
