@@ -1,9 +1,14 @@
-"""The two numba primitives every chain algorithm (FK, Jacobian, RNEA, ...) is built from.
+"""The numba primitives every chain algorithm (FK, Jacobian, RNEA, ...) is built from.
 
 A joint's local transform is ``joint_pre @ Rz(theta) @ joint_post`` (see
-:mod:`cosim.robot.model`); a chain is the product of the local transforms. Both are
+:mod:`cosim.robot.model`); a chain is the product of the local transforms. All are
 written out on 4x4 rigid transforms (bottom row ``[0, 0, 0, 1]``, never read or
 multiplied) because numpy's ``@`` on 4x4 arrays costs more than the arithmetic.
+
+:func:`joint_local` and :func:`rigid_mul` build ``T_link[i]`` one joint at a time (frames,
+RNEA); :func:`rot_z_right` with :func:`rigid_mul` runs the product in the fused order
+``pre[0] Rz(q0) (post[0] pre[1]) Rz(q1) ... Rz(q[n-1]) post[n-1]`` with the constant
+links precomputed (FK, Jacobian: about half the arithmetic per joint).
 """
 
 from __future__ import annotations
@@ -60,3 +65,15 @@ def rigid_mul(A: Array, B: Array, out: Array) -> None:
     out[3, 1] = 0.0
     out[3, 2] = 0.0
     out[3, 3] = 1.0
+
+
+@njit(cache=True, fastmath=False)
+def rot_z_right(A: Array, theta: float) -> None:
+    """``A = A @ Rz(theta)`` in place: only the first two columns of ``A`` mix."""
+    c = np.cos(theta)
+    s = np.sin(theta)
+    for i in range(3):
+        a0 = A[i, 0]
+        a1 = A[i, 1]
+        A[i, 0] = c * a0 + s * a1
+        A[i, 1] = c * a1 - s * a0

@@ -9,7 +9,9 @@ canonical one of :mod:`cosim.robot.model`::
 
 built on the numba primitives of :mod:`cosim.robot._chain`. Since ``Rz`` commutes with
 ``Rz``, the offset is folded once into ``pre[i] = joint_pre[i] @ Rz(theta_offset[i])``;
-:func:`chain_arrays` returns that ``(n, 2, 4, 4)`` array (``[:, 0]`` pre, ``[:, 1]`` post),
+:func:`chain_arrays` returns that ``(n, 3, 4, 4)`` array (``[:, 0]`` pre, ``[:, 1]`` post,
+``[:, 2]`` the constant link ``post[i] @ pre[i+1]``, ``post[n-1]`` for the last joint, so
+FK and the Jacobian run the fused product ``pre[0] Rz(q0) link[0] Rz(q1) link[1] ...``),
 which is what the ``*_kernel`` functions take, so numba-compiled loops elsewhere can call
 them without Python overhead.
 
@@ -29,7 +31,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from cosim.errors import InputError
-from cosim.robot._chain import joint_local, rigid_mul
+from cosim.robot._chain import joint_local, rigid_mul, rot_z_right
 from cosim.robot._linalg import cholesky_factor, lu_factor
 from cosim.robot._transforms import rot_z
 from cosim.robot._validate import as_model, floats, not_finite
@@ -64,19 +66,25 @@ _CHAINS: weakref.WeakKeyDictionary[ArmModel, Array] = weakref.WeakKeyDictionary(
 
 
 def chain_arrays(model: ArmModel | Arm) -> Array:
-    """The model's chain as one read-only ``(n, 2, 4, 4)`` array for the kernels.
+    """The model's chain as one read-only ``(n, 3, 4, 4)`` array for the kernels.
 
     ``chain[i, 0] = joint_pre[i] @ Rz(theta_offset[i])`` and ``chain[i, 1] =
     joint_post[i]``, so that ``T_link[i] = T_link[i-1] @ chain[i, 0] @ Rz(q[i]) @
-    chain[i, 1]``. Computed once per model (the model is immutable) and cached.
+    chain[i, 1]``; ``chain[i, 2] = chain[i, 1] @ chain[i + 1, 0]`` (``chain[n-1, 1]`` for
+    the last joint), the constant between two joint rotations, so that the flange pose is
+    ``chain[0, 0] @ Rz(q[0]) @ chain[0, 2] @ Rz(q[1]) @ ... @ Rz(q[n-1]) @ chain[n-1, 2]``.
+    Computed once per model (the model is immutable) and cached.
     """
     model = as_model(model)
     chain = _CHAINS.get(model)
     if chain is None:
-        chain = np.empty((model.n, 2, 4, 4))
-        for i in range(model.n):
+        n = model.n
+        chain = np.empty((n, 3, 4, 4))
+        for i in range(n):
             chain[i, 0] = model.joint_pre[i] @ rot_z(model.theta_offset[i])
             chain[i, 1] = model.joint_post[i]
+        for i in range(n):
+            chain[i, 2] = chain[i, 1] @ chain[i + 1, 0] if i + 1 < n else chain[i, 1]
         chain.setflags(write=False)
         _CHAINS[model] = chain
     return chain
@@ -86,32 +94,28 @@ def chain_arrays(model: ArmModel | Arm) -> Array:
 
 
 @njit(cache=True)
-def _fk_into(chain: Array, q: Array, out: Array, local: Array, tmp: Array) -> bool:
-    """:func:`fk_kernel` with caller-provided 4x4 work buffers ``local`` and ``tmp``."""
+def _fk_into(chain: Array, q: Array, out: Array, tmp: Array) -> bool:
+    """:func:`fk_kernel` with a caller-provided 4x4 work buffer ``tmp``.
+
+    The fused product of :func:`chain_arrays`: per joint one in-place ``Rz`` on the
+    running product and one rigid product with the constant link.
+    """
     n = chain.shape[0]
     a, b = out, tmp  # ping-pong: the product alternates between the two buffers
+    for r in range(4):
+        for c in range(4):
+            a[r, c] = chain[0, 0, r, c] if n > 0 else (1.0 if r == c else 0.0)
     for i in range(n):
         qi = q[i]
         if not math.isfinite(qi):
             return False
-        if i == 0:
-            joint_local(chain[0, 0], qi, chain[0, 1], a)
-        else:
-            joint_local(chain[i, 0], qi, chain[i, 1], local)
-            rigid_mul(a, local, b)
-            a, b = b, a
-    if n % 2 == 0:  # the last product landed in tmp
-        for r in range(3):
-            for c in range(4):
-                out[r, c] = tmp[r, c]
-        out[3, 0] = 0.0
-        out[3, 1] = 0.0
-        out[3, 2] = 0.0
-        out[3, 3] = 1.0
-    if n == 0:
+        rot_z_right(a, qi)
+        rigid_mul(a, chain[i, 2], b)
+        a, b = b, a
+    if n % 2 == 1:  # the last product landed in tmp
         for r in range(4):
             for c in range(4):
-                out[r, c] = 1.0 if r == c else 0.0
+                out[r, c] = tmp[r, c]
     return True
 
 
@@ -119,9 +123,10 @@ def _fk_into(chain: Array, q: Array, out: Array, local: Array, tmp: Array) -> bo
 def fk_kernel(chain: Array, q: Array, out: Array) -> bool:
     """``out`` (4, 4) = base->flange pose at ``q`` (n,); ``False`` if ``q`` is not finite.
 
-    ``out = prod_i chain[i, 0] @ Rz(q[i]) @ chain[i, 1]``.
+    ``out = prod_i chain[i, 0] @ Rz(q[i]) @ chain[i, 1]``, evaluated in the fused order
+    of :func:`chain_arrays`.
     """
-    return _fk_into(chain, q, out, np.empty((4, 4)), np.empty((4, 4)))
+    return _fk_into(chain, q, out, np.empty((4, 4)))
 
 
 @njit(cache=True)
@@ -130,10 +135,9 @@ def fk_batch_kernel(chain: Array, q: Array, out: Array) -> int:
 
     Returns -1, or the index of the first row of ``q`` that is not finite.
     """
-    local = np.empty((4, 4))
     tmp = np.empty((4, 4))
     for k in range(q.shape[0]):
-        if not _fk_into(chain, q[k], out[k], local, tmp):
+        if not _fk_into(chain, q[k], out[k], tmp):
             return k
     return -1
 
@@ -174,28 +178,26 @@ def jacobian_kernel(chain: Array, q: Array, J: Array, T: Array) -> bool:
 
 @njit(cache=True)
 def jacobian_into(chain: Array, q: Array, J: Array, T: Array, W: Array, P: Array) -> bool:
-    """:func:`jacobian_kernel` with caller-provided scratch ``W`` (3, 4, 4) and ``P``
-    (2, n, 3) (as :func:`_fk_into` for FK), for the DLS loop that evaluates it at every
-    trial step."""
+    """:func:`jacobian_kernel` with caller-provided scratch ``W`` (3, 4, 4; ``W[0]``
+    unused) and ``P`` (2, n, 3) (as :func:`_fk_into` for FK), for the DLS loop that
+    evaluates it at every trial step."""
     n = chain.shape[0]
-    local = W[0]
-    a = W[1]  # T_link[i-1], ping-pong with b
+    a = W[1]  # T_link[i-1] @ pre[i] (the fused product of chain_arrays), ping-pong with b
     b = W[2]
     axis = P[0]
     point = P[1]
     for r in range(4):
         for c in range(4):
-            a[r, c] = 1.0 if r == c else 0.0
+            a[r, c] = chain[0, 0, r, c] if n > 0 else (1.0 if r == c else 0.0)
     for i in range(n):
         qi = q[i]
         if not math.isfinite(qi):
             return False
-        pre = chain[i, 0]
-        for r in range(3):
-            axis[i, r] = a[r, 0] * pre[0, 2] + a[r, 1] * pre[1, 2] + a[r, 2] * pre[2, 2]
-            point[i, r] = a[r, 0] * pre[0, 3] + a[r, 1] * pre[1, 3] + a[r, 2] * pre[2, 3] + a[r, 3]
-        joint_local(pre, qi, chain[i, 1], local)
-        rigid_mul(a, local, b)
+        for r in range(3):  # Rz(q[i]) moves neither the axis nor the origin
+            axis[i, r] = a[r, 2]
+            point[i, r] = a[r, 3]
+        rot_z_right(a, qi)
+        rigid_mul(a, chain[i, 2], b)
         a, b = b, a
     for r in range(4):
         for c in range(4):

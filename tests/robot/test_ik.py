@@ -476,12 +476,17 @@ def test_ik_damping_floor_sets_the_final_convergence_rate(arm: Arm) -> None:
 def test_ik_stalls_after_twelve_rejected_steps(arm: Arm) -> None:
     """Unreachable tolerances: the error goes down to round-off, then no step lowers it;
     the attempt stops after 12 rejections in a row (the documented rule; it used to take
-    a 13th), each one a repeated history row."""
+    a 13th), each one a repeated history row. (A target can also be met with an error of
+    exactly 0, which meets any tolerance: those draws are checked and skipped.)"""
     assert ikmod.MAX_REJECTIONS == 12
     rng = np.random.default_rng(28)
-    for q in rng.uniform(-2, 2, (5, 6)):
+    stalled = 0
+    for q in rng.uniform(-2, 2, (20, 6)):
         r = arm.ik(arm.fk(q), q + 0.1, restarts=0, tol_position=1e-30, tol_orientation=1e-30)
-        assert not r.success
+        if r.success:
+            assert r.position_error == 0.0 and r.orientation_error == 0.0
+            continue
+        stalled += 1
         assert "stalled" in r.reason
         assert r.iterations < 100
         h = r.history
@@ -489,6 +494,7 @@ def test_ik_stalls_after_twelve_rejected_steps(arm: Arm) -> None:
         trailing = len(same) - int(np.flatnonzero(~same)[-1]) - 1
         assert trailing == 12
         assert max(h[-1]) < 1e-15
+    assert stalled >= 5
 
 
 def test_ik_non_finite_guard_returns_a_finite_failed_result() -> None:
