@@ -65,3 +65,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("cosim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as exc:  # a file that could not be written after the checks (disk full, ...)
+        print(f"cosim: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED_RUN

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
+from cosim.cli._paths import output_dir
 from cosim.errors import SimulationError
 
 _EPILOG = """examples:
@@ -112,8 +113,10 @@ def main(args: argparse.Namespace) -> int:
 
     diagram = load_diagram(args.diagram, overrides(args))
     diagram.build(args.scheme)  # wiring errors before anything runs
-    out: Path = args.out
+    out: Path = output_dir(args.out)
     stem = args.diagram.stem
+    if not args.no_plot:
+        output_dir(out / stem, "--out")  # the figures' directory, also before the run
     bar = ProgressBar()
     failure: SimulationError | None = None
     try:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from cosim.cli._paths import output_dir
+
 _EPILOG_IK = """example:
   cosim verify ik --samples 10000 --seed 1 --out out/verify-ik
 """
@@ -69,7 +71,9 @@ def _run_ik(args: argparse.Namespace) -> int:
     from cosim.robot.arm import Arm
     from cosim.verify.ik import verify_ik
 
-    report = verify_ik(Arm.load(args.arm), samples=args.samples, seed=args.seed, out=args.out)
+    arm = Arm.load(args.arm)
+    out = output_dir(args.out) if args.out is not None else None
+    report = verify_ik(arm, samples=args.samples, seed=args.seed, out=out)
     print(report.table())
     return 0 if report.passed else 1
 

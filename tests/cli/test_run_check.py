@@ -243,3 +243,44 @@ def test_progress_bar_waits_then_reports_every_tenth_in_a_log() -> None:
     slow = ProgressBar(quiet, delay=3600.0)  # a run shorter than the delay shows nothing
     slow(500, 1000)
     assert quiet.getvalue() == ""
+
+
+@pytest.mark.parametrize("where", ["file", "below_a_file", "figures_dir_is_a_file"])
+def test_an_unusable_out_directory_is_one_line_and_exit_2_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], where: str
+) -> None:
+    """An --out that cannot be a directory is caught before the run starts (nothing is
+    simulated and lost), in one line naming the option and the path."""
+    blocker = tmp_path / "afile"
+    blocker.write_text("not a directory")
+    if where == "file":
+        out, bad, reason = blocker, blocker, "File exists"
+    elif where == "below_a_file":
+        out, bad, reason = blocker / "sub", blocker / "sub", "Not a directory"
+    else:  # the figures go to OUT/<diagram stem>/, here taken by a file
+        out = tmp_path / "out"
+        out.mkdir()
+        (out / "servo_tf").write_text("taken")
+        bad, reason = out / "servo_tf", "File exists"
+    code = main(["run", str(SERVO), "--out", str(out), "--t-end", "0.01"])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.err == (
+        f"cosim: error: --out '{bad}': cannot create the output directory ({reason})\n"
+    )
+    assert captured.out == ""  # no summary: the run never started
+    assert not list(tmp_path.rglob("*.npz"))
+
+
+def test_verify_ik_checks_its_out_directory_first(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "afile"
+    blocker.write_text("not a directory")
+    code = main(["verify", "ik", "--samples", "5", "--out", str(blocker)])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.err == (
+        f"cosim: error: --out '{blocker}': cannot create the output directory (File exists)\n"
+    )
+    assert captured.out == ""

@@ -484,7 +484,8 @@ def test_ik_stalls_after_twelve_rejected_steps(arm: Arm) -> None:
     for q in rng.uniform(-2, 2, (20, 6)):
         r = arm.ik(arm.fk(q), q + 0.1, restarts=0, tol_position=1e-30, tol_orientation=1e-30)
         if r.success:
-            assert r.position_error == 0.0 and r.orientation_error == 0.0
+            assert r.position_error == 0.0
+            assert r.orientation_error == 0.0
             continue
         stalled += 1
         assert "stalled" in r.reason
