@@ -247,8 +247,11 @@ class StateSpace(_Linear):
             name, "x0", prm.vector(name, "x0", x0), n, what=("the number of states", "state")
         )
         self.method, self.substeps, self.domain = _integration(name, method, substeps, domain)
-        self.u = self.declare_input("u", m)
-        self.y = self.declare_output("y", p, unit, feedthrough=bool(np.any(self.D)))
+        # a dynamic system changes the unit: y has its own (the parameter), never u's
+        self.u = self.declare_input("u", m, inherit_unit=False)
+        self.y = self.declare_output(
+            "y", p, unit, feedthrough=bool(np.any(self.D)), inherit_unit=False
+        )
 
     def kernel_params(self, h: float) -> Params:
         Ad, Bd = self.discrete_matrices(h)

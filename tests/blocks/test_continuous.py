@@ -42,6 +42,26 @@ def test_integrator_holds_its_input_over_each_step(run) -> None:
 # ---------------------------------------------------------------------------- StateSpace
 
 
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda unit: Integrator("d", unit=unit),
+        lambda unit: StateSpace("d", A=A, B=B, C=C, unit=unit),
+        lambda unit: TransferFunction("d", num=[1.0], den=[1.0, 0.8, 4.0], unit=unit),
+    ],
+    ids=["Integrator", "StateSpace", "TransferFunction"],
+)
+def test_a_dynamic_block_never_passes_its_input_unit_on(run, make) -> None:
+    """u in N gives y in the block's own unit (its parameter), or none: a force through
+    a mass-spring-damper is a position, not a force."""
+    r = run([Step("f", time=0.0, after=1.0, unit="N"), make(None)], ("f.y -> d.u",), 0.1, 0.05)
+    assert r.units["f.y"] == "N"
+    assert r.units["d.y"] == ""  # results record "no unit" as ""
+    r = run([Step("f", time=0.0, after=1.0, unit="N"), make("m")], ("f.y -> d.u",), 0.1, 0.05)
+    assert r.units["d.y"] == "m"
+
+
+
 def test_state_space_discretisation_matches_scipy_cont2discrete() -> None:
     ss = StateSpace("ss", A=A, B=B, C=C)
     Ad, Bd = ss.kernel_params(0.05)[:2]
