@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -50,8 +51,24 @@ from cosim.robot._transforms import rot_x, translation
 
 Array = NDArray[np.float64]
 
+
+def _shipped_arms() -> Path:
+    """``models/arms`` of the source tree (a clone, an editable install), else the copy a
+    wheel installs under ``<prefix>/share/cosim/models/arms`` (pyproject's data-files)."""
+    tree = Path(__file__).resolve().parents[2] / "models" / "arms"
+    if tree.is_dir():
+        return tree
+    import site  # a --user install puts data-files under the user base
+
+    for base in (sys.prefix, site.getuserbase()):
+        shared = Path(base) / "share" / "cosim" / "models" / "arms"
+        if shared.is_dir():
+            return shared
+    return tree  # neither: the lookup then reports "no such arm file"
+
+
 #: Where the shipped arm files live (``models/arms`` of the repository).
-ARMS_DIR = Path(__file__).resolve().parents[2] / "models" / "arms"
+ARMS_DIR = _shipped_arms()
 
 _TOP_KEYS = {"name", "convention", "source", "dh", "links", "limits", "motors", "payload"}
 _TABLE_KEYS: dict[str, dict[str, bool]] = {  # key -> required

@@ -61,7 +61,6 @@ def test_a_dynamic_block_never_passes_its_input_unit_on(run, make) -> None:
     assert r.units["d.y"] == "m"
 
 
-
 def test_state_space_discretisation_matches_scipy_cont2discrete() -> None:
     ss = StateSpace("ss", A=A, B=B, C=C)
     Ad, Bd = ss.kernel_params(0.05)[:2]
