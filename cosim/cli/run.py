@@ -60,7 +60,7 @@ def add_diagram_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a parameter, e.g. --set pid.kp=80 or --set simulation.dt=0.002 "
+        help="override a parameter, e.g. --set ctl.num=[40,750] or --set simulation.dt=0.002 "
         "(repeatable; VALUE is a TOML value)",
     )
     p.add_argument(

@@ -20,6 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "verify",
         help="random-configuration consistency checks (ik, dynamics)",
         description="Random-configuration consistency checks of the arm model.",
+        epilog="examples:\n  cosim verify ik --samples 10000 --seed 1 --out out/verify-ik\n"
+        "  cosim verify dynamics --samples 500 --arm ur5e_motors\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     checks = parser.add_subparsers(dest="check", metavar="CHECK", required=True,
                                    parser_class=type(parser))  # fmt: skip

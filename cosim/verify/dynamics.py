@@ -80,7 +80,7 @@ class DynamicsVerifyReport:
         lines = [
             f"cosim verify dynamics: {self.arm}, {self.samples} random states, seed {self.seed} "
             f"({self.seconds:.1f} s)",
-            f"{'check':<22} {'max error':>10} {'tolerance':>10}  {'unit':<10} result",
+            f"{'check':<22} {'measured':>10} {'tolerance':>10}  {'unit':<10} result",
         ]
         for c in self.checks:
             tol = "> 0" if c.name == "M positive definite" else f"{c.tolerance:.0e}"
@@ -145,7 +145,8 @@ def verify_dynamics(arm: Arm, samples: int = 200, seed: int = 0) -> DynamicsVeri
             0.0,
             "kg m²",
             lam > 0.0,
-            f"condition number up to {float((eig[:, -1] / eig[:, 0]).max()):.3g}",
+            "measured: the smallest eigenvalue; condition number up to "
+            f"{float((eig[:, -1] / eig[:, 0]).max()):.3g}",
         )
     )
 

@@ -130,7 +130,7 @@ def test_check_prints_the_execution_order(capsys: pytest.CaptureFixture[str]) ->
 
 
 def test_help_of_every_command_has_an_example(capsys: pytest.CaptureFixture[str]) -> None:
-    for cmd in (["run"], ["check"], ["verify", "ik"], ["verify", "dynamics"]):
+    for cmd in (["run"], ["check"], ["verify"], ["verify", "ik"], ["verify", "dynamics"]):
         with pytest.raises(SystemExit) as info:
             main([*cmd, "--help"])
         assert info.value.code == 0

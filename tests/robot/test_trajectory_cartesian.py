@@ -224,3 +224,13 @@ def test_half_turn_orientation_is_ambiguous(arm):
     T1[:3, :3] = T0[:3, :3] @ Rotation.from_rotvec([0, 0, np.pi]).as_matrix()
     with pytest.raises(InputError, match="180"):
         cartesian_line(arm, T0, T1, Q_A)
+
+
+def test_repr_is_one_line_with_the_summary(arm):
+    q = np.array([0.3, -1.2, 1.4, -1.6, 1.2, 0.4])
+    T = arm.fk(q)
+    T2 = T.copy()
+    T2[:3, 3] += [0.05, 0.0, 0.02]
+    text = repr(cartesian_line(arm, T, T2, q, duration=1.0, samples=50))
+    assert "\n" not in text
+    assert text.startswith("CartesianPath(samples=50, duration=1 s, branch=(")

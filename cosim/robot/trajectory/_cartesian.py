@@ -127,6 +127,14 @@ class CartesianPath:
         """Total time [s]."""
         return float(self.t[-1])
 
+    def __repr__(self) -> str:
+        return (
+            f"CartesianPath(samples={self.t.shape[0]}, duration={self.duration:.6g} s,"
+            f" branch={tuple(int(b) for b in self.branch)},"
+            f" max position error={float(self.position_error.max()):.2g} m,"
+            f" near singular={int(self.near_singular.sum())})"
+        )
+
     def joint_trajectory(self) -> JointTrajectory:
         """The joint path as a :class:`JointTrajectory` for the planner kernel.
 
