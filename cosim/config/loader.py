@@ -36,6 +36,7 @@ the file and the key: ``servo.toml: blocks.pid.kpp: unknown parameter (did you m
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -219,7 +220,12 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"override {text!r}: empty key")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except tomllib.TOMLDecodeError as exc:
+        if raw[:1] in "[{\"'":  # meant as an array, table or string, but broken
+            reason = re.sub(r" \(at [^)]*\)$", "", str(exc))  # its position is ours
+            raise ConfigError(
+                f"override {text!r}: the value is not valid TOML ({reason})"
+            ) from None
         value = raw  # a bare word: a string
     return key, value
 

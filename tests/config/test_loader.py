@@ -56,6 +56,13 @@ def test_parse_override_reads_toml_values() -> None:
     assert parse_override('ctl.method="zoh"') == ("ctl.method", "zoh")
     with pytest.raises(ConfigError, match=r"^override 'pid\.kp': expected KEY=VALUE"):
         parse_override("pid.kp")
+    with pytest.raises(ConfigError) as info:  # a broken array is not taken as a string
+        parse_override("ctl.num=[4,20")
+    assert str(info.value) == (
+        "override 'ctl.num=[4,20': the value is not valid TOML (Unclosed array)"
+    )
+    with pytest.raises(ConfigError, match=r"not valid TOML \(Unterminated string\)$"):
+        parse_override('ctl.method="zoh')
 
 
 @pytest.mark.parametrize(
