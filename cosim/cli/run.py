@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -31,8 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_diagram_arguments(p)
-    p.add_argument("--t-end", type=float, help="final time [s] (default: from the file)")
-    p.add_argument("--dt", type=float, help="base step [s] (default: from the file)")
+    p.add_argument("--t-end", type=_time(">= 0"), help="final time [s] (default: from the file)")
+    p.add_argument("--dt", type=_time("> 0"), help="base step [s] (default: from the file)")
     p.add_argument(
         "--out", type=Path, default=Path("out"), help="output directory (default: %(default)s)"
     )
@@ -50,6 +51,22 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="tick-loop engine (default: %(default)s)",
     )
     p.set_defaults(func=main)
+
+
+def _time(rule: str) -> Any:
+    """An argparse type: a finite float obeying ``rule`` (``"> 0"`` or ``">= 0"``), so a
+    bad --dt / --t-end is reported as the option, not as the diagram file's value."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not math.isfinite(value) or (value <= 0 if rule == "> 0" else value < 0):
+            raise argparse.ArgumentTypeError(f"must be finite and {rule}, got {text}")
+        return value
+
+    return parse
 
 
 def add_diagram_arguments(p: argparse.ArgumentParser) -> None:

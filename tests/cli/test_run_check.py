@@ -96,6 +96,21 @@ def test_failed_run_exits_1_and_keeps_what_it_computed(
             "cosim: error: override 'ctl': expected KEY=VALUE (e.g. pid.kp=80)\n",
         ),
         (
+            ["run", str(SERVO), "--dt", "0"],
+            "cosim: error: cosim run: argument --dt: must be finite and > 0, got 0 "
+            "(see 'cosim run --help')\n",
+        ),
+        (
+            ["run", str(SERVO), "--t-end", "-1"],
+            "cosim: error: cosim run: argument --t-end: must be finite and >= 0, got -1 "
+            "(see 'cosim run --help')\n",
+        ),
+        (
+            ["run", str(SERVO), "--dt", "nan"],
+            "cosim: error: cosim run: argument --dt: must be finite and > 0, got nan "
+            "(see 'cosim run --help')\n",
+        ),
+        (
             ["run", str(SERVO), "--dt", "0.0003"],
             f"cosim: error: {SERVO}: t_end - t0 = 1.0 is not a whole number of steps dt = 0.0003\n",
         ),
