@@ -447,7 +447,8 @@ class Diagram:
         plan = self.build(scheme)
         lines = [
             f"diagram '{self.name}' ({plan.scheme}): {len(plan.order)} blocks, "
-            f"{len(self.connections)} connections, signal width {plan.width}"
+            f"{len(self.connections)} connection{'' if len(self.connections) == 1 else 's'}, "
+            f"{plan.width} output channels in all"
         ]
         for i, block in enumerate(plan.order, 1):
             rate = f", every {block.rate} ticks" if block.rate > 1 else ""

@@ -138,7 +138,9 @@ def test_bad_input_is_one_line_and_exit_2(
 def test_check_prints_the_execution_order(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["check", str(SERVO)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[0] == "diagram 'servo_tf' (gauss-seidel): 4 blocks, 4 connections, signal width 4"
+    assert out[0] == (
+        "diagram 'servo_tf' (gauss-seidel): 4 blocks, 4 connections, 4 output channels in all"
+    )
     order = [line.split(". ", 1)[1].split(" ")[0] for line in out if line[:4].strip().endswith(".")]
     assert order == ["ref", "joint", "err", "ctl"]
     assert out[-1] == f"ok: {SERVO} is valid"

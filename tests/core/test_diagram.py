@@ -160,7 +160,7 @@ def test_describe_lists_order_and_sources() -> None:
     d.connect("r.y -> g.u")
     text = d.describe()
     assert text.splitlines()[0] == (
-        "diagram 'demo' (gauss-seidel): 2 blocks, 1 connections, signal width 2"
+        "diagram 'demo' (gauss-seidel): 2 blocks, 1 connection, 2 output channels in all"
     )
     assert "<- u (1) from r.y" in text
 
