@@ -33,14 +33,42 @@ def test_every_shipped_model_file_is_a_data_file_of_the_wheel() -> None:
     assert on_disk - shipped == set()
 
 
-def test_the_installed_copy_is_found_without_a_source_tree(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    prefix = tmp_path / "venv"
-    arms = prefix / "share" / "cosim" / "models" / "arms"
+class _Listed:
+    """What importlib.metadata.files lists: a path relative to site-packages."""
+
+    def __init__(self, rel: str, site: Path):
+        self.rel, self.site = rel, site
+
+    def __str__(self) -> str:
+        return self.rel
+
+    def locate(self) -> Path:
+        return self.site / self.rel
+
+
+def _arms_at(base: Path) -> Path:
+    arms = base / "share" / "cosim" / "models" / "arms"
     arms.mkdir(parents=True)
     (arms / "ur5e.toml").write_bytes((ROOT / "models" / "arms" / "ur5e.toml").read_bytes())
-    fake = tmp_path / "site-packages" / "cosim" / "robot" / "model.py"  # no models/ above
+    return arms
+
+
+def test_the_installed_copy_is_found_where_the_installer_put_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Wherever the data went (venv, --user, --prefix: the distribution's file list says;
+    --target: beside the package, its file list being stale), that directory is found."""
+    site = tmp_path / "prefix" / "lib" / "python3" / "site-packages"
+    site.mkdir(parents=True)
+    fake = site / "cosim" / "robot" / "model.py"  # no models/ above it
     monkeypatch.setattr(model_module, "__file__", str(fake))
-    monkeypatch.setattr(model_module.sys, "prefix", str(prefix))
-    assert model_module._shipped_arms() == arms
+    elsewhere = _arms_at(tmp_path / "data-prefix")  # e.g. --prefix with its own data dir
+    rel = "../../../../data-prefix/share/cosim/models/arms/ur5e.toml"
+    record = [_Listed("cosim/__init__.py", site), _Listed(rel, site)]
+    assert model_module._shipped_arms(lambda dist: record) == elsewhere.resolve()
+    # nothing listed or found: the source-tree path, which then reports "no such arm file"
+    assert model_module._shipped_arms(lambda dist: record[:1]) == site / "models" / "arms"
+    # --target: the file list points nowhere, the data sits beside the package
+    beside = _arms_at(tmp_path / "prefix")
+    stale = [_Listed("../../../../../nowhere/share/cosim/models/arms/ur5e.toml", site)]
+    assert model_module._shipped_arms(lambda dist: stale) == beside

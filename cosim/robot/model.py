@@ -37,8 +37,8 @@ from __future__ import annotations
 
 import difflib
 import math
-import sys
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -52,19 +52,34 @@ from cosim.robot._transforms import rot_x, translation
 Array = NDArray[np.float64]
 
 
-def _shipped_arms() -> Path:
-    """``models/arms`` of the source tree (a clone, an editable install), else the copy a
-    wheel installs under ``<prefix>/share/cosim/models/arms`` (pyproject's data-files)."""
-    tree = Path(__file__).resolve().parents[2] / "models" / "arms"
+def _shipped_arms(files: Callable[[str], Any] | None = None) -> Path:
+    """``models/arms`` of the source tree (a clone, an editable install), else the
+    ``share/cosim/models/arms`` that pyproject's data-files installed: where the
+    distribution's own file list says (venv, ``--user``, ``--prefix``, a system prefix),
+    or beside the installed package (``pip --target`` moves the files and leaves its file
+    list pointing elsewhere). ``files`` stands in for :func:`importlib.metadata.files`."""
+    here = Path(__file__).resolve()
+    tree = here.parents[2] / "models" / "arms"
     if tree.is_dir():
         return tree
-    import site  # a --user install puts data-files under the user base
+    from importlib import metadata
 
-    for base in (sys.prefix, site.getuserbase()):
-        shared = Path(base) / "share" / "cosim" / "models" / "arms"
-        if shared.is_dir():
-            return shared
-    return tree  # neither: the lookup then reports "no such arm file"
+    try:
+        listed = (files or metadata.files)("armcosim") or []
+    except metadata.PackageNotFoundError:
+        listed = []
+    candidates = [
+        Path(f.locate()).resolve().parent
+        for f in listed
+        if "share/cosim/models/arms/" in str(f).replace("\\", "/") and str(f).endswith(".toml")
+    ]
+    site = here.parents[2]  # the directory holding the cosim package
+    for base in (site, *site.parents[:3]):
+        candidates.append(base / "share" / "cosim" / "models" / "arms")
+    for c in candidates:
+        if c.is_dir():
+            return c
+    return tree  # installed without its data: the lookup then reports "no such arm file"
 
 
 #: Where the shipped arm files live (``models/arms`` of the repository).
