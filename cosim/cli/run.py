@@ -149,12 +149,19 @@ def main(args: argparse.Namespace) -> int:
         failure, result = exc, exc.result
     finally:
         bar.close()
-    path = result.save(out / f"{stem}.{args.format}")
-    figures: list[Path] = []
-    if not args.no_plot and len(result) > 0:
-        from cosim.figures.signals import save_signal_figures
+    try:
+        path = result.save(out / f"{stem}.{args.format}")
+        figures: list[Path] = []
+        if not args.no_plot and len(result) > 0:
+            from cosim.figures.signals import save_signal_figures
 
-        figures = save_signal_figures(result, out / stem)
+            figures = save_signal_figures(result, out / stem)
+    except OSError as exc:
+        if failure is None:
+            raise
+        # the run's own failure is the news: say why nothing was saved, then report it
+        print(f"cosim: error: could not save the results: {exc}", file=sys.stderr)
+        raise failure from None
     print(summary(result, path, figures))
     if failure is not None:
         raise failure

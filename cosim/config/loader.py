@@ -221,7 +221,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError as exc:
-        if raw[:1] in "[{\"'":  # meant as an array, table or string, but broken
+        if raw and raw[0] in "[{\"'":  # meant as an array, table or string, but broken
             reason = re.sub(r" \(at [^)]*\)$", "", str(exc))  # its position is ours
             raise ConfigError(
                 f"override {text!r}: the value is not valid TOML ({reason})"

@@ -301,3 +301,23 @@ def test_verify_ik_checks_its_out_directory_first(
         f"cosim: error: --out '{blocker}': cannot create the output directory (File exists)\n"
     )
     assert captured.out == ""
+
+
+def test_a_failed_run_that_cannot_be_saved_still_reports_its_failure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The results file's place is taken by a directory: both problems are said, the
+    run's failure last, and the exit code is the failed run's."""
+    path = tmp_path / "blowup.toml"
+    path.write_text(BLOWUP)
+    (tmp_path / "blowup.npz").mkdir()
+    code = main(["run", str(path), "--out", str(tmp_path), "--no-plot"])
+    captured = capsys.readouterr()
+    assert code == 1
+    lines = captured.err.splitlines()
+    assert len(lines) == 2
+    assert lines[0].startswith("cosim: error: could not save the results: ")
+    assert lines[1] == (
+        "cosim: error: block 'i' output 'y' is inf at tick 2 (t = 2 s); 2 samples kept"
+    )
+    assert "Traceback" not in captured.err

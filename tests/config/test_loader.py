@@ -63,6 +63,7 @@ def test_parse_override_reads_toml_values() -> None:
     )
     with pytest.raises(ConfigError, match=r"not valid TOML \(Unterminated string\)$"):
         parse_override('ctl.method="zoh')
+    assert parse_override("ctl.unit=") == ("ctl.unit", "")  # an empty value is ""
 
 
 @pytest.mark.parametrize(
