@@ -15,6 +15,16 @@ Two discretisations of ``ẋ = A x + B u`` are offered:
 With ``domain = "z"`` the matrices (or polynomials) are discrete-time already, with
 sample period ``h``: ``x_{k+1} = A x_k + B u_k``.
 
+``extrapolation = "linear"`` replaces the held input by its linear extrapolation from the
+block's last two communication points, ``u(t_k + τ) = u_k + τ (u_k − u_{k−1}) / h`` (what
+an FMI master passes as the input derivative, ``fmi2SetRealInputDerivatives`` order 1;
+the first step has no slope). The ramp is integrated exactly too: the augmented system
+``[[A, B, 0], [0, 0, I], [0, 0, 0]]`` (state ``x``, input ``u``, slope ``d``) is
+discretised by the chosen ``method``, giving ``x⁺ = Ad x + Bd u_k + B1 d_k``. Coupling
+through held inputs is first order in ``dt``; with linear extrapolation it is second
+order (tests/core/test_semantics.py shows both). The last input and a "has a previous
+input" flag are kept at the end of the state vector.
+
 Outputs are ``y = C x + D u``; a block has direct feedthrough exactly when ``D ≠ 0``,
 so strictly proper systems close loops without an algebraic loop.
 """
@@ -64,16 +74,59 @@ def discretize(
     return Ad, Bd
 
 
-def _integration(name: str, method: Any, substeps: Any, domain: Any) -> tuple[str, int, str]:
-    """Check ``method``, ``substeps`` and ``domain`` together: none may be silently unused."""
+def discretize_ramp(
+    A: Array, B: Array, h: float, method: str = "zoh", substeps: int = 1
+) -> tuple[Array, Array, Array]:
+    """``(Ad, Bd, B1)`` such that ``x(t+h) = Ad x(t) + Bd u + B1 d`` for ``ẋ = A x + B u``
+    under the ramp input ``u(t + τ) = u + d τ``.
+
+    The map of the augmented autonomous system ``[[A, B, 0], [0, 0, I], [0, 0, 0]]``
+    (state, input, slope) over ``h``: exact (``expm``) for ``"zoh"``; ``substeps`` RK4
+    steps for ``"rk4"`` (RK4 of the augmented system is RK4 of the original with the ramp
+    evaluated at its stage times). ``B1 = ∫_0^h e^{A(h−τ)} B τ dτ`` for the exact map.
+    """
+    n, m = B.shape
+    N = n + 2 * m
+    M = np.zeros((N, N))
+    M[:n, :n] = A
+    M[:n, n : n + m] = B
+    M[n : n + m, n + m :] = np.eye(m)
+    if method == "zoh":
+        E = scipy.linalg.expm(M * h)
+    else:
+        sM = M * (h / substeps)
+        P2 = sM @ sM
+        P3 = P2 @ sM
+        step = np.eye(N) + sM + P2 / 2.0 + P3 / 6.0 + P3 @ sM / 24.0
+        E = np.linalg.matrix_power(step, substeps)
+    return (
+        np.ascontiguousarray(E[:n, :n]),
+        np.ascontiguousarray(E[:n, n : n + m]),
+        np.ascontiguousarray(E[:n, n + m :]),
+    )
+
+
+EXTRAPOLATIONS = ("hold", "linear")
+
+
+def _integration(
+    name: str, method: Any, substeps: Any, domain: Any, extrapolation: Any = "hold"
+) -> tuple[str, int, str, str]:
+    """Check ``method``, ``substeps``, ``domain`` and ``extrapolation`` together: none may
+    be silently unused."""
     method = prm.choice(name, "method", method, METHODS)
     substeps = prm.integer(name, "substeps", substeps)
     domain = prm.choice(name, "domain", domain, DOMAINS)
+    extrapolation = prm.choice(name, "extrapolation", extrapolation, EXTRAPOLATIONS)
     if domain == "z" and method != "zoh":
         raise ConfigError("applies to continuous systems only (domain = 's')", key=f"{name}.method")
     if substeps != 1 and (method != "rk4" or domain == "z"):
         raise ConfigError("applies to method = 'rk4' only", key=f"{name}.substeps")
-    return method, substeps, domain
+    if domain == "z" and extrapolation != "hold":
+        raise ConfigError(
+            "applies to continuous systems only (domain = 's')", key=f"{name}.extrapolation"
+        )
+    return method, substeps, domain, extrapolation
 
 
 class _Linear(KernelBlock):
@@ -87,6 +140,7 @@ class _Linear(KernelBlock):
     domain: str
     method: str
     substeps: int
+    extrapolation: str
 
     def discrete_matrices(self, h: float) -> tuple[Array, Array]:
         """``(Ad, Bd)`` over the block step ``h`` (cached: runs with the same dt reuse it)."""
@@ -96,6 +150,19 @@ class _Linear(KernelBlock):
         if h not in cache:
             cache[h] = discretize(self.A, self.B, h, self.method, self.substeps)
         return cache[h]
+
+    def ramp_matrices(self, h: float) -> tuple[Array, Array, Array]:
+        """``(Ad, Bd, B1)`` of :func:`discretize_ramp` over ``h`` (cached)."""
+        if self.A.shape[0] == 0:
+            return self.A, self.B, self.B
+        cache: dict[float, tuple[Array, Array, Array]] = self.__dict__.setdefault("_ramp", {})
+        if h not in cache:
+            cache[h] = discretize_ramp(self.A, self.B, h, self.method, self.substeps)
+        return cache[h]
+
+    def _use_extrapolation(self, kernel: Any) -> None:
+        if self.extrapolation == "linear":
+            self.advance_kernel = kernel  # type: ignore[misc]  # this instance's kernel
 
 
 # ---------------------------------------------------------------------------- Integrator
@@ -113,6 +180,22 @@ def _integrator_advance(t: float, h: float, P: Params, x: Array, src: Array, ui:
         x[i] += h * src[ui[i]]
 
 
+@njit(cache=True)
+def _integrator_advance_linear(
+    t: float, h: float, P: Params, x: Array, src: Array, ui: Index
+) -> None:
+    """``x += h u + h²/2 d``, ``d = (u − u_prev) / h`` (0 on the first step); the state is
+    ``[x (w), u_prev (w), has_prev]``."""
+    w = ui.shape[0]
+    primed = x[2 * w] != 0.0
+    for i in range(w):
+        u = src[ui[i]]
+        d = (u - x[w + i]) / h if primed else 0.0
+        x[i] += h * u + 0.5 * h * h * d
+        x[w + i] = u
+    x[2 * w] = 1.0
+
+
 class Integrator(KernelBlock):
     """Continuous integrator (one state per channel).
 
@@ -124,16 +207,30 @@ class Integrator(KernelBlock):
     ====  =========  =====  ===================
 
     Equation: ``ẋ = u, y = x, x(t0) = x0``; over a step with u held,
-    ``x ← x + h u`` (exact, and what RK4 gives). No feedthrough.
+    ``x ← x + h u`` (exact, and what RK4 gives); with ``extrapolation = "linear"``,
+    ``x ← x + h u_k + h²/2 (u_k − u_{k−1})/h`` (the exact integral of the extrapolated
+    ramp; the module docstring). No feedthrough.
     """
 
     output_kernel = _state_out
     advance_kernel = _integrator_advance
 
-    def __init__(self, name: str, *, x0: Any = 0.0, unit: str | None = None, rate: int = 1):
+    def __init__(
+        self,
+        name: str,
+        *,
+        x0: Any = 0.0,
+        extrapolation: str = "hold",
+        unit: str | None = None,
+        rate: int = 1,
+    ):
         super().__init__(name, rate=rate)
         self.declare_parameter("x0", x0)
+        self.declare_parameter("extrapolation", extrapolation)
         self.declare_parameter("unit", prm.unit(name, unit))
+        self.extrapolation = prm.choice(name, "extrapolation", extrapolation, EXTRAPOLATIONS)
+        if self.extrapolation == "linear":
+            self.advance_kernel = _integrator_advance_linear  # type: ignore[misc]
         self._x0_raw = prm.vector(name, "x0", x0)
         w = self._x0_raw.size if self._x0_raw.size > 1 else None
         self.u = self.declare_input("u", w, inherit_width=True, inherit_unit=False)
@@ -141,7 +238,10 @@ class Integrator(KernelBlock):
 
     def initial_state(self) -> Array:
         assert self.y.width is not None
-        return prm.broadcast(self.name, "x0", self._x0_raw, self.y.width)
+        x0 = prm.broadcast(self.name, "x0", self._x0_raw, self.y.width)
+        if self.extrapolation == "linear":  # [x, u_prev, has_prev]
+            return np.concatenate([x0, np.zeros(self.y.width + 1)])
+        return x0
 
 
 # ---------------------------------------------------------------------------- StateSpace
@@ -174,6 +274,31 @@ def _ss_advance(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) 
         x[i] = tmp[i]
 
 
+@njit(cache=True)
+def _ss_advance_linear(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) -> None:
+    """``x ← Ad x + Bd u + B1 d``, ``d = (u − u_prev) / h`` (0 on the first step); the
+    state is ``[x (n), u_prev (m), has_prev]``."""
+    Ad, Bd, tmp, B1 = P[0], P[1], P[4], P[5]
+    n = Ad.shape[0]
+    m = Bd.shape[1]
+    primed = x[n + m] != 0.0
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += Ad[i, j] * x[j]
+        for j in range(m):
+            u = src[ui[j]]
+            acc += Bd[i, j] * u
+            if primed:
+                acc += B1[i, j] * ((u - x[n + j]) / h)
+        tmp[i] = acc
+    for i in range(n):
+        x[i] = tmp[i]
+    for j in range(m):
+        x[n + j] = src[ui[j]]
+    x[n + m] = 1.0
+
+
 def _matrix(block: str, name: str, value: Any) -> Array:
     arr = prm.array(block, name, value, ndim=(0, 1, 2))
     return np.atleast_2d(arr) if arr.ndim < 2 else arr
@@ -191,7 +316,9 @@ class StateSpace(_Linear):
 
     Equations: ``ẋ = A x + B u`` (``domain="s"``, discretised by ``method``) or
     ``x_{k+1} = A x_k + B u_k`` (``domain="z"``); ``y = C x + D u``; ``x(t0) = x0``.
-    ``A`` is (n, n), ``B`` (n, m), ``C`` (p, n), ``D`` (p, m) (default zeros).
+    ``A`` is (n, n), ``B`` (n, m), ``C`` (p, n), ``D`` (p, m) (default zeros). The input
+    over a step is held, or with ``extrapolation = "linear"`` extrapolated linearly (the
+    module docstring).
     """
 
     output_kernel = _ss_out
@@ -209,6 +336,7 @@ class StateSpace(_Linear):
         method: str = "zoh",
         substeps: int = 1,
         domain: str = "s",
+        extrapolation: str = "hold",
         unit: str | None = None,
         rate: int = 1,
     ):
@@ -222,6 +350,7 @@ class StateSpace(_Linear):
             ("method", method),
             ("substeps", substeps),
             ("domain", domain),
+            ("extrapolation", extrapolation),
             ("unit", unit),
         ):
             self.declare_parameter(key, val)
@@ -246,7 +375,10 @@ class StateSpace(_Linear):
         self.x0 = prm.broadcast(
             name, "x0", prm.vector(name, "x0", x0), n, what=("the number of states", "state")
         )
-        self.method, self.substeps, self.domain = _integration(name, method, substeps, domain)
+        self.method, self.substeps, self.domain, self.extrapolation = _integration(
+            name, method, substeps, domain, extrapolation
+        )
+        self._use_extrapolation(_ss_advance_linear)
         # a dynamic system changes the unit: y has its own (the parameter), never u's
         self.u = self.declare_input("u", m, inherit_unit=False)
         self.y = self.declare_output(
@@ -254,8 +386,18 @@ class StateSpace(_Linear):
         )
 
     def kernel_params(self, h: float) -> Params:
-        Ad, Bd = self.discrete_matrices(h)
         n = self.A.shape[0]
+        if self.extrapolation == "linear":
+            Ad, Bd, B1 = self.ramp_matrices(h)
+            return (
+                np.ascontiguousarray(Ad),
+                np.ascontiguousarray(Bd),
+                np.ascontiguousarray(self.C),
+                np.ascontiguousarray(self.D),
+                np.zeros(n),
+                np.ascontiguousarray(B1),
+            )
+        Ad, Bd = self.discrete_matrices(h)
         return (
             np.ascontiguousarray(Ad),
             np.ascontiguousarray(Bd),
@@ -265,6 +407,8 @@ class StateSpace(_Linear):
         )
 
     def initial_state(self) -> Array:
+        if self.extrapolation == "linear":  # [x, u_prev, has_prev]
+            return np.concatenate([self.x0, np.zeros(self.B.shape[1] + 1)])
         return self.x0.copy()
 
 
@@ -298,6 +442,30 @@ def _tf_advance(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) 
             x[base + i] = tmp[i]
 
 
+@njit(cache=True)
+def _tf_advance_linear(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) -> None:
+    """Per channel ``x ← Ad x + Bd u + B1 d``, ``d = (u − u_prev) / h`` (0 on the first
+    step); the state is ``[x (channels · n), u_prev (channels), has_prev]``."""
+    Ad, Bd, tmp, B1 = P[0], P[1], P[4], P[5]
+    n = Bd.shape[0]
+    channels = ui.shape[0]
+    top = channels * n
+    primed = x[top + channels] != 0.0
+    for c in range(channels):
+        u = src[ui[c]]
+        d = (u - x[top + c]) / h if primed else 0.0
+        base = c * n
+        for i in range(n):
+            acc = Bd[i] * u + B1[i] * d
+            for j in range(n):
+                acc += Ad[i, j] * x[base + j]
+            tmp[i] = acc
+        for i in range(n):
+            x[base + i] = tmp[i]
+        x[top + c] = u
+    x[top + channels] = 1.0
+
+
 class TransferFunction(_Linear):
     """A SISO transfer function, applied channel by channel.
 
@@ -311,7 +479,8 @@ class TransferFunction(_Linear):
     Equation: ``Y(s)/U(s) = (num[0] s^m + ... + num[m]) / (den[0] s^k + ... + den[k])``
     (``domain="z"``: polynomials in z with sample period ``rate*dt``), realised in
     controllable canonical form (scipy.signal.tf2ss) with zero initial state and
-    discretised as StateSpace is. Proper (m <= k); feedthrough when m == k.
+    discretised as StateSpace is (``extrapolation`` too). Proper (m <= k); feedthrough
+    when m == k.
     """
 
     output_kernel = _tf_out
@@ -326,6 +495,7 @@ class TransferFunction(_Linear):
         method: str = "zoh",
         substeps: int = 1,
         domain: str = "s",
+        extrapolation: str = "hold",
         unit: str | None = None,
         rate: int = 1,
     ):
@@ -336,6 +506,7 @@ class TransferFunction(_Linear):
             ("method", method),
             ("substeps", substeps),
             ("domain", domain),
+            ("extrapolation", extrapolation),
             ("unit", unit),
         ):
             self.declare_parameter(key, val)
@@ -351,7 +522,10 @@ class TransferFunction(_Linear):
                 f"{den_a.size - 1}",
                 key=f"{name}.num",
             )
-        self.method, self.substeps, self.domain = _integration(name, method, substeps, domain)
+        self.method, self.substeps, self.domain, self.extrapolation = _integration(
+            name, method, substeps, domain, extrapolation
+        )
+        self._use_extrapolation(_tf_advance_linear)
         A, B, C, D = scipy.signal.tf2ss(num_a, den_a)
         self.A, self.B = np.atleast_2d(A), np.atleast_2d(B)
         self.C, self.D = np.atleast_2d(C), np.atleast_2d(D)
@@ -368,8 +542,18 @@ class TransferFunction(_Linear):
         return int(self.A.shape[0])
 
     def kernel_params(self, h: float) -> Params:
-        Ad, Bd = self.discrete_matrices(h)
         n = self.order
+        if self.extrapolation == "linear":
+            Ad, Bd, B1 = self.ramp_matrices(h)
+            return (
+                np.ascontiguousarray(Ad),
+                np.ascontiguousarray(Bd[:, 0]),
+                np.ascontiguousarray(self.C[0]),
+                np.array([float(self.D[0, 0])]),
+                np.zeros(n),
+                np.ascontiguousarray(B1[:, 0]),
+            )
+        Ad, Bd = self.discrete_matrices(h)
         return (
             np.ascontiguousarray(Ad),
             np.ascontiguousarray(Bd[:, 0]),
@@ -380,4 +564,6 @@ class TransferFunction(_Linear):
 
     def initial_state(self) -> Array:
         assert self.u.width is not None
+        if self.extrapolation == "linear":  # [x, u_prev, has_prev]
+            return np.zeros(self.u.width * (self.order + 1) + 1)
         return np.zeros(self.u.width * self.order)

@@ -39,6 +39,60 @@ def test_integrator_holds_its_input_over_each_step(run) -> None:
     np.testing.assert_allclose(r["i.y"][:, 0], h * h * k * (k - 1) / 2, rtol=0, atol=1e-15)
 
 
+def test_linear_extrapolation_integrates_a_ramp_exactly_after_the_first_step(run) -> None:
+    """u = t: extrapolating a line is exact, so only the first step (no previous input,
+    no slope) misses its h²/2; with rate = 2 the slope and the step use h = 2 dt."""
+    dt, rate = 0.125, 2
+    H = rate * dt
+    r = run([Ramp("r"), Integrator("i", rate=rate, extrapolation="linear")], ("r.y -> i.u",),
+            2.0, dt)  # fmt: skip
+    due = np.arange(len(r.time)) % rate == 0
+    t = r.time[due]
+    want = np.where(t >= H, t**2 / 2 - H**2 / 2, 0.0)
+    np.testing.assert_allclose(r["i.y"][due, 0], want, rtol=0, atol=1e-14)
+    held = run([Ramp("r"), Integrator("i", rate=rate)], ("r.y -> i.u",), 2.0, dt)
+    # holding is the left Riemann sum: it lags by t H / 2, growing with t
+    np.testing.assert_allclose(held["i.y"][due, 0], t**2 / 2 - t * H / 2, rtol=0, atol=1e-14)
+
+
+def test_ramp_discretisation_matches_quadrature() -> None:
+    """B1 = ∫_0^h e^{A(h−τ)} B τ dτ (scipy quad_vec), Ad and Bd as for a held input; RK4
+    with many substeps converges to the same map."""
+    from scipy.integrate import quad_vec
+
+    from cosim.blocks.continuous import discretize_ramp
+
+    h = 0.3
+    Ad, Bd, B1 = discretize_ramp(A, B, h)
+    want, _ = quad_vec(lambda tau: scipy.linalg.expm(A * (h - tau)) @ B * tau, 0.0, h,
+                       epsabs=1e-14)  # fmt: skip
+    np.testing.assert_allclose(B1, want, rtol=0, atol=1e-13)
+    Ad0, Bd0 = discretize(A, B, h)
+    np.testing.assert_allclose(Ad, Ad0, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(Bd, Bd0, rtol=0, atol=1e-14)
+    coarse = discretize_ramp(A, B, h, "rk4", 2)
+    fine = discretize_ramp(A, B, h, "rk4", 4)
+    e_coarse = max(np.abs(a - b).max() for a, b in zip(coarse, (Ad, Bd, B1), strict=True))
+    e_fine = max(np.abs(a - b).max() for a, b in zip(fine, (Ad, Bd, B1), strict=True))
+    assert 12.0 < e_coarse / e_fine < 20.0  # fourth order: 2⁴ = 16
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: Integrator("i", extrapolation="cubic"), "i.extrapolation"),
+        (lambda: StateSpace("s", A=A, B=B, C=C, domain="z", extrapolation="linear"),
+         "s.extrapolation: applies to continuous systems only (domain = 's')"),
+        (lambda: TransferFunction("t", num=[1.0], den=[1.0, 0.5], domain="z",
+                                  extrapolation="linear"),
+         "t.extrapolation: applies to continuous systems only (domain = 's')"),
+    ],
+)  # fmt: skip
+def test_bad_extrapolation_names_the_key(make, message: str) -> None:
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        make()
+
+
 # ---------------------------------------------------------------------------- StateSpace
 
 

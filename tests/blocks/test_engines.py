@@ -80,6 +80,19 @@ CASES: dict[str, Case] = {
                                                  D=[[0.0], [0.5]], x0=[0.5, -0.2])],
                    ("s.y -> b.u",)),
     "Recorder": (lambda: [_sine(), Recorder("b")], ("s.y -> b.u",)),
+    # linear input extrapolation: a longer state (last input, flag), another kernel
+    "Integrator-linear": (lambda: [_sine(), Integrator("b", x0=[1.0, 0.0], rate=2,
+                                                       extrapolation="linear")],
+                          ("s.y -> b.u",)),
+    "TransferFunction-linear": (lambda: [_sine(), TransferFunction("b", num=[2.0, 3.0],
+                                                                   den=[1.0, 0.8, 4.0],
+                                                                   extrapolation="linear")],
+                                ("s.y -> b.u",)),
+    "StateSpace-linear-rk4": (lambda: [_sine(1), StateSpace("b", A=[[0.0, 1.0], [-4.0, -0.8]],
+                                                            B=[[0.0], [1.0]], C=[[1.0, 0.0]],
+                                                            method="rk4", substeps=3,
+                                                            extrapolation="linear")],
+                              ("s.y -> b.u",)),
 }  # fmt: skip
 
 

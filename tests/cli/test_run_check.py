@@ -89,7 +89,8 @@ def test_failed_run_exits_1_and_keeps_what_it_computed(
         (
             ["run", str(SERVO), "--set", "ctl.nun=1"],
             f"cosim: error: {SERVO}: blocks.ctl.nun: unknown parameter (did you mean 'num'?); "
-            "parameters of TransferFunction: num, den, method, substeps, domain, unit, rate\n",
+            "parameters of TransferFunction: num, den, method, substeps, domain, extrapolation, "
+            "unit, rate\n",
         ),
         (
             ["run", str(SERVO), "--set", "ctl"],

@@ -122,6 +122,64 @@ def test_zero_order_hold_coupling_is_first_order_under_varying_input() -> None:
         assert 1.8 < coarse / fine < 2.2
 
 
+def _sine_into(block_factory, dt: float, engine: str = "interpreted"):
+    d = Diagram(settings=Settings(t_end=1.0, dt=dt))
+    d.add(Sine("s", frequency=1.0), block_factory())
+    d.connect("s.y -> b.u")
+    return simulate(d, engine=engine)
+
+
+def test_linear_input_extrapolation_is_second_order() -> None:
+    """The same sine into an Integrator with extrapolation = "linear": the input over
+    each step is the ramp through its last two values, and the error quarters when dt
+    halves (second order), where holding it only halved it."""
+    w = 2 * math.pi
+    errors = []
+    for dt in (1 / 64, 1 / 128, 1 / 256):
+        r = _sine_into(lambda: Integrator("b", extrapolation="linear"), dt)
+        exact = (1.0 - np.cos(w * r.time)) / w
+        errors.append(np.max(np.abs(r["b.y"][:, 0] - exact)))
+    assert errors[0] > 1e-6  # a real error, not round-off
+    for coarse, fine in itertools.pairwise(errors):
+        assert 3.6 < coarse / fine < 4.4
+
+
+@pytest.mark.parametrize("method", ["zoh", "rk4"])
+def test_state_space_with_linear_extrapolation_is_second_order(method: str) -> None:
+    """A damped oscillator driven by a sine, against its exact continuous response
+    (python-control on a fine grid would itself interpolate; here the closed form of
+    the forced linear system, by the matrix exponential of the augmented system)."""
+    A = np.array([[0.0, 1.0], [-4.0, -0.8]])
+    B = np.array([[0.0], [1.0]])
+    w = 2 * math.pi
+    # forced response to sin(w t): augment with the sine's own state [sin, cos]
+    Ms = np.zeros((4, 4))
+    Ms[:2, :2] = A
+    Ms[:2, 2:3] = B
+    Ms[2, 3] = w
+    Ms[3, 2] = -w
+    errors = {}
+    for extrapolation in ("hold", "linear"):
+        errors[extrapolation] = []
+        for dt in (1 / 64, 1 / 128, 1 / 256):
+            r = _sine_into(
+                lambda e=extrapolation: StateSpace(
+                    "b", A=A, B=B, C=np.eye(2), method=method, substeps=8 if method == "rk4"
+                    else 1, extrapolation=e,
+                ),
+                dt,
+            )  # fmt: skip
+            exact = np.array(
+                [(scipy.linalg.expm(Ms * t) @ [0.0, 0.0, 0.0, 1.0])[:2] for t in r.time]
+            )
+            errors[extrapolation].append(np.max(np.abs(r["b.y"] - exact)))
+    for coarse, fine in itertools.pairwise(errors["hold"]):
+        assert 1.8 < coarse / fine < 2.2
+    for coarse, fine in itertools.pairwise(errors["linear"]):
+        assert 3.5 < coarse / fine < 4.5
+    assert errors["linear"][-1] < errors["hold"][-1] / 20
+
+
 def _tf_loop() -> Diagram:
     d = Diagram("tf-loop", settings=Settings(t_end=3.0, dt=0.001))
     d.add(
