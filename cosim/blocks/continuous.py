@@ -132,7 +132,8 @@ def _integration(
 class _Linear(KernelBlock):
     """Shared by StateSpace and TransferFunction: ``A, B`` discretised once per step size.
 
-    Subclasses set ``A``, ``B``, ``domain``, ``method`` and ``substeps`` in ``__init__``.
+    Subclasses set ``A``, ``B``, ``domain``, ``method``, ``substeps`` and ``extrapolation``
+    in ``__init__``.
     """
 
     A: Array
@@ -144,25 +145,57 @@ class _Linear(KernelBlock):
 
     def discrete_matrices(self, h: float) -> tuple[Array, Array]:
         """``(Ad, Bd)`` over the block step ``h`` (cached: runs with the same dt reuse it)."""
+        Ad, Bd, _ = self._matrices(h, ramp=False)
+        return Ad, Bd
+
+    def _matrices(self, h: float, ramp: bool) -> tuple[Array, Array, Array | None]:
         if self.domain == "z" or self.A.shape[0] == 0:
-            return self.A, self.B
-        cache: dict[float, tuple[Array, Array]] = self.__dict__.setdefault("_discrete", {})
-        if h not in cache:
-            cache[h] = discretize(self.A, self.B, h, self.method, self.substeps)
-        return cache[h]
+            return self.A, self.B, (self.B if ramp else None)
+        cache: dict[tuple[float, bool], tuple[Array, Array, Array | None]]
+        cache = self.__dict__.setdefault("_discrete", {})
+        if (h, ramp) not in cache:
+            if ramp:
+                cache[h, ramp] = discretize_ramp(self.A, self.B, h, self.method, self.substeps)
+            else:
+                cache[h, ramp] = (*discretize(self.A, self.B, h, self.method, self.substeps), None)
+        return cache[h, ramp]
 
-    def ramp_matrices(self, h: float) -> tuple[Array, Array, Array]:
-        """``(Ad, Bd, B1)`` of :func:`discretize_ramp` over ``h`` (cached)."""
-        if self.A.shape[0] == 0:
-            return self.A, self.B, self.B
-        cache: dict[float, tuple[Array, Array, Array]] = self.__dict__.setdefault("_ramp", {})
-        if h not in cache:
-            cache[h] = discretize_ramp(self.A, self.B, h, self.method, self.substeps)
-        return cache[h]
+    def _linear_params(self, h: float, siso: bool = False) -> Params:
+        """``(Ad, Bd, C, D, tmp)`` for the held input; under linear extrapolation also
+        ``B1`` and (MIMO) a scratch for the slopes. ``siso`` (TransferFunction): ``Bd``,
+        ``B1``, ``C`` and ``D`` as vectors."""
+        Ad, Bd, B1 = self._matrices(h, self.extrapolation == "linear")
+        C, D = self.C, self.D
+        if siso:
+            Bd, C, D = Bd[:, 0], C[0], np.array([float(D[0, 0])])
+        P = (
+            np.ascontiguousarray(Ad),
+            np.ascontiguousarray(Bd),
+            np.ascontiguousarray(C),
+            np.ascontiguousarray(D),
+            np.zeros(self.A.shape[0]),
+        )
+        if B1 is None:
+            return P
+        if siso:
+            return (*P, np.ascontiguousarray(B1[:, 0]))
+        return (*P, np.ascontiguousarray(B1), np.zeros(self.B.shape[1]))
 
-    def _use_extrapolation(self, kernel: Any) -> None:
-        if self.extrapolation == "linear":
-            self.advance_kernel = kernel  # type: ignore[misc]  # this instance's kernel
+
+def _extrapolating(block: KernelBlock, extrapolation: str, kernel: Any) -> str:
+    """Give ``block`` its extrapolating advance kernel when ``extrapolation`` is linear;
+    returns ``extrapolation``."""
+    if extrapolation == "linear":
+        block.advance_kernel = kernel  # type: ignore[misc]  # this instance's kernel
+    return extrapolation
+
+
+def _with_input_memory(x0: Array, inputs: int, extrapolation: str) -> Array:
+    """The state vector: ``x0``, and under linear extrapolation ``[x0, u_prev (inputs),
+    has_prev]`` (the layout the ``*_advance_linear`` kernels read)."""
+    if extrapolation == "linear":
+        return np.concatenate([x0, np.zeros(inputs + 1)])
+    return x0.copy()
 
 
 # ---------------------------------------------------------------------------- Integrator
@@ -228,9 +261,11 @@ class Integrator(KernelBlock):
         self.declare_parameter("x0", x0)
         self.declare_parameter("extrapolation", extrapolation)
         self.declare_parameter("unit", prm.unit(name, unit))
-        self.extrapolation = prm.choice(name, "extrapolation", extrapolation, EXTRAPOLATIONS)
-        if self.extrapolation == "linear":
-            self.advance_kernel = _integrator_advance_linear  # type: ignore[misc]
+        self.extrapolation = _extrapolating(
+            self,
+            prm.choice(name, "extrapolation", extrapolation, EXTRAPOLATIONS),
+            _integrator_advance_linear,
+        )
         self._x0_raw = prm.vector(name, "x0", x0)
         w = self._x0_raw.size if self._x0_raw.size > 1 else None
         self.u = self.declare_input("u", w, inherit_width=True, inherit_unit=False)
@@ -239,9 +274,7 @@ class Integrator(KernelBlock):
     def initial_state(self) -> Array:
         assert self.y.width is not None
         x0 = prm.broadcast(self.name, "x0", self._x0_raw, self.y.width)
-        if self.extrapolation == "linear":  # [x, u_prev, has_prev]
-            return np.concatenate([x0, np.zeros(self.y.width + 1)])
-        return x0
+        return _with_input_memory(x0, self.y.width, self.extrapolation)
 
 
 # ---------------------------------------------------------------------------- StateSpace
@@ -277,25 +310,24 @@ def _ss_advance(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) 
 @njit(cache=True)
 def _ss_advance_linear(t: float, h: float, P: Params, x: Array, src: Array, ui: Index) -> None:
     """``x ← Ad x + Bd u + B1 d``, ``d = (u − u_prev) / h`` (0 on the first step); the
-    state is ``[x (n), u_prev (m), has_prev]``."""
-    Ad, Bd, tmp, B1 = P[0], P[1], P[4], P[5]
+    state is ``[x (n), u_prev (m), has_prev]``, ``P[6]`` holds ``d``."""
+    Ad, Bd, tmp, B1, d = P[0], P[1], P[4], P[5], P[6]
     n = Ad.shape[0]
     m = Bd.shape[1]
     primed = x[n + m] != 0.0
+    for j in range(m):
+        u = src[ui[j]]
+        d[j] = (u - x[n + j]) / h if primed else 0.0
+        x[n + j] = u  # u_prev of the next step; x[:n] is read below, not these
     for i in range(n):
         acc = 0.0
         for j in range(n):
             acc += Ad[i, j] * x[j]
         for j in range(m):
-            u = src[ui[j]]
-            acc += Bd[i, j] * u
-            if primed:
-                acc += B1[i, j] * ((u - x[n + j]) / h)
+            acc += Bd[i, j] * x[n + j] + B1[i, j] * d[j]
         tmp[i] = acc
     for i in range(n):
         x[i] = tmp[i]
-    for j in range(m):
-        x[n + j] = src[ui[j]]
     x[n + m] = 1.0
 
 
@@ -378,7 +410,7 @@ class StateSpace(_Linear):
         self.method, self.substeps, self.domain, self.extrapolation = _integration(
             name, method, substeps, domain, extrapolation
         )
-        self._use_extrapolation(_ss_advance_linear)
+        _extrapolating(self, self.extrapolation, _ss_advance_linear)
         # a dynamic system changes the unit: y has its own (the parameter), never u's
         self.u = self.declare_input("u", m, inherit_unit=False)
         self.y = self.declare_output(
@@ -386,30 +418,10 @@ class StateSpace(_Linear):
         )
 
     def kernel_params(self, h: float) -> Params:
-        n = self.A.shape[0]
-        if self.extrapolation == "linear":
-            Ad, Bd, B1 = self.ramp_matrices(h)
-            return (
-                np.ascontiguousarray(Ad),
-                np.ascontiguousarray(Bd),
-                np.ascontiguousarray(self.C),
-                np.ascontiguousarray(self.D),
-                np.zeros(n),
-                np.ascontiguousarray(B1),
-            )
-        Ad, Bd = self.discrete_matrices(h)
-        return (
-            np.ascontiguousarray(Ad),
-            np.ascontiguousarray(Bd),
-            np.ascontiguousarray(self.C),
-            np.ascontiguousarray(self.D),
-            np.zeros(n),
-        )
+        return self._linear_params(h)
 
     def initial_state(self) -> Array:
-        if self.extrapolation == "linear":  # [x, u_prev, has_prev]
-            return np.concatenate([self.x0, np.zeros(self.B.shape[1] + 1)])
-        return self.x0.copy()
+        return _with_input_memory(self.x0, self.B.shape[1], self.extrapolation)
 
 
 # ---------------------------------------------------------------------------- TransferFunction
@@ -525,7 +537,7 @@ class TransferFunction(_Linear):
         self.method, self.substeps, self.domain, self.extrapolation = _integration(
             name, method, substeps, domain, extrapolation
         )
-        self._use_extrapolation(_tf_advance_linear)
+        _extrapolating(self, self.extrapolation, _tf_advance_linear)
         A, B, C, D = scipy.signal.tf2ss(num_a, den_a)
         self.A, self.B = np.atleast_2d(A), np.atleast_2d(B)
         self.C, self.D = np.atleast_2d(C), np.atleast_2d(D)
@@ -542,28 +554,9 @@ class TransferFunction(_Linear):
         return int(self.A.shape[0])
 
     def kernel_params(self, h: float) -> Params:
-        n = self.order
-        if self.extrapolation == "linear":
-            Ad, Bd, B1 = self.ramp_matrices(h)
-            return (
-                np.ascontiguousarray(Ad),
-                np.ascontiguousarray(Bd[:, 0]),
-                np.ascontiguousarray(self.C[0]),
-                np.array([float(self.D[0, 0])]),
-                np.zeros(n),
-                np.ascontiguousarray(B1[:, 0]),
-            )
-        Ad, Bd = self.discrete_matrices(h)
-        return (
-            np.ascontiguousarray(Ad),
-            np.ascontiguousarray(Bd[:, 0]),
-            np.ascontiguousarray(self.C[0]),
-            np.array([float(self.D[0, 0])]),
-            np.zeros(n),
-        )
+        return self._linear_params(h, siso=True)
 
     def initial_state(self) -> Array:
         assert self.u.width is not None
-        if self.extrapolation == "linear":  # [x, u_prev, has_prev]
-            return np.zeros(self.u.width * (self.order + 1) + 1)
-        return np.zeros(self.u.width * self.order)
+        states = np.zeros(self.u.width * self.order)
+        return _with_input_memory(states, self.u.width, self.extrapolation)
