@@ -313,7 +313,7 @@ def _dls_attempt(
     A = np.empty((n, n))
     g = np.empty(n)
     dq = np.empty(n)
-    W = np.empty((3, 4, 4))  # jacobian_into scratch, one allocation per attempt
+    W = np.empty((2, 4, 4))  # jacobian_into scratch, one allocation per attempt
     P = np.empty((2, n, 3))
     R3 = np.empty((3, 3))  # _pose_residual scratch
     for i in range(n):

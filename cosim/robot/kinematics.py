@@ -93,6 +93,16 @@ def chain_arrays(model: ArmModel | Arm) -> Array:
 # ----------------------------------------------------------------------------- kernels
 
 
+@njit(cache=True, inline="always")
+def _start_product(chain: Array, a: Array) -> None:
+    """``a = chain[0, 0]`` (``pre[0]``), the start of the fused product; identity for an
+    empty chain."""
+    n = chain.shape[0]
+    for r in range(4):
+        for c in range(4):
+            a[r, c] = chain[0, 0, r, c] if n > 0 else (1.0 if r == c else 0.0)
+
+
 @njit(cache=True)
 def _fk_into(chain: Array, q: Array, out: Array, tmp: Array) -> bool:
     """:func:`fk_kernel` with a caller-provided 4x4 work buffer ``tmp``.
@@ -102,9 +112,7 @@ def _fk_into(chain: Array, q: Array, out: Array, tmp: Array) -> bool:
     """
     n = chain.shape[0]
     a, b = out, tmp  # ping-pong: the product alternates between the two buffers
-    for r in range(4):
-        for c in range(4):
-            a[r, c] = chain[0, 0, r, c] if n > 0 else (1.0 if r == c else 0.0)
+    _start_product(chain, a)
     for i in range(n):
         qi = q[i]
         if not math.isfinite(qi):
@@ -173,22 +181,20 @@ def jacobian_kernel(chain: Array, q: Array, J: Array, T: Array) -> bool:
     that call it repeatedly pass theirs to :func:`jacobian_into`.
     """
     n = chain.shape[0]
-    return jacobian_into(chain, q, J, T, np.empty((3, 4, 4)), np.empty((2, n, 3)))
+    return jacobian_into(chain, q, J, T, np.empty((2, 4, 4)), np.empty((2, n, 3)))
 
 
 @njit(cache=True)
 def jacobian_into(chain: Array, q: Array, J: Array, T: Array, W: Array, P: Array) -> bool:
-    """:func:`jacobian_kernel` with caller-provided scratch ``W`` (3, 4, 4; ``W[0]``
-    unused) and ``P`` (2, n, 3) (as :func:`_fk_into` for FK), for the DLS loop that
-    evaluates it at every trial step."""
+    """:func:`jacobian_kernel` with caller-provided scratch ``W`` (2, 4, 4) and ``P``
+    (2, n, 3) (as :func:`_fk_into` for FK), for the DLS loop that evaluates it at every
+    trial step."""
     n = chain.shape[0]
-    a = W[1]  # T_link[i-1] @ pre[i] (the fused product of chain_arrays), ping-pong with b
-    b = W[2]
+    a = W[0]  # T_link[i-1] @ pre[i] (the fused product of chain_arrays), ping-pong with b
+    b = W[1]
     axis = P[0]
     point = P[1]
-    for r in range(4):
-        for c in range(4):
-            a[r, c] = chain[0, 0, r, c] if n > 0 else (1.0 if r == c else 0.0)
+    _start_product(chain, a)
     for i in range(n):
         qi = q[i]
         if not math.isfinite(qi):
@@ -230,7 +236,7 @@ def jacobian_batch_kernel(chain: Array, q: Array, J: Array) -> int:
     """:func:`jacobian_kernel` over ``q`` (N, n) into ``J`` (N, 6, n); returns -1 or the
     first non-finite row."""
     T = np.empty((4, 4))
-    W = np.empty((3, 4, 4))
+    W = np.empty((2, 4, 4))
     P = np.empty((2, chain.shape[0], 3))
     for k in range(q.shape[0]):
         if not jacobian_into(chain, q[k], J[k], T, W, P):
