@@ -133,7 +133,7 @@ def main(args: argparse.Namespace) -> int:
     out: Path = output_dir(args.out)
     stem = args.diagram.stem
     if not args.no_plot:
-        output_dir(out / stem, "--out")  # the figures' directory, also before the run
+        output_dir(out / stem)  # the figures' directory, also before the run
     bar = ProgressBar()
     failure: SimulationError | None = None
     try:

@@ -75,7 +75,7 @@ def _run_ik(args: argparse.Namespace) -> int:
     from cosim.verify.ik import verify_ik
 
     arm = Arm.load(args.arm)
-    out = output_dir(args.out) if args.out is not None else None
+    out = output_dir(args.out)  # before the draw, so a bad --out costs nothing
     report = verify_ik(arm, samples=args.samples, seed=args.seed, out=out)
     print(report.table())
     return 0 if report.passed else 1
