@@ -105,40 +105,38 @@ def test_state_space_rk4_is_fourth_order() -> None:
         assert 13.0 < coarse / fine < 19.0  # 2⁴ = 16
 
 
+def _sine_into(block_factory, dt: float):
+    """A 1 Hz sine into block ``b`` for 1 s at ``dt`` (interpreted engine)."""
+    d = Diagram(settings=Settings(t_end=1.0, dt=dt))
+    d.add(Sine("s", frequency=1.0), block_factory())
+    d.connect("s.y -> b.u")
+    return simulate(d, engine="interpreted")
+
+
+def _integrator_errors(extrapolation: str) -> list[float]:
+    """Max error of the sine's integral, ``(1 - cos ωt) / ω``, at dt = 1/64, 1/128, 1/256."""
+    w = 2 * math.pi
+    errors = []
+    for dt in (1 / 64, 1 / 128, 1 / 256):
+        r = _sine_into(lambda: Integrator("b", extrapolation=extrapolation), dt)
+        exact = (1.0 - np.cos(w * r.time)) / w
+        errors.append(np.max(np.abs(r["b.y"][:, 0] - exact)))
+    return errors
+
+
 def test_zero_order_hold_coupling_is_first_order_under_varying_input() -> None:
     """A sine into an Integrator: inputs are held over each step, so the result is the
     left Riemann sum of the input; its error halves when dt halves (first order), however
     exactly each unit integrates its own equation."""
-    f = 1.0
-    errors = []
-    for dt in (1 / 64, 1 / 128, 1 / 256):
-        d = Diagram(settings=Settings(t_end=1.0, dt=dt))
-        d.add(Sine("s", frequency=f), Integrator("i"))
-        d.connect("s.y -> i.u")
-        r = simulate(d, engine="interpreted")
-        exact = (1.0 - np.cos(2 * math.pi * f * r.time)) / (2 * math.pi * f)
-        errors.append(np.max(np.abs(r["i.y"][:, 0] - exact)))
-    for coarse, fine in itertools.pairwise(errors):
+    for coarse, fine in itertools.pairwise(_integrator_errors("hold")):
         assert 1.8 < coarse / fine < 2.2
-
-
-def _sine_into(block_factory, dt: float, engine: str = "interpreted"):
-    d = Diagram(settings=Settings(t_end=1.0, dt=dt))
-    d.add(Sine("s", frequency=1.0), block_factory())
-    d.connect("s.y -> b.u")
-    return simulate(d, engine=engine)
 
 
 def test_linear_input_extrapolation_is_second_order() -> None:
     """The same sine into an Integrator with extrapolation = "linear": the input over
     each step is the ramp through its last two values, and the error quarters when dt
     halves (second order), where holding it only halved it."""
-    w = 2 * math.pi
-    errors = []
-    for dt in (1 / 64, 1 / 128, 1 / 256):
-        r = _sine_into(lambda: Integrator("b", extrapolation="linear"), dt)
-        exact = (1.0 - np.cos(w * r.time)) / w
-        errors.append(np.max(np.abs(r["b.y"][:, 0] - exact)))
+    errors = _integrator_errors("linear")
     assert errors[0] > 1e-6  # a real error, not round-off
     for coarse, fine in itertools.pairwise(errors):
         assert 3.6 < coarse / fine < 4.4
