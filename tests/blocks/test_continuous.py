@@ -3,6 +3,8 @@ closed forms."""
 
 from __future__ import annotations
 
+import re
+
 import control
 import numpy as np
 import pytest
@@ -57,7 +59,7 @@ def test_linear_extrapolation_integrates_a_ramp_exactly_after_the_first_step(run
 
 def test_ramp_discretisation_matches_quadrature() -> None:
     """B1 = ∫_0^h e^{A(h−τ)} B τ dτ (scipy quad_vec), Ad and Bd as for a held input; RK4
-    with many substeps converges to the same map."""
+    converges to the same map at fourth order in its substep."""
     from scipy.integrate import quad_vec
 
     from cosim.blocks.continuous import discretize_ramp
@@ -89,7 +91,7 @@ def test_ramp_discretisation_matches_quadrature() -> None:
     ],
 )  # fmt: skip
 def test_bad_extrapolation_names_the_key(make, message: str) -> None:
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         make()
 
 
