@@ -29,10 +29,18 @@ import numpy as np
 from cosim.core import _tick
 from cosim.core.block import Block, KernelBlock
 from cosim.core.diagram import Diagram
-from cosim.core.loopgen import S_DETAIL, S_RECORDS, S_STATUS, S_TICK, STATUS_LOOP
-from cosim.core.master import Run
+from cosim.core.loopgen import (
+    S_DETAIL,
+    S_PHASE,
+    S_RECORDS,
+    S_STATUS,
+    S_TICK,
+    STATUS_BLOCK,
+    STATUS_LOOP,
+)
+from cosim.core.master import Run, RunSpec
 from cosim.core.results import Results
-from cosim.errors import InputError, SimulationError
+from cosim.errors import CosimError, InputError, SimulationError
 
 Variant = Mapping[str, Block]
 
@@ -66,6 +74,15 @@ def _stack(values: list[Any]) -> Any:
     raise InputError(f"cannot batch a parameter of type {type(first).__name__}")
 
 
+def _member(stacked: Any, b: int) -> Any:
+    """Member ``b`` of a value stacked by :func:`_stack` (views of its arrays)."""
+    if isinstance(stacked, tuple) and hasattr(stacked, "_fields"):
+        return type(stacked)(*(_member(getattr(stacked, f), b) for f in stacked._fields))
+    if isinstance(stacked, tuple):
+        return tuple(_member(v, b) for v in stacked)
+    return stacked[b]
+
+
 def _check_variant(template: Block, block: Block) -> None:
     name = template.name
     if type(block) is not type(template):
@@ -91,6 +108,20 @@ def _check_variant(template: Block, block: Block) -> None:
                     f"block '{name}': a member changes the width of port '{key}' "
                     f"({p.width} -> {q.declared[0]})"
                 )
+
+
+def _check_extrapolation(template: Block, block: Block, spec: RunSpec) -> None:
+    """The batch fills the template's slopes: a member may not change whether a block
+    extrapolates its inputs."""
+
+    def mode(b: Block) -> str:
+        return (b.extrapolation or spec.extrapolation) if b.uses_input_derivatives else "hold"
+
+    if mode(block) != mode(template):
+        raise InputError(
+            f"block '{template.name}': a member changes its extrapolation "
+            f"({mode(template)!r} -> {mode(block)!r})"
+        )
 
 
 def _prepare_member(template: KernelBlock, block: KernelBlock, h: float) -> tuple[Any, Any]:
@@ -192,6 +223,7 @@ class _Batch:
             )
         B = len(variants)
         self.B = B
+        self.variants = variants
         for v in variants:
             for name in v:
                 if name not in diagram_blocks(run):
@@ -211,6 +243,9 @@ class _Batch:
         self.blocks: list[KernelBlock] = [b for b in plan.order if isinstance(b, KernelBlock)]
         self.P: list[Any] = []
         self.X: list[Any] = []
+        # every member's run checks (check_run), as its single run has them: per block
+        checks = {b.name: b.check_run(spec.dt) for b in self.blocks}
+        self.warnings = [dict(checks) for _ in variants]
         for block in self.blocks:
             h = block.rate * spec.dt
             members_P, members_x = [], []
@@ -223,8 +258,15 @@ class _Batch:
                     x0 = block._x0
                 else:
                     _check_variant(block, other)
+                    _check_extrapolation(block, other, spec)
                     assert isinstance(other, KernelBlock)
                     P, x0 = _prepare_member(block, other, h)
+                    try:
+                        self.warnings[len(members_P)][block.name] = other.check_run(spec.dt)
+                    except CosimError as exc:  # its single run would refuse it
+                        raise InputError(
+                            f"block '{block.name}': a member cannot run: {exc}"
+                        ) from None
                 members_P.append(P)
                 members_x.append(x0)
             self.P.append(_stack(members_P))
@@ -286,12 +328,32 @@ class _Batch:
         if st[S_STATUS] == STATUS_LOOP:
             loop = run.plan.loops[int(st[S_DETAIL])]
             what = f"algebraic loop {loop.cycle} did not converge"
+        elif st[S_STATUS] == STATUS_BLOCK:  # a kernel reported a failure in P.status
+            what = self._block_failure(b, int(st[S_DETAIL]), int(st[S_PHASE]))
         else:
             port, channel = run.plan.port_at(int(st[S_DETAIL]))
             index = f"[{channel}]" if (port.width or 1) > 1 else ""
             value = self.SIG[b, int(st[S_DETAIL])]
             what = f"block '{port.block.name}' output '{port.name}{index}' is {value}"
         return f"{what} at tick {k} (t = {t:.9g} s); {m} samples kept"
+
+    def _block_failure(self, b: int, index: int, phase: int) -> str:
+        """The single run's text for member ``b``'s block ``index`` (of ``plan.order``):
+        its ``failure_message()`` read with the member's own ``P``."""
+        template = self.blocks[index]
+        block = self.variants[b].get(template.name) or template
+        assert isinstance(block, KernelBlock)
+        saved = block._P
+        block._P = _member(self.P[index], b)
+        try:
+            detail = block.failure_message()
+        except Exception as exc:  # the message must not hide the failure
+            detail = f"(its failure message raised {type(exc).__name__}: {exc})"
+        finally:
+            block._P = saved
+        return (
+            f"block '{template.name}' failed in {'outputs' if phase == 0 else 'advance'}: {detail}"
+        )
 
 
 class BatchResults:
@@ -344,6 +406,7 @@ class BatchResults:
         run.loops = [_tick.LoopWork(*(f[b] for f in w)) for w in batch.loops]
         run.wall = self.wall / batch.B
         run.failure = None if error is None else SimulationError(error)
+        run.warnings = [w for ws in batch.warnings[b].values() for w in ws]
         result = run.results()
         meta = dict(result.metadata)
         meta["engine"] = "batch"

@@ -320,6 +320,27 @@ def _spec(
             f"{where}algebraic_loops must be one of {', '.join(LOOP_MODES)}, "
             f"got {algebraic_loops!r}"
         )
+    for name, value in (
+        ("loop_tolerance", s.loop_tolerance),
+        ("growth_limit", s.growth_limit),
+        ("memory_limit", s.memory_limit),
+    ):
+        if name == "memory_limit" and value is None:
+            continue
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float, np.integer, np.floating))
+            or not math.isfinite(value)
+            or value <= 0
+        ):
+            raise InputError(f"{where}{name} must be a finite number > 0, got {value!r}")
+    iterations = s.loop_max_iterations
+    if (
+        isinstance(iterations, bool)
+        or not isinstance(iterations, (int, np.integer))
+        or iterations < 1
+    ):
+        raise InputError(f"{where}loop_max_iterations must be an integer >= 1, got {iterations!r}")
     if realtime is not None and (
         isinstance(realtime, bool)
         or not isinstance(realtime, (int, float))
@@ -462,6 +483,7 @@ class Snapshot:
     m: int  # samples recorded
     buffers: dict[str, Array] = field(repr=False)
     states: dict[str, Any] = field(repr=False)
+    run: object = field(default=None, repr=False, compare=False)  # the token of its Run
 
 
 class Run:
@@ -522,6 +544,8 @@ class Run:
         self.started: list[Block] = []
         self._late = [0, 0.0]  # realtime: late ticks, worst lateness [s]
         self._closed = False
+        self._lent = False  # results() handed out views of the recording
+        self._token = object()  # what its snapshots carry
         setup = time.perf_counter()
         self._allocate()
         diagram.open()
@@ -701,18 +725,20 @@ class Run:
         """Reset blocks that ran before and initialise every block; errors are typed."""
         t0 = self.spec.t0
         for block in self.plan.order:
+            phase = "reset"
             try:
                 if block._has_run:
                     block.reset()
                 block._has_run = True
                 self.started.append(block)
+                phase = "initialize"
                 block.initialize(t0)
             except CosimError:
                 raise
             except Exception as exc:
                 raise SimulationError(
                     self._at(
-                        0, f"block '{block.name}' raised {type(exc).__name__} in initialize: {exc}"
+                        0, f"block '{block.name}' raised {type(exc).__name__} in {phase}: {exc}"
                     )
                 ) from exc
 
@@ -745,7 +771,11 @@ class Run:
         stop = self.spec.n + 1 if ticks is None else min(self.k + int(ticks), self.spec.n + 1)
         wall = time.perf_counter()
         try:
-            self._run_to(stop)
+            try:
+                self._run_to(stop)
+            except KeyboardInterrupt:  # between chunks: a paced run sleeps there
+                where = "between ticks" if self.spec.realtime is None else "realtime pacing"
+                raise self._interrupted(where) from None
         except SimulationError as exc:
             self.failure = exc
             self.wall += time.perf_counter() - wall
@@ -818,7 +848,7 @@ class Run:
             self._locate(exc)
             self._sync()
             raise self._interrupted("outputs" if st[S_PHASE] == 0 else "advance") from None
-        except CosimError:
+        except SimulationError:
             self._sync()
             raise
         except Exception as exc:
@@ -828,7 +858,7 @@ class Run:
                 site = self.code.sites[code]
                 block, phase = site.block, site.phase
             else:
-                block, phase = self._where_in_loop()
+                block, phase = self._uncompilable(exc) or self._where_in_loop()
             raise SimulationError(
                 self._at(
                     int(st[S_TICK]),
@@ -866,6 +896,25 @@ class Run:
         """The loop's position: the next tick (or the failing one) and the records."""
         self.m = int(self.st[S_RECORDS])
         self.k = int(self.st[S_TICK])
+
+    def _uncompilable(self, exc: Exception) -> tuple[Block, str] | None:
+        """The block and phase of the first kernel numba cannot compile, when ``exc`` is a
+        compilation error of the compiled loop (it compiles as a whole at its first call,
+        before any tick sets where it is)."""
+        if self.engine != "compiled":
+            return None
+        from numba.core.errors import NumbaError
+
+        if not isinstance(exc, NumbaError):
+            return None
+        from cosim.core import compiled
+
+        for _, block, phase, kernel, args in compiled.kernel_calls(self.code):
+            try:
+                compiled.compile_kernel(kernel, args)
+            except Exception:
+                return block, phase
+        return None
 
     def _where_in_loop(self) -> tuple[Block, str]:
         node = int(self.st[S_NODE])
@@ -906,12 +955,16 @@ class Run:
                     states[block.name] = block.get_state()
                 except NotImplementedError as exc:
                     raise InputError(str(exc)) from None
-        return Snapshot(self.k, self.m, buffers, states)
+        return Snapshot(self.k, self.m, buffers, states, self._token)
 
     def restore(self, snapshot: Snapshot) -> Run:
         """Roll back to ``snapshot`` (of this run); the records after it are discarded."""
         if self._closed or self.failure is not None:
             raise InputError("the run is closed (terminated); start a new Run")
+        if snapshot.run is not self._token:  # its records, rows and layout are another's
+            raise InputError(
+                "the snapshot was saved by another run: restore it in the run that saved it"
+            )
         b = snapshot.buffers
         for name in ("sig", "src", "dsig", "du", "uprev", "tear", "grow"):
             getattr(self, name)[:] = b[name]
@@ -924,6 +977,15 @@ class Run:
             if block.name in snapshot.states:
                 block.set_state(snapshot.states[block.name])
         self.k, self.m = snapshot.k, snapshot.m
+        if self._lent:  # the replay rewrites rows that Results handed out before show
+            self.rec = self.rec.copy()
+            self._lent = False
+            if self.engine != "compiled":  # its loop records through a pack of the buffers
+                from cosim.core.argpack import MasterArgs
+
+                self.loop_fn.__globals__["MA"] = MasterArgs(
+                    self.sig, self.rec, self.cols, self.all_columns, self.grow
+                )
         return self
 
     # ------------------------------------------------------------------ the end
@@ -1065,7 +1127,13 @@ class Run:
                 "late_ticks": int(self._late[0]),
                 "worst_lateness_s": float(self._late[1]),
             }
+        self._lent = True
         error = None if self.failure is None else str(self.failure)
+        if error is None and not self.done:  # stepped part of the way: say where it is
+            error = (
+                f"the run is at tick {self.k} of {spec.n} (t = {self.t:.9g} s), not at its end; "
+                f"{m} samples kept"
+            )
         return Results(
             time_,
             self.rec[:m],

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pytest
+from numba import njit
+from numpy.typing import NDArray
 
-from cosim.blocks import Gain, Integrator, Ramp, Sine, Step, Sum, TransferFunction
+from cosim.blocks import PID, Gain, Integrator, Ramp, Sine, Step, Sum, TransferFunction
 from cosim.core.batch import simulate_batch
+from cosim.core.block import KernelBlock
 from cosim.core.diagram import Diagram, Settings
 from cosim.core.master import simulate
-from cosim.errors import InputError
+from cosim.errors import ConfigError, InputError, SimulationError
 
 
 def _servo(kp: float = 10.0, gain: float = 1.0, scheme: str = "gauss-seidel") -> Diagram:
@@ -136,3 +141,140 @@ def test_a_batch_needs_kernel_blocks() -> None:
     d = Diagram(settings=Settings(t_end=0.1, dt=0.01)).add(Ramp("r"), Py("p"))
     with pytest.raises(InputError, match=r"^a batch runs kernel blocks only; .*: p$"):
         simulate_batch(d, [{}])
+
+
+class _FailP(NamedTuple):
+    t_fail: float
+    code: int
+    status: NDArray[np.int64]
+
+
+@njit(cache=True)
+def _fail_out(t, P, x, u, y, dy):  # type: ignore[no-untyped-def]
+    y.y[0] = x[0]
+
+
+@njit(cache=True)
+def _fail_adv(t, h, P, x, u, du):  # type: ignore[no-untyped-def]
+    if t >= P.t_fail:
+        P.status[0] = P.code
+        return
+    x[0] += h
+
+
+class Failing(KernelBlock):
+    """y = x, x' = 1; from t >= t_fail its advance kernel reports failure ``code``."""
+
+    output_kernel = _fail_out
+    advance_kernel = _fail_adv
+    reports_failures = True
+
+    def __init__(self, name: str, *, t_fail: float, code: int):
+        super().__init__(name)
+        self.t_fail, self.code = t_fail, code
+        self.declare_output("y", 1)
+
+    def kernel_params(self, h: float) -> _FailP:
+        return _FailP(self.t_fail, self.code, np.zeros(1, dtype=np.int64))
+
+    def initial_state(self) -> NDArray[np.float64]:
+        return np.zeros(1)
+
+    def failure_message(self) -> str:
+        return f"code {int(self._P.status[0])}"
+
+
+def test_a_member_whose_kernel_reports_a_failure_is_named_as_a_single_run_names_it() -> None:
+    """A batchable block that reports failures through P.status: each failed member's
+    error is the single run's (block, phase, its own code, tick), not a signal value."""
+    members = [(0.25, 7), (0.5, 9), (2.0, 3)]  # the last never fails within t_end = 1
+    variants = [{"f": Failing("f", t_fail=t, code=c)} for t, c in members]
+    batch = simulate_batch(Diagram().add(Failing("f", t_fail=9.0, code=1)), variants, 1.0, 0.125)
+    assert batch.errors == [
+        "block 'f' failed in advance: code 7 at tick 2 (t = 0.25 s); 3 samples kept",
+        "block 'f' failed in advance: code 9 at tick 4 (t = 0.5 s); 5 samples kept",
+        None,
+    ]
+    for b, (t, c) in enumerate(members[:2]):
+        with pytest.raises(SimulationError) as info:
+            simulate(Diagram().add(Failing("f", t_fail=t, code=c)), 1.0, 0.125, engine="compiled")
+        assert batch.errors[b] == str(info.value)
+
+
+def test_a_member_that_changes_a_blocks_extrapolation_is_refused() -> None:
+    """The slopes a batch fills are the template's: a member whose integrator holds its
+    input where the template's extrapolates it ran with the template's slopes, t²/2
+    instead of its own left Riemann sum; it is refused (the sweep then runs it alone)."""
+
+    def diagram(extrapolation: str) -> Diagram:
+        d = Diagram(settings=Settings(t_end=1.0, dt=0.25))
+        d.add(Ramp("r"), Integrator("i", extrapolation=extrapolation))
+        d.connect("r.y -> i.u")
+        return d
+
+    with pytest.raises(InputError) as info:
+        simulate_batch(diagram("linear"), [{}, {"i": Integrator("i", extrapolation="hold")}])
+    assert str(info.value) == "block 'i': a member changes its extrapolation ('linear' -> 'hold')"
+    # the same extrapolation, said differently (the run's default), is the same member
+    same = simulate_batch(diagram("linear"), [{"i": Integrator("i")}], extrapolation="linear")
+    t = same.time
+    np.testing.assert_allclose(same[0]["i.y"][:, 0], t**2 / 2, rtol=0, atol=1e-15)
+
+
+def _pid_loop(tf: float) -> Diagram:
+    d = Diagram(settings=Settings(t_end=0.5, dt=0.01))
+    d.add(
+        Step("r"),
+        PID("c", kp=2.0, kd=0.1, tf=tf, derivative="forward"),
+        TransferFunction("p", num=[1.0], den=[1.0, 1.0]),
+    )
+    d.connect("r.y -> c.ref").connect("p.y -> c.meas").connect("c.u -> p.u")
+    return d
+
+
+def test_a_member_that_its_single_run_would_refuse_is_refused() -> None:
+    """A member's blocks pass the run's checks (check_run) as a single run's do: a PID
+    whose forward-Euler filter is unstable at dt is refused by its single run, and a
+    batch ran it (its output reached 1e51, reported as a complete member)."""
+    unstable = PID("c", kp=2.0, kd=0.1, tf=0.001, derivative="forward")
+    with pytest.raises(ConfigError) as single:
+        simulate(_pid_loop(0.001), engine="compiled")
+    with pytest.raises(InputError) as info:
+        simulate_batch(_pid_loop(0.1), [{}, {"c": unstable}])
+    assert str(info.value) == f"block 'c': a member cannot run: {single.value}"
+
+
+class _LevelP(NamedTuple):
+    level: float
+
+
+@njit(cache=True)
+def _level_out(t, P, x, u, y, dy):  # type: ignore[no-untyped-def]
+    y.y[0] = P.level
+
+
+class Level(KernelBlock):
+    """y = level; its run check warns when the level is above 1."""
+
+    output_kernel = _level_out
+
+    def __init__(self, name: str, *, level: float):
+        super().__init__(name)
+        self.level = level
+        self.declare_output("y", 1)
+
+    def kernel_params(self, h: float) -> _LevelP:
+        return _LevelP(self.level)
+
+    def check_run(self, dt: float) -> list[str]:
+        return [f"block '{self.name}': level {self.level} is above 1"] if self.level > 1 else []
+
+
+def test_each_member_carries_the_warnings_of_its_own_blocks() -> None:
+    """A member's Results warn as its single run's do (they carried the template's)."""
+    d = Diagram(settings=Settings(t_end=0.5, dt=0.25)).add(Level("a", level=0.5))
+    batch = simulate_batch(d, [{}, {"a": Level("a", level=3.0)}])
+    single = simulate(Diagram().add(Level("a", level=3.0)), 0.5, 0.25, engine="compiled")
+    assert batch[0].metadata["warnings"] == []
+    assert batch[1].metadata["warnings"] == ["block 'a': level 3.0 is above 1"]
+    assert batch[1].metadata["warnings"] == single.metadata["warnings"]

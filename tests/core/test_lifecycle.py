@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from cosim.blocks import Gain, Integrator, Ramp, Step, Sum, TransferFunction
+from cosim.blocks import Constant, Gain, Integrator, Ramp, Step, Sum, TransferFunction
 from cosim.core.block import Block
 from cosim.core.diagram import Diagram, Settings
 from cosim.core.master import Run, simulate
@@ -353,3 +353,136 @@ def test_a_replaced_block_that_was_opened_is_closed_and_its_successor_opened() -
     assert new.counts == {"open": 1, "initialize": 1, "terminate": 1}
     d.close()
     assert new.counts["close"] == 1
+
+
+class RaisesOnce(Block):
+    """A stateful Python block whose advance raises ``exc`` once, at tick ``at``."""
+
+    def __init__(self, name: str, *, at: int, exc: type[Exception]):
+        super().__init__(name)
+        self.at, self.exc, self.raised, self.terminated = at, exc, False, 0
+        self.declare_output("y", 1)
+
+    def advance(self, k: int, t: float, h: float) -> None:
+        if k == self.at and not self.raised:
+            self.raised = True
+            raise self.exc("bad value")
+
+    def terminate(self) -> None:
+        self.terminated += 1
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_block_raising_a_typed_error_mid_run_is_a_failure_of_the_run(engine: str) -> None:
+    """A block that raises InputError (a cosim error, not a SimulationError) in its advance
+    stops the run like any other exception: named with its phase and tick, the blocks
+    terminated, the results kept, and the run refuses to go on (re-running the tick
+    would advance the integrator twice and write past the recording)."""
+    once = RaisesOnce("o", at=2, exc=InputError)
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.25))
+    d.add(Constant("c", value=1.0), Integrator("i"), once)
+    d.connect("c.y -> i.u")
+    run = Run(d, engine=engine)  # type: ignore[arg-type]
+    with pytest.raises(SimulationError) as info:
+        run.step()
+    assert str(info.value) == (
+        "block 'o' raised InputError in advance: bad value at tick 2 (t = 0.5 s); 3 samples kept"
+    )
+    assert once.terminated == 1
+    np.testing.assert_array_equal(info.value.result["i.y"][:, 0], [0.0, 0.25, 0.5])
+    with pytest.raises(InputError, match="the run stopped at a failure and cannot continue"):
+        run.step()
+    run.close()
+    assert once.terminated == 1
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_the_results_of_a_run_stepped_part_way_are_what_was_recorded(engine: str) -> None:
+    """step, look, go on: results() in the middle of a run is the records so far, marked
+    incomplete with where the run is (it used to refuse: an incomplete result without a
+    reason)."""
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.125)).add(Ramp("r", slope=2.0))
+    run = Run(d, engine=engine)  # type: ignore[arg-type]
+    part = run.step(3).results()
+    np.testing.assert_array_equal(part.time, [0.0, 0.125, 0.25])
+    np.testing.assert_array_equal(part["r.y"][:, 0], 2.0 * part.time)
+    assert not part.complete
+    assert part.error == "the run is at tick 3 of 8 (t = 0.375 s), not at its end; 3 samples kept"
+    whole = run.step().results()
+    assert whole.complete
+    assert len(whole) == 9
+    run.close()
+
+
+class Scale(Block):
+    """y = k u, with k an attribute a user may change between runs of a what-if."""
+
+    def __init__(self, name: str, k: float):
+        super().__init__(name)
+        self.k = k
+        self.u = self.declare_input("u", 1)
+        self.y = self.declare_output("y", 1, feedthrough=True)
+
+    def outputs(self, k: int, t: float) -> None:
+        self.y.value[0] = self.k * self.u.value[0]
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_results_taken_before_a_restore_keep_their_values(engine: str) -> None:
+    """A what-if: run to the end, roll back, change a gain, run again. The first results
+    are the first run's (y = 2 t), not overwritten by the replay (y = 3 t after the
+    snapshot), which they were when they shared the run's recording buffer."""
+    scale = Scale("g", 2.0)
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.125)).add(Ramp("r"), scale)
+    d.connect("r.y -> g.u")
+    run = Run(d, engine=engine)  # type: ignore[arg-type]
+    snap = run.step(4).save_state()
+    first = run.step().results()
+    run.restore(snap)
+    scale.k = 3.0
+    second = run.step().results()
+    np.testing.assert_array_equal(first["g.y"][:, 0], 2.0 * first.time)
+    t = second.time
+    np.testing.assert_array_equal(second["g.y"][:, 0], np.where(t < 0.5, 2.0, 3.0) * t)
+    run.close()
+
+
+def test_ctrl_c_while_a_paced_run_waits_for_the_clock_stops_it_like_any_interrupt(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A run paced to the wall clock spends most of its time sleeping between ticks: a
+    Ctrl-C there is the usual interrupted SimulationError with the results so far and
+    every block terminated (it escaped as a bare KeyboardInterrupt)."""
+
+    def interrupted_sleep(seconds: float) -> None:
+        raise KeyboardInterrupt
+
+    c = Counting("c")
+    d = _diagram(c)
+    monkeypatch.setattr("cosim.core.master.time.sleep", interrupted_sleep)
+    with pytest.raises(SimulationError) as info:
+        simulate(d, engine="interpreted", realtime=1.0)  # tick 1 is due 0.125 s after tick 0
+    assert info.value.interrupted
+    assert str(info.value) == (
+        "interrupted (Ctrl-C) in realtime pacing at tick 1 (t = 0.125 s); 1 samples kept"
+    )
+    assert len(info.value.result) == 1
+    assert c.counts["terminate"] == 1
+
+
+def test_a_snapshot_restores_only_in_the_run_that_saved_it() -> None:
+    """Another run's snapshot does not fit this run's records (here a tenth of the rows:
+    restoring it and stepping wrote past the recording and corrupted the heap); it is
+    refused before anything changes."""
+    first = Run(_loop(None), engine="interpreted")
+    snap = first.step(60).save_state()
+    other = Run(_loop(None), engine="interpreted", decimation=10)
+    with pytest.raises(InputError) as info:
+        other.restore(snap)
+    assert str(info.value) == (
+        "the snapshot was saved by another run: restore it in the run that saved it"
+    )
+    assert other.k == 0
+    assert len(other.step().results()) == 21  # ticks 0, 10, ..., 200
+    first.restore(snap)  # ... while its own run takes it
+    assert first.k == 60

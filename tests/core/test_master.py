@@ -360,3 +360,79 @@ def test_check_validates_what_run_would_without_running() -> None:
         check(d, t_end=1.1)
     with pytest.raises(DiagramError, match=r"^d\.toml: record: block 'g' has no port 'z'"):
         check(d, record=["g.z"])
+
+
+def test_a_reset_failure_is_named_as_such() -> None:
+    """The second run resets the block first (FMI: fmi2Reset); a reset that raises is
+    reported in reset, not in initialize (which never ran)."""
+
+    class ResetFails(Lifecycle):
+        def reset(self) -> None:
+            raise OSError("instance lost")
+
+    b = ResetFails("b")
+    d = Diagram(settings=Settings(t_end=0.5, dt=0.25)).add(b)
+    simulate(d)
+    with pytest.raises(SimulationError) as info:
+        simulate(d)
+    assert str(info.value) == (
+        "block 'b' raised OSError in reset: instance lost at tick 0 (t = 0 s); 0 samples kept"
+    )
+
+
+@njit(cache=True)
+def _untypable_advance(t, h, P, x, u, du):  # type: ignore[no-untyped-def]
+    x[0] += h * u.u[0] + "a string"  # numba cannot type this: a TypingError
+
+
+class Untypable(KernelBlock):
+    """A kernel block whose advance kernel does not compile."""
+
+    output_kernel = _raising_out
+    advance_kernel = _untypable_advance
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.declare_input("u", 1)
+        self.declare_output("y", 1)
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(1)
+
+
+@pytest.mark.parametrize("engine", ["interpreted", "compiled"])
+def test_a_kernel_that_does_not_compile_is_blamed_on_its_block(engine: str) -> None:
+    """The compiled engine compiles the whole loop at its first call; a kernel that numba
+    cannot type was blamed on the first block of the plan (here the Ramp). Both engines
+    name the block and the kernel's phase, at tick 0."""
+    d = Diagram(settings=Settings(t_end=1.0, dt=0.125))
+    d.add(Ramp("r"), Gain("g"), Untypable("b"))
+    d.connect("r.y -> g.u").connect("g.y -> b.u")
+    with pytest.raises(SimulationError) as info:
+        simulate(d, engine=engine)  # type: ignore[arg-type]
+    message = str(info.value)
+    assert message.startswith("block 'b' raised TypingError in advance: "), message[:200]
+    assert " at tick 0 (t = 0 s); " in message
+
+
+@pytest.mark.parametrize(
+    ("setting", "value", "message"),
+    [
+        ("loop_tolerance", math.nan, "d.toml: loop_tolerance must be a finite number > 0, got nan"),
+        ("loop_tolerance", -1e-9, "d.toml: loop_tolerance must be a finite number > 0, got -1e-09"),
+        ("loop_max_iterations", 0, "d.toml: loop_max_iterations must be an integer >= 1, got 0"),
+        ("growth_limit", math.nan, "d.toml: growth_limit must be a finite number > 0, got nan"),
+        ("memory_limit", -1.0, "d.toml: memory_limit must be a finite number > 0, got -1.0"),
+    ],
+)
+def test_the_loop_and_watch_settings_of_a_diagram_object_are_validated(
+    setting: str, value: object, message: str
+) -> None:
+    """Settings given through the API are checked as the diagram file's are: a nan
+    loop_tolerance made every trial 'converge' (|r| > nan is false), so a loop was
+    silently left at the previous tick's solution."""
+    d = _simple()
+    setattr(d.settings, setting, value)
+    with pytest.raises(InputError) as info:
+        simulate(d)
+    assert str(info.value) == message
