@@ -553,9 +553,11 @@ def call_costs(d: Diagram, cpu_per_tick: float, calls: int = 20_000) -> str:
     """Where the interpreted engine's time goes: the cost of one call per block.
 
     After a run the blocks stay bound to the run's buffers, so the functions the engine
-    calls each tick (the kernels' compiled entry points), the ``outputs()`` method and the
-    kernels through numba's dispatcher can be called alone. ``entry_point`` is the
-    compiled function numba's dispatcher picks after typing the arguments. What is left
+    calls each tick (each kernel's compiled wrapper on the block's argument pack,
+    :mod:`cosim.core.argpack`), the kernel's own entry point with its arguments unpacked,
+    the ``outputs()`` method and the kernels through numba's dispatcher can be called
+    alone. ``entry_point`` is the compiled function numba's dispatcher picks after typing
+    the arguments. What is left
     of the run's CPU time per tick (``cpu_per_tick``) is the master's own work (the tick
     loop, the nan/inf check, recording).
     """
@@ -570,28 +572,32 @@ def call_costs(d: Diagram, cpu_per_tick: float, calls: int = 20_000) -> str:
     def cost(x: float | None) -> str:
         return "-" if x is None else fmt_time(x)
 
+    from cosim.core.argpack import KernelArgs
     from cosim.core.block import entry_point
+    from cosim.core.compiled import kernel_wrapper
 
     simulate(d, engine="interpreted")
     rows, per_tick = [], 0.0
     for b in d.build().order:
         assert isinstance(b, KernelBlock)
         P, x, u, du, y, dy = b.kernel_arguments()
+        A = KernelArgs(P, x, u, du, y, dy)
         out, _, adv = b.kernels()
         out_args = (1e-3, P, x, u, y, dy)
+        w_out = entry_point(kernel_wrapper(out, "out"), (1e-3, A))
+        t_out = per_call(lambda e=w_out, A=A: e(1e-3, A))
         e_out = entry_point(out, out_args)
-        t_out = per_call(lambda e=e_out, a=out_args: e(*a))
         t_adv = None
         if adv is not None:
-            adv_args = (1e-3, 1e-3, P, x, u, du)
-            e_adv = entry_point(adv, adv_args)
-            t_adv = per_call(lambda e=e_adv, a=adv_args: e(*a))
+            w_adv = entry_point(kernel_wrapper(adv, "adv"), (1e-3, 1e-3, A))
+            t_adv = per_call(lambda e=w_adv, A=A: e(1e-3, 1e-3, A))
         per_tick += t_out + (t_adv or 0.0)
         rows.append(
             [
                 f"{b.name} ({type(b).__name__}, P: {len(P)} fields)",
                 cost(t_out),
                 cost(t_adv),
+                cost(per_call(lambda e=e_out, a=out_args: e(*a))),
                 cost(per_call(lambda b=b: b.outputs(1, 1e-3))),
                 cost(per_call(lambda out=out, a=out_args: out(*a))),
             ]
@@ -600,21 +606,28 @@ def call_costs(d: Diagram, cpu_per_tick: float, calls: int = 20_000) -> str:
     simulate(dc, engine="interpreted")
     copy = dc["b0"]
     rows.append(["b0 (Python Copy block)", cost(per_call(lambda: copy.outputs(1, 1e-3))), "-"])
-    rows[-1] += ["", ""]
+    rows[-1] += ["", "", ""]
     headers = [
         "block",
-        "outputs kernel (entry point: what the interpreted loop calls)",
-        "advance kernel (entry point)",
+        "outputs (wrapper on the pack: what the interpreted loop calls)",
+        "advance (wrapper on the pack)",
+        "outputs kernel entry point, unpacked arguments",
         "outputs() method",
         "kernel via dispatcher",
     ]
     rest = cpu_per_tick - per_tick
+    own = (
+        f"the master's own work {fmt_time(rest)}"
+        if rest > 0
+        else "nothing measurable left for the master's own work (the calls alone, timed "
+        "outside the loop, cost more than inside it)"
+    )
     return "\n".join(
         [
             "where the interpreted time goes: one call, per block of the single-joint loop",
             table(headers, rows),
             f"interpreted run, CPU time per tick {fmt_time(cpu_per_tick)} = block calls "
-            f"{fmt_time(per_tick)} + the master's own work {fmt_time(rest)} (tick loop, "
+            f"{fmt_time(per_tick)} (one record call included in the rest); {own} (tick loop, "
             f"nan/inf check, recording, per-run set-up)",
         ]
     )
