@@ -572,17 +572,16 @@ def call_costs(d: Diagram, cpu_per_tick: float, calls: int = 20_000) -> str:
     def cost(x: float | None) -> str:
         return "-" if x is None else fmt_time(x)
 
-    from cosim.core.argpack import KernelArgs
     from cosim.core.block import entry_point
-    from cosim.core.compiled import kernel_wrapper
+    from cosim.core.compiled import kernel_pack, kernel_wrapper
 
     simulate(d, engine="interpreted")
     rows, per_tick = [], 0.0
     for b in d.build().order:
         assert isinstance(b, KernelBlock)
         P, x, u, du, y, dy = b.kernel_arguments()
-        A = KernelArgs(P, x, u, du, y, dy)
         out, _, adv = b.kernels()
+        A = kernel_pack(out, "out", (P, x, u, du, y, dy))
         out_args = (1e-3, P, x, u, y, dy)
         w_out = entry_point(kernel_wrapper(out, "out"), (1e-3, A))
         t_out = per_call(lambda e=w_out, A=A: e(1e-3, A))

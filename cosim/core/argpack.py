@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
@@ -31,6 +32,8 @@ class KernelArgs(structref.StructRefProxy):
     """A kernel block's ``(P, x, u, du, y, dy)`` for one run."""
 
     def __new__(cls, P: Any, x: Any, u: Any, du: Any, y: Any, dy: Any) -> KernelArgs:
+        # compiled anew per process and field types; the interpreted engine makes its
+        # packs with cosim.core.compiled.kernel_pack (cached beside each kernel's wrapper)
         return structref.StructRefProxy.__new__(cls, P, x, u, du, y, dy)  # type: ignore[no-any-return]
 
 
@@ -49,7 +52,14 @@ class MasterArgs(structref.StructRefProxy):
     """The master's record arguments for one run: signals, records, columns, growth."""
 
     def __new__(cls, sig: Any, rec: Any, cols: Any, all_cols: Any, grow: Any) -> MasterArgs:
-        return structref.StructRefProxy.__new__(cls, sig, rec, cols, all_cols, grow)  # type: ignore[no-any-return]
+        return _new_master_args(sig, rec, cols, all_cols, grow)  # type: ignore[no-any-return]
 
 
 structref.define_proxy(MasterArgs, MasterArgsType, ["sig", "rec", "cols", "all_cols", "grow"])
+
+
+# Cached (its fields are arrays and a bool, whatever the diagram): StructRefProxy's own
+# constructor would be compiled anew in every process (0.3-0.8 s here).
+@njit(cache=True)
+def _new_master_args(sig: Any, rec: Any, cols: Any, all_cols: Any, grow: Any) -> Any:
+    return MasterArgs(sig, rec, cols, all_cols, grow)

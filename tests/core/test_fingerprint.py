@@ -85,7 +85,8 @@ def test_a_loop_calling_kernels_of_a_module_without_a_file_is_not_cached(tmp_pat
         print(r.metadata["engine"], *r["r.y"][:, 0])
     """)
     env = {**os.environ, "COSIM_CACHE_DIR": str(tmp_path)}
-    for gain, engine in (("2.0", "compiled"), ("3.0", "compiled"), ("5.0", "auto")):
+    runs = (("2.0", "compiled"), ("3.0", "compiled"), ("5.0", "auto"), ("7.0", "auto"))
+    for gain, engine in runs:
         out = subprocess.run(
             [sys.executable, "-c", script, gain, engine],
             env=env,
