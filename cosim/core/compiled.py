@@ -151,6 +151,23 @@ def _source_file_safe(module: str) -> Path | None:
 # ---------------------------------------------------------------------------- compiled
 
 
+def _import_generated(path: Path, text: str, name: str) -> Any:
+    """Write ``text`` to ``path`` unless it already holds it (atomically: concurrent runs
+    never import half a file) and import it as module ``name``."""
+    if not path.exists() or path.read_text() != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 def cacheable(code: LoopCode) -> bool:
     """Whether every kernel's module has a source file to fingerprint: a loop calling a
     kernel defined without one (``python -c``, a REPL, a notebook) is compiled without
@@ -217,18 +234,7 @@ def compiled_loop(
     code, text, path = compiled_code(plan, jacobi, slopes, python_blocks)
     fn = _loaded.get(path.stem)
     if fn is None:
-        if not path.exists() or path.read_text() != text:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(text)
-            tmp.replace(path)  # atomic: concurrent runs never import half a file
-        name = f"cosim_loop_{path.stem}"
-        spec = importlib.util.spec_from_file_location(name, path)
-        assert spec is not None
-        assert spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
+        module = _import_generated(path, text, f"cosim_loop_{path.stem}")
         fn = _Compiling(module.run, path, cacheable(code))
         _loaded[path.stem] = fn
     return fn, code
@@ -318,19 +324,7 @@ def _wrapper_module(kernel: Any, kind: str) -> Any:
         "    return KernelArgs(P, x, u, du, y, dy)\n"
     )
     digest = hashlib.sha256(text.encode()).hexdigest()[:20]
-    path = cache_dir() / f"wrap_{digest}.py"
-    if not path.exists() or path.read_text() != text:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
-    name = f"cosim_wrap_{digest}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
+    mod = _import_generated(cache_dir() / f"wrap_{digest}.py", text, f"cosim_wrap_{digest}")
     _modules[key] = mod
     return mod
 
@@ -534,18 +528,6 @@ def batch_loop(
     path = cache_dir() / f"batch_{digest}.py"
     fn = _loaded.get(path.stem)
     if fn is None:
-        if not path.exists() or path.read_text() != text:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(text)
-            tmp.replace(path)
-        name = f"cosim_loop_{path.stem}"
-        spec = importlib.util.spec_from_file_location(name, path)
-        assert spec is not None
-        assert spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-        fn = module.run_batch
+        fn = _import_generated(path, text, f"cosim_loop_{path.stem}").run_batch
         _loaded[path.stem] = fn
     return fn
