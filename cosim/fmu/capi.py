@@ -47,7 +47,7 @@ from collections.abc import Callable
 from ctypes import c_bool, c_char_p, c_double, c_int, c_size_t, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -161,7 +161,106 @@ class FmiMessage:
     text: str
 
 
-class Fmi2Library:
+class _Library:
+    """What the FMI 2.0 and 3.0 libraries share: function addresses, status checks, and
+    the helpers whose C functions differ only in name (:attr:`_NAMES`)."""
+
+    model: str
+    messages: list[FmiMessage]
+    #: helper -> the C function it calls
+    _NAMES: ClassVar[dict[str, str]]
+
+    def _load(
+        self, path: str | os.PathLike[str], model: str | None, functions: dict[str, Any]
+    ) -> None:
+        """Load the binary (our own handle: it stays loaded) and bind ``functions``."""
+        self.path = Path(path)
+        self.model = model or self.path.stem
+        self.messages = []
+        self._sinks: dict[int, Sink] = {}  # environment key -> where its messages go
+        self._dll = ctypes.CDLL(str(self.path))
+        for name, (restype, argtypes) in functions.items():
+            fn = getattr(self._dll, name)
+            fn.restype, fn.argtypes = restype, list(argtypes)
+            setattr(self, name, fn)
+
+    def address(self, name: str) -> int:
+        """The C address of the function ``name``."""
+        return int(ctypes.cast(getattr(self, name), c_void_p).value or 0)
+
+    def check(self, function: str, status: int, since: int = 0) -> int:
+        """Raise :class:`FmiCallError` when ``status`` is Discard or worse; returns it."""
+        if status > WARNING:
+            raise FmiCallError(self.model, function, status, self.messages[since:])
+        return status
+
+    def _call(self, function: str, *args: Any, since: int | None = None) -> int:
+        """Call the C function ``function`` and check its status (the error carries the
+        messages logged since ``since``, default: since this call)."""
+        n = len(self.messages) if since is None else since
+        return self.check(function, getattr(self, function)(*args), n)
+
+    def enter(self, inst: int, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        raise NotImplementedError
+
+    def exit(self, inst: int) -> None:
+        """fmi2/fmi3ExitInitializationMode."""
+        self._call(self._NAMES["exit"], inst)
+
+    def setup(self, inst: int, start_time: float = 0.0, stop_time: float | None = None) -> None:
+        """Enter and exit initialization mode (set parameters and start values before,
+        with :meth:`enter` and :meth:`exit` in between when inputs must be set during
+        initialization)."""
+        self.enter(inst, start_time, stop_time)
+        self.exit(inst)
+
+    def get_state(self, inst: int, state: int = 0) -> int:
+        """fmi2GetFMUstate / fmi3GetFMUState (into ``state`` when given); returns the
+        state pointer."""
+        slot = c_void_p(state or None)
+        self._call(self._NAMES["get_state"], inst, ctypes.addressof(slot))
+        return int(slot.value or 0)
+
+    def set_state(self, inst: int, state: int) -> None:
+        """fmi2SetFMUstate / fmi3SetFMUState."""
+        self._call(self._NAMES["set_state"], inst, state)
+
+    def free_state(self, inst: int, state: int) -> None:
+        """fmi2FreeFMUstate / fmi3FreeFMUState."""
+        slot = c_void_p(state)
+        self._call(self._NAMES["free_state"], inst, ctypes.addressof(slot))
+
+    def serialize(self, inst: int, state: int) -> bytes:
+        """The serialized FMU state: its size, then the bytes."""
+        size = c_size_t()
+        n = len(self.messages)
+        self._call(self._NAMES["state_size"], inst, state, ctypes.addressof(size), since=n)
+        buf = ctypes.create_string_buffer(size.value)
+        self._call(
+            self._NAMES["serialize"], inst, state, ctypes.addressof(buf), size.value, since=n
+        )
+        return buf.raw
+
+    def deserialize(self, inst: int, data: bytes) -> int:
+        """Deserialize ``data`` into a new FMU state; returns its pointer."""
+        buf = ctypes.create_string_buffer(data, len(data))
+        slot = c_void_p(None)
+        self._call(
+            self._NAMES["deserialize"], inst, ctypes.addressof(buf), len(data),
+            ctypes.addressof(slot),
+        )  # fmt: skip
+        return int(slot.value or 0)
+
+    def terminate(self, inst: int) -> None:
+        """fmi2/fmi3Terminate."""
+        self._call(self._NAMES["terminate"], inst)
+
+    def reset(self, inst: int) -> None:
+        """fmi2/fmi3Reset."""
+        self._call(self._NAMES["reset"], inst)
+
+
+class Fmi2Library(_Library):
     """An FMI 2.0 binary and its functions as ctypes function pointers.
 
     Attributes
@@ -179,6 +278,14 @@ class Fmi2Library:
         Every function of :data:`FUNCTIONS`, callable from Python and numba.
     """
 
+    _NAMES: ClassVar[dict[str, str]] = {
+        "exit": "fmi2ExitInitializationMode", "get_state": "fmi2GetFMUstate",
+        "set_state": "fmi2SetFMUstate", "free_state": "fmi2FreeFMUstate",
+        "state_size": "fmi2SerializedFMUstateSize", "serialize": "fmi2SerializeFMUstate",
+        "deserialize": "fmi2DeSerializeFMUstate", "terminate": "fmi2Terminate",
+        "reset": "fmi2Reset",
+    }  # fmt: skip
+
     def __init__(
         self,
         path: str | os.PathLike[str],
@@ -187,18 +294,10 @@ class Fmi2Library:
         resource_uri: str = "",
         model: str | None = None,
     ):
-        self.path = Path(path)
+        self._load(path, model, FUNCTIONS)
         self.guid = guid
         self.resource_uri = resource_uri
-        self.model = model or self.path.stem
-        self.messages: list[FmiMessage] = []
-        self._sinks: dict[int, Sink] = {}  # environment key -> where its messages go
         self._instances: dict[int, tuple[Any, int]] = {}  # instance -> (callbacks, key)
-        self._dll = ctypes.CDLL(str(self.path))  # our own handle: stays loaded
-        for name, (restype, argtypes) in FUNCTIONS.items():
-            fn = getattr(self._dll, name)
-            fn.restype, fn.argtypes = restype, list(argtypes)
-            setattr(self, name, fn)
         libc = ctypes.CDLL(None)
         self._logger = _LOGGER(self._log)  # kept alive with the library
         self._callbacks = _Callbacks(
@@ -231,19 +330,7 @@ class Fmi2Library:
             binary, guid=desc.guid, resource_uri=(out / "resources").resolve().as_uri(), model=ident
         )
 
-    # ---- addresses, for code that takes raw function pointers ----
-
-    def address(self, name: str) -> int:
-        """The C address of the function ``name``."""
-        return int(ctypes.cast(getattr(self, name), c_void_p).value or 0)
-
     # ---- Python-speed helpers that check the status ----
-
-    def check(self, function: str, status: int, since: int = 0) -> int:
-        """Raise :class:`FmiCallError` when ``status`` is Discard or worse; returns it."""
-        if status > WARNING:
-            raise FmiCallError(self.model, function, status, self.messages[since:])
-        return status
 
     def instantiate(
         self,
@@ -288,155 +375,47 @@ class Fmi2Library:
         self._instances[int(inst)] = (callbacks, key)
         return int(inst)
 
-    def setup(self, inst: int, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        """fmi2SetupExperiment, fmi2EnterInitializationMode, fmi2ExitInitializationMode
-        (set parameters and start values before, with :meth:`enter` and :meth:`exit` in
-        between when inputs must be set during initialization)."""
-        self.enter(inst, start_time, stop_time)
-        self.exit(inst)
-
     def enter(self, inst: int, start_time: float = 0.0, stop_time: float | None = None) -> None:
         """fmi2SetupExperiment and fmi2EnterInitializationMode."""
         n = len(self.messages)
-        self.check(
-            "fmi2SetupExperiment",
-            self.fmi2SetupExperiment(  # type: ignore[attr-defined]
-                inst, 0, 0.0, start_time, int(stop_time is not None), stop_time or 0.0
-            ),
-            n,
-        )
-        self.check("fmi2EnterInitializationMode", self.fmi2EnterInitializationMode(inst), n)  # type: ignore[attr-defined]
+        self._call(
+            "fmi2SetupExperiment", inst, 0, 0.0, start_time, int(stop_time is not None),
+            stop_time or 0.0, since=n,
+        )  # fmt: skip
+        self._call("fmi2EnterInitializationMode", inst, since=n)
 
-    def exit(self, inst: int) -> None:
-        """fmi2ExitInitializationMode."""
-        n = len(self.messages)
-        self.check("fmi2ExitInitializationMode", self.fmi2ExitInitializationMode(inst), n)  # type: ignore[attr-defined]
+    def _array_call(self, function: str, inst: int, vr: NDArray[np.uint32], values: Any) -> None:
+        self._call(function, inst, vr.ctypes.data, vr.size, values.ctypes.data)
 
     def get_real(self, inst: int, vr: NDArray[np.uint32], out: NDArray[np.float64]) -> None:
         """fmi2GetReal of ``vr`` into ``out`` (contiguous, same length)."""
-        n = len(self.messages)
-        self.check(
-            "fmi2GetReal",
-            self.fmi2GetReal(  # type: ignore[attr-defined]
-                inst, vr.ctypes.data, vr.size, out.ctypes.data
-            ),
-            n,
-        )
+        self._array_call("fmi2GetReal", inst, vr, out)
 
     def set_real(self, inst: int, vr: NDArray[np.uint32], values: NDArray[np.float64]) -> None:
         """fmi2SetReal of ``vr`` to ``values``."""
-        n = len(self.messages)
-        self.check(
-            "fmi2SetReal",
-            self.fmi2SetReal(  # type: ignore[attr-defined]
-                inst, vr.ctypes.data, vr.size, values.ctypes.data
-            ),
-            n,
-        )
+        self._array_call("fmi2SetReal", inst, vr, values)
 
     def get_integer(self, inst: int, vr: NDArray[np.uint32], out: NDArray[np.int32]) -> None:
         """fmi2GetInteger of ``vr`` into ``out`` (int32)."""
-        n = len(self.messages)
-        self.check(
-            "fmi2GetInteger",
-            self.fmi2GetInteger(  # type: ignore[attr-defined]
-                inst, vr.ctypes.data, vr.size, out.ctypes.data
-            ),
-            n,
-        )
+        self._array_call("fmi2GetInteger", inst, vr, out)
 
     def set_integer(self, inst: int, vr: NDArray[np.uint32], values: NDArray[np.int32]) -> None:
         """fmi2SetInteger of ``vr`` to ``values`` (int32)."""
-        n = len(self.messages)
-        self.check(
-            "fmi2SetInteger",
-            self.fmi2SetInteger(  # type: ignore[attr-defined]
-                inst, vr.ctypes.data, vr.size, values.ctypes.data
-            ),
-            n,
-        )
+        self._array_call("fmi2SetInteger", inst, vr, values)
 
     def set_input_derivatives(
         self, inst: int, vr: NDArray[np.uint32], values: NDArray[np.float64]
     ) -> None:
         """fmi2SetRealInputDerivatives of order 1 (linear extrapolation)."""
         order = np.ones(vr.size, dtype=np.int32)
-        n = len(self.messages)
-        self.check(
-            "fmi2SetRealInputDerivatives",
-            self.fmi2SetRealInputDerivatives(  # type: ignore[attr-defined]
-                inst, vr.ctypes.data, vr.size, order.ctypes.data, values.ctypes.data
-            ),
-            n,
-        )
+        self._call(
+            "fmi2SetRealInputDerivatives", inst, vr.ctypes.data, vr.size, order.ctypes.data,
+            values.ctypes.data,
+        )  # fmt: skip
 
     def do_step(self, inst: int, t: float, h: float) -> None:
         """fmi2DoStep from ``t`` over ``h``."""
-        n = len(self.messages)
-        self.check("fmi2DoStep", self.fmi2DoStep(inst, t, h, 1), n)  # type: ignore[attr-defined]
-
-    def get_state(self, inst: int, state: int = 0) -> int:
-        """fmi2GetFMUstate (into ``state`` when given); returns the state pointer."""
-        slot = c_void_p(state or None)
-        n = len(self.messages)
-        self.check("fmi2GetFMUstate", self.fmi2GetFMUstate(inst, ctypes.addressof(slot)), n)  # type: ignore[attr-defined]
-        return int(slot.value or 0)
-
-    def set_state(self, inst: int, state: int) -> None:
-        """fmi2SetFMUstate."""
-        n = len(self.messages)
-        self.check("fmi2SetFMUstate", self.fmi2SetFMUstate(inst, state), n)  # type: ignore[attr-defined]
-
-    def free_state(self, inst: int, state: int) -> None:
-        """fmi2FreeFMUstate."""
-        slot = c_void_p(state)
-        n = len(self.messages)
-        self.check("fmi2FreeFMUstate", self.fmi2FreeFMUstate(inst, ctypes.addressof(slot)), n)  # type: ignore[attr-defined]
-
-    def serialize(self, inst: int, state: int) -> bytes:
-        """fmi2SerializedFMUstateSize + fmi2SerializeFMUstate."""
-        size = c_size_t()
-        n = len(self.messages)
-        self.check(
-            "fmi2SerializedFMUstateSize",
-            self.fmi2SerializedFMUstateSize(  # type: ignore[attr-defined]
-                inst, state, ctypes.addressof(size)
-            ),
-            n,
-        )
-        buf = ctypes.create_string_buffer(size.value)
-        self.check(
-            "fmi2SerializeFMUstate",
-            self.fmi2SerializeFMUstate(  # type: ignore[attr-defined]
-                inst, state, ctypes.addressof(buf), size.value
-            ),
-            n,
-        )
-        return buf.raw
-
-    def deserialize(self, inst: int, data: bytes) -> int:
-        """fmi2DeSerializeFMUstate into a new state; returns its pointer."""
-        buf = ctypes.create_string_buffer(data, len(data))
-        slot = c_void_p(None)
-        n = len(self.messages)
-        self.check(
-            "fmi2DeSerializeFMUstate",
-            self.fmi2DeSerializeFMUstate(  # type: ignore[attr-defined]
-                inst, ctypes.addressof(buf), len(data), ctypes.addressof(slot)
-            ),
-            n,
-        )
-        return int(slot.value or 0)
-
-    def terminate(self, inst: int) -> None:
-        """fmi2Terminate."""
-        n = len(self.messages)
-        self.check("fmi2Terminate", self.fmi2Terminate(inst), n)  # type: ignore[attr-defined]
-
-    def reset(self, inst: int) -> None:
-        """fmi2Reset."""
-        n = len(self.messages)
-        self.check("fmi2Reset", self.fmi2Reset(inst), n)  # type: ignore[attr-defined]
+        self._call("fmi2DoStep", inst, t, h, 1)
 
     def free(self, inst: int) -> None:
         """fmi2FreeInstance (the library stays loaded)."""
@@ -478,7 +457,7 @@ def _deliver(lib: Fmi2Library | Fmi3Library, env: int | None, msg: FmiMessage) -
 _LOGGER3 = ctypes.CFUNCTYPE(None, c_void_p, c_int, c_char_p, c_char_p)
 
 
-class Fmi3Library:
+class Fmi3Library(_Library):
     """An FMI 3.0 Co-Simulation binary and its functions as ctypes function pointers.
 
     The FMI 3.0 counterpart of :class:`Fmi2Library` (the same attributes; ``guid`` is the
@@ -486,6 +465,14 @@ class Fmi3Library:
     function of :data:`FUNCTIONS3`, callable from Python and numba, and thin Python
     helpers that check the status.
     """
+
+    _NAMES: ClassVar[dict[str, str]] = {
+        "exit": "fmi3ExitInitializationMode", "get_state": "fmi3GetFMUState",
+        "set_state": "fmi3SetFMUState", "free_state": "fmi3FreeFMUState",
+        "state_size": "fmi3SerializedFMUStateSize", "serialize": "fmi3SerializeFMUState",
+        "deserialize": "fmi3DeserializeFMUState", "terminate": "fmi3Terminate",
+        "reset": "fmi3Reset",
+    }  # fmt: skip
 
     def __init__(
         self,
@@ -495,19 +482,11 @@ class Fmi3Library:
         resource_path: str = "",
         model: str | None = None,
     ):
-        self.path = Path(path)
+        self._load(path, model, FUNCTIONS3)
         self.guid = token
         self.resource_path = resource_path
-        self.model = model or self.path.stem
-        self.messages: list[FmiMessage] = []
-        self._sinks: dict[int, Sink] = {}
         self._names: dict[int, str] = {}  # environment key -> instance name (for messages)
         self._instances: dict[int, int] = {}  # instance -> environment key
-        self._dll = ctypes.CDLL(str(self.path))  # our own handle: stays loaded
-        for name, (restype, argtypes) in FUNCTIONS3.items():
-            fn = getattr(self._dll, name)
-            fn.restype, fn.argtypes = restype, list(argtypes)
-            setattr(self, name, fn)
         self._logger = _LOGGER3(self._log)  # kept alive with the library
 
     @classmethod
@@ -530,16 +509,6 @@ class Fmi3Library:
         binary = out / "binaries" / fmpy.platform_tuple / f"{ident}{fmpy.sharedLibraryExtension}"
         resources = str((out / "resources").resolve()) + os.sep
         return cls(binary, token=desc.guid, resource_path=resources, model=ident)
-
-    def address(self, name: str) -> int:
-        """The C address of the function ``name``."""
-        return int(ctypes.cast(getattr(self, name), c_void_p).value or 0)
-
-    def check(self, function: str, status: int, since: int = 0) -> int:
-        """Raise :class:`FmiCallError` when ``status`` is Discard or worse; returns it."""
-        if status > WARNING:
-            raise FmiCallError(self.model, function, status, self.messages[since:])
-        return status
 
     def instantiate(
         self,
@@ -585,29 +554,13 @@ class Fmi3Library:
 
     def enter(self, inst: int, start_time: float = 0.0, stop_time: float | None = None) -> None:
         """fmi3EnterInitializationMode."""
-        n = len(self.messages)
-        self.check(
-            "fmi3EnterInitializationMode",
-            self.fmi3EnterInitializationMode(  # type: ignore[attr-defined]
-                inst, False, 0.0, start_time, stop_time is not None, stop_time or 0.0
-            ),
-            n,
-        )
-
-    def exit(self, inst: int) -> None:
-        """fmi3ExitInitializationMode."""
-        n = len(self.messages)
-        self.check("fmi3ExitInitializationMode", self.fmi3ExitInitializationMode(inst), n)  # type: ignore[attr-defined]
-
-    def setup(self, inst: int, start_time: float = 0.0, stop_time: float | None = None) -> None:
-        """fmi3EnterInitializationMode and fmi3ExitInitializationMode."""
-        self.enter(inst, start_time, stop_time)
-        self.exit(inst)
+        self._call(
+            "fmi3EnterInitializationMode", inst, False, 0.0, start_time,
+            stop_time is not None, stop_time or 0.0,
+        )  # fmt: skip
 
     def _array_call(self, function: str, inst: int, vr: NDArray[np.uint32], values: Any) -> None:
-        n = len(self.messages)
-        fn = getattr(self, function)
-        self.check(function, fn(inst, vr.ctypes.data, vr.size, values.ctypes.data, vr.size), n)
+        self._call(function, inst, vr.ctypes.data, vr.size, values.ctypes.data, vr.size)
 
     def get_real(self, inst: int, vr: NDArray[np.uint32], out: NDArray[np.float64]) -> None:
         """fmi3GetFloat64 of ``vr`` into ``out``."""
@@ -637,78 +590,9 @@ class Fmi3Library:
         """fmi3DoStep from ``t`` over ``h``; returns whether the FMU asked to terminate."""
         flags = (c_bool * 3)()
         last = c_double()
-        n = len(self.messages)
-        status = self.fmi3DoStep(  # type: ignore[attr-defined]
-            inst,
-            t,
-            h,
-            True,
-            ctypes.addressof(flags),
-            ctypes.addressof(flags) + 1,
-            ctypes.addressof(flags) + 2,
-            ctypes.addressof(last),
-        )
-        self.check("fmi3DoStep", status, n)
+        at = ctypes.addressof(flags)
+        self._call("fmi3DoStep", inst, t, h, True, at, at + 1, at + 2, ctypes.addressof(last))
         return bool(flags[1])
-
-    def get_state(self, inst: int, state: int = 0) -> int:
-        """fmi3GetFMUState (into ``state`` when given); returns the state pointer."""
-        slot = c_void_p(state or None)
-        n = len(self.messages)
-        self.check("fmi3GetFMUState", self.fmi3GetFMUState(inst, ctypes.addressof(slot)), n)  # type: ignore[attr-defined]
-        return int(slot.value or 0)
-
-    def set_state(self, inst: int, state: int) -> None:
-        """fmi3SetFMUState."""
-        n = len(self.messages)
-        self.check("fmi3SetFMUState", self.fmi3SetFMUState(inst, state), n)  # type: ignore[attr-defined]
-
-    def free_state(self, inst: int, state: int) -> None:
-        """fmi3FreeFMUState."""
-        slot = c_void_p(state)
-        n = len(self.messages)
-        self.check("fmi3FreeFMUState", self.fmi3FreeFMUState(inst, ctypes.addressof(slot)), n)  # type: ignore[attr-defined]
-
-    def serialize(self, inst: int, state: int) -> bytes:
-        """fmi3SerializedFMUStateSize + fmi3SerializeFMUState."""
-        size = c_size_t()
-        n = len(self.messages)
-        self.check(
-            "fmi3SerializedFMUStateSize",
-            self.fmi3SerializedFMUStateSize(inst, state, ctypes.addressof(size)),  # type: ignore[attr-defined]
-            n,
-        )
-        buf = ctypes.create_string_buffer(size.value)
-        self.check(
-            "fmi3SerializeFMUState",
-            self.fmi3SerializeFMUState(inst, state, ctypes.addressof(buf), size.value),  # type: ignore[attr-defined]
-            n,
-        )
-        return buf.raw
-
-    def deserialize(self, inst: int, data: bytes) -> int:
-        """fmi3DeserializeFMUState into a new state; returns its pointer."""
-        buf = ctypes.create_string_buffer(data, len(data))
-        slot = c_void_p(None)
-        n = len(self.messages)
-        self.check(
-            "fmi3DeserializeFMUState",
-            self.fmi3DeserializeFMUState(  # type: ignore[attr-defined]
-                inst, ctypes.addressof(buf), len(data), ctypes.addressof(slot)
-            ),
-            n,
-        )
-        return int(slot.value or 0)
-
-    def terminate(self, inst: int) -> None:
-        """fmi3Terminate."""
-        n = len(self.messages)
-        self.check("fmi3Terminate", self.fmi3Terminate(inst), n)  # type: ignore[attr-defined]
-
-    def reset(self, inst: int) -> None:
-        """fmi3Reset."""
-        n = len(self.messages)
-        self.check("fmi3Reset", self.fmi3Reset(inst), n)  # type: ignore[attr-defined]
 
     def free(self, inst: int) -> None:
         """fmi3FreeInstance (the library stays loaded)."""
