@@ -6,6 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
+from cosim.cli._args import positive_int
 from cosim.cli._paths import output_dir
 
 _EPILOG = """examples:
@@ -37,22 +38,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="arm file or shipped arm name (default: %(default)s)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0,
                    help="seed of every random draw (default: %(default)s)")  # fmt: skip
-    p.add_argument("--dpi", type=_positive_int, default=150,
+    p.add_argument("--dpi", type=positive_int, default=150,
                    help="resolution of png files (default: %(default)s)")  # fmt: skip
     p.add_argument("--quick", action="store_true",
                    help="a tenth of the samples (a fast draft of the set)")  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the figures and exit")
     p.set_defaults(func=main)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 def main(args: argparse.Namespace) -> int:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
+from cosim.cli._args import ProgressBar, positive_int
 from cosim.cli._paths import output_dir
 from cosim.errors import InputError, SimulationError
 
@@ -47,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument(
         "--decimation",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="record every N-th tick (default: from the file, else 1)",
     )
@@ -84,16 +84,6 @@ def _time(rule: str) -> Any:
         return value
 
     return parse
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
-    return value
 
 
 def _factor(text: str) -> float:
@@ -159,37 +149,6 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
     from cosim.config import parse_override
 
     return dict(parse_override(text) for text in args.set)
-
-
-class ProgressBar:
-    """A one-line progress bar on stderr, shown only once a run has taken 2 s."""
-
-    def __init__(self, stream: TextIO = sys.stderr, delay: float = 2.0):
-        self.stream, self.delay = stream, delay
-        self.start = time.perf_counter()
-        self.shown = False
-        self.last = -1
-
-    def __call__(self, k: int, n: int) -> None:
-        elapsed = time.perf_counter() - self.start
-        if elapsed < self.delay or n == 0:
-            return
-        pct = int(100 * k / n)
-        tty = self.stream.isatty()
-        if not tty and pct < self.last + 10 and k < n:
-            return  # in a log file: one line per 10 %
-        self.last = pct
-        bar = "#" * (pct // 4) + "." * (25 - pct // 4)
-        eta = elapsed * (n - k) / max(k, 1)
-        line = f"[{bar}] {pct:3d}%  tick {k}/{n}  {elapsed:.1f} s elapsed, ~{eta:.0f} s left"
-        self.stream.write(("\r" + line) if tty else (line + "\n"))
-        self.stream.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        if self.shown and self.stream.isatty():
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 def main(args: argparse.Namespace) -> int:

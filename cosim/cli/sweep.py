@@ -10,10 +10,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path
 from typing import Any, TextIO
 
+from cosim.cli._args import ProgressBar, positive_int
 from cosim.cli._paths import output_dir
 from cosim.errors import CosimError
 
@@ -82,7 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     what.add_argument(
         "--samples",
-        type=_count,
+        type=positive_int,
         metavar="N",
         help="random draws per grid point (default 100 with --random)",
     )
@@ -116,7 +116,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     one = eng.add_mutually_exclusive_group()
     one.add_argument(
         "--workers",
-        type=_count,
+        type=positive_int,
         metavar="N",
         help="local process pool of N workers (default: every core; 1: serial)",
     )
@@ -124,7 +124,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, tcp://HOST:PORT"
     )
     one.add_argument(
-        "--dask-local", type=_count, metavar="N", help="a Dask LocalCluster of N worker processes"
+        "--dask-local",
+        type=positive_int,
+        metavar="N",
+        help="a Dask LocalCluster of N worker processes",
     )
     eng.add_argument(
         "--batch",
@@ -133,7 +136,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="batched ensembles where possible (default), or per-run",
     )
     eng.add_argument(
-        "--chunk", type=_count, metavar="N", help="runs per task (default: by memory and workers)"
+        "--chunk",
+        type=positive_int,
+        metavar="N",
+        help="runs per task (default: by memory and workers)",
     )
     out = p.add_argument_group("output")
     out.add_argument(
@@ -157,16 +163,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(func=main)
 
 
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
-    return value
-
-
 def _limits(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.replace(" ", "").strip("[]").split(",") if v]
@@ -177,40 +173,24 @@ def _limits(text: str) -> list[float]:
     return values
 
 
-class RunProgress:
-    """A one-line progress bar of runs with the time left, on stderr."""
+class RunProgress(ProgressBar):
+    """The progress bar of runs, with the time left from the rate of this session's runs
+    (a resumed sweep's kept runs do not count)."""
+
+    unit = "run"
 
     def __init__(self, stream: TextIO = sys.stderr, delay: float = 1.0):
-        self.stream, self.delay = stream, delay
-        self.start = time.perf_counter()
+        super().__init__(stream, delay)
         self.first: int | None = None
-        self.shown = False
-        self.last = -1
+
+    def eta(self, k: int, n: int, elapsed: float) -> float:
+        rate = (k - (self.first or 0)) / elapsed if elapsed > 0 else 0.0
+        return (n - k) / rate if rate > 0 else math.inf
 
     def __call__(self, done: int, total: int) -> None:
         if self.first is None:
-            self.first = done  # a resumed sweep: what was kept does not count for the rate
-        elapsed = time.perf_counter() - self.start
-        if elapsed < self.delay or total == 0:
-            return
-        pct = int(100 * done / total)
-        tty = self.stream.isatty()
-        if not tty and pct < self.last + 10 and done < total:
-            return
-        self.last = pct
-        rate = (done - self.first) / elapsed if elapsed > 0 else 0.0
-        eta = (total - done) / rate if rate > 0 else math.inf
-        bar = "#" * (pct // 4) + "." * (25 - pct // 4)
-        left = f"~{eta:.0f} s left" if math.isfinite(eta) else "?"
-        line = f"[{bar}] {pct:3d}%  run {done}/{total}  {elapsed:.1f} s elapsed, {left}"
-        self.stream.write(("\r" + line) if tty else (line + "\n"))
-        self.stream.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        if self.shown and self.stream.isatty():
-            self.stream.write("\n")
-            self.stream.flush()
+            self.first = done
+        super().__call__(done, total)
 
 
 def make_engine(args: argparse.Namespace) -> Any:

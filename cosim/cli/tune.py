@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cosim.cli._args import positive_int
 from cosim.cli._paths import output_dir
 from cosim.errors import CosimError, did_you_mean
 
@@ -156,7 +157,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     out = p.add_argument_group("output")
     out.add_argument(
         "--robust",
-        type=_count,
+        type=positive_int,
         default=0,
         metavar="N",
         help="also print the margins over N seeded random configurations",
@@ -200,7 +201,7 @@ def _search_arguments(p: argparse.ArgumentParser) -> None:
                    help="constraint: overshoot [%%] (default: %(default)s)")  # fmt: skip
     g.add_argument("--max-torque", type=_number("> 0"), metavar="NM",
                    help="constraint: peak torque of the diagram's torque signal")  # fmt: skip
-    g.add_argument("--evaluations", type=_count, default=200, metavar="N",
+    g.add_argument("--evaluations", type=positive_int, default=200, metavar="N",
                    help="at most about N simulations (default: %(default)s)")  # fmt: skip
 
 
@@ -222,16 +223,6 @@ def _number(rule: str) -> Any:
         return value
 
     return parse
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
 
 
 def _floats(text: str) -> list[float]:

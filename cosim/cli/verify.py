@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from cosim.cli._args import positive_int
 from cosim.cli._paths import output_dir, output_files
 
 _EPILOG_IK = """example:
@@ -54,20 +55,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _common(parser: argparse.ArgumentParser, *, default_samples: int) -> None:
     parser.add_argument("--arm", default="ur5e",
                         help="arm file or shipped arm name (default: %(default)s)")  # fmt: skip
-    parser.add_argument("--samples", type=_positive_int, default=default_samples,
+    parser.add_argument("--samples", type=positive_int, default=default_samples,
                         help="number of random configurations (default: %(default)s)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the random draw (default: %(default)s)")  # fmt: skip
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 # The arguments are judged before numba is imported (the arm file and the output paths

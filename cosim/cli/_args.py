@@ -1,0 +1,60 @@
+"""What the commands share besides their output paths: argument types and the
+progress bar."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from typing import TextIO
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+    return value
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr, shown only once the work has taken ``delay``
+    seconds; one line per 10 % when stderr is not a terminal (a log file)."""
+
+    unit = "tick"
+
+    def __init__(self, stream: TextIO = sys.stderr, delay: float = 2.0):
+        self.stream, self.delay = stream, delay
+        self.start = time.perf_counter()
+        self.shown = False
+        self.last = -1
+
+    def eta(self, k: int, n: int, elapsed: float) -> float:
+        """Seconds left after ``k`` of ``n`` in ``elapsed`` seconds (inf: unknown)."""
+        return elapsed * (n - k) / max(k, 1)
+
+    def __call__(self, k: int, n: int) -> None:
+        elapsed = time.perf_counter() - self.start
+        if elapsed < self.delay or n == 0:
+            return
+        pct = int(100 * k / n)
+        tty = self.stream.isatty()
+        if not tty and pct < self.last + 10 and k < n:
+            return
+        self.last = pct
+        bar = "#" * (pct // 4) + "." * (25 - pct // 4)
+        eta = self.eta(k, n, elapsed)
+        left = f"~{eta:.0f} s left" if math.isfinite(eta) else "?"
+        line = f"[{bar}] {pct:3d}%  {self.unit} {k}/{n}  {elapsed:.1f} s elapsed, {left}"
+        self.stream.write(("\r" + line) if tty else (line + "\n"))
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown and self.stream.isatty():
+            self.stream.write("\n")
+            self.stream.flush()
