@@ -29,12 +29,10 @@ class KernelArgsType(types.StructRef):
 
 
 class KernelArgs(structref.StructRefProxy):
-    """A kernel block's ``(P, x, u, du, y, dy)`` for one run."""
-
-    def __new__(cls, P: Any, x: Any, u: Any, du: Any, y: Any, dy: Any) -> KernelArgs:
-        # compiled anew per process and field types; the interpreted engine makes its
-        # packs with cosim.core.compiled.kernel_pack (cached beside each kernel's wrapper)
-        return structref.StructRefProxy.__new__(cls, P, x, u, du, y, dy)  # type: ignore[no-any-return]
+    """A kernel block's ``(P, x, u, du, y, dy)`` for one run. (``KernelArgs(...)`` from
+    Python compiles numba's constructor anew in every process for the field types; the
+    interpreted engine makes its packs with :func:`cosim.core.compiled.kernel_pack`,
+    whose constructor is cached beside each kernel's wrapper.)"""
 
 
 structref.define_proxy(KernelArgs, KernelArgsType, ["P", "x", "u", "du", "y", "dy"])
