@@ -145,6 +145,13 @@ class _Gen:
         self.kernels[name] = (fn, f"{py.__module__}:{py.__qualname__}")
         return name
 
+    def operands(self, b: int, advance: bool = False) -> str:
+        """Kernel block ``b``'s run arguments after ``t`` (and ``h``): the arrays in the
+        compiled loop, the block's argument pack in the interpreted one (argpack.py)."""
+        if not self.compiled:
+            return f"A_{b}"
+        return f"P_{b}, x_{b}, u_{b}, du_{b}" if advance else f"P_{b}, x_{b}, u_{b}, y_{b}, dy_{b}"
+
     def node_call(self, node: Node, depth: int) -> None:
         block = node.block
         i = self.node_index[id(node)]
@@ -156,15 +163,11 @@ class _Gen:
         assert isinstance(block, KernelBlock)
         b = self.karg[id(block)]
         group_kernel = block.group_kernel() if block.groups_by_dependency else None
-        # interpreted: the kernel's wrapper with the block's argument pack (argpack.py)
         if group_kernel is not None:
             g = node.group.index
             self.constants.add(g)
             name = self.kernel(group_kernel, "grp", b)
-            if self.compiled:
-                self.emit(d, f"{name}(t, P_{b}, x_{b}, u_{b}, y_{b}, dy_{b}, G{g})")
-            else:
-                self.emit(d, f"{name}(t, A_{b}, G{g})")
+            self.emit(d, f"{name}(t, {self.operands(b)}, G{g})")
         else:
             out, state_out, _ = block.kernels()
             calls = [(out, "out")]
@@ -173,11 +176,7 @@ class _Gen:
             elif state_out is not None and node.group.kind == "all":  # one kind of outputs
                 calls = [(state_out, "state_out"), (out, "out")]
             for fn, prefix in calls:
-                name = self.kernel(fn, prefix, b)
-                if self.compiled:
-                    self.emit(d, f"{name}(t, P_{b}, x_{b}, u_{b}, y_{b}, dy_{b})")
-                else:
-                    self.emit(d, f"{name}(t, A_{b})")
+                self.emit(d, f"{self.kernel(fn, prefix, b)}(t, {self.operands(b)})")
                 self.check_failure(block, b, d)
             return
         self.check_failure(block, b, d)
@@ -279,10 +278,7 @@ class _Gen:
             adv = block.kernels()[2]
             name = self.kernel(adv, "adv", b)
             h = f"{block.rate}.0 * dt" if block.rate > 1 else "dt"
-            if self.compiled:
-                self.emit(dd, f"{name}(t, {h}, P_{b}, x_{b}, u_{b}, du_{b})")
-            else:
-                self.emit(dd, f"{name}(t, {h}, A_{b})")
+            self.emit(dd, f"{name}(t, {h}, {self.operands(b, advance=True)})")
             self.check_failure(block, b, dd)
         if not advancing and not self.jacobi and not self.slopes:
             self.emit(d, "pass")
