@@ -677,20 +677,13 @@ class Run:
         else:
             _, code = compiled.interpreted_code(self.plan, self.jacobi, slopes, python)
             self._bind_sites(code)
-            helper_args = {
-                "check_record": (
-                    self.sig, self.rec, 0, self.cols, self.all_columns, True, self.grow, 0
-                ),
-                "copy_into": (self.src, self.sig),
-            }  # fmt: skip
+            # the record goes through check_record_packed and the master's pack
+            helper_args: dict[str, tuple[Any, ...]] = {"copy_into": (self.src, self.sig)}
             if self.slopes is not None:
                 helper_args["fill_slopes"] = (0, self.src, self.dsig, self.slopes)
             if self.loops:
                 helper_args["loop_start"] = (self.loops[0],)
                 helper_args["loop_next"] = (self.loops[0], self.sig)
-            from cosim.core.argpack import MasterArgs
-
-            master = MasterArgs(self.sig, self.rec, self.cols, self.all_columns, self.grow)
             fn, code = compiled.interpreted_loop(
                 self.plan,
                 self.jacobi,
@@ -698,7 +691,7 @@ class Run:
                 python,
                 helper_args,
                 [s.fn for s in code.sites],
-                master,
+                self._master_pack(),
             )
         self.code: LoopCode = code
         self.loop_fn = fn
@@ -706,6 +699,12 @@ class Run:
         for block in code.kernel_blocks:
             args.extend(block.kernel_arguments())
         self.loop_args = tuple(args)
+
+    def _master_pack(self) -> Any:
+        """The interpreted loop's pack of the record's buffers (argpack.MasterArgs)."""
+        from cosim.core.argpack import MasterArgs
+
+        return MasterArgs(self.sig, self.rec, self.cols, self.all_columns, self.grow)
 
     def _bind_sites(self, code: LoopCode) -> None:
         """The callable of every call site, and for the compiled loop's yields the list
@@ -981,11 +980,7 @@ class Run:
             self.rec = self.rec.copy()
             self._lent = False
             if self.engine != "compiled":  # its loop records through a pack of the buffers
-                from cosim.core.argpack import MasterArgs
-
-                self.loop_fn.__globals__["MA"] = MasterArgs(
-                    self.sig, self.rec, self.cols, self.all_columns, self.grow
-                )
+                self.loop_fn.__globals__["MA"] = self._master_pack()
         return self
 
     # ------------------------------------------------------------------ the end
