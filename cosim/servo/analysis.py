@@ -537,13 +537,21 @@ class ServoDesign:
         return design_table(self)
 
 
+def _closed_loop(C: Any, P: Any) -> Any:
+    """The unity-feedback loop ``C·P/(1 + C·P)`` as a state-space system (the product
+    realised factor by factor, not as one transfer function)."""
+    import control
+
+    return control.feedback(control.ss(C) * control.ss(P), 1)
+
+
 def _loop_report(kind: str, C: Any, P: Any, dt: float, t: Array | None) -> LoopReport:
     import control
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         L = C * P
-        closed = control.feedback(control.ss(C) * control.ss(P), 1)
+        closed = _closed_loop(C, P)
         poles = _poles(closed)
         stable = _is_stable(poles, dt)
         margins = loop_margins(L, factors=[C, P])
@@ -724,12 +732,12 @@ class Robustness:
     @property
     def worst_phase_margin(self) -> RobustnessCase:
         """The case of smallest phase margin (sampled when computed)."""
-        return min(self.cases, key=lambda c: _worst_pm(c))
+        return min(self.cases, key=_worst_pm)
 
     @property
     def worst_Ms(self) -> RobustnessCase:
         """The case of largest sensitivity peak (sampled when computed)."""
-        return max(self.cases, key=lambda c: _worst_ms(c))
+        return max(self.cases, key=_worst_ms)
 
     @property
     def worst_gain_margin(self) -> RobustnessCase:
@@ -750,10 +758,9 @@ class Robustness:
         lines = [head]
         wp, wm = self.worst_phase_margin, self.worst_Ms
         for c in self.cases:
-            gm_db = 20 * math.log10(c.gain_margin) if c.gain_margin > 0 else -math.inf
             line = (
                 f"{c.load:>14.5g} {('yes' if c.stable else 'NO'):>6} {_fmt(c.crossover):>10} "
-                f"{_fmt(c.phase_margin, '.3g'):>8} {_fmt(gm_db, '.3g'):>8} "
+                f"{_fmt(c.phase_margin, '.3g'):>8} {_fmt(_db(c.gain_margin), '.3g'):>8} "
                 f"{_fmt(c.Ms, '.3g'):>6}"
             )
             if sampled:
@@ -795,27 +802,20 @@ def robustness(
             f"{len(plants)} and {len(loads)}"
         )
     C = continuous_pid(gains)
-    Cd = (
-        None
-        if dt is None
-        else discrete_pid(
-            gains,
-            dt,
-            integrator=integrator,  # type: ignore[arg-type]
-            derivative=derivative,
-        )
-    )  # type: ignore[arg-type]
+    Cd: TransferFunction | None = None
+    if dt is not None:
+        Cd = discrete_pid(gains, dt, integrator=integrator, derivative=derivative)  # type: ignore[arg-type]
     cases = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for load, P in zip(loads, plants, strict=True):
             P = control.tf(P)
-            poles = _poles(control.feedback(control.ss(C) * control.ss(P), 1))
+            poles = _poles(_closed_loop(C, P))
             m = loop_margins(None, factors=[C, P])
             kw: dict[str, Any] = {}
             if Cd is not None:
                 Pd = control.sample_system(P, dt, "zoh")
-                pd_ = _poles(control.feedback(control.ss(Cd) * control.ss(Pd), 1))
+                pd_ = _poles(_closed_loop(Cd, Pd))
                 md = loop_margins(None, factors=[Cd, Pd])
                 kw = {
                     "sampled_stable": _is_stable(pd_, float(dt)),  # type: ignore[arg-type]

@@ -86,6 +86,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.errors import InputError, did_you_mean
+from cosim.servo.analysis import _is_stable
 from cosim.servo.pid import FORMS, PIDGains, continuous_pid
 
 if TYPE_CHECKING:
@@ -348,8 +349,7 @@ def _verify(gains: PIDGains, plant_tf: TransferFunction) -> _Check:
         )
     k = int(np.argmin(np.abs(pms))) if pms.size else -1
     pm, wgc = (float(pms[k]), float(wcs[k])) if k >= 0 else (math.inf, math.nan)
-    poles = control.feedback(L, 1).poles()
-    stable = bool(np.max(poles.real) < -1e-9 * max(1.0, float(np.max(np.abs(poles)))))
+    stable = _is_stable(np.asarray(control.feedback(L, 1).poles()), 0.0)
     return _Check(wgc, pm, gm, stable, int(wcs.size))
 
 
