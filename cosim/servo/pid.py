@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.errors import InputError, did_you_mean
+from cosim.servo._checks import finite, positive
 
 if TYPE_CHECKING:
     from control import TransferFunction
@@ -102,16 +103,7 @@ class PIDGains:
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd", "tf"):
-            value = getattr(self, name)
-            if isinstance(value, bool):
-                raise InputError(f"PIDGains.{name}: expected a number, got {value!r}")
-            try:
-                x = float(value)
-            except (TypeError, ValueError):
-                raise InputError(f"PIDGains.{name}: expected a number, got {value!r}") from None
-            if not math.isfinite(x):
-                raise InputError(f"PIDGains.{name}: must be finite, got {value!r}")
-            object.__setattr__(self, name, x)
+            object.__setattr__(self, name, finite(f"PIDGains.{name}", getattr(self, name)))
         if self.tf < 0.0:
             raise InputError(f"PIDGains.tf: must be >= 0, got {self.tf!r}")
         form = str(self.form).lower()
@@ -148,19 +140,6 @@ def _coefficients(gains: object) -> PIDGains:
     if not isinstance(gains, PIDGains):
         raise InputError(f"gains: expected a PIDGains, got {type(gains).__name__}")
     return gains
-
-
-def _weights(b: float, c: float) -> tuple[float, float]:
-    out = []
-    for name, v in (("b", b), ("c", c)):
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            raise InputError(f"{name}: expected a number, got {v!r}") from None
-        if not math.isfinite(x):
-            raise InputError(f"{name}: must be finite, got {v!r}")
-        out.append(x)
-    return out[0], out[1]
 
 
 def _ratio(terms: list[tuple[Array, Array]]) -> tuple[Array, Array]:
@@ -268,12 +247,7 @@ def _discrete_parts(
     gains: PIDGains, h: float, integrator: str, derivative: str, wp: float, wd: float
 ) -> tuple[Array, Array]:
     g = _coefficients(gains)
-    try:
-        h = float(h)
-    except (TypeError, ValueError):
-        raise InputError(f"h: expected a number, got {h!r}") from None
-    if not (math.isfinite(h) and h > 0.0):
-        raise InputError(f"h: must be finite and > 0, got {h!r}")
+    h = positive("h", h)
     integrator = _method("integrator", integrator)
     derivative = _method("derivative", derivative)
     terms: list[tuple[Array, Array]] = [(np.array([wp * g.kp]), np.array([1.0]))]
@@ -323,7 +297,7 @@ def two_dof_pid(
     import control
 
     g = _coefficients(gains)
-    bw, cw = _weights(b, c)
+    bw, cw = finite("b", b), finite("c", c)
     if h is None:
         _proper(g)
         return (

@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import ConfigError, InputError, did_you_mean
+from cosim.servo._checks import positive
 
 if TYPE_CHECKING:
     from control import TransferFunction
@@ -479,7 +480,7 @@ def joint_plant(
             raise InputError("q: a configuration is needed to evaluate M_jj (or pass load_inertia)")
         M = link_inertia(m, j, q)
     else:
-        M = _positive("load_inertia", load_inertia)
+        M = positive("load_inertia", load_inertia)
     J, B = float(p.J), float(p.B)
     if flexible:
         if J <= 0.0:
@@ -489,16 +490,6 @@ def joint_plant(
         return control.tf([c, k], den)
     plant = control.tf([1.0], [J + M, B, 0.0])
     return plant * _torque_loop(p) if torque_loop else plant
-
-
-def _positive(name: str, value: object) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0.0):
-        raise InputError(f"{name}: must be finite and > 0, got {value!r}")
-    return x
 
 
 def coupled_frequency(params: ServoParams, M_jj: ArrayLike, joint: int | None = None) -> Any:

@@ -86,6 +86,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.errors import InputError, did_you_mean
+from cosim.servo._checks import nonnegative, positive
 from cosim.servo.analysis import _is_stable
 from cosim.servo.pid import FORMS, PIDGains, continuous_pid
 
@@ -369,24 +370,6 @@ def verify(gains: PIDGains, plant: TransferFunction) -> PIDGains:
     )
 
 
-def _positive(
-    name: str, value: object, *, upper: float = math.inf, allow_inf: bool = False
-) -> float:
-    """``value`` as a float in (0, upper) (``allow_inf``: or inf), else InputError."""
-    if isinstance(value, bool):
-        raise InputError(f"{name}: expected a number, got {value!r}")
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
-    if not (0.0 < x < upper or (allow_inf and x == math.inf)):
-        if allow_inf:
-            raise InputError(f"{name}: must be > 0 (or inf), got {value!r}")
-        bound = "" if upper == math.inf else f" and < {upper:g}"
-        raise InputError(f"{name}: must be finite and > 0{bound}, got {value!r}")
-    return x
-
-
 def _form(form: object) -> str:
     f = str(form).lower()
     if f not in FORMS:
@@ -437,11 +420,11 @@ def tune(
     import control
 
     num, den = _siso(plant)
-    wc = _positive("crossover", crossover)
-    pm = _positive("phase_margin", phase_margin, upper=180.0)
+    wc = positive("crossover", crossover)
+    pm = positive("phase_margin", phase_margin, upper=180.0)
     form = _form(form)
-    r = _positive("ti_td_ratio", ti_td_ratio, allow_inf=True)
-    n = _positive("filter_ratio", filter_ratio)
+    r = positive("ti_td_ratio", ti_td_ratio, allow_inf=True)
+    n = positive("filter_ratio", filter_ratio)
     p = _Plant(num, den)
     sign = -1.0 if p.gain < 0 else 1.0
     if sign < 0:
@@ -605,7 +588,7 @@ def ziegler_nichols(
     f = _form(form)
     if f not in ("p", "pi", "pid"):
         raise InputError(f"form: Ziegler-Nichols has rules for 'p', 'pi' and 'pid', got {form!r}")
-    n = _positive("filter_ratio", filter_ratio)
+    n = positive("filter_ratio", filter_ratio)
     u = ultimate_gain(plant)
     if f == "p":
         g = PIDGains(kp=0.5 * u.ku, form=f)
@@ -626,16 +609,6 @@ def ziegler_nichols(
 # --------------------------------------------------------------------------- SIMC
 
 
-def _nonneg(name: str, value: object) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
-    if not (math.isfinite(x) and x >= 0.0):
-        raise InputError(f"{name}: must be finite and >= 0, got {value!r}")
-    return x
-
-
 def _tau_c(tau_c: float | None, theta: float) -> float:
     if tau_c is None:
         if theta == 0.0:
@@ -644,7 +617,7 @@ def _tau_c(tau_c: float | None, theta: float) -> float:
                 "desired closed-loop time constant tau_c [s]"
             )
         return theta
-    return _positive("tau_c", tau_c)
+    return positive("tau_c", tau_c)
 
 
 def _series_to_parallel(kc: float, ti: float, td: float, n: float, form: str) -> PIDGains:
@@ -684,14 +657,14 @@ def simc_integrating(
 
     if isinstance(k, bool) or not isinstance(k, int | float) or not math.isfinite(k) or k == 0:
         raise InputError(f"k: must be a finite non-zero number, got {k!r}")
-    th = _nonneg("theta", theta)
-    t2 = _nonneg("tau2", tau2)
+    th = nonnegative("theta", theta)
+    t2 = nonnegative("tau2", tau2)
     f = _form(form)
     if f not in ("pi", "pid", "pd"):
         raise InputError(
             f"form: SIMC for integrating processes is 'pi', 'pid' or 'pd', got {form!r}"
         )
-    n = _positive("filter_ratio", filter_ratio)
+    n = positive("filter_ratio", filter_ratio)
     if f == "pi":
         th_eff = th + t2
         tc = _tau_c(tau_c, th_eff)
@@ -722,13 +695,13 @@ def simc_double_integrating(
 
     if isinstance(k2, bool) or not isinstance(k2, int | float) or not math.isfinite(k2) or k2 == 0:
         raise InputError(f"k2: must be a finite non-zero number, got {k2!r}")
-    th = _nonneg("theta", theta)
+    th = nonnegative("theta", theta)
     f = _form(form)
     if f not in ("pid", "pd"):
         raise InputError(
             f"form: SIMC for a double integrating process is 'pid' or 'pd', got {form!r}"
         )
-    n = _positive("filter_ratio", filter_ratio)
+    n = positive("filter_ratio", filter_ratio)
     tc = _tau_c(tau_c, th)
     t = 4.0 * (tc + th)
     g = _series_to_parallel(1.0 / (k2 * t * (tc + th)), t if f == "pid" else math.inf, t, n, f)
@@ -749,8 +722,8 @@ def simc_servo(
     """SIMC for the joint servo ``K·e^{−θs}/(s(J s + b))`` [rad/(N·m)]: the integrating
     process with the lag ``τ2 = J/b`` and ``k' = K/b``, or (b = 0) the double integrating
     process with ``k'' = K/J``."""
-    j = _positive("J", J)
-    bb = _nonneg("b", b)
+    j = positive("J", J)
+    bb = nonnegative("b", b)
     if bb == 0.0:
         return simc_double_integrating(
             K / j, theta, tau_c=tau_c, form=form, filter_ratio=filter_ratio
