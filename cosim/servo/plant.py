@@ -214,14 +214,7 @@ class ServoParams:
         return float(v)
 
     def _index(self, j: object) -> int:
-        if isinstance(j, bool) or not isinstance(j, int | np.integer):
-            raise InputError(f"joint: expected an integer index, got {j!r}")
-        n = self.n
-        if n is not None and not 0 <= j < n:
-            raise InputError(f"joint: index {j} out of range for {n} joints (0..{n - 1})")
-        if n is None and j < 0:
-            raise InputError(f"joint: index must be >= 0, got {j}")
-        return int(j)
+        return _joint_index(j, self.n)
 
     # ------------------------------------------------------------------ derived
 
@@ -366,10 +359,14 @@ def link_inertia(model: ArmModel | Arm | str | Path, joint: int, q: ArrayLike) -
     return float(mass_matrix(m, qa, motors=False)[j, j])
 
 
-def _joint_index(joint: object, n: int) -> int:
+def _joint_index(joint: object, n: int | None) -> int:
+    """``joint`` as an index into ``n`` joints (``None``: any index >= 0)."""
     if isinstance(joint, bool) or not isinstance(joint, int | np.integer):
         raise InputError(f"joint: expected an integer index, got {joint!r}")
-    if not 0 <= joint < n:
+    if n is None:
+        if joint < 0:
+            raise InputError(f"joint: index must be >= 0, got {joint}")
+    elif not 0 <= joint < n:
         raise InputError(f"joint: index {joint} out of range for {n} joints (0..{n - 1})")
     return int(joint)
 
