@@ -389,7 +389,7 @@ def _cases(args: argparse.Namespace) -> tuple[list[_Case], int | None, Any]:
         p = params.joint(j)
         M = link_inertia(arm, j, q)
         J, B = float(p.J), float(p.B)
-        plant = joint_plant(arm, j, q, params=params, torque_loop=torque)
+        plant = joint_plant(arm, j, params=params, load_inertia=M, torque_loop=torque)
         lag = (
             f" x torque loop ({p.torque_bandwidth:g} Hz, zeta {p.torque_damping:g})"
             if torque

@@ -870,11 +870,14 @@ def load_robustness(
     """:func:`robustness` of a joint's PID over link inertias ``loads`` [kg·m²] (e.g. a
     range around the nominal ``M_jj``, or :func:`inertia_samples`), each plant
     :func:`~cosim.servo.plant.joint_plant` with ``load_inertia=load``."""
-    from cosim.servo.plant import joint_plant
+    from cosim.servo.plant import _model, from_arm, joint_plant
 
+    # the arm and its servo parameters once, not once per load
+    m = _model(model)
+    p = from_arm(m) if params is None else params
     values = np.atleast_1d(np.asarray(loads, dtype=np.float64))
     plants = [
-        joint_plant(model, joint, params=params, load_inertia=float(v), torque_loop=torque_loop)
+        joint_plant(m, joint, params=p, load_inertia=float(v), torque_loop=torque_loop)
         for v in values
     ]
     return robustness(
