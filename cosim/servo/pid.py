@@ -106,13 +106,7 @@ class PIDGains:
             object.__setattr__(self, name, finite(f"PIDGains.{name}", getattr(self, name)))
         if self.tf < 0.0:
             raise InputError(f"PIDGains.tf: must be >= 0, got {self.tf!r}")
-        form = str(self.form).lower()
-        if form not in FORMS:
-            raise InputError(
-                f"PIDGains.form: expected one of {', '.join(map(repr, FORMS))}, got "
-                f"{self.form!r}{did_you_mean(form, FORMS)}"
-            )
-        object.__setattr__(self, "form", form)
+        object.__setattr__(self, "form", _form(self.form, "PIDGains.form"))
 
     @property
     def Ti(self) -> float:
@@ -134,6 +128,17 @@ class PIDGains:
     def as_dict(self) -> dict[str, Any]:
         """Every field, for printing or saving (JSON-safe: floats, str, bool, None)."""
         return asdict(self)
+
+
+def _form(value: object, name: str = "form") -> str:
+    """``value`` as one of :data:`FORMS` (case-insensitive)."""
+    form = str(value).lower()
+    if form not in FORMS:
+        raise InputError(
+            f"{name}: expected one of {', '.join(map(repr, FORMS))}, got {value!r}"
+            f"{did_you_mean(form, FORMS)}"
+        )
+    return form
 
 
 def _coefficients(gains: object) -> PIDGains:

@@ -85,10 +85,10 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.errors import InputError, did_you_mean
+from cosim.errors import InputError
 from cosim.servo._checks import nonnegative, positive
 from cosim.servo.analysis import _is_stable
-from cosim.servo.pid import FORMS, PIDGains, continuous_pid
+from cosim.servo.pid import PIDGains, _form, continuous_pid
 
 if TYPE_CHECKING:
     from control import TransferFunction
@@ -368,16 +368,6 @@ def verify(gains: PIDGains, plant: TransferFunction) -> PIDGains:
         gain_margin=c.gain_margin,
         stable=c.stable,
     )
-
-
-def _form(form: object) -> str:
-    f = str(form).lower()
-    if f not in FORMS:
-        raise InputError(
-            f"form: expected one of {', '.join(map(repr, FORMS))}, got {form!r}"
-            f"{did_you_mean(f, FORMS)}"
-        )
-    return f
 
 
 # --------------------------------------------------------------------------- tune
