@@ -36,7 +36,7 @@ import re
 import sys
 import tempfile
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -350,8 +350,6 @@ def main(args: argparse.Namespace) -> int:
 
 def _use_searched(case: _Case, gains: dict[str, float]) -> None:
     """Put the searched gains in the case's design (what --write writes)."""
-    from dataclasses import replace
-
     g = replace(case.design.gains, **{k: v for k, v in gains.items() if k in _GAIN_KEYS},
                 method="search")  # fmt: skip
     case.design = replace(case.design, gains=g)
@@ -489,11 +487,9 @@ class _Target:
     path: Path
     block: str
     text: str
-    data: dict[str, Any]
     dt: float | None
     integrator: str | None
     derivative: str | None
-    values: dict[str, Any] = field(default_factory=dict)  # the block's current kp, ki, ...
 
 
 def _read_target(path: Path, block: str) -> _Target:
@@ -532,10 +528,9 @@ def _read_target(path: Path, block: str) -> _Target:
         k: spec.get(k) if isinstance(spec.get(k), str) else None
         for k in ("integrator", "derivative")
     }
-    values = {k: spec[k] for k in _GAIN_KEYS if k in spec}
     if not os.access(path, os.W_OK):
         raise TuneError(f"{where}: the file is not writable")
-    return _Target(path, block, text, data, h, methods["integrator"], methods["derivative"], values)
+    return _Target(path, block, text, h, methods["integrator"], methods["derivative"])
 
 
 def _toml_float(x: float) -> str:
