@@ -304,11 +304,7 @@ def two_dof_pid(
     g = _coefficients(gains)
     bw, cw = finite("b", b), finite("c", c)
     if h is None:
-        _proper(g)
-        return (
-            control.tf(*_continuous_parts(g, bw, cw)),
-            control.tf(*_continuous_parts(g, 1.0, 1.0)),
-        )
-    parts_r = _discrete_parts(g, h, integrator, derivative, bw, cw)
-    parts_y = _discrete_parts(g, h, integrator, derivative, 1.0, 1.0)
-    return control.tf(*parts_r, float(h)), control.tf(*parts_y, float(h))
+        C_y = continuous_pid(g)
+        return control.tf(*_continuous_parts(g, bw, cw)), C_y
+    C_y = discrete_pid(g, h, integrator=integrator, derivative=derivative)
+    return control.tf(*_discrete_parts(g, h, integrator, derivative, bw, cw), C_y.dt), C_y
