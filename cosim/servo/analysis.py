@@ -48,6 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
+from cosim.servo._checks import siso
 from cosim.servo.pid import PIDGains, continuous_pid, discrete_pid
 
 if TYPE_CHECKING:
@@ -611,9 +612,7 @@ def evaluate(
     """
     import control
 
-    from cosim.servo.tuning import _siso
-
-    num, den = _siso(plant)
+    num, den = siso(plant)
     P = control.tf(num, den)
     C = continuous_pid(gains)
     cont = _loop_report("continuous", C, P, 0.0, None)

@@ -86,7 +86,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.errors import InputError
-from cosim.servo._checks import nonnegative, positive
+from cosim.servo._checks import nonnegative, positive, siso
 from cosim.servo.analysis import _is_stable
 from cosim.servo.pid import PIDGains, _form, continuous_pid
 
@@ -144,47 +144,6 @@ class _Plant:
         return ph if np.ndim(w) else float(ph[0])
 
 
-def _siso(plant: object, name: str = "plant") -> tuple[Array, Array]:
-    """(num, den) of a continuous SISO control system or a (num, den) pair."""
-    import control
-
-    if isinstance(plant, tuple) and len(plant) == 2:
-        num = np.atleast_1d(np.asarray(plant[0], dtype=np.float64))
-        den = np.atleast_1d(np.asarray(plant[1], dtype=np.float64))
-    elif isinstance(plant, control.TransferFunction | control.StateSpace):
-        if plant.ninputs != 1 or plant.noutputs != 1:
-            raise InputError(
-                f"{name}: expected a SISO system, got {plant.noutputs} outputs x "
-                f"{plant.ninputs} inputs"
-            )
-        if plant.isdtime(strict=True):
-            raise InputError(
-                f"{name}: expected a continuous-time system, got a discrete one (dt = "
-                f"{plant.dt}); the sampled loop is analysed by cosim.servo.evaluate"
-            )
-        tf = control.tf(plant) if isinstance(plant, control.StateSpace) else plant
-        num = np.asarray(tf.num[0][0], dtype=np.float64)
-        den = np.asarray(tf.den[0][0], dtype=np.float64)
-    else:
-        raise InputError(
-            f"{name}: expected a control.TransferFunction, StateSpace or (num, den), got "
-            f"{type(plant).__name__}"
-        )
-    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-        raise InputError(f"{name}: coefficients must be finite")
-    num, den = np.trim_zeros(num, "f"), np.trim_zeros(den, "f")
-    if den.size == 0:
-        raise InputError(f"{name}: the denominator is zero")
-    if num.size == 0:
-        raise InputError(f"{name}: the plant is zero")
-    if num.size > den.size:
-        raise InputError(
-            f"{name}: improper (numerator degree {num.size - 1} > denominator degree "
-            f"{den.size - 1})"
-        )
-    return num, den
-
-
 def _poly_str(c: Array) -> str:
     deg = c.size - 1
     parts: list[str] = []
@@ -203,7 +162,7 @@ def _poly_str(c: Array) -> str:
 
 def format_tf(plant: object) -> str:
     """One line, ``"1 / (s^3 + 3 s^2 + 3 s + 1)"``, of a SISO plant."""
-    num, den = _siso(plant)
+    num, den = siso(plant)
     n, d = _poly_str(num), _poly_str(den)
     return f"{_parenthesised(n)} / {_parenthesised(d)}"
 
@@ -357,7 +316,7 @@ def _verify(gains: PIDGains, plant_tf: TransferFunction) -> _Check:
 def verify(gains: PIDGains, plant: TransferFunction) -> PIDGains:
     """``gains`` with crossover, phase and gain margins and stability measured by
     ``control`` on the loop ``C(s)·plant`` (the design's own numbers are replaced)."""
-    num, den = _siso(plant)
+    num, den = siso(plant)
     import control
 
     c = _verify(gains, control.tf(num, den))
@@ -409,7 +368,7 @@ def tune(
     """
     import control
 
-    num, den = _siso(plant)
+    num, den = siso(plant)
     wc = positive("crossover", crossover)
     pm = positive("phase_margin", phase_margin, upper=180.0)
     form = _form(form)
@@ -531,7 +490,7 @@ def ultimate_gain(plant: TransferFunction | Any) -> UltimateGain:
     """
     import control
 
-    num, den = _siso(plant)
+    num, den = siso(plant)
     p = _Plant(num, den)
     text = format_tf((num, den))
     # Im P(jw) = 0  <=>  Im[num(jw)·den(-jw)] = 0 (real coefficients): a polynomial in w
