@@ -263,7 +263,7 @@ def main(args: argparse.Namespace) -> int:
 
     target = _read_target(args.write, args.block) if args.write is not None else None
     search = None
-    if getattr(args, "search", None) is not None:
+    if args.search is not None:
         from cosim.sweep.search import read_search_target
 
         search = read_search_target(args.search, args.block)
