@@ -438,6 +438,8 @@ def _plant_case(text: str) -> _Case:
 
 
 def _summary(cases: list[_Case]) -> str:
+    from cosim.servo.analysis import aligned
+
     rows = [
         (
             "",
@@ -470,13 +472,7 @@ def _summary(cases: list[_Case]) -> str:
                 "met" if g.met else "NOT met",
             )
         )
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return "\n".join(
-        "  ".join(
-            v.rjust(w) if i else v.ljust(w) for i, (v, w) in enumerate(zip(r, widths, strict=True))
-        )
-        for r in rows
-    )
+    return aligned(rows)
 
 
 # --------------------------------------------------------------------------- --write

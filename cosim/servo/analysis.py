@@ -665,10 +665,10 @@ def design_table(d: ServoDesign) -> str:
     heads = ["continuous"] + (
         [f"sampled (dt = {_fmt(d.sampled.dt * 1e3, '.4g')} ms)"] if d.sampled is not None else []
     )
-    rows: list[tuple[str, list[str]]] = []
+    rows: list[list[str]] = [["", *heads]]
 
     def row(name: str, fn: Any) -> None:
-        rows.append((name, [fn(lp) for lp in loops]))
+        rows.append([name, *(fn(lp) for lp in loops)])
 
     row("closed loop", lambda lp: "stable" if lp.stable else "UNSTABLE")
     row("crossover [rad/s]", lambda lp: _fmt(lp.margins.crossover))
@@ -688,14 +688,20 @@ def design_table(d: ServoDesign) -> str:
             f"discrete PID: integrator {d.integrator}, derivative {d.derivative}; plant "
             "under zero-order hold"
         )
-    w0 = max(len(r[0]) for r in rows)
-    widths = [max(len(h), *(len(r[1][i]) for r in rows)) for i, h in enumerate(heads)]
-    lines.append("  ".join([" " * w0, *(h.rjust(w) for h, w in zip(heads, widths, strict=True))]))
-    for name, vals in rows:
-        lines.append(
-            "  ".join([name.ljust(w0), *(v.rjust(w) for v, w in zip(vals, widths, strict=True))])
-        )
+    lines.append(aligned(rows))
     return "\n".join(lines)
+
+
+def aligned(rows: Sequence[Sequence[str]]) -> str:
+    """Rows of cells as text columns two spaces apart: the first column left-aligned
+    (the row names), the others right-aligned (the values)."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join(
+        "  ".join(
+            v.rjust(w) if i else v.ljust(w) for i, (v, w) in enumerate(zip(r, widths, strict=True))
+        )
+        for r in rows
+    )
 
 
 # --------------------------------------------------------------------------- robustness
