@@ -36,7 +36,7 @@ import re
 import sys
 import tempfile
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -263,7 +263,7 @@ def main(args: argparse.Namespace) -> int:
 
     target = _read_target(args.write, args.block) if args.write is not None else None
     search = None
-    if getattr(args, "search", None) is not None:
+    if args.search is not None:
         from cosim.sweep.search import read_search_target
 
         search = read_search_target(args.search, args.block)
@@ -350,8 +350,6 @@ def main(args: argparse.Namespace) -> int:
 
 def _use_searched(case: _Case, gains: dict[str, float]) -> None:
     """Put the searched gains in the case's design (what --write writes)."""
-    from dataclasses import replace
-
     g = replace(case.design.gains, **{k: v for k, v in gains.items() if k in _GAIN_KEYS},
                 method="search")  # fmt: skip
     case.design = replace(case.design, gains=g)
@@ -389,7 +387,7 @@ def _cases(args: argparse.Namespace) -> tuple[list[_Case], int | None, Any]:
         p = params.joint(j)
         M = link_inertia(arm, j, q)
         J, B = float(p.J), float(p.B)
-        plant = joint_plant(arm, j, q, params=params, torque_loop=torque)
+        plant = joint_plant(arm, j, params=params, load_inertia=M, torque_loop=torque)
         lag = (
             f" x torque loop ({p.torque_bandwidth:g} Hz, zeta {p.torque_damping:g})"
             if torque
@@ -440,6 +438,8 @@ def _plant_case(text: str) -> _Case:
 
 
 def _summary(cases: list[_Case]) -> str:
+    from cosim.servo.analysis import aligned
+
     rows = [
         (
             "",
@@ -472,13 +472,7 @@ def _summary(cases: list[_Case]) -> str:
                 "met" if g.met else "NOT met",
             )
         )
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return "\n".join(
-        "  ".join(
-            v.rjust(w) if i else v.ljust(w) for i, (v, w) in enumerate(zip(r, widths, strict=True))
-        )
-        for r in rows
-    )
+    return aligned(rows)
 
 
 # --------------------------------------------------------------------------- --write
@@ -489,11 +483,9 @@ class _Target:
     path: Path
     block: str
     text: str
-    data: dict[str, Any]
     dt: float | None
     integrator: str | None
     derivative: str | None
-    values: dict[str, Any] = field(default_factory=dict)  # the block's current kp, ki, ...
 
 
 def _read_target(path: Path, block: str) -> _Target:
@@ -532,10 +524,9 @@ def _read_target(path: Path, block: str) -> _Target:
         k: spec.get(k) if isinstance(spec.get(k), str) else None
         for k in ("integrator", "derivative")
     }
-    values = {k: spec[k] for k in _GAIN_KEYS if k in spec}
     if not os.access(path, os.W_OK):
         raise TuneError(f"{where}: the file is not writable")
-    return _Target(path, block, text, data, h, methods["integrator"], methods["derivative"], values)
+    return _Target(path, block, text, h, methods["integrator"], methods["derivative"])
 
 
 def _toml_float(x: float) -> str:

@@ -48,6 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
+from cosim.servo._checks import siso
 from cosim.servo.pid import PIDGains, continuous_pid, discrete_pid
 
 if TYPE_CHECKING:
@@ -537,13 +538,21 @@ class ServoDesign:
         return design_table(self)
 
 
+def _closed_loop(C: Any, P: Any) -> Any:
+    """The unity-feedback loop ``C·P/(1 + C·P)`` as a state-space system (the product
+    realised factor by factor, not as one transfer function)."""
+    import control
+
+    return control.feedback(control.ss(C) * control.ss(P), 1)
+
+
 def _loop_report(kind: str, C: Any, P: Any, dt: float, t: Array | None) -> LoopReport:
     import control
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         L = C * P
-        closed = control.feedback(control.ss(C) * control.ss(P), 1)
+        closed = _closed_loop(C, P)
         poles = _poles(closed)
         stable = _is_stable(poles, dt)
         margins = loop_margins(L, factors=[C, P])
@@ -603,9 +612,7 @@ def evaluate(
     """
     import control
 
-    from cosim.servo.tuning import _siso
-
-    num, den = _siso(plant)
+    num, den = siso(plant)
     P = control.tf(num, den)
     C = continuous_pid(gains)
     cont = _loop_report("continuous", C, P, 0.0, None)
@@ -658,10 +665,10 @@ def design_table(d: ServoDesign) -> str:
     heads = ["continuous"] + (
         [f"sampled (dt = {_fmt(d.sampled.dt * 1e3, '.4g')} ms)"] if d.sampled is not None else []
     )
-    rows: list[tuple[str, list[str]]] = []
+    rows: list[list[str]] = [["", *heads]]
 
     def row(name: str, fn: Any) -> None:
-        rows.append((name, [fn(lp) for lp in loops]))
+        rows.append([name, *(fn(lp) for lp in loops)])
 
     row("closed loop", lambda lp: "stable" if lp.stable else "UNSTABLE")
     row("crossover [rad/s]", lambda lp: _fmt(lp.margins.crossover))
@@ -681,14 +688,20 @@ def design_table(d: ServoDesign) -> str:
             f"discrete PID: integrator {d.integrator}, derivative {d.derivative}; plant "
             "under zero-order hold"
         )
-    w0 = max(len(r[0]) for r in rows)
-    widths = [max(len(h), *(len(r[1][i]) for r in rows)) for i, h in enumerate(heads)]
-    lines.append("  ".join([" " * w0, *(h.rjust(w) for h, w in zip(heads, widths, strict=True))]))
-    for name, vals in rows:
-        lines.append(
-            "  ".join([name.ljust(w0), *(v.rjust(w) for v, w in zip(vals, widths, strict=True))])
-        )
+    lines.append(aligned(rows))
     return "\n".join(lines)
+
+
+def aligned(rows: Sequence[Sequence[str]]) -> str:
+    """Rows of cells as text columns two spaces apart: the first column left-aligned
+    (the row names), the others right-aligned (the values)."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join(
+        "  ".join(
+            v.rjust(w) if i else v.ljust(w) for i, (v, w) in enumerate(zip(r, widths, strict=True))
+        )
+        for r in rows
+    )
 
 
 # --------------------------------------------------------------------------- robustness
@@ -724,12 +737,12 @@ class Robustness:
     @property
     def worst_phase_margin(self) -> RobustnessCase:
         """The case of smallest phase margin (sampled when computed)."""
-        return min(self.cases, key=lambda c: _worst_pm(c))
+        return min(self.cases, key=_worst_pm)
 
     @property
     def worst_Ms(self) -> RobustnessCase:
         """The case of largest sensitivity peak (sampled when computed)."""
-        return max(self.cases, key=lambda c: _worst_ms(c))
+        return max(self.cases, key=_worst_ms)
 
     @property
     def worst_gain_margin(self) -> RobustnessCase:
@@ -750,10 +763,9 @@ class Robustness:
         lines = [head]
         wp, wm = self.worst_phase_margin, self.worst_Ms
         for c in self.cases:
-            gm_db = 20 * math.log10(c.gain_margin) if c.gain_margin > 0 else -math.inf
             line = (
                 f"{c.load:>14.5g} {('yes' if c.stable else 'NO'):>6} {_fmt(c.crossover):>10} "
-                f"{_fmt(c.phase_margin, '.3g'):>8} {_fmt(gm_db, '.3g'):>8} "
+                f"{_fmt(c.phase_margin, '.3g'):>8} {_fmt(_db(c.gain_margin), '.3g'):>8} "
                 f"{_fmt(c.Ms, '.3g'):>6}"
             )
             if sampled:
@@ -795,27 +807,20 @@ def robustness(
             f"{len(plants)} and {len(loads)}"
         )
     C = continuous_pid(gains)
-    Cd = (
-        None
-        if dt is None
-        else discrete_pid(
-            gains,
-            dt,
-            integrator=integrator,  # type: ignore[arg-type]
-            derivative=derivative,
-        )
-    )  # type: ignore[arg-type]
+    Cd: TransferFunction | None = None
+    if dt is not None:
+        Cd = discrete_pid(gains, dt, integrator=integrator, derivative=derivative)  # type: ignore[arg-type]
     cases = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for load, P in zip(loads, plants, strict=True):
             P = control.tf(P)
-            poles = _poles(control.feedback(control.ss(C) * control.ss(P), 1))
+            poles = _poles(_closed_loop(C, P))
             m = loop_margins(None, factors=[C, P])
             kw: dict[str, Any] = {}
             if Cd is not None:
                 Pd = control.sample_system(P, dt, "zoh")
-                pd_ = _poles(control.feedback(control.ss(Cd) * control.ss(Pd), 1))
+                pd_ = _poles(_closed_loop(Cd, Pd))
                 md = loop_margins(None, factors=[Cd, Pd])
                 kw = {
                     "sampled_stable": _is_stable(pd_, float(dt)),  # type: ignore[arg-type]
@@ -870,11 +875,14 @@ def load_robustness(
     """:func:`robustness` of a joint's PID over link inertias ``loads`` [kg·m²] (e.g. a
     range around the nominal ``M_jj``, or :func:`inertia_samples`), each plant
     :func:`~cosim.servo.plant.joint_plant` with ``load_inertia=load``."""
-    from cosim.servo.plant import joint_plant
+    from cosim.servo.plant import _model, from_arm, joint_plant
 
+    # the arm and its servo parameters once, not once per load
+    m = _model(model)
+    p = from_arm(m) if params is None else params
     values = np.atleast_1d(np.asarray(loads, dtype=np.float64))
     plants = [
-        joint_plant(model, joint, params=params, load_inertia=float(v), torque_loop=torque_loop)
+        joint_plant(m, joint, params=p, load_inertia=float(v), torque_loop=torque_loop)
         for v in values
     ]
     return robustness(

@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import ConfigError, InputError, did_you_mean
+from cosim.servo._checks import positive
 
 if TYPE_CHECKING:
     from control import TransferFunction
@@ -213,14 +214,7 @@ class ServoParams:
         return float(v)
 
     def _index(self, j: object) -> int:
-        if isinstance(j, bool) or not isinstance(j, int | np.integer):
-            raise InputError(f"joint: expected an integer index, got {j!r}")
-        n = self.n
-        if n is not None and not 0 <= j < n:
-            raise InputError(f"joint: index {j} out of range for {n} joints (0..{n - 1})")
-        if n is None and j < 0:
-            raise InputError(f"joint: index must be >= 0, got {j}")
-        return int(j)
+        return _joint_index(j, self.n)
 
     # ------------------------------------------------------------------ derived
 
@@ -365,10 +359,14 @@ def link_inertia(model: ArmModel | Arm | str | Path, joint: int, q: ArrayLike) -
     return float(mass_matrix(m, qa, motors=False)[j, j])
 
 
-def _joint_index(joint: object, n: int) -> int:
+def _joint_index(joint: object, n: int | None) -> int:
+    """``joint`` as an index into ``n`` joints (``None``: any index >= 0)."""
     if isinstance(joint, bool) or not isinstance(joint, int | np.integer):
         raise InputError(f"joint: expected an integer index, got {joint!r}")
-    if not 0 <= joint < n:
+    if n is None:
+        if joint < 0:
+            raise InputError(f"joint: index must be >= 0, got {joint}")
+    elif not 0 <= joint < n:
         raise InputError(f"joint: index {joint} out of range for {n} joints (0..{n - 1})")
     return int(joint)
 
@@ -479,7 +477,7 @@ def joint_plant(
             raise InputError("q: a configuration is needed to evaluate M_jj (or pass load_inertia)")
         M = link_inertia(m, j, q)
     else:
-        M = _positive("load_inertia", load_inertia)
+        M = positive("load_inertia", load_inertia)
     J, B = float(p.J), float(p.B)
     if flexible:
         if J <= 0.0:
@@ -489,16 +487,6 @@ def joint_plant(
         return control.tf([c, k], den)
     plant = control.tf([1.0], [J + M, B, 0.0])
     return plant * _torque_loop(p) if torque_loop else plant
-
-
-def _positive(name: str, value: object) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0.0):
-        raise InputError(f"{name}: must be finite and > 0, got {value!r}")
-    return x
 
 
 def coupled_frequency(params: ServoParams, M_jj: ArrayLike, joint: int | None = None) -> Any:

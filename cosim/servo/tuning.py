@@ -85,8 +85,10 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim.errors import InputError, did_you_mean
-from cosim.servo.pid import FORMS, PIDGains, continuous_pid
+from cosim.errors import InputError
+from cosim.servo._checks import nonnegative, positive, siso
+from cosim.servo.analysis import _is_stable
+from cosim.servo.pid import PIDGains, _form, continuous_pid
 
 if TYPE_CHECKING:
     from control import TransferFunction
@@ -142,47 +144,6 @@ class _Plant:
         return ph if np.ndim(w) else float(ph[0])
 
 
-def _siso(plant: object, name: str = "plant") -> tuple[Array, Array]:
-    """(num, den) of a continuous SISO control system or a (num, den) pair."""
-    import control
-
-    if isinstance(plant, tuple) and len(plant) == 2:
-        num = np.atleast_1d(np.asarray(plant[0], dtype=np.float64))
-        den = np.atleast_1d(np.asarray(plant[1], dtype=np.float64))
-    elif isinstance(plant, control.TransferFunction | control.StateSpace):
-        if plant.ninputs != 1 or plant.noutputs != 1:
-            raise InputError(
-                f"{name}: expected a SISO system, got {plant.noutputs} outputs x "
-                f"{plant.ninputs} inputs"
-            )
-        if plant.isdtime(strict=True):
-            raise InputError(
-                f"{name}: expected a continuous-time system, got a discrete one (dt = "
-                f"{plant.dt}); the sampled loop is analysed by cosim.servo.evaluate"
-            )
-        tf = control.tf(plant) if isinstance(plant, control.StateSpace) else plant
-        num = np.asarray(tf.num[0][0], dtype=np.float64)
-        den = np.asarray(tf.den[0][0], dtype=np.float64)
-    else:
-        raise InputError(
-            f"{name}: expected a control.TransferFunction, StateSpace or (num, den), got "
-            f"{type(plant).__name__}"
-        )
-    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-        raise InputError(f"{name}: coefficients must be finite")
-    num, den = np.trim_zeros(num, "f"), np.trim_zeros(den, "f")
-    if den.size == 0:
-        raise InputError(f"{name}: the denominator is zero")
-    if num.size == 0:
-        raise InputError(f"{name}: the plant is zero")
-    if num.size > den.size:
-        raise InputError(
-            f"{name}: improper (numerator degree {num.size - 1} > denominator degree "
-            f"{den.size - 1})"
-        )
-    return num, den
-
-
 def _poly_str(c: Array) -> str:
     deg = c.size - 1
     parts: list[str] = []
@@ -201,7 +162,7 @@ def _poly_str(c: Array) -> str:
 
 def format_tf(plant: object) -> str:
     """One line, ``"1 / (s^3 + 3 s^2 + 3 s + 1)"``, of a SISO plant."""
-    num, den = _siso(plant)
+    num, den = siso(plant)
     n, d = _poly_str(num), _poly_str(den)
     return f"{_parenthesised(n)} / {_parenthesised(d)}"
 
@@ -348,15 +309,14 @@ def _verify(gains: PIDGains, plant_tf: TransferFunction) -> _Check:
         )
     k = int(np.argmin(np.abs(pms))) if pms.size else -1
     pm, wgc = (float(pms[k]), float(wcs[k])) if k >= 0 else (math.inf, math.nan)
-    poles = control.feedback(L, 1).poles()
-    stable = bool(np.max(poles.real) < -1e-9 * max(1.0, float(np.max(np.abs(poles)))))
+    stable = _is_stable(np.asarray(control.feedback(L, 1).poles()), 0.0)
     return _Check(wgc, pm, gm, stable, int(wcs.size))
 
 
 def verify(gains: PIDGains, plant: TransferFunction) -> PIDGains:
     """``gains`` with crossover, phase and gain margins and stability measured by
     ``control`` on the loop ``C(s)·plant`` (the design's own numbers are replaced)."""
-    num, den = _siso(plant)
+    num, den = siso(plant)
     import control
 
     c = _verify(gains, control.tf(num, den))
@@ -367,34 +327,6 @@ def verify(gains: PIDGains, plant: TransferFunction) -> PIDGains:
         gain_margin=c.gain_margin,
         stable=c.stable,
     )
-
-
-def _positive(
-    name: str, value: object, *, upper: float = math.inf, allow_inf: bool = False
-) -> float:
-    """``value`` as a float in (0, upper) (``allow_inf``: or inf), else InputError."""
-    if isinstance(value, bool):
-        raise InputError(f"{name}: expected a number, got {value!r}")
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
-    if not (0.0 < x < upper or (allow_inf and x == math.inf)):
-        if allow_inf:
-            raise InputError(f"{name}: must be > 0 (or inf), got {value!r}")
-        bound = "" if upper == math.inf else f" and < {upper:g}"
-        raise InputError(f"{name}: must be finite and > 0{bound}, got {value!r}")
-    return x
-
-
-def _form(form: object) -> str:
-    f = str(form).lower()
-    if f not in FORMS:
-        raise InputError(
-            f"form: expected one of {', '.join(map(repr, FORMS))}, got {form!r}"
-            f"{did_you_mean(f, FORMS)}"
-        )
-    return f
 
 
 # --------------------------------------------------------------------------- tune
@@ -436,12 +368,12 @@ def tune(
     """
     import control
 
-    num, den = _siso(plant)
-    wc = _positive("crossover", crossover)
-    pm = _positive("phase_margin", phase_margin, upper=180.0)
+    num, den = siso(plant)
+    wc = positive("crossover", crossover)
+    pm = positive("phase_margin", phase_margin, upper=180.0)
     form = _form(form)
-    r = _positive("ti_td_ratio", ti_td_ratio, allow_inf=True)
-    n = _positive("filter_ratio", filter_ratio)
+    r = positive("ti_td_ratio", ti_td_ratio, allow_inf=True)
+    n = positive("filter_ratio", filter_ratio)
     p = _Plant(num, den)
     sign = -1.0 if p.gain < 0 else 1.0
     if sign < 0:
@@ -558,7 +490,7 @@ def ultimate_gain(plant: TransferFunction | Any) -> UltimateGain:
     """
     import control
 
-    num, den = _siso(plant)
+    num, den = siso(plant)
     p = _Plant(num, den)
     text = format_tf((num, den))
     # Im P(jw) = 0  <=>  Im[num(jw)·den(-jw)] = 0 (real coefficients): a polynomial in w
@@ -605,7 +537,7 @@ def ziegler_nichols(
     f = _form(form)
     if f not in ("p", "pi", "pid"):
         raise InputError(f"form: Ziegler-Nichols has rules for 'p', 'pi' and 'pid', got {form!r}")
-    n = _positive("filter_ratio", filter_ratio)
+    n = positive("filter_ratio", filter_ratio)
     u = ultimate_gain(plant)
     if f == "p":
         g = PIDGains(kp=0.5 * u.ku, form=f)
@@ -626,16 +558,6 @@ def ziegler_nichols(
 # --------------------------------------------------------------------------- SIMC
 
 
-def _nonneg(name: str, value: object) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a number, got {value!r}") from None
-    if not (math.isfinite(x) and x >= 0.0):
-        raise InputError(f"{name}: must be finite and >= 0, got {value!r}")
-    return x
-
-
 def _tau_c(tau_c: float | None, theta: float) -> float:
     if tau_c is None:
         if theta == 0.0:
@@ -644,7 +566,7 @@ def _tau_c(tau_c: float | None, theta: float) -> float:
                 "desired closed-loop time constant tau_c [s]"
             )
         return theta
-    return _positive("tau_c", tau_c)
+    return positive("tau_c", tau_c)
 
 
 def _series_to_parallel(kc: float, ti: float, td: float, n: float, form: str) -> PIDGains:
@@ -684,14 +606,14 @@ def simc_integrating(
 
     if isinstance(k, bool) or not isinstance(k, int | float) or not math.isfinite(k) or k == 0:
         raise InputError(f"k: must be a finite non-zero number, got {k!r}")
-    th = _nonneg("theta", theta)
-    t2 = _nonneg("tau2", tau2)
+    th = nonnegative("theta", theta)
+    t2 = nonnegative("tau2", tau2)
     f = _form(form)
     if f not in ("pi", "pid", "pd"):
         raise InputError(
             f"form: SIMC for integrating processes is 'pi', 'pid' or 'pd', got {form!r}"
         )
-    n = _positive("filter_ratio", filter_ratio)
+    n = positive("filter_ratio", filter_ratio)
     if f == "pi":
         th_eff = th + t2
         tc = _tau_c(tau_c, th_eff)
@@ -722,13 +644,13 @@ def simc_double_integrating(
 
     if isinstance(k2, bool) or not isinstance(k2, int | float) or not math.isfinite(k2) or k2 == 0:
         raise InputError(f"k2: must be a finite non-zero number, got {k2!r}")
-    th = _nonneg("theta", theta)
+    th = nonnegative("theta", theta)
     f = _form(form)
     if f not in ("pid", "pd"):
         raise InputError(
             f"form: SIMC for a double integrating process is 'pid' or 'pd', got {form!r}"
         )
-    n = _positive("filter_ratio", filter_ratio)
+    n = positive("filter_ratio", filter_ratio)
     tc = _tau_c(tau_c, th)
     t = 4.0 * (tc + th)
     g = _series_to_parallel(1.0 / (k2 * t * (tc + th)), t if f == "pid" else math.inf, t, n, f)
@@ -749,8 +671,8 @@ def simc_servo(
     """SIMC for the joint servo ``K·e^{−θs}/(s(J s + b))`` [rad/(N·m)]: the integrating
     process with the lag ``τ2 = J/b`` and ``k' = K/b``, or (b = 0) the double integrating
     process with ``k'' = K/J``."""
-    j = _positive("J", J)
-    bb = _nonneg("b", b)
+    j = positive("J", J)
+    bb = nonnegative("b", b)
     if bb == 0.0:
         return simc_double_integrating(
             K / j, theta, tau_c=tau_c, form=form, filter_ratio=filter_ratio
