@@ -42,7 +42,6 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
 
-from cosim._shipped import shipped_dir
 from cosim.errors import ConfigError, InputError, did_you_mean
 
 #: The FMI versions a model can be built for.
@@ -65,10 +64,33 @@ class BuildWarning(UserWarning):
 
 
 def fmu_sources(files: Callable[[str], Any] | None = None) -> Path:
-    """The folder holding the FMU sources: ``fmus/`` of the source tree, else where
-    pyproject's data-files installed ``share/cosim/fmus``, found like the arm files
-    (:func:`cosim._shipped.shipped_dir`; the folder must hold ``common/fmu.h``)."""
-    return shipped_dir(Path(__file__).resolve().parents[2], "fmus", "common/fmu.h", files)
+    """The folder holding the FMU sources: ``fmus/`` of the source tree (a clone, an
+    editable install), else the ``share/cosim/fmus`` that pyproject's data-files
+    installed, found like the arm files (:func:`cosim.robot.model._shipped_arms`):
+    where the distribution's file list says, or beside the installed package.
+    ``files`` stands in for :func:`importlib.metadata.files`."""
+    here = Path(__file__).resolve()
+    tree = here.parents[2] / "fmus"
+    if (tree / "common" / "fmu.h").is_file():
+        return tree
+    from importlib import metadata
+
+    try:
+        listed = (files or metadata.files)("armcosim") or []
+    except metadata.PackageNotFoundError:
+        listed = []
+    candidates = [
+        Path(f.locate()).resolve().parents[1]
+        for f in listed
+        if str(f).replace("\\", "/").endswith("share/cosim/fmus/common/fmu.h")
+    ]
+    site = here.parents[2]  # the directory holding the cosim package
+    for base in (site, *site.parents[:3]):
+        candidates.append(base / "share" / "cosim" / "fmus")
+    for c in candidates:
+        if (c / "common" / "fmu.h").is_file():
+            return c
+    return tree  # installed without its data: every name is then unknown
 
 
 def default_out_dir(sources: Path | None = None) -> Path:

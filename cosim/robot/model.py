@@ -56,7 +56,6 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim._shipped import shipped_dir
 from cosim.errors import ConfigError, InputError
 from cosim.robot._transforms import rot_x, translation
 from cosim.robot._validate import floats, real
@@ -65,9 +64,33 @@ Array = NDArray[np.float64]
 
 
 def _shipped_arms(files: Callable[[str], Any] | None = None) -> Path:
-    """``models/arms`` of the source tree, else where pyproject's data-files installed
-    ``share/cosim/models/arms`` (:func:`cosim._shipped.shipped_dir`)."""
-    return shipped_dir(Path(__file__).resolve().parents[2], "models/arms", None, files)
+    """``models/arms`` of the source tree (a clone, an editable install), else the
+    ``share/cosim/models/arms`` that pyproject's data-files installed: where the
+    distribution's own file list says (venv, ``--user``, ``--prefix``, a system prefix),
+    or beside the installed package (``pip --target`` moves the files and leaves its file
+    list pointing elsewhere). ``files`` stands in for :func:`importlib.metadata.files`."""
+    here = Path(__file__).resolve()
+    tree = here.parents[2] / "models" / "arms"
+    if tree.is_dir():
+        return tree
+    from importlib import metadata
+
+    try:
+        listed = (files or metadata.files)("armcosim") or []
+    except metadata.PackageNotFoundError:
+        listed = []
+    candidates = [
+        Path(f.locate()).resolve().parent
+        for f in listed
+        if "share/cosim/models/arms/" in str(f).replace("\\", "/") and str(f).endswith(".toml")
+    ]
+    site = here.parents[2]  # the directory holding the cosim package
+    for base in (site, *site.parents[:3]):
+        candidates.append(base / "share" / "cosim" / "models" / "arms")
+    for c in candidates:
+        if c.is_dir():
+            return c
+    return tree  # installed without its data: the lookup then reports "no such arm file"
 
 
 #: Where the shipped arm files live (``models/arms`` of the repository).
