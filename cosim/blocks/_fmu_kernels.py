@@ -108,6 +108,8 @@ FUNCTION_NAMES = {
         "fmi3DoStep",
     ),
 }
+#: the set role of each variable kind (REAL, INTEGER, BOOLEAN)
+SET_ROLE = (F_SET_REAL, F_SET_INT, F_SET_BOOL)
 #: float64 scratch: the failure time, FMI 3.0's last successful time, then the values
 R_FAIL_T, R_LAST, R_VALUES = 0, 1, 2
 #: uint8 scratch: FMI 3.0 doStep's three flags, then Boolean values

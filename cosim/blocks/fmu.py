@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import atexit
 import collections
+import ctypes
 import difflib
 import functools
 import hashlib
@@ -69,7 +70,6 @@ import tempfile
 import weakref
 import zipfile
 from collections.abc import Mapping, Sequence
-from ctypes import c_void_p
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -133,15 +133,8 @@ def describe_cached(path: Path) -> Any:
     return _describe(str(path.resolve()), st.st_mtime_ns, st.st_size)
 
 
-@dataclass
-class _Loaded:
-    """A binary loaded once per process per FMU file content."""
-
-    library: Any  # Fmi2Library | Fmi3Library
-    folder: str
-
-
-_LOADED: dict[str, _Loaded] = {}
+#: the binaries loaded, by the SHA-256 of their FMU file (Fmi2Library | Fmi3Library)
+_LOADED: dict[str, Any] = {}
 
 
 def _load(path: Path, desc: Any) -> Any:
@@ -154,7 +147,7 @@ def _load(path: Path, desc: Any) -> Any:
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     loaded = _LOADED.get(digest)
     if loaded is not None:
-        return loaded.library
+        return loaded
     folder = tempfile.mkdtemp(prefix="cosim-fmu-")
     atexit.register(shutil.rmtree, folder, True)
     with zipfile.ZipFile(path) as zf:
@@ -174,7 +167,7 @@ def _load(path: Path, desc: Any) -> Any:
         library = make(binary)
     except (OSError, AttributeError) as exc:  # not loadable here, or an FMI function missing
         raise ConfigError(f"cannot load its binary {binary.name}: {exc}", file=path) from None
-    _LOADED[digest] = _Loaded(library, folder)
+    _LOADED[digest] = library
     return library
 
 
@@ -737,13 +730,11 @@ class FMU(KernelBlock):
         vr = np.array([var.vr], dtype=np.uint32)
         if var.kind == fk.REAL:
             buf: Any = np.array([value], dtype=np.float64)
-            function = "fmi2SetReal" if self.fmi == 2 else "fmi3SetFloat64"
         elif var.kind == fk.INTEGER:
             buf = np.array([value], dtype=np.int32)
-            function = "fmi2SetInteger" if self.fmi == 2 else "fmi3SetInt32"
         else:
             buf = np.array([value], dtype=np.int32 if self.fmi == 2 else np.bool_)
-            function = "fmi2SetBoolean" if self.fmi == 2 else "fmi3SetBoolean"
+        function = fk.FUNCTION_NAMES[self.fmi][fk.SET_ROLE[var.kind]]
         args = (inst, vr.ctypes.data, 1, buf.ctypes.data) + (() if self.fmi == 2 else (1,))
         status = getattr(lib, function)(*args)
         if status > 1:
@@ -761,14 +752,13 @@ class FMU(KernelBlock):
             for i in range(self.instances):
                 self._set_pointer("instance", i, 0)
             self._fatal = False
-        function = "fmi2Reset" if self.fmi == 2 else "fmi3Reset"
         for i in range(self.instances):
             self._initialized[i] = False
             self._broken[i] = False
             if self._inst[i] == 0:
                 continue
             try:
-                self._check(i, function, getattr(self._lib, function)(self._inst[i]))
+                self._call(i, "reset", self._inst[i])
             except _CallFailedError as exc:
                 raise SimulationError(
                     f"block '{self.name}' failed in reset: {self._said(exc, None)}"
@@ -783,14 +773,13 @@ class FMU(KernelBlock):
             self._status[fk.S_WARNINGS] = 0
         if self._fatal:
             return
-        function = "fmi2Terminate" if self.fmi == 2 else "fmi3Terminate"
         first: _CallFailedError | None = None
         for i in range(self.instances):
             if not self._initialized[i] or self._broken[i] or self._inst[i] == 0:
                 continue
             self._initialized[i] = False
             try:
-                self._check(i, function, getattr(self._lib, function)(self._inst[i]))
+                self._call(i, "terminate", self._inst[i])
             except _CallFailedError as exc:
                 first = first or exc
         if first is not None:
@@ -804,11 +793,11 @@ class FMU(KernelBlock):
         lib = self._lib
         if lib is None:
             return
-        free_state = "fmi2FreeFMUstate" if self.fmi == 2 else "fmi3FreeFMUState"
+        free_state = getattr(lib, lib._NAMES["free_state"])  # unchecked: freeing anyway
         for i, state in [*self._handles, *enumerate(self._state_slots)]:
             if state and self._inst[i] and not self._fatal:
-                slot = c_void_p(state)
-                getattr(lib, free_state)(self._inst[i], ctypes_address(slot))
+                slot = ctypes.c_void_p(state)
+                free_state(self._inst[i], ctypes.addressof(slot))
         self._handles.clear()
         self._state_slots = [0] * self.instances
         for i in range(self.instances):
@@ -851,7 +840,6 @@ class FMU(KernelBlock):
                 f"block '{self.name}': {self.file.name} cannot get and set its state "
                 "(canGetAndSetFMUstate is false): a run with it cannot be restored"
             )
-        set_fn = "fmi2SetFMUstate" if self.fmi == 2 else "fmi3SetFMUState"
         for i, s in enumerate(state):
             try:
                 if self.can_serialize:
@@ -859,7 +847,7 @@ class FMU(KernelBlock):
                     handle = self._state_slots[i]
                 else:
                     handle = s
-                self._check(i, set_fn, getattr(self._lib, set_fn)(self._inst[i], handle))
+                self._call(i, "set_state", self._inst[i], handle)
             except _CallFailedError as exc:
                 raise SimulationError(
                     f"block '{self.name}' failed in set_state: {self._said(exc, None)}"
@@ -869,37 +857,32 @@ class FMU(KernelBlock):
         self._valid[:] = 0  # the restored state has the inputs of its time
 
     def _get_fmu_state(self, i: int, state: int) -> int:
-        function = "fmi2GetFMUstate" if self.fmi == 2 else "fmi3GetFMUState"
-        slot = c_void_p(state or None)
-        self._check(i, function, getattr(self._lib, function)(self._inst[i], ctypes_address(slot)))
+        slot = ctypes.c_void_p(state or None)
+        self._call(i, "get_state", self._inst[i], ctypes.addressof(slot))
         return int(slot.value or 0)
 
     def _serialize(self, i: int, state: int) -> bytes:
-        import ctypes
-
-        v = "2" if self.fmi == 2 else "3"
-        size_fn = f"fmi{v}SerializedFMU{'s' if v == '2' else 'S'}tateSize"
-        ser_fn = f"fmi{v}SerializeFMU{'s' if v == '2' else 'S'}tate"
         size = ctypes.c_size_t()
-        lib, inst = self._lib, self._inst[i]
-        self._check(i, size_fn, getattr(lib, size_fn)(inst, state, ctypes.addressof(size)))
+        inst = self._inst[i]
+        self._call(i, "state_size", inst, state, ctypes.addressof(size))
         buf = ctypes.create_string_buffer(size.value)
-        self._check(i, ser_fn, getattr(lib, ser_fn)(inst, state, ctypes.addressof(buf), size.value))
+        self._call(i, "serialize", inst, state, ctypes.addressof(buf), size.value)
         return buf.raw
 
     def _deserialize(self, i: int, data: bytes, state: int) -> int:
-        import ctypes
-
-        function = "fmi2DeSerializeFMUstate" if self.fmi == 2 else "fmi3DeserializeFMUState"
         buf = ctypes.create_string_buffer(data, len(data))
-        slot = c_void_p(state or None)
-        status = getattr(self._lib, function)(
-            self._inst[i], ctypes.addressof(buf), len(data), ctypes_address(slot)
-        )
-        self._check(i, function, status)
+        slot = ctypes.c_void_p(state or None)
+        self._call(i, "deserialize", self._inst[i], ctypes.addressof(buf), len(data),
+                   ctypes.addressof(slot))  # fmt: skip
         return int(slot.value or 0)
 
     # ------------------------------------------------------------------ failures, messages
+
+    def _call(self, i: int, helper: str, *args: Any) -> None:
+        """The C function of the library's ``helper`` (its FMI 2.0 or 3.0 name, from the
+        library's own table), its status checked."""
+        function = self._lib._NAMES[helper]
+        self._check(i, function, getattr(self._lib, function)(*args))
 
     def _check(self, i: int, function: str, status: int) -> None:
         if status == 1:
@@ -954,13 +937,6 @@ class FMU(KernelBlock):
             return f"{function}{who} asked to terminate the simulation at t = {t:.9g} s{tail}"
         name = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         return f"{function}{who} returned {name} at t = {t:.9g} s{tail}"
-
-
-def ctypes_address(obj: Any) -> int:
-    """The address of a ctypes object (for a pointer-to-pointer argument)."""
-    import ctypes
-
-    return ctypes.addressof(obj)
 
 
 def _a(word: str) -> str:
