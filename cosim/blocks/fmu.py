@@ -140,9 +140,8 @@ _LOADED: dict[str, Any] = {}
 def _load(path: Path, desc: Any) -> Any:
     """The FMU's binary, unpacked and loaded once per process and file content (the
     library stays loaded: compiled loops may hold its function addresses)."""
-    import fmpy
-
     from cosim.fmu.capi import Fmi2Library, Fmi3Library
+    from cosim.fmu.describe import binary_member
 
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     loaded = _LOADED.get(digest)
@@ -154,13 +153,12 @@ def _load(path: Path, desc: Any) -> Any:
         zf.extractall(folder)
     ident = desc.capabilities.model_identifier
     out = Path(folder)
+    binary = out / binary_member(desc.fmi_major, ident)
     if desc.fmi_major == 2:
-        binary = out / "binaries" / fmpy.platform / f"{ident}{fmpy.sharedLibraryExtension}"
         make = functools.partial(
             Fmi2Library, guid=desc.guid, resource_uri=(out / "resources").as_uri(), model=ident
         )
     else:
-        binary = out / "binaries" / fmpy.platform_tuple / f"{ident}{fmpy.sharedLibraryExtension}"
         resources = str(out / "resources") + os.sep
         make = functools.partial(Fmi3Library, token=desc.guid, resource_path=resources, model=ident)
     try:

@@ -44,6 +44,7 @@ from xml.etree import ElementTree
 
 from cosim._shipped import shipped_dir
 from cosim.errors import ConfigError, InputError, did_you_mean
+from cosim.fmu.describe import binary_member
 
 #: The FMI versions a model can be built for.
 FMI_VERSIONS = (2, 3)
@@ -146,13 +147,13 @@ def build(
     identifier = _model_identifier(xml_text, template)
     guid = _fingerprint(name, fmi_version, [template, *c_files, *headers])
     xml_text = xml_text.replace("@GUID@", guid)
-    platform, extension = _platform(fmi_version)
+    member = binary_member(fmi_version, identifier)
     compiler = _compiler()
     with tempfile.TemporaryDirectory(prefix=f"cosim-fmu-{name}-") as tmp:
         work = Path(tmp)
         guid_header = work / "model_guid.h"
         guid_header.write_text(f'#define MODEL_GUID "{guid}"\n', encoding="ascii")
-        binary = work / f"{identifier}{extension}"
+        binary = work / member.rpartition("/")[2]
         command = [
             compiler,
             *_FLAGS,
@@ -178,7 +179,7 @@ def build(
             )
         members: list[tuple[str, bytes]] = [
             ("modelDescription.xml", xml_text.encode("utf-8")),
-            (f"binaries/{platform}/{binary.name}", binary.read_bytes()),
+            (member, binary.read_bytes()),
         ]
         members += [(f"sources/{p.name}", p.read_bytes()) for p in [*c_files, *headers]]
         members.append(("sources/model_guid.h", guid_header.read_bytes()))
@@ -252,13 +253,6 @@ def _fingerprint(name: str, fmi_version: int, files: list[Path]) -> str:
     for f in files:
         digest.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     return "{" + str(uuid.uuid5(_GUID_NAMESPACE, "cosim-fmu:" + digest.hexdigest())) + "}"
-
-
-def _platform(fmi_version: int) -> tuple[str, str]:
-    import fmpy
-
-    folder = fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
-    return folder, fmpy.sharedLibraryExtension
 
 
 def _fmi_headers() -> Path:

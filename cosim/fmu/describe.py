@@ -311,13 +311,21 @@ def _check_archive(p: Path) -> list[str]:
     return names
 
 
+def binary_member(fmi_major: int, identifier: str) -> str:
+    """Where an FMU keeps its binary for this platform: ``binaries/<folder>/<identifier>``
+    and the shared-library extension, the folder named as fmpy names it (``linux64`` for
+    FMI 2.0, ``x86_64-linux`` for FMI 3.0)."""
+    import fmpy
+
+    folder = fmpy.platform if fmi_major == 2 else fmpy.platform_tuple
+    return f"binaries/{folder}/{identifier}{fmpy.sharedLibraryExtension}"
+
+
 def _check_binary(
     p: Path, names: list[str], fmi_version: str, identifier: str, platforms: tuple[str, ...]
 ) -> None:
-    import fmpy
-
-    folder = fmpy.platform if fmi_version.startswith("2") else fmpy.platform_tuple
-    binary = f"binaries/{folder}/{identifier}{fmpy.sharedLibraryExtension}"
+    binary = binary_member(int(fmi_version.split(".")[0]), identifier)
+    folder = binary.split("/")[1]
     if binary not in names:
         has = ", ".join(platforms) or "none"
         raise ConfigError(
