@@ -51,7 +51,7 @@ FMI_VERSIONS = (2, 3)
 
 _DESCRIPTION = {2: "modelDescription.xml", 3: "modelDescription3.xml"}
 _API = {2: "fmi2_api.c", 3: "fmi3_api.c"}
-_COMMON = ("fmu.h", "fmu_instance.h", "fmu_instance.c")
+_COMMON_HEADERS = ("fmu.h", "fmu_instance.h")
 _FLAGS = ("-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _GUID_NAMESPACE = uuid.UUID("6ba7b811-9dad-11d1-80b4-00c04fd430c8")  # uuid.NAMESPACE_URL
@@ -135,7 +135,7 @@ def build(
     template = folder / _DESCRIPTION[fmi_version]
     common = sources / "common"
     c_files = [*sorted(folder.glob("*.c")), common / "fmu_instance.c", common / _API[fmi_version]]
-    headers = sorted(folder.glob("*.h")) + [sources / "common" / h for h in _COMMON[:2]]
+    headers = sorted(folder.glob("*.h")) + [common / h for h in _COMMON_HEADERS]
     inputs = [template, *c_files, *headers, Path(__file__)]
     target = fmu_path(name, Path(out_dir) if out_dir is not None else None, fmi_version)
     if not force and target.is_file():
@@ -157,7 +157,7 @@ def build(
         command = [
             compiler,
             *_FLAGS,
-            f"-I{sources / 'common'}",
+            f"-I{common}",
             f"-I{_fmi_headers()}",
             f"-I{work}",
             *(str(p.relative_to(sources)) for p in c_files),
