@@ -106,11 +106,13 @@ def fmi_unit(unit: str | None) -> str | None:
     return "/".join(" ".join(factor(t) for t in part.split(".")) for part in unit.split("/"))
 
 
-def port_name(variable: str) -> str:
+def port_name(variable: str, empty: str = "v", prefix: str = "v") -> str:
     """The port name of an FMU variable: characters other than letters, digits and ``_``
-    become ``_`` (``"tau[1]"`` → ``tau_1``, ``"a.b"`` → ``a_b``)."""
-    name = re.sub(r"[^A-Za-z0-9_]", "_", variable).strip("_") or "v"
-    return name if not name[0].isdigit() else f"v{name}"
+    become ``_`` (``"tau[1]"`` → ``tau_1``, ``"a.b"`` → ``a_b``); ``empty`` when none is
+    left, ``prefix`` before a leading digit (an SSP component's block name: ``"component"``,
+    ``"c"``)."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", variable).strip("_") or empty
+    return name if not name[0].isdigit() else f"{prefix}{name}"
 
 
 # ---------------------------------------------------------------------------- the FMU file

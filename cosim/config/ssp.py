@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import atexit
 import hashlib
-import re
 import shutil
 import tempfile
 import zipfile
@@ -45,6 +44,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from cosim.blocks.fmu import describe_cached, fmi_unit, port_name
 from cosim.config.loader import BlockSpec, DiagramSpec, apply_overrides, build_diagram
 from cosim.core.diagram import Diagram, Settings
 from cosim.errors import ConfigError
@@ -64,11 +64,6 @@ _unpacked: dict[str, Path] = {}
 
 def _tag(element: Any) -> str:
     return str(element.tag).rpartition("}")[2]
-
-
-def _block_name(name: str) -> str:
-    text = re.sub(r"[^A-Za-z0-9_]", "_", name).strip("_") or "component"
-    return text if not text[0].isdigit() else f"c{text}"
 
 
 class _Reader:
@@ -118,7 +113,7 @@ class _Reader:
                     f"{where}: signal dictionary reference '{ename}'",
                     "signal dictionaries are not supported",
                 )
-            block = _block_name(ename)
+            block = port_name(ename, empty="component", prefix="c")
             if any(b == block for b, _ in components.values()):
                 raise self.refuse(
                     f"{where}: component '{ename}'", f"its block name '{block}' is taken"
@@ -203,8 +198,6 @@ class _Reader:
         system_ports: dict[str, str | None],
     ) -> tuple[list[str], dict[str, list[str]]]:
         """The diagram's connection strings and each component's connected inputs."""
-        from cosim.blocks.fmu import fmi_unit, port_name
-
         kinds: dict[tuple[str, str], tuple[str | None, str | None]] = {}
         for ename, (_, element) in components.items():
             for c in element.findall("ssd:Connectors/ssd:Connector", NS):
@@ -321,8 +314,6 @@ class _Reader:
         return path
 
     def default_step(self, path: Path) -> list[float]:
-        from cosim.blocks.fmu import describe_cached
-
         try:
             step = describe_cached(path).default_experiment.get("step")
         except ConfigError:
