@@ -79,7 +79,7 @@ from numpy.typing import NDArray
 
 from cosim.blocks import _fmu_kernels as fk
 from cosim.core.block import EXTRAPOLATIONS, Array, KernelBlock
-from cosim.errors import ConfigError, SimulationError
+from cosim.errors import ConfigError, InputError, SimulationError
 
 _log = _logging.getLogger("cosim.fmu")
 
@@ -348,7 +348,6 @@ class FMU(KernelBlock):
         version = 2 if fmi_version is None else fmi_version
         if version not in (2, 3) or isinstance(version, bool):
             raise ConfigError(f"must be 2 or 3, got {fmi_version!r}", key=self._key("fmi_version"))
-        from cosim.errors import InputError
         from cosim.fmu.build import build
 
         try:
@@ -689,6 +688,9 @@ class FMU(KernelBlock):
                 meta[addr + j * n + i] = port.value.ctypes.data + offset
                 if is_input and port.slope.size:
                     meta[daddr + j * n + i] = port.slope.ctypes.data + offset
+        # a sweep binds a meta per run: forget the dead ones here, not only when a pointer
+        # changes (the list grew by one per run)
+        self._metas = [r for r in self._metas if r() is not None]
         self._metas.append(weakref.ref(meta))
         self._status[:] = 0
         return fk.FmuParams(meta, self._status)
