@@ -43,13 +43,14 @@ from typing import Any
 from xml.etree import ElementTree
 
 from cosim.errors import ConfigError, InputError, did_you_mean
+from cosim.fmu.describe import binary_member
 
 #: The FMI versions a model can be built for.
 FMI_VERSIONS = (2, 3)
 
 _DESCRIPTION = {2: "modelDescription.xml", 3: "modelDescription3.xml"}
 _API = {2: "fmi2_api.c", 3: "fmi3_api.c"}
-_COMMON = ("fmu.h", "fmu_instance.h", "fmu_instance.c")
+_COMMON_HEADERS = ("fmu.h", "fmu_instance.h")
 _FLAGS = ("-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _GUID_NAMESPACE = uuid.UUID("6ba7b811-9dad-11d1-80b4-00c04fd430c8")  # uuid.NAMESPACE_URL
@@ -156,7 +157,7 @@ def build(
     template = folder / _DESCRIPTION[fmi_version]
     common = sources / "common"
     c_files = [*sorted(folder.glob("*.c")), common / "fmu_instance.c", common / _API[fmi_version]]
-    headers = sorted(folder.glob("*.h")) + [sources / "common" / h for h in _COMMON[:2]]
+    headers = sorted(folder.glob("*.h")) + [common / h for h in _COMMON_HEADERS]
     inputs = [template, *c_files, *headers, Path(__file__)]
     target = fmu_path(name, Path(out_dir) if out_dir is not None else None, fmi_version)
     if not force and target.is_file():
@@ -168,17 +169,17 @@ def build(
     identifier = _model_identifier(xml_text, template)
     guid = _fingerprint(name, fmi_version, [template, *c_files, *headers])
     xml_text = xml_text.replace("@GUID@", guid)
-    platform, extension = _platform(fmi_version)
+    member = binary_member(fmi_version, identifier)
     compiler = _compiler()
     with tempfile.TemporaryDirectory(prefix=f"cosim-fmu-{name}-") as tmp:
         work = Path(tmp)
         guid_header = work / "model_guid.h"
         guid_header.write_text(f'#define MODEL_GUID "{guid}"\n', encoding="ascii")
-        binary = work / f"{identifier}{extension}"
+        binary = work / member.rpartition("/")[2]
         command = [
             compiler,
             *_FLAGS,
-            f"-I{sources / 'common'}",
+            f"-I{common}",
             f"-I{_fmi_headers()}",
             f"-I{work}",
             *(str(p.relative_to(sources)) for p in c_files),
@@ -200,7 +201,7 @@ def build(
             )
         members: list[tuple[str, bytes]] = [
             ("modelDescription.xml", xml_text.encode("utf-8")),
-            (f"binaries/{platform}/{binary.name}", binary.read_bytes()),
+            (member, binary.read_bytes()),
         ]
         members += [(f"sources/{p.name}", p.read_bytes()) for p in [*c_files, *headers]]
         members.append(("sources/model_guid.h", guid_header.read_bytes()))
@@ -274,13 +275,6 @@ def _fingerprint(name: str, fmi_version: int, files: list[Path]) -> str:
     for f in files:
         digest.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     return "{" + str(uuid.uuid5(_GUID_NAMESPACE, "cosim-fmu:" + digest.hexdigest())) + "}"
-
-
-def _platform(fmi_version: int) -> tuple[str, str]:
-    import fmpy
-
-    folder = fmpy.platform if fmi_version == 2 else fmpy.platform_tuple
-    return folder, fmpy.sharedLibraryExtension
 
 
 def _fmi_headers() -> Path:
