@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cosim.errors import InputError
+from cosim.figures import style
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -74,15 +75,6 @@ def _label(lp: LoopReport) -> str:
     return "continuous" if not lp.dt else f"sampled (dt = {format_duration(lp.dt)})"
 
 
-def _new(figsize: tuple[float, float]) -> Figure:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize)
-    FigureCanvasAgg(fig)
-    return fig
-
-
 def _title(d: ServoDesign, what: str, title: str | None) -> str:
     if title is not None:
         return title
@@ -115,7 +107,7 @@ def plot_step(design: ServoDesign, *, title: str | None = None) -> Figure:
         One axes (``t [s]``, ``y [<output unit>]``).
     """
     d = _check(design)
-    fig = _new((9.0, 5.0))
+    fig = style.figure(9.0, 5.0, layout=None)
     ax = fig.subplots()
     unit = d.units[1] if d.units else ""
     band_drawn = False
@@ -123,7 +115,7 @@ def plot_step(design: ServoDesign, *, title: str | None = None) -> Figure:
     for k, lp in enumerate(_loops(d)):
         kind = lp.kind
         colour = _COLOURS[kind]
-        style = (
+        line_style = (
             {"linestyle": "-", "linewidth": 1.6}
             if not lp.dt
             else {
@@ -133,7 +125,7 @@ def plot_step(design: ServoDesign, *, title: str | None = None) -> Figure:
                 "markersize": 3,
             }
         )
-        (line,) = ax.plot(lp.t, lp.y, color=colour, label=_label(lp), **style)
+        (line,) = ax.plot(lp.t, lp.y, color=colour, label=_label(lp), **line_style)
         line.set_gid(f"step:{kind}")
         ax.text(
             0.99,
@@ -215,7 +207,7 @@ def plot_bode(design: ServoDesign, *, title: str | None = None) -> Figure:
     from cosim.servo.analysis import _Freq
 
     d = _check(design)
-    fig = _new((9.0, 7.0))
+    fig = style.figure(9.0, 7.0, layout=None)
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)
     loops = _loops(d)
     freqs = [_Freq(lp.factors) for lp in loops]
@@ -233,12 +225,12 @@ def plot_bode(design: ServoDesign, *, title: str | None = None) -> Figure:
         mg = lp.margins
         anchor = (mg.crossover, mg.phase_margin) if math.isfinite(mg.crossover) else None
         ph = _phase_deg(resp, w, anchor)
-        style = "-" if not lp.dt else "--"
+        line_style = "-" if not lp.dt else "--"
         (lm,) = ax_m.plot(
-            w, 20 * np.log10(np.abs(resp)), color=colour, linestyle=style, label=_label(lp)
+            w, 20 * np.log10(np.abs(resp)), color=colour, linestyle=line_style, label=_label(lp)
         )
         lm.set_gid(f"magnitude:{kind}")
-        (lph,) = ax_p.plot(w, ph, color=colour, linestyle=style, label=_label(lp))
+        (lph,) = ax_p.plot(w, ph, color=colour, linestyle=line_style, label=_label(lp))
         lph.set_gid(f"phase:{kind}")
         if lp.dt:
             for ax in (ax_m, ax_p):
