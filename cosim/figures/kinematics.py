@@ -179,8 +179,7 @@ def workspace(
         x-z axes (equal aspect) with every point of the slab, both coloured by the
         manipulability ``|det J|`` of the configuration (one colour bar).
     """
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise InputError(f"samples: expected an integer >= 1, got {samples!r}")
+    style.check_int("samples", samples)
     if not (isinstance(slab, int | float) and slab > 0):
         raise InputError(f"slab: expected a number > 0, got {slab!r}")
     _, p, w = workspace_points(arm, samples, seed)
@@ -417,8 +416,7 @@ def ik_damping(
     floors = [float(f) for f in floors]
     if not floors:
         raise InputError("floors: expected at least one damping floor")
-    if isinstance(targets, bool) or not isinstance(targets, int) or targets < 1:
-        raise InputError(f"targets: expected an integer >= 1, got {targets!r}")
+    style.check_int("targets", targets)
     q_seed = np.asarray(q0, dtype=np.float64)
     T = arm.fk(np.asarray(target, dtype=np.float64))
     runs = [arm.ik(T, q_seed, damping_floor=f, seed=seed) for f in floors]
@@ -523,8 +521,7 @@ def ik_verification(arm: Arm, samples: int = 2000, seed: int = 0) -> Figure:
     """
     from cosim.verify.ik import CLOSED_FORM_TOL, NUMERICAL_TOL
 
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise InputError(f"samples: expected an integer >= 1, got {samples!r}")
+    style.check_int("samples", samples)
     data = verification_errors(arm, samples, seed)
     w = data["manipulability"]
     series: list[tuple[str, Array, Array, Array]] = []  # name, position, orientation, w

@@ -296,8 +296,7 @@ def save_design_figures(
 ) -> list[Path]:
     """Write ``<stem>_step.png`` and ``<stem>_bode.png`` into ``out_dir`` (created if
     missing); returns the paths."""
-    if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 1:
-        raise InputError(f"dpi: expected an integer >= 1, got {dpi!r}")
+    style.check_int("dpi", dpi)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -98,6 +98,18 @@ P = ParamSpec("P")
 R = TypeVar("R")
 
 
+def check_int(name: str, value: object, minimum: int = 1) -> None:
+    """Refuse anything but an integer >= ``minimum`` (a bool, a float, a smaller number).
+
+    Raises
+    ------
+    InputError
+        ``<name>: expected an integer >= <minimum>, got <value>``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise InputError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+
+
 def joint_color(j: int) -> str:
     """The colour of 0-based joint ``j`` (cycles after ten)."""
     return JOINT_COLORS[j % len(JOINT_COLORS)]
@@ -185,8 +197,7 @@ def save(
         p = p.with_suffix(f".{fmt}")
     elif suffix != fmt:
         raise InputError(f"'{p}': the suffix .{suffix} contradicts format {fmt!r}")
-    if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 1:
-        raise InputError(f"dpi: expected an integer >= 1, got {dpi!r}")
+    check_int("dpi", dpi)
     import matplotlib as mpl
 
     with mpl.rc_context(rc()):

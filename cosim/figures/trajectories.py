@@ -81,8 +81,7 @@ def joint_trajectories(
     """
     from cosim.robot.trajectory import quintic, trapezoid
 
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
-        raise InputError(f"samples: expected an integer >= 2, got {samples!r}")
+    style.check_int("samples", samples, 2)
     profiles = {
         "quintic": quintic(q0, qf, duration),
         "trapezoid (LSPB)": trapezoid(q0, qf, duration, blend=blend),
@@ -189,8 +188,7 @@ def cartesian_tracking(
     else:
         T0, T1 = np.asarray(T_start, float), np.asarray(T_end, float)
         qs = np.asarray(q_start, float)
-    if isinstance(between, bool) or not isinstance(between, int) or between < 1:
-        raise InputError(f"between: expected an integer >= 1, got {between!r}")
+    style.check_int("between", between)
     path = cartesian_line(arm, T0, T1, qs, duration=duration, samples=samples)
     t_fine = np.linspace(0.0, path.duration, (samples - 1) * between + 1)
     q_fine = path.joint_trajectory().sample(t_fine)[0]
