@@ -28,6 +28,7 @@ if TYPE_CHECKING:
 
     from cosim.core.results import Results
     from cosim.robot.arm import Arm
+    from cosim.servo.analysis import ServoDesign
 
 
 @dataclass(frozen=True)
@@ -117,9 +118,11 @@ def _optimal_ik(ctx: FigureContext) -> Figure:
     return optimal_ik(ctx.arm)
 
 
-def _servo_design(ctx: FigureContext):  # type: ignore[no-untyped-def]
+@functools.lru_cache(maxsize=1)
+def _servo_design() -> ServoDesign:
     """The PIDF design of the UR5e elbow (joint 3) at 10 Hz / 60 deg, with the torque loop,
-    as ``cosim tune`` makes it: the continuous loop and the loop sampled at 1 kHz."""
+    as ``cosim tune`` makes it: the continuous loop and the loop sampled at 1 kHz
+    (memoised: figure 7's step and Bode makers draw the same design)."""
     import math
 
     from cosim.robot.arm import Arm
@@ -136,13 +139,13 @@ def _servo_design(ctx: FigureContext):  # type: ignore[no-untyped-def]
 def _servo_step(ctx: FigureContext) -> Figure:
     from cosim.figures.servo import plot_step
 
-    return plot_step(_servo_design(ctx), title="UR5e joint 3: continuous design vs 1 kHz loop")
+    return plot_step(_servo_design(), title="UR5e joint 3: continuous design vs 1 kHz loop")
 
 
 def _servo_bode(ctx: FigureContext) -> Figure:
     from cosim.figures.servo import plot_bode
 
-    return plot_bode(_servo_design(ctx), title="UR5e joint 3: loop gain with margins")
+    return plot_bode(_servo_design(), title="UR5e joint 3: loop gain with margins")
 
 
 def _anti_windup(ctx: FigureContext) -> Figure:
