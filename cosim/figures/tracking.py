@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from cosim.core.results import Results
 from cosim.errors import InputError
 from cosim.figures import style
+from cosim.figures._arm3d import set_equal_3d
 from cosim.figures.style import styled
 
 if TYPE_CHECKING:
@@ -373,8 +374,6 @@ def tcp_path(results: Results, reference: str | None = None, pose: str = "arm.po
         actual path), the start marked; x, y, z in metres with one common scale; the title
         gives the largest distance between the two.
     """
-    from cosim.figures._arm3d import set_equal_3d
-
     act = _signal(results, pose, (), "pose")
     p = pose_positions(results[act])
     ref_name, pr = _reference_positions(results, reference)
@@ -448,13 +447,11 @@ def feedforward_comparison(pid: Results, feedforward: Results, *, labels: tuple[
     ax1.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.3))
     ax1.set_title(f"RMS error cut {a.rms / b.rms:.0f}x")
     j = int(np.argmax(a.rms_error))
-    for res, lab, c in ((pid, labels[0], c0), (feedforward, labels[1], c1)):
-        s = tracking_summary(res)
+    for res, s, lab, c in ((pid, a, labels[0], c0), (feedforward, b, labels[1], c1)):
         e = np.asarray(res[s.reference])[:, j] - np.asarray(res[s.actual])[:, j]
         ax2.plot(res.time, e, color=c, linewidth=1.1, label=lab)
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel(f"q_ref - q, {style.joint_label(j)} [rad]")
-    ax2.grid(True, alpha=0.3)
     ax2.legend(fontsize=7)
     ax2.set_title(f"{style.joint_label(j)}: tracking error")
     return fig
