@@ -166,8 +166,7 @@ def diagram_figure(
     plan = diagram.build(scheme)
     nodes, edges = _place_blocks(diagram)
     routes = _route(nodes, edges)
-    y_top = max((n.y for n in nodes.values()), default=0.0)
-    y_bottom = min((n.y - n.h for n in nodes.values()), default=0.0)
+    y_top, y_bottom = _extent(nodes)
 
     fig = style.figure(1.0, 1.0, layout=None)
     ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
@@ -311,8 +310,7 @@ def _route(nodes: dict[str, _Node], edges: list[_Edge]) -> list[list[tuple[float
         for j, (i, role) in enumerate(members):
             lane_x[(i, role)] = first + LANE * j
 
-    y_top = max((n.y for n in nodes.values()), default=0.0)
-    y_bottom = min((n.y - n.h for n in nodes.values()), default=0.0)
+    y_top, y_bottom = _extent(nodes)
     routes = []
     for i, e in enumerate(edges):
         src, dst = nodes[e.src], nodes[e.dst]
@@ -328,6 +326,12 @@ def _route(nodes: dict[str, _Node], edges: list[_Edge]) -> list[list[tuple[float
             pts = [(x0, y0), (xa, y0), (xa, yc), (xb, yc), (xb, y1), (x1, y1)]
         routes.append(_simplify(pts))
     return routes
+
+
+def _extent(nodes: dict[str, _Node]) -> tuple[float, float]:
+    """The top of the highest box and the bottom of the lowest (0, 0 without blocks)."""
+    return (max((n.y for n in nodes.values()), default=0.0),
+            min((n.y - n.h for n in nodes.values()), default=0.0))  # fmt: skip
 
 
 def _place_ports(node: _Node) -> None:
