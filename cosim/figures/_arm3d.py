@@ -28,8 +28,9 @@ AXIS_NAMES = ("x axis", "y axis", "z axis")
 
 
 def chain_points(arm: Arm, q: ArrayLike) -> Array:
-    """``(n + 1, 3)`` origins of the base and of every link frame at ``q`` [m]."""
-    return arm.frames(np.asarray(q, dtype=np.float64))[:, :3, 3]
+    """``(n + 1, 3)`` origins of the base and of every link frame at ``q`` (n,) [m];
+    ``(k, n + 1, 3)`` for configurations ``q`` (k, n)."""
+    return arm.frames(np.asarray(q, dtype=np.float64))[..., :3, 3]
 
 
 def draw_arm(

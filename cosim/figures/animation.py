@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from cosim.errors import InputError
 from cosim.figures import style
-from cosim.figures._arm3d import set_equal_3d
+from cosim.figures._arm3d import chain_points, set_equal_3d
 from cosim.figures.style import styled
 
 if TYPE_CHECKING:
@@ -196,7 +196,7 @@ def arm_animation(
     import matplotlib as mpl
 
     motion = arm_motion(arm, results, signal, reference, fps=fps, max_frames=max_frames)
-    frames = arm.frames(motion.q)[:, :, :3, 3]  # (F, n + 1, 3)
+    frames = chain_points(arm, motion.q)  # (F, n + 1, 3)
     # no layout engine: it would run again on every frame (printing draws twice then)
     fig = style.figure(5.0, 4.6, layout=None)
     # tick labels as mathtext cost ~1 ms each on every frame; plain text looks the same

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from cosim.errors import InputError
 from cosim.figures import style
-from cosim.figures._arm3d import draw_arm, set_equal_3d
+from cosim.figures._arm3d import chain_points, draw_arm, set_equal_3d
 from cosim.figures.kinematics import ZERO_FLOOR
 from cosim.figures.style import styled
 
@@ -210,8 +210,7 @@ def cartesian_tracking(
              marker=".", markersize=3, label=f"IK samples ({samples})")  # fmt: skip
     draw_arm(ax3, arm, path.q[0], color="0.55", linewidth=1.6, alpha=0.8, label="arm at start")
     draw_arm(ax3, arm, path.q[-1], color="0.2", linewidth=1.6, alpha=0.8, label="arm at end")
-    pts = np.vstack([arm.frames(path.q[0])[:, :3, 3], arm.frames(path.q[-1])[:, :3, 3],
-                     F_fine[:, :3, 3]])  # fmt: skip
+    pts = np.vstack([*chain_points(arm, path.q[[0, -1]]), F_fine[:, :3, 3]])
     set_equal_3d(ax3, pts, ticks=4)
     ax3.set_title(f"{arm.model.name}: straight line, {path.duration:g} s")
     ax3.view_init(elev=25, azim=-50)
