@@ -8,6 +8,7 @@ from pathlib import Path
 
 from cosim.cli._args import positive_int
 from cosim.cli._paths import output_dir
+from cosim.figures.style import DPI, FORMATS
 
 _EPILOG = """examples:
   cosim figures
@@ -30,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument("--out", type=Path, default=Path("out/figures"),
                    help="output directory (default: %(default)s)")  # fmt: skip
-    p.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
+    p.add_argument("--format", choices=FORMATS, default="png",
                    help="file format (default: %(default)s)")  # fmt: skip
     p.add_argument("--only", nargs="+", metavar="NAME", default=None,
                    help="draw only these figures (names: see --list)")  # fmt: skip
@@ -38,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="arm file or shipped arm name (default: %(default)s)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0,
                    help="seed of every random draw (default: %(default)s)")  # fmt: skip
-    p.add_argument("--dpi", type=positive_int, default=150,
+    p.add_argument("--dpi", type=positive_int, default=DPI,
                    help="resolution of png files (default: %(default)s)")  # fmt: skip
     p.add_argument("--quick", action="store_true",
                    help="a tenth of the samples (a fast draft of the set)")  # fmt: skip
