@@ -187,14 +187,7 @@ def tracking_summary(
         A signal that is not recorded (or none of the defaults), widths that differ, an
         empty run.
     """
-    ref = _signal(results, reference, REFERENCES, "reference")
-    act = _signal(results, actual, (), "actual")
-    r, q = results[ref], results[act]
-    if r.shape != q.shape:
-        raise InputError(f"'{ref}' has {r.shape[1]} channels but '{act}' has {q.shape[1]}")
-    if len(results) == 0:
-        raise InputError("the run recorded no samples")
-    e = r - q
+    ref, act, e = _errors(results, reference, actual)
     a = np.abs(e)
     k = np.argmax(a, axis=0)
     tau_name = None
@@ -219,6 +212,18 @@ def tracking_summary(
         torque_peak=peak,
         tau_max=limit,
     )
+
+
+def _errors(results: Results, reference: str | None, actual: str) -> tuple[str, str, Array]:
+    """The reference and actual signals' names and ``e = q_ref − q`` (N, n), checked."""
+    ref = _signal(results, reference, REFERENCES, "reference")
+    act = _signal(results, actual, (), "actual")
+    r, q = results[ref], results[act]
+    if r.shape != q.shape:
+        raise InputError(f"'{ref}' has {r.shape[1]} channels but '{act}' has {q.shape[1]}")
+    if len(results) == 0:
+        raise InputError("the run recorded no samples")
+    return ref, act, r - q
 
 
 def _limits(results: Results, tau_max: ArrayLike | None, n: int) -> Array:
@@ -287,8 +292,8 @@ def tracking_error(results: Results, reference: str | None = None, actual: str =
         One axes, one line per joint labelled ``joint 1`` ... in the joint colours; y label
         ``q_ref - q [rad]``, x ``t [s]``; the title gives the RMS over all joints.
     """
-    s = tracking_summary(results, reference, actual, torque=None)
-    e = results[s.reference] - results[s.actual]
+    _, _, e = _errors(results, reference, actual)
+    rms = float(np.sqrt(np.mean(e**2)))
     fig = style.figure(style.TEXT_WIDTH, style.HEIGHT)
     ax = fig.subplots()
     for j in range(e.shape[1]):
@@ -297,7 +302,7 @@ def tracking_error(results: Results, reference: str | None = None, actual: str =
     ax.set_ylabel("q_ref - q [rad]")
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
     ax.legend(loc="best", ncols=min(3, e.shape[1]))
-    fig.suptitle(_title(results, f"tracking error, RMS {s.rms:.3g} rad"))
+    fig.suptitle(_title(results, f"tracking error, RMS {rms:.3g} rad"))
     return fig
 
 
