@@ -2,9 +2,7 @@
 
 Each entry of :data:`FIGURES` is a :class:`FigureMaker`: a name (also the file stem),
 the number of the figure in the thesis set (issue 13), a one-line description and a
-function of a :class:`FigureContext` returning a :class:`matplotlib.figure.Figure`. The
-registry lists only figures that exist; the servo (7), arm-tracking (8) and sweep (10)
-figures are added here, as entries, by the work that brings their data.
+function of a :class:`FigureContext` returning a :class:`matplotlib.figure.Figure`.
 
 :func:`draw_figures` draws the set (or a selection) and writes one file per figure,
 timing each. Sample counts are fixed and every draw is seeded, so the set is the same on
@@ -300,7 +298,8 @@ def select(only: Sequence[str] | None) -> list[FigureMaker]:
         if name not in FIGURES:
             raise InputError(f"unknown figure '{name}'{did_you_mean(name, FIGURES)}; "
                              f"figures: {', '.join(FIGURES)}")  # fmt: skip
-    return [m for m in FIGURES.values() if m.name in set(only)]
+    wanted = set(only)
+    return [m for m in FIGURES.values() if m.name in wanted]
 
 
 def draw_figures(
