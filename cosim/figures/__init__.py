@@ -31,4 +31,11 @@ signals
 tracking
     An arm run's tracking: reference against actual joints, the error, torques against
     their limits, the TCP path in 3D, and ``tracking_summary`` (``cosim run``).
+response
+    The step response of a co-simulated loop with its metrics marked (``cosim run``).
+servo
+    A servo design's step response and Bode plot with its margins (``cosim tune``).
+sweep
+    A sweep's metric against one parameter, over a grid, or as a Monte Carlo histogram
+    (``cosim sweep``).
 """
