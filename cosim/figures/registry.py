@@ -2,9 +2,7 @@
 
 Each entry of :data:`FIGURES` is a :class:`FigureMaker`: a name (also the file stem),
 the number of the figure in the thesis set (issue 13), a one-line description and a
-function of a :class:`FigureContext` returning a :class:`matplotlib.figure.Figure`. The
-registry lists only figures that exist; the servo (7), arm-tracking (8) and sweep (10)
-figures are added here, as entries, by the work that brings their data.
+function of a :class:`FigureContext` returning a :class:`matplotlib.figure.Figure`.
 
 :func:`draw_figures` draws the set (or a selection) and writes one file per figure,
 timing each. Sample counts are fixed and every draw is seeded, so the set is the same on
@@ -28,6 +26,7 @@ if TYPE_CHECKING:
 
     from cosim.core.results import Results
     from cosim.robot.arm import Arm
+    from cosim.servo.analysis import ServoDesign
 
 
 @dataclass(frozen=True)
@@ -117,9 +116,11 @@ def _optimal_ik(ctx: FigureContext) -> Figure:
     return optimal_ik(ctx.arm)
 
 
-def _servo_design(ctx: FigureContext):  # type: ignore[no-untyped-def]
+@functools.lru_cache(maxsize=1)
+def _servo_design() -> ServoDesign:
     """The PIDF design of the UR5e elbow (joint 3) at 10 Hz / 60 deg, with the torque loop,
-    as ``cosim tune`` makes it: the continuous loop and the loop sampled at 1 kHz."""
+    as ``cosim tune`` makes it: the continuous loop and the loop sampled at 1 kHz
+    (memoised: figure 7's step and Bode makers draw the same design)."""
     import math
 
     from cosim.robot.arm import Arm
@@ -136,13 +137,13 @@ def _servo_design(ctx: FigureContext):  # type: ignore[no-untyped-def]
 def _servo_step(ctx: FigureContext) -> Figure:
     from cosim.figures.servo import plot_step
 
-    return plot_step(_servo_design(ctx), title="UR5e joint 3: continuous design vs 1 kHz loop")
+    return plot_step(_servo_design(), title="UR5e joint 3: continuous design vs 1 kHz loop")
 
 
 def _servo_bode(ctx: FigureContext) -> Figure:
     from cosim.figures.servo import plot_bode
 
-    return plot_bode(_servo_design(ctx), title="UR5e joint 3: loop gain with margins")
+    return plot_bode(_servo_design(), title="UR5e joint 3: loop gain with margins")
 
 
 def _anti_windup(ctx: FigureContext) -> Figure:
@@ -297,7 +298,8 @@ def select(only: Sequence[str] | None) -> list[FigureMaker]:
         if name not in FIGURES:
             raise InputError(f"unknown figure '{name}'{did_you_mean(name, FIGURES)}; "
                              f"figures: {', '.join(FIGURES)}")  # fmt: skip
-    return [m for m in FIGURES.values() if m.name in set(only)]
+    wanted = set(only)
+    return [m for m in FIGURES.values() if m.name in wanted]
 
 
 def draw_figures(

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from cosim.core.results import Results
 from cosim.errors import InputError
 from cosim.figures import style
+from cosim.figures._arm3d import set_equal_3d
 from cosim.figures.style import styled
 
 if TYPE_CHECKING:
@@ -186,14 +187,7 @@ def tracking_summary(
         A signal that is not recorded (or none of the defaults), widths that differ, an
         empty run.
     """
-    ref = _signal(results, reference, REFERENCES, "reference")
-    act = _signal(results, actual, (), "actual")
-    r, q = results[ref], results[act]
-    if r.shape != q.shape:
-        raise InputError(f"'{ref}' has {r.shape[1]} channels but '{act}' has {q.shape[1]}")
-    if len(results) == 0:
-        raise InputError("the run recorded no samples")
-    e = r - q
+    ref, act, e = _errors(results, reference, actual)
     a = np.abs(e)
     k = np.argmax(a, axis=0)
     tau_name = None
@@ -218,6 +212,18 @@ def tracking_summary(
         torque_peak=peak,
         tau_max=limit,
     )
+
+
+def _errors(results: Results, reference: str | None, actual: str) -> tuple[str, str, Array]:
+    """The reference and actual signals' names and ``e = q_ref − q`` (N, n), checked."""
+    ref = _signal(results, reference, REFERENCES, "reference")
+    act = _signal(results, actual, (), "actual")
+    r, q = results[ref], results[act]
+    if r.shape != q.shape:
+        raise InputError(f"'{ref}' has {r.shape[1]} channels but '{act}' has {q.shape[1]}")
+    if len(results) == 0:
+        raise InputError("the run recorded no samples")
+    return ref, act, r - q
 
 
 def _limits(results: Results, tau_max: ArrayLike | None, n: int) -> Array:
@@ -286,8 +292,8 @@ def tracking_error(results: Results, reference: str | None = None, actual: str =
         One axes, one line per joint labelled ``joint 1`` ... in the joint colours; y label
         ``q_ref - q [rad]``, x ``t [s]``; the title gives the RMS over all joints.
     """
-    s = tracking_summary(results, reference, actual, torque=None)
-    e = results[s.reference] - results[s.actual]
+    _, _, e = _errors(results, reference, actual)
+    rms = float(np.sqrt(np.mean(e**2)))
     fig = style.figure(style.TEXT_WIDTH, style.HEIGHT)
     ax = fig.subplots()
     for j in range(e.shape[1]):
@@ -296,7 +302,7 @@ def tracking_error(results: Results, reference: str | None = None, actual: str =
     ax.set_ylabel("q_ref - q [rad]")
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
     ax.legend(loc="best", ncols=min(3, e.shape[1]))
-    fig.suptitle(_title(results, f"tracking error, RMS {s.rms:.3g} rad"))
+    fig.suptitle(_title(results, f"tracking error, RMS {rms:.3g} rad"))
     return fig
 
 
@@ -373,8 +379,6 @@ def tcp_path(results: Results, reference: str | None = None, pose: str = "arm.po
         actual path), the start marked; x, y, z in metres with one common scale; the title
         gives the largest distance between the two.
     """
-    from cosim.figures._arm3d import set_equal_3d
-
     act = _signal(results, pose, (), "pose")
     p = pose_positions(results[act])
     ref_name, pr = _reference_positions(results, reference)
@@ -448,13 +452,11 @@ def feedforward_comparison(pid: Results, feedforward: Results, *, labels: tuple[
     ax1.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.3))
     ax1.set_title(f"RMS error cut {a.rms / b.rms:.0f}x")
     j = int(np.argmax(a.rms_error))
-    for res, lab, c in ((pid, labels[0], c0), (feedforward, labels[1], c1)):
-        s = tracking_summary(res)
+    for res, s, lab, c in ((pid, a, labels[0], c0), (feedforward, b, labels[1], c1)):
         e = np.asarray(res[s.reference])[:, j] - np.asarray(res[s.actual])[:, j]
         ax2.plot(res.time, e, color=c, linewidth=1.1, label=lab)
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel(f"q_ref - q, {style.joint_label(j)} [rad]")
-    ax2.grid(True, alpha=0.3)
     ax2.legend(fontsize=7)
     ax2.set_title(f"{style.joint_label(j)}: tracking error")
     return fig
