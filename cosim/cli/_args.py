@@ -10,15 +10,25 @@ import time
 from typing import TextIO
 
 
-def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1."""
+def _at_least_one(text: str, wording: str) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
     if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+        raise argparse.ArgumentTypeError(wording.format(text=text, value=value))
     return value
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 ("must be an integer >= 1, got 0")."""
+    return _at_least_one(text, "must be an integer >= 1, got {text}")
+
+
+def count(text: str) -> int:
+    """An argparse type: an integer >= 1, in the shorter wording of ``cosim figures`` and
+    ``cosim verify`` ("must be >= 1, got 0")."""
+    return _at_least_one(text, "must be >= 1, got {value}")
 
 
 class ProgressBar:

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from cosim.cli._args import positive_int
+from cosim.cli._args import count
 from cosim.cli._paths import output_dir
 from cosim.figures.style import DPI, FORMATS
 
@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="arm file or shipped arm name (default: %(default)s)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0,
                    help="seed of every random draw (default: %(default)s)")  # fmt: skip
-    p.add_argument("--dpi", type=positive_int, default=DPI,
+    p.add_argument("--dpi", type=count, default=DPI,
                    help="resolution of png files (default: %(default)s)")  # fmt: skip
     p.add_argument("--quick", action="store_true",
                    help="a tenth of the samples (a fast draft of the set)")  # fmt: skip

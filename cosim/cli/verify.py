@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.cli._args import positive_int
+from cosim.cli._args import count
 from cosim.cli._paths import output_dir, output_files
 
 _EPILOG_IK = """example:
@@ -55,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _common(parser: argparse.ArgumentParser, *, default_samples: int) -> None:
     parser.add_argument("--arm", default="ur5e",
                         help="arm file or shipped arm name (default: %(default)s)")  # fmt: skip
-    parser.add_argument("--samples", type=positive_int, default=default_samples,
+    parser.add_argument("--samples", type=count, default=default_samples,
                         help="number of random configurations (default: %(default)s)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the random draw (default: %(default)s)")  # fmt: skip
