@@ -137,13 +137,12 @@ def breakdown(p, runs: int) -> list[list[str]]:  # type: ignore[no-untyped-def]
     """Where a batch of ``runs`` members spends its time (one process, one thread)."""
     from cosim.core.batch import simulate_batch
     from cosim.sweep.metrics import compute
-    from cosim.sweep.runner import Job, _block, _varied_blocks, spec_of, template
+    from cosim.sweep.runner import Job, member, template
 
     job = Job(p.token, p.spec, p.keys, p.bases, tuple(p.runs[:runs]), p.signals, True)
     d = template(job)
     t = time.perf_counter()
-    variants = [{n: _block(job, spec_of(job, p.overrides(r)), n) for n in _varied_blocks(p.keys)}
-                for r in job.runs]  # fmt: skip
+    variants = [member(job, r)[1] for r in job.runs]
     t_blocks = time.perf_counter() - t
     t = time.perf_counter()
     batch = simulate_batch(d, variants, record=p.signals.record, parallel=False)

@@ -55,7 +55,7 @@ from cosim.core.block import KernelBlock
 from cosim.errors import ConfigError, SimulationError, did_you_mean
 from cosim.sweep import table as tbl
 from cosim.sweep.metrics import Signals, find_signals
-from cosim.sweep.runner import ChunkResult, Job, Row, overrides_of, run_job
+from cosim.sweep.runner import ChunkResult, Job, Row, member, overrides_of, run_job
 from cosim.sweep.spec import Key, RunSpec, SpecError, Sweep
 
 #: bytes of recordings one batched task may hold
@@ -95,9 +95,6 @@ class Prepared:
     @property
     def columns(self) -> list[str]:
         return tbl.header([k.text for k in self.keys], self.signals.columns)
-
-    def overrides(self, run: RunSpec) -> dict[str, Any]:
-        return overrides_of(self.keys, run.values, self.bases)
 
 
 # --------------------------------------------------------------------------- planning
@@ -269,15 +266,13 @@ def _probe(p: Prepared, template: Any) -> None:
     from cosim.core.batch import simulate_batch
     from cosim.core.master import simulate
     from cosim.errors import InputError
-    from cosim.sweep.runner import _block, _varied_blocks, spec_of
 
     job = Job(p.token, p.spec, p.keys, p.bases, (), p.signals, p.batch)
     if p.batch:
         members = []
         for run in (p.runs[0], p.runs[-1]):
             try:
-                spec = spec_of(job, p.overrides(run))
-                members.append({n: _block(job, spec, n) for n in _varied_blocks(p.keys)})
+                members.append(member(job, run)[1])
             except Exception:
                 continue
         if members:

@@ -31,15 +31,16 @@ from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from dataclasses import replace as dc_replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cosim.config.loader import DiagramSpec, apply_overrides, build_diagram
+from cosim.config.loader import DiagramSpec, _make_block, apply_overrides, build_diagram
 from cosim.core.block import Block
 from cosim.core.diagram import Diagram, Endpoint
-from cosim.errors import InputError, SimulationError
+from cosim.errors import CosimError, InputError, SimulationError
 from cosim.sweep.metrics import Signals, block_limits, compute
 from cosim.sweep.spec import Key, RunSpec
 
@@ -59,6 +60,11 @@ class Job:
     signals: Signals
     batch: bool = False
     save_dir: str | None = None  # write every run's Results here (npz)
+
+    @cached_property
+    def varied(self) -> tuple[str, ...]:
+        """The blocks the keys vary (settings aside), in key order."""
+        return tuple(dict.fromkeys(k.block for k in self.keys if not k.setting))
 
 
 @dataclass
@@ -109,8 +115,16 @@ def overrides_of(keys: Sequence[Key], values: Sequence[Any], bases: Mapping[str,
 _local = threading.local()
 
 
+_names: dict[int, str] = {}
+
+
 def _worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
+    """``host:pid`` of this process (looked up once per process: every row carries it)."""
+    pid = os.getpid()
+    name = _names.get(pid)
+    if name is None:
+        name = _names[pid] = f"{socket.gethostname()}:{pid}"
+    return name
 
 
 def _state() -> dict[str, Any]:
@@ -136,10 +150,6 @@ def template(job: Job) -> Diagram:
     return d
 
 
-def _varied_blocks(keys: Sequence[Key]) -> list[str]:
-    return list(dict.fromkeys(k.block for k in keys if not k.setting))
-
-
 def spec_of(job: Job, overrides: Mapping[str, Any]) -> DiagramSpec:
     """The diagram spec of one run. Without setting keys the varied block tables are
     edited directly: the keys were checked when the sweep was planned, and each block's
@@ -159,8 +169,6 @@ def spec_of(job: Job, overrides: Mapping[str, Any]) -> DiagramSpec:
 
 def _block(job: Job, spec: DiagramSpec, name: str) -> Block:
     """The block ``name`` of ``spec`` (built by the loader; cached by its parameters)."""
-    from cosim.config.loader import _make_block
-
     b = next(b for b in spec.blocks if b.name == name)
     cache: OrderedDict[Any, Block] = _state()["blocks"]
     key = (job.token, name, b.type, repr(sorted(b.params.items())))
@@ -173,6 +181,12 @@ def _block(job: Job, spec: DiagramSpec, name: str) -> Block:
     else:
         cache.move_to_end(key)
     return block
+
+
+def member(job: Job, run: RunSpec) -> tuple[DiagramSpec, dict[str, Block]]:
+    """The diagram spec of ``run`` and the blocks it varies (built, or from the cache)."""
+    spec = spec_of(job, overrides_of(job.keys, run.values, job.bases))
+    return spec, {name: _block(job, spec, name) for name in job.varied}
 
 
 def _record(job: Job, diagram: Diagram) -> list[str] | None:
@@ -209,10 +223,8 @@ def _run_one(job: Job, diagram: Diagram, run: RunSpec) -> Row:
     from cosim.core.master import simulate
 
     t0 = time.perf_counter()
-    overrides = overrides_of(job.keys, run.values, job.bases)
     try:
-        spec = spec_of(job, overrides)
-        varied = {name: _block(job, spec, name) for name in _varied_blocks(job.keys)}
+        spec, varied = member(job, run)
         for block in varied.values():
             if diagram.blocks[block.name] is not block:
                 diagram.replace(block)
@@ -243,8 +255,6 @@ def _run_one(job: Job, diagram: Diagram, run: RunSpec) -> Row:
 
 
 def _message(exc: BaseException) -> str:
-    from cosim.errors import CosimError
-
     text = str(exc)
     return text if isinstance(exc, CosimError) else f"{type(exc).__name__}: {text}"
 
@@ -259,10 +269,8 @@ def _run_batch(job: Job, diagram: Diagram) -> ChunkResult:
     rows: dict[int, Row] = {}
     members: list[tuple[RunSpec, dict[str, Block]]] = []
     for run in job.runs:
-        overrides = overrides_of(job.keys, run.values, job.bases)
         try:
-            spec = spec_of(job, overrides)
-            members.append((run, {n: _block(job, spec, n) for n in _varied_blocks(job.keys)}))
+            members.append((run, member(job, run)[1]))
         except Exception as exc:
             rows[run.index] = _failed(job, run, _message(exc), "batch", t0)
     if members:
