@@ -210,6 +210,7 @@ def main(args: argparse.Namespace) -> int:
     from cosim.cli.run import overrides
     from cosim.sweep.driver import prepare, run_sweep
     from cosim.sweep.engines import check_address
+    from cosim.sweep.metrics import metric_index
     from cosim.sweep.spec import make_sweep
 
     if args.scheduler is not None:
@@ -233,14 +234,7 @@ def main(args: argparse.Namespace) -> int:
         torque_limit=args.torque_limit,
         batch=args.batch,
     )
-    if args.best not in prepared.signals.columns:
-        from cosim.errors import did_you_mean
-
-        cols = prepared.signals.columns
-        raise SweepUsageError(
-            f"--best {args.best}: not a metric{did_you_mean(args.best, cols)}; metrics: "
-            f"{', '.join(cols)}"
-        )
+    best_column = metric_index("--best", args.best, prepared.signals.columns)
     output_dir(out)
     s = prepared.signals
     print(f"sweep     {prepared.spec.name} ({args.diagram}): {sweep.describe()}")
@@ -285,8 +279,7 @@ def main(args: argparse.Namespace) -> int:
     if best is not None:
         from cosim.sweep.driver import _describe
 
-        i = s.columns.index(args.best)
-        print(f"best      run {best.index} by {args.best} = {best.metrics[i]:.6g}: "
+        print(f"best      run {best.index} by {args.best} = {best.metrics[best_column]:.6g}: "
               f"{_describe(prepared.keys, best.values)}")  # fmt: skip
     if not args.no_plot and n_failed < len(result.rows):
         from cosim.figures.sweep import save_sweep_figure

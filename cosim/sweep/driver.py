@@ -54,7 +54,7 @@ from cosim.config.loader import (
 from cosim.core.block import KernelBlock
 from cosim.errors import ConfigError, SimulationError, did_you_mean
 from cosim.sweep import table as tbl
-from cosim.sweep.metrics import Signals, find_signals
+from cosim.sweep.metrics import Signals, find_signals, metric_index
 from cosim.sweep.runner import ChunkResult, Job, Row, member, overrides_of, run_job
 from cosim.sweep.spec import Key, RunSpec, SpecError, Sweep
 
@@ -335,11 +335,7 @@ class SweepResult:
 
     def best(self, metric: str) -> Row | None:
         """The ok run with the smallest ``metric`` (nan excluded; ties: lowest index)."""
-        cols = self.prepared.signals.columns
-        if metric not in cols:
-            raise ConfigError(f"--best {metric}: not a metric{did_you_mean(metric, cols)}; "
-                              f"metrics: {', '.join(cols)}")  # fmt: skip
-        i = cols.index(metric)
+        i = metric_index("--best", metric, self.prepared.signals.columns)
         ok = [r for r in self.rows if r.status == "ok" and not math.isnan(r.metrics[i])]
         return min(ok, key=lambda r: (r.metrics[i], r.index)) if ok else None
 

@@ -258,6 +258,20 @@ class Signals:
         return TRACKING + (TORQUE if self.torque else ())
 
 
+def metric_index(option: str, name: str, columns: Sequence[str]) -> int:
+    """The column of metric ``name`` among ``columns``.
+
+    Raises
+    ------
+    ConfigError
+        ``name`` is not one of them (the message names ``option``).
+    """
+    if name not in columns:
+        raise ConfigError(f"{option} {name}: not a metric{did_you_mean(name, columns)}; "
+                          f"metrics: {', '.join(columns)}")  # fmt: skip
+    return list(columns).index(name)
+
+
 def _exists(diagram: Diagram, ref: str) -> bool:
     try:
         end = Endpoint.parse(ref)

@@ -157,18 +157,14 @@ class _Evaluator:
         metric: str,
     ):
         from cosim.sweep.driver import prepare
+        from cosim.sweep.metrics import metric_index
         from cosim.sweep.spec import make_sweep
 
         suffix = "" if joint is None else f"[{joint}]"
         self.names = [k for k in ("kp", "ki", "kd", "tf") if k in gains0]
         grid = [f"{block}.{k}{suffix}=[{gains0[k]!r}]" for k in self.names]
         self.p = prepare(diagram, make_sweep(grid, [], None, None), fixed=fixed)
-        if metric not in self.p.signals.columns:
-            from cosim.errors import did_you_mean
-
-            cols = self.p.signals.columns
-            raise ConfigError(f"--metric {metric}: not a metric{did_you_mean(metric, cols)}; "
-                              f"metrics: {', '.join(cols)}")  # fmt: skip
+        metric_index("--metric", metric, self.p.signals.columns)
         self.count = 0
 
     def __call__(self, designs: Sequence[Mapping[str, float]]) -> list[Candidate]:
