@@ -224,9 +224,10 @@ class _Batch:
         B = len(variants)
         self.B = B
         self.variants = variants
+        known = run.diagram.blocks
         for v in variants:
             for name in v:
-                if name not in diagram_blocks(run):
+                if name not in known:
                     raise InputError(f"a batch member replaces unknown block '{name}'")
         # the memory of B recordings
         rows = spec.n // spec.decimation + 1
@@ -371,8 +372,7 @@ class BatchResults:
         run = batch.run
         spec = run.spec
         self.samples = np.array([int(st[S_RECORDS]) for st in batch.ST])
-        rows = spec.n // spec.decimation + 1
-        self.time = spec.t0 + np.arange(rows) * spec.decimation * spec.dt
+        self.time = spec.t0 + np.arange(batch.REC.shape[1]) * spec.decimation * spec.dt
         self.names = {name: (off, w) for name, off, w in run.recording.names}
         self.units = dict(run.recording.units)
         self.complete = [e is None for e in errors]
@@ -420,7 +420,3 @@ class BatchResults:
             complete=error is None,
             error=error,
         )
-
-
-def diagram_blocks(run: Run) -> dict[str, Block]:
-    return run.diagram.blocks
