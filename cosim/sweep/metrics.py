@@ -226,12 +226,10 @@ def compute(
     lo = lo + LIMIT_TOLERANCE * np.abs(np.where(np.isfinite(lo), lo, 0.0))
     hi = hi - LIMIT_TOLERANCE * np.abs(np.where(np.isfinite(hi), hi, 0.0))
     ok = np.ones(B, dtype=np.bool_) if valid is None else np.array(valid, dtype=np.bool_)
-    out = np.full((B, len(TRACKING) + (len(TORQUE) if tau is not None else 0)), np.nan)
+    out = np.full((B, len(TRACKING) + len(TORQUE)), np.nan)
     if N >= 1:
-        work = np.full((B, len(TRACKING) + len(TORQUE)), np.nan)
-        _metrics_kernel(r, y, t, u, lo, hi, ok, float(h), float(band), work)
-        out[:] = work[:, : out.shape[1]]
-    return out
+        _metrics_kernel(r, y, t, u, lo, hi, ok, float(h), float(band), out)
+    return out[:, : len(TRACKING) + (len(TORQUE) if tau is not None else 0)]
 
 
 # --------------------------------------------------------------------------- which signals
