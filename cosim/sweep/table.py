@@ -80,7 +80,7 @@ class TableWriter:
 
     def start(self, kept: Sequence[Row]) -> None:
         """A new table with the rows ``kept`` (resumed), and the log opened for appending."""
-        _atomic_write(self.path, _csv_text([self.columns, *(row_cells(r) for r in kept)]))
+        self._write(kept)
         log = self.directory / LOG
         if not log.exists() or log.stat().st_size == 0:
             log.write_text(_csv_text([list(LOG_HEADER)]))
@@ -102,10 +102,13 @@ class TableWriter:
             f.flush()
 
     def finish(self, rows: Sequence[Row]) -> Path:
-        """The table in index order (atomic replace); Parquet too when pyarrow is there."""
-        ordered = sorted(rows, key=lambda r: r.index)
-        _atomic_write(self.path, _csv_text([self.columns, *(row_cells(r) for r in ordered)]))
+        """The table in index order (atomic replace; Parquet is write_parquet's)."""
+        self._write(sorted(rows, key=lambda r: r.index))
         return self.path
+
+    def _write(self, rows: Sequence[Row]) -> None:
+        """The table: the header and ``rows`` (atomic replace)."""
+        _atomic_write(self.path, _csv_text([self.columns, *(row_cells(r) for r in rows)]))
 
 
 def _atomic_write(path: Path, text: str) -> None:
