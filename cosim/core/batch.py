@@ -250,7 +250,7 @@ class _Batch:
         for block in self.blocks:
             h = block.rate * spec.dt
             members_P, members_x = [], []
-            for v in variants:
+            for i, v in enumerate(variants):
                 other = v.get(block.name)
                 if other is None or other is block:
                     # the template's own P: stacking copies it, so every member still has
@@ -263,7 +263,7 @@ class _Batch:
                     assert isinstance(other, KernelBlock)
                     P, x0 = _prepare_member(block, other, h)
                     try:
-                        self.warnings[len(members_P)][block.name] = other.check_run(spec.dt)
+                        self.warnings[i][block.name] = other.check_run(spec.dt)
                     except CosimError as exc:  # its single run would refuse it
                         raise InputError(
                             f"block '{block.name}': a member cannot run: {exc}"

@@ -376,9 +376,9 @@ def make_sweep(
         raise SpecError(f"--samples must be >= 1, got {samples}")
     if samples is None:
         samples = DEFAULT_SAMPLES
-    seen: dict[str, str] = {}
+    seen: set[str] = set()
     for k in [a.key for a in axes] + [d.key for d in draws]:
         if k.text in seen:
             raise SpecError(f"{k.text}: swept twice")
-        seen[k.text] = k.text
+        seen.add(k.text)
     return Sweep(axes, draws, samples if draws else 1, 0 if seed is None else int(seed))
