@@ -38,7 +38,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -85,8 +85,11 @@ class Prepared:
     batch: bool
     mode: str  # the one line that says batched or per-run, and why
     token: str
-    definition: dict[str, Any]
-    fixed: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def definition(self) -> dict[str, Any]:
+        """What the sweep is, as ``sweep.json`` says (``--resume`` compares it)."""
+        return _definition(self)
 
     @property
     def keys(self) -> tuple[Key, ...]:
@@ -247,9 +250,7 @@ def prepare(
         raise SpecError(f"run 0 ({_describe(sweep.keys, runs[0].values)}): {exc}") from None
     use_batch, mode = _batch_mode(batch, spec, template, sweep)
     token = _token(spec)
-    prepared = Prepared(spec, sweep, runs, bases, signals, use_batch, mode, token, {},
-                        dict(spec.overrides))  # fmt: skip
-    prepared.definition = _definition(prepared)
+    prepared = Prepared(spec, sweep, runs, bases, signals, use_batch, mode, token)
     if probe:
         _probe(prepared, template)
     template.close()
@@ -281,7 +282,6 @@ def _probe(p: Prepared, template: Any) -> None:
             except InputError as exc:
                 p.batch = False
                 p.mode = f"per-run: a batch refuses the variants ({exc})"
-                p.definition = _definition(p)
     if not p.batch:
         with contextlib.suppress(SimulationError):  # the template may fail; its runs say so
             simulate(template, engine="compiled", record=p.signals.record)
@@ -295,7 +295,7 @@ def _definition(p: Prepared) -> dict[str, Any]:
         "version": 1,
         "diagram": p.spec.file,
         "diagram_sha256": hashlib.sha256((p.spec.text or "").encode()).hexdigest(),
-        "fixed_overrides": {k: p.fixed[k] for k in sorted(p.fixed)},
+        "fixed_overrides": {k: p.spec.overrides[k] for k in sorted(p.spec.overrides)},
         "grid": [f"{a.key.text}={a.spec}" for a in p.sweep.axes],
         "random": [f"{d.key.text}={d.spec}" for d in p.sweep.draws],
         "samples": p.sweep.samples,
