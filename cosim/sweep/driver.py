@@ -38,7 +38,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -54,8 +54,8 @@ from cosim.config.loader import (
 from cosim.core.block import KernelBlock
 from cosim.errors import ConfigError, SimulationError, did_you_mean
 from cosim.sweep import table as tbl
-from cosim.sweep.metrics import Signals, find_signals
-from cosim.sweep.runner import ChunkResult, Job, Row, overrides_of, run_job
+from cosim.sweep.metrics import Signals, find_signals, metric_index
+from cosim.sweep.runner import ChunkResult, Job, Row, member, overrides_of, run_job
 from cosim.sweep.spec import Key, RunSpec, SpecError, Sweep
 
 #: bytes of recordings one batched task may hold
@@ -85,8 +85,11 @@ class Prepared:
     batch: bool
     mode: str  # the one line that says batched or per-run, and why
     token: str
-    definition: dict[str, Any]
-    fixed: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def definition(self) -> dict[str, Any]:
+        """What the sweep is, as ``sweep.json`` says (``--resume`` compares it)."""
+        return _definition(self)
 
     @property
     def keys(self) -> tuple[Key, ...]:
@@ -95,9 +98,6 @@ class Prepared:
     @property
     def columns(self) -> list[str]:
         return tbl.header([k.text for k in self.keys], self.signals.columns)
-
-    def overrides(self, run: RunSpec) -> dict[str, Any]:
-        return overrides_of(self.keys, run.values, self.bases)
 
 
 # --------------------------------------------------------------------------- planning
@@ -250,9 +250,7 @@ def prepare(
         raise SpecError(f"run 0 ({_describe(sweep.keys, runs[0].values)}): {exc}") from None
     use_batch, mode = _batch_mode(batch, spec, template, sweep)
     token = _token(spec)
-    prepared = Prepared(spec, sweep, runs, bases, signals, use_batch, mode, token, {},
-                        dict(spec.overrides))  # fmt: skip
-    prepared.definition = _definition(prepared)
+    prepared = Prepared(spec, sweep, runs, bases, signals, use_batch, mode, token)
     if probe:
         _probe(prepared, template)
     template.close()
@@ -269,15 +267,13 @@ def _probe(p: Prepared, template: Any) -> None:
     from cosim.core.batch import simulate_batch
     from cosim.core.master import simulate
     from cosim.errors import InputError
-    from cosim.sweep.runner import _block, _varied_blocks, spec_of
 
     job = Job(p.token, p.spec, p.keys, p.bases, (), p.signals, p.batch)
     if p.batch:
         members = []
         for run in (p.runs[0], p.runs[-1]):
             try:
-                spec = spec_of(job, p.overrides(run))
-                members.append({n: _block(job, spec, n) for n in _varied_blocks(p.keys)})
+                members.append(member(job, run)[1])
             except Exception:
                 continue
         if members:
@@ -286,7 +282,6 @@ def _probe(p: Prepared, template: Any) -> None:
             except InputError as exc:
                 p.batch = False
                 p.mode = f"per-run: a batch refuses the variants ({exc})"
-                p.definition = _definition(p)
     if not p.batch:
         with contextlib.suppress(SimulationError):  # the template may fail; its runs say so
             simulate(template, engine="compiled", record=p.signals.record)
@@ -300,7 +295,7 @@ def _definition(p: Prepared) -> dict[str, Any]:
         "version": 1,
         "diagram": p.spec.file,
         "diagram_sha256": hashlib.sha256((p.spec.text or "").encode()).hexdigest(),
-        "fixed_overrides": {k: p.fixed[k] for k in sorted(p.fixed)},
+        "fixed_overrides": {k: p.spec.overrides[k] for k in sorted(p.spec.overrides)},
         "grid": [f"{a.key.text}={a.spec}" for a in p.sweep.axes],
         "random": [f"{d.key.text}={d.spec}" for d in p.sweep.draws],
         "samples": p.sweep.samples,
@@ -340,11 +335,7 @@ class SweepResult:
 
     def best(self, metric: str) -> Row | None:
         """The ok run with the smallest ``metric`` (nan excluded; ties: lowest index)."""
-        cols = self.prepared.signals.columns
-        if metric not in cols:
-            raise ConfigError(f"--best {metric}: not a metric{did_you_mean(metric, cols)}; "
-                              f"metrics: {', '.join(cols)}")  # fmt: skip
-        i = cols.index(metric)
+        i = metric_index("--best", metric, self.prepared.signals.columns)
         ok = [r for r in self.rows if r.status == "ok" and not math.isnan(r.metrics[i])]
         return min(ok, key=lambda r: (r.metrics[i], r.index)) if ok else None
 
