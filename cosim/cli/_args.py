@@ -31,6 +31,17 @@ def count(text: str) -> int:
     return _at_least_one(text, "must be >= 1, got {value}")
 
 
+def positive_seconds(text: str) -> float:
+    """An argparse type: a finite number of seconds > 0 ("must be seconds > 0, got -1")."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be seconds > 0, got {text}")
+    return value
+
+
 class ProgressBar:
     """A one-line progress bar on stderr, shown only once the work has taken ``delay``
     seconds; one line per 10 % when stderr is not a terminal (a log file)."""

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from cosim.cli._args import ProgressBar, positive_int
+from cosim.cli._args import ProgressBar, positive_int, positive_seconds
 from cosim.cli._paths import output_dir
 from cosim.errors import CosimError
 
@@ -118,7 +118,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--workers",
         type=positive_int,
         metavar="N",
-        help="local process pool of N workers (default: every core; 1: serial)",
+        help="local process pool of N supervised workers (default: every core)",
     )
     one.add_argument(
         "--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, tcp://HOST:PORT"
@@ -134,6 +134,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         choices=("auto", "off"),
         default="auto",
         help="batched ensembles where possible (default), or per-run",
+    )
+    eng.add_argument(
+        "--unit-timeout",
+        type=positive_seconds,
+        metavar="S",
+        help="local pool: a run without progress for S seconds (a hung FMU) is stopped "
+        "and recorded as failed (default: no limit)",
     )
     eng.add_argument(
         "--chunk",
@@ -203,7 +210,9 @@ def make_engine(args: argparse.Namespace) -> Any:
     if args.dask_local is not None:
         return engines.DaskEngine(local_workers=args.dask_local)
     n = args.workers if args.workers is not None else engines.cores()
-    return engines.Serial() if n <= 1 else engines.LocalPool(n)
+    # a pool even of one: a run that crashes its process is then a failed row, not the
+    # end of the sweep (engines.Serial, in this process, stays the API's default)
+    return engines.LocalPool(n, unit_timeout=args.unit_timeout)
 
 
 def main(args: argparse.Namespace) -> int:

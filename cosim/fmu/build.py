@@ -127,6 +127,7 @@ def build(
     fmi_version: int = 2,
     *,
     force: bool = False,
+    models: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Compile ``fmus/<name>`` and zip it into an FMU; returns the ``.fmu`` path.
 
@@ -141,6 +142,10 @@ def build(
         2 (FMI 2.0 Co-Simulation or Model Exchange, as the model description says) or 3.
     force
         Rebuild even when the archive is newer than its sources.
+    models
+        The folder holding the model folders (default :func:`fmu_sources`, i.e.
+        ``fmus/``); the shared ``common/`` sources always come from ``fmus/``. The tests
+        build their own misbehaving FMUs from ``tests/fmu/hostile`` this way.
 
     Raises
     ------
@@ -153,7 +158,9 @@ def build(
     """
     fmi_version = _check_version(fmi_version)
     sources = fmu_sources()
-    folder = _model_folder(name, fmi_version, sources)
+    folder = _model_folder(
+        name, fmi_version, Path(models).resolve() if models is not None else sources
+    )
     template = folder / _DESCRIPTION[fmi_version]
     common = sources / "common"
     c_files = [*sorted(folder.glob("*.c")), common / "fmu_instance.c", common / _API[fmi_version]]
@@ -182,7 +189,10 @@ def build(
             f"-I{common}",
             f"-I{_fmi_headers()}",
             f"-I{work}",
-            *(str(p.relative_to(sources)) for p in c_files),
+            *(
+                str(p.relative_to(sources)) if p.is_relative_to(sources) else str(p)
+                for p in c_files
+            ),
             "-o",
             str(binary),
             "-lm",

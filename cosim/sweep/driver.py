@@ -483,8 +483,11 @@ def run_sweep(
     window = 1 if isinstance(engine, Serial) else 2 * workers
     pending: dict[cf.Future, Job] = {}
     executed = 0
+    maintain = getattr(engine, "maintain", None)  # the local pool replaces dead workers
     try:
         while (jobs or pending) and not stop.is_set():
+            if maintain is not None:
+                maintain()
             while jobs and len(pending) < window and not stop.is_set():
                 job = jobs.popleft()
                 pending[engine.submit(run_job, job)] = job

@@ -3,16 +3,17 @@
 Every engine is a :class:`concurrent.futures.Executor` of tasks ``run_job(job)``:
 
 * :class:`Serial` — in this process, one task at a time (``--workers 1``);
-* :class:`LocalPool` — a :class:`~concurrent.futures.ProcessPoolExecutor` of N worker
-  processes (``--workers N``, default every core). Workers are forked from this process
-  when it runs no other thread (they inherit the loaded modules and the compiled loops:
-  a worker is ready in milliseconds, where a fresh process needs about a second to import
-  numba and load the cached kernels); with other threads alive (a Dask client, numba's
-  parallel threads, a GUI), forking could inherit a lock held by one of them, and the
-  workers come from a ``forkserver`` instead (a clean process that imports the sweep's
-  modules once). ``start_method`` chooses explicitly. A worker process that dies breaks
-  the pool: the sweep starts a new pool and submits the unfinished tasks again (a few
-  times);
+* :class:`LocalPool` (:mod:`cosim.sweep.pool`) — a supervised pool of N worker
+  processes (``--workers N``, default every core; the CLI's ``--workers 1`` is a pool of
+  one, so that a crashing run cannot take the sweep with it). Workers are forked from
+  this process when it runs no other thread (they inherit the loaded modules and the
+  compiled loops: a worker is ready in milliseconds, where a fresh process needs about a
+  second to import numba and load the cached kernels); with other threads alive (a Dask
+  client, numba's parallel threads, a GUI), forking could inherit a lock held by one of
+  them, and the workers come from a ``forkserver`` instead. ``start_method`` chooses
+  explicitly. A run whose worker dies (SIGSEGV, abort, exit) or makes no progress for
+  ``unit_timeout`` seconds is a failed row with the reason; the task's other runs go on
+  in a fresh worker;
 * :func:`dask_client` — a Dask ``distributed`` client of an existing scheduler
   (``--scheduler tcp://HOST:PORT``; workers started with ``dask worker ADDRESS
   --nthreads 1``: a simulation holds the GIL) or of a ``LocalCluster`` of N worker
@@ -31,6 +32,9 @@ from collections.abc import Callable
 from typing import Any
 
 from cosim.errors import ConfigError
+from cosim.sweep.pool import LocalPool
+
+__all__ = ["DaskEngine", "EngineError", "LocalPool", "Serial", "check_address", "cores"]
 
 #: seconds to wait for a Dask scheduler before giving up
 CONNECT_TIMEOUT = 3.0
@@ -86,59 +90,6 @@ def _numba_threads() -> bool:
     except ValueError:  # "Threading layer is not initialized."
         return False
     return True
-
-
-class LocalPool:
-    """A process pool that can be restarted after a worker died."""
-
-    def __init__(self, workers: int, start_method: str | None = None):
-        import multiprocessing as mp
-        import threading
-
-        self.workers = workers
-        if start_method is None:
-            alone = threading.active_count() == 1 and not _numba_threads()
-            methods = mp.get_all_start_methods()
-            if alone and "fork" in methods:
-                start_method = "fork"
-            else:  # spawn where there is no forkserver (Windows)
-                start_method = "forkserver" if "forkserver" in methods else "spawn"
-        self.start_method = start_method
-        self.name = f"local pool of {workers} processes ({self.start_method})"
-        self.restarts = 0
-        self.pool = self._new()
-
-    def _new(self) -> cf.ProcessPoolExecutor:
-        import multiprocessing as mp
-
-        from cosim.sweep.runner import worker_init
-
-        ctx = mp.get_context(self.start_method)
-        if self.start_method == "forkserver":
-            ctx.set_forkserver_preload(["cosim.sweep.runner", "cosim.blocks"])
-        return cf.ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=worker_init)
-
-    def submit(self, fn: Callable[..., Any], /, *args: Any) -> cf.Future:
-        return self.pool.submit(fn, *args)
-
-    def restart(self) -> None:
-        """A worker died (the pool is broken): a new pool."""
-        self.kill()
-        self.restarts += 1
-        self.pool = self._new()
-
-    def kill(self) -> None:
-        """Stop now: cancel what waits, end the worker processes this pool started."""
-        processes = list(getattr(self.pool, "_processes", {}).values())
-        self.pool.shutdown(wait=False, cancel_futures=True)
-        for p in processes:
-            if p.is_alive():
-                p.terminate()
-        for p in processes:
-            p.join(timeout=5)
-
-    def shutdown(self) -> None:
-        self.pool.shutdown(wait=True)
 
 
 def check_address(address: str) -> str:

@@ -28,7 +28,7 @@ import socket
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from dataclasses import replace as dc_replace
 from functools import cached_property
@@ -209,6 +209,12 @@ def _limits(diagram: Diagram, blocks: Mapping[str, Block], signals: Signals, wid
     return block_limits(block, end.port, width)
 
 
+def failed_row(job: Job, run: RunSpec, error: str) -> Row:
+    """The row of a run that did not finish in its worker (it crashed or hung: the
+    supervised pool, :mod:`cosim.sweep.pool`, says why)."""
+    return _failed(job, run, error, "run", time.perf_counter())
+
+
 def _failed(job: Job, run: RunSpec, error: str, mode: str, t0: float) -> Row:
     n = len(job.signals.columns)
     return Row(run.index, run.seed, run.values, "failed", (float("nan"),) * n,
@@ -219,9 +225,17 @@ def _failed(job: Job, run: RunSpec, error: str, mode: str, t0: float) -> Row:
 # --------------------------------------------------------------------------- per run
 
 
-def _run_one(job: Job, diagram: Diagram, run: RunSpec) -> Row:
+def _run_one(
+    job: Job,
+    diagram: Diagram,
+    run: RunSpec,
+    started: Callable[[int], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Row:
     from cosim.core.master import simulate
 
+    if started is not None:
+        started(run.index)
     t0 = time.perf_counter()
     try:
         spec, varied = member(job, run)
@@ -230,7 +244,9 @@ def _run_one(job: Job, diagram: Diagram, run: RunSpec) -> Row:
                 diagram.replace(block)
         diagram.settings = dc_replace(spec.settings)
         diagram.overrides = dict(spec.overrides)
-        result = simulate(diagram, engine="compiled", record=_record(job, diagram))
+        result = simulate(
+            diagram, engine="compiled", record=_record(job, diagram), progress=progress
+        )
     except SimulationError as exc:
         if exc.interrupted:
             raise KeyboardInterrupt from None
@@ -314,12 +330,26 @@ def _run_batch(job: Job, diagram: Diagram) -> ChunkResult:
 # --------------------------------------------------------------------------- the task
 
 
-def run_job(job: Job) -> ChunkResult:
-    """Run every run of ``job``; the rows come back in the job's order."""
+def run_job(
+    job: Job,
+    *,
+    started: Callable[[int], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ChunkResult:
+    """Run every run of ``job``; the rows come back in the job's order.
+
+    ``started(index)`` is called as each run starts (a batch: with its first run's index)
+    and ``progress(k, n)`` every few thousand ticks of a run: the supervised pool
+    (:mod:`cosim.sweep.pool`) learns from them which run its worker is on, and that it
+    still makes progress.
+    """
     diagram = template(job)
     if job.batch:
+        if started is not None and job.runs:
+            started(job.runs[0].index)
         return _run_batch(job, diagram)
-    return ChunkResult([_run_one(job, diagram, run) for run in job.runs], None, _worker_name())
+    rows = [_run_one(job, diagram, run, started, progress) for run in job.runs]
+    return ChunkResult(rows, None, _worker_name())
 
 
 def worker_init() -> None:

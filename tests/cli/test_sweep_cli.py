@@ -31,7 +31,8 @@ def test_a_sweep_prints_writes_and_draws(
     assert code == 0
     assert out[0] == f"sweep     servo_step ({SERVO_STEP}): 6 runs (grid 3 x 2), seed 0"
     assert out[1] == "signals   reference ref.y, actual servo.theta, torque servo.tau"
-    assert out[2] == "engine    serial (this process)"
+    # --workers 1: one supervised worker process, so a crashing run cannot end the sweep
+    assert out[2].startswith("engine    local pool of 1 processes (")
     assert out[3] == (
         "mode      batched: every varied key is a parameter of a kernel block (3 runs per task)"
     )
