@@ -12,6 +12,19 @@ import difflib
 from collections.abc import Iterable
 from typing import Any
 
+_CONTROL = {c: f"\\x{c:02x}" for c in (*range(0x00, 0x20), 0x7F)}
+_CONTROL.update({c: f"\\x{c:02x}" for c in range(0x80, 0xA0)})  # C1 controls (ESC's twins)
+_CONTROL.update({0x09: "\\t", 0x0A: "\\n", 0x0D: "\\r"})
+#: bidirectional overrides and isolates: they reorder what a terminal shows
+_CONTROL.update({c: f"\\u{c:04x}" for c in (*range(0x202A, 0x202F), *range(0x2066, 0x206A))})
+
+
+def printable(text: object) -> str:
+    """``text`` with every control character escaped (``\\x1b``, ``\\n``, ...), so a
+    message quoting a file's key or an FMU's text is one line that cannot move the cursor,
+    change colours or rewrite the terminal's title."""
+    return str(text).translate(_CONTROL)
+
 
 def did_you_mean(name: str, valid: Iterable[str]) -> str:
     """``" (did you mean 'x'?)"`` for the closest of ``valid`` to ``name``, or ``""``."""

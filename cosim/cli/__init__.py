@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from importlib import import_module
 
 from cosim import __version__
-from cosim.errors import CosimError, SimulationError
+from cosim.errors import CosimError, SimulationError, printable
 
 #: The command modules, in the order ``cosim --help`` lists them.
 COMMANDS = ("run", "check", "tune", "sweep", "verify", "figures", "diagram", "animate", "fmu")
@@ -57,14 +57,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_USAGE
         return int(args.func(args) or EXIT_OK)
     except SimulationError as exc:
-        print(f"cosim: error: {exc}", file=sys.stderr)
+        print(f"cosim: error: {printable(exc)}", file=sys.stderr)
         return EXIT_INTERRUPTED if exc.interrupted else EXIT_FAILED_RUN
     except CosimError as exc:
-        print(f"cosim: error: {exc}", file=sys.stderr)
+        print(f"cosim: error: {printable(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("cosim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except OSError as exc:  # a file that could not be written after the checks (disk full, ...)
-        print(f"cosim: error: {exc}", file=sys.stderr)
+        print(f"cosim: error: {printable(exc)}", file=sys.stderr)
         return EXIT_FAILED_RUN

@@ -109,6 +109,10 @@ def parse_diagram(
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"malformed TOML: {exc}", file=fname) from None
+    except RecursionError:  # tomllib recurses once per level of nested arrays and tables
+        raise ConfigError(
+            "malformed TOML: arrays or tables nested too deeply", file=fname
+        ) from None
     for key in data:
         if key not in _TOP_KEYS:
             raise ConfigError(f"unknown key{_suggest(key, _TOP_KEYS)}", file=fname, key=key)
@@ -271,6 +275,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"override {text!r}: empty key")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
+    except RecursionError:
+        raise ConfigError(f"override {key!r}: the value is nested too deeply") from None
     except tomllib.TOMLDecodeError as exc:
         if raw and raw[0] in "[{\"'":  # meant as an array, table or string, but broken
             reason = re.sub(r" \(at [^)]*\)$", "", str(exc))  # its position is ours

@@ -278,6 +278,8 @@ def load_arm_model(path: str | Path) -> ArmModel:
         raise ConfigError("no such arm file", file=p) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"malformed TOML: {exc}", file=p) from None
+    except RecursionError:
+        raise ConfigError("malformed TOML: arrays or tables nested too deeply", file=p) from None
     except OSError as exc:
         raise ConfigError(f"cannot read: {exc.strerror}", file=p) from None
     return _parse(data, str(p))

@@ -171,7 +171,7 @@ class Distribution:
 def _toml_value(text: str, where: str) -> Any:
     try:
         return tomllib.loads(f"v = {text.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         raise SpecError(f"{where}: not a valid value ({text.strip()!r})") from None
 
 
