@@ -64,6 +64,12 @@ BATCH_MEMORY = 256e6
 MAX_BATCH, MAX_CHUNK = 512, 32
 #: a broken local pool (a worker died) is started again at most this often
 POOL_RESTARTS = 3
+#: seconds a cluster may have no worker before the sweep gives up (run_sweep's worker_wait)
+WORKER_WAIT = 30.0
+
+
+class _NoWorkersError(Exception):
+    """Every worker of a cluster engine is gone (turned into a SimulationError)."""
 
 
 class SweepInterrupted(SimulationError):  # noqa: N818 (it is not an error of the user's)
@@ -407,6 +413,7 @@ def run_sweep(
     progress: Callable[[int, int], None] | None = None,
     on_result: Callable[[ChunkResult], None] | None = None,
     note: Callable[[str], None] | None = None,
+    worker_wait: float = WORKER_WAIT,
 ) -> SweepResult:
     """Run the planned sweep on ``engine`` (default :class:`~cosim.sweep.engines.Serial`).
 
@@ -426,6 +433,9 @@ def run_sweep(
     progress, on_result, note
         ``progress(done, total)`` after each task; ``on_result(chunk_result)`` with each
         task's result; ``note(line)`` for what the user should read (fallbacks).
+    worker_wait
+        Seconds a cluster engine may have no worker at all before the sweep stops (a
+        Dask cluster whose every worker is gone would otherwise wait for ever).
 
     Raises
     ------
@@ -484,6 +494,8 @@ def run_sweep(
     pending: dict[cf.Future, Job] = {}
     executed = 0
     maintain = getattr(engine, "maintain", None)  # the local pool replaces dead workers
+    alive = getattr(engine, "alive_workers", None)  # a cluster: are there workers at all?
+    looked = last_worker = time.monotonic()
     try:
         while (jobs or pending) and not stop.is_set():
             if maintain is not None:
@@ -494,6 +506,18 @@ def run_sweep(
             if stop.is_set():
                 break
             finished, _ = cf.wait(pending, timeout=0.25, return_when=cf.FIRST_COMPLETED)
+            if not finished and alive is not None:
+                now = time.monotonic()
+                if now - looked >= 1.0:
+                    looked = now
+                    if alive() > 0:
+                        last_worker = now
+                    elif now - last_worker > worker_wait:
+                        raise _NoWorkersError(
+                            f"every worker of the {getattr(engine, 'name', 'cluster')} is "
+                            f"gone (none for {worker_wait:g} s): {len(rows):,} of {total:,} "
+                            "runs done"
+                        )
             for fut in finished:
                 job = pending.pop(fut)
                 try:
@@ -532,6 +556,14 @@ def run_sweep(
                     on_result(result)
                 if progress is not None:
                     progress(len(rows), total)
+    except _NoWorkersError as exc:
+        engine.kill()
+        ordered = [rows[i] for i in sorted(rows)]
+        where = ""
+        if writer is not None:
+            writer.finish(ordered)
+            where = f"; the table in {writer.path} keeps them, --resume continues it"
+        raise SimulationError(f"{exc}{where}") from None
     except BaseException:
         engine.kill()
         raise

@@ -150,6 +150,13 @@ class DaskEngine:
         except Exception:
             return 1
 
+    def alive_workers(self) -> int:
+        """Worker threads the scheduler has now (0: every worker is gone)."""
+        try:
+            return sum(int(n) for n in self.client.nthreads().values())
+        except Exception:
+            return 0
+
     def submit(self, fn: Callable[..., Any], /, *args: Any) -> cf.Future:
         return self.executor.submit(fn, *args)
 

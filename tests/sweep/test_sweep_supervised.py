@@ -196,3 +196,45 @@ def test_pool_workers_die_with_a_killed_sweep(diagram: Path, tmp_path: Path) -> 
     finally:
         if child.poll() is None:
             child.kill()
+
+
+class _Deserted:
+    """A cluster engine whose every worker is gone: its tasks never finish."""
+
+    name = "Dask scheduler tcp://127.0.0.1:1"
+    workers = 1
+
+    def __init__(self) -> None:
+        self.killed = False
+
+    def submit(self, fn: object, /, *args: object) -> object:
+        import concurrent.futures as cf
+
+        return cf.Future()
+
+    def alive_workers(self) -> int:
+        return 0
+
+    def kill(self) -> None:
+        self.killed = True
+
+
+def test_a_cluster_without_workers_stops_the_sweep_after_a_bounded_wait(
+    diagram: Path, tmp_path: Path
+) -> None:
+    from cosim.errors import SimulationError
+
+    p = _prepared(diagram, [float(OK)], [1.0, 2.0])
+    engine = _Deserted()
+    t0 = time.monotonic()
+    with pytest.raises(SimulationError) as info:
+        run_sweep(p, engine, out=tmp_path / "t", worker_wait=1.5)
+    waited = time.monotonic() - t0
+    assert str(info.value) == (
+        "every worker of the Dask scheduler tcp://127.0.0.1:1 is gone (none for 1.5 s): "
+        f"0 of 2 runs done; the table in {tmp_path / 't' / tbl.TABLE} keeps them, --resume "
+        "continues it"
+    )
+    assert engine.killed
+    assert 1.5 <= waited < 30  # bounded: it neither waits for ever nor gives up at once
+    assert (tmp_path / "t" / tbl.TABLE).read_text().count("\n") == 1  # the header only
