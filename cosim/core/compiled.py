@@ -1,25 +1,27 @@
 """The two engines' loop functions, made from one generated source (:mod:`cosim.core.loopgen`).
 
 **Compiled**: the source is written to ``$COSIM_CACHE_DIR/loops`` (default
-``~/.cache/cosim/loops``) under a name that hashes it, imported, and compiled by numba
-with ``cache=True``, so a diagram structure compiles once per machine. The source carries
-a fingerprint of exactly the code it calls — the source files of the modules that define
-its kernels and of the cosim modules those import, transitively — so editing an
-unrelated file of cosim keeps every cached loop, while editing a kernel's module makes a
-new one (numba would not notice a changed callee on its own); a loop calling a kernel
-whose module has no source file (defined in ``python -c``, a REPL, a notebook) cannot be
-fingerprinted and is compiled without the disk cache. The generated body calls
-only cached numba functions and scalar code (no numpy slicing, which numba compiles anew
-for every loop), so compiling a loop costs type inference and linking, not seconds of
-array-expression compilation.
+``~/.cache/cosim/loops``; :mod:`cosim.core.cache` keeps it within its size cap) under a
+name that hashes it, imported, and compiled by numba with ``cache=True``, so a diagram
+structure compiles once per machine. The source carries the fingerprint of exactly the
+code it calls (:mod:`cosim.core.fingerprint`): the source text of its kernels, of the
+jitted functions they call in any module, cosim's or the user's, transitively, of the
+master's helpers, and the constants they read. Editing a function no kernel calls keeps
+every cached loop; editing one that a kernel calls makes a new loop, and numba's own
+cache of every dispatcher calling it is keyed by it too (numba's index checks only the
+dispatcher's own file). A loop calling code without a source file (defined in ``python
+-c``, a REPL, a notebook) cannot be fingerprinted and is compiled without the disk
+cache. The generated body calls only cached numba functions and scalar code (no numpy
+slicing, which numba compiles anew for every loop), so compiling a loop costs type
+inference and linking, not seconds of array-expression compilation.
 
 **Interpreted**: the same source executed by CPython, each kernel called through its
-compiled entry point for the very arrays of the run.
+compiled entry point for the very arrays of the run (a wrapper per kernel, generated and
+cached like the loops, keyed by the same fingerprint of its kernel).
 """
 
 from __future__ import annotations
 
-import ast
 import hashlib
 import importlib.util
 import os
@@ -31,9 +33,11 @@ from typing import Any
 
 import numpy as np
 
-from cosim.core import _tick
+from cosim.core import _tick, cache, ports
+from cosim.core.argpack import KernelArgs
 from cosim.core.block import entry_point
 from cosim.core.diagram import Plan
+from cosim.core.fingerprint import Fingerprint, fingerprint, key_disk_caches
 from cosim.core.loopgen import LoopCode, loop_source
 
 _loaded: dict[str, Callable[..., Any]] = {}
@@ -41,111 +45,23 @@ _HELPERS = ("check_record", "copy_into", "fill_slopes", "loop_start", "loop_next
 
 
 def cache_dir() -> Path:
-    """Where generated loops (and numba's cache of them) are kept."""
-    root = os.environ.get("COSIM_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "cosim"
-    )
-    return Path(root) / "loops"
+    """Where generated loops (and numba's cache of them) are kept
+    (:func:`cosim.core.cache.loops_dir`)."""
+    return cache.loops_dir()
 
 
 # ---------------------------------------------------------------------------- fingerprints
 
-_module_hash: dict[str, str] = {}
-_module_imports: dict[str, list[str]] = {}
+
+def loop_fingerprint(code: LoopCode) -> Fingerprint:
+    """What the compiled loop of ``code`` calls: its kernels, the master's helpers and the
+    port tuples' module, transitively (:mod:`cosim.core.fingerprint`)."""
+    return fingerprint(_loop_roots(code))
 
 
-def _source_file(module: str) -> Path | None:
-    mod = sys.modules.get(module)
-    path = getattr(mod, "__file__", None)
-    if path is None:
-        try:
-            spec = importlib.util.find_spec(module)
-        except (ImportError, ValueError):  # __main__ of python -c, a REPL, a notebook
-            spec = None
-        path = None if spec is None else spec.origin
-    return Path(path) if path and str(path).endswith(".py") else None
-
-
-def _imports(module: str) -> list[str]:
-    """The cosim modules ``module`` imports (from its source, with ``ast``)."""
-    if module not in _module_imports:
-        found: list[str] = []
-        path = _source_file(module)
-        if path is not None:
-            tree = ast.parse(path.read_bytes())
-            package = module if path.name == "__init__.py" else module.rpartition(".")[0]
-            for node in ast.walk(tree):
-                if isinstance(node, ast.Import):
-                    found += [a.name for a in node.names]
-                elif isinstance(node, ast.ImportFrom):
-                    base = node.module or ""
-                    if node.level:
-                        parts = package.split(".")
-                        parts = parts[: len(parts) - node.level + 1]
-                        base = ".".join([*parts, base] if base else parts)
-                    # "from pkg import mod" is the module mod; "from pkg import name" the
-                    # package (its __init__ defines or re-exports the name)
-                    for a in node.names:
-                        sub = f"{base}.{a.name}"
-                        found.append(sub if _is_module(sub) else base)
-        _module_imports[module] = sorted(
-            {m for m in found if m == "cosim" or m.startswith("cosim.")} - {module}
-        )
-    return _module_imports[module]
-
-
-def _is_module(name: str) -> bool:
-    if not (name == "cosim" or name.startswith("cosim.")):
-        return False
-    try:
-        return importlib.util.find_spec(name) is not None
-    except (ImportError, ValueError):
-        return False
-
-
-def _hash_module(module: str) -> str:
-    if module not in _module_hash:
-        path = _source_file(module)
-        data = path.read_bytes() if path is not None else module.encode()
-        _module_hash[module] = hashlib.sha256(data).hexdigest()[:12]
-    return _module_hash[module]
-
-
-_closures: dict[tuple[str, ...], list[str]] = {}
-_files: dict[str, Path | None] = {}
-
-
-def fingerprint(modules: list[str]) -> list[tuple[str, str]]:
-    """``(module, hash)`` of ``modules`` and every cosim module they import, transitively
-    (names that are not modules, such as imported functions, are skipped). The closure is
-    found once per set of modules in a process, each file hashed once."""
-    key = tuple(sorted(set(modules)))
-    if key not in _closures:
-        _closures[key] = _closure(list(key))
-    return [(m, _hash_module(m)) for m in _closures[key]]
-
-
-def _closure(modules: list[str]) -> list[str]:
-    seen: set[str] = set()
-    todo = list(modules)
-    while todo:
-        m = todo.pop()
-        if m in seen:
-            continue
-        if _source_file_safe(m) is None and m not in modules:
-            continue
-        seen.add(m)
-        todo.extend(_imports(m))
-    return sorted(seen)
-
-
-def _source_file_safe(module: str) -> Path | None:
-    if module not in _files:
-        try:
-            _files[module] = _source_file(module)
-        except (ImportError, ValueError):
-            _files[module] = None
-    return _files[module]
+def _loop_roots(code: LoopCode) -> list[Any]:
+    kernels = [kernel for kernel, _ in code.kernel_names.values()]
+    return [*kernels, *(getattr(_tick, name) for name in _HELPERS), ports]
 
 
 # ---------------------------------------------------------------------------- compiled
@@ -153,12 +69,19 @@ def _source_file_safe(module: str) -> Path | None:
 
 def _import_generated(path: Path, text: str, name: str) -> Any:
     """Write ``text`` to ``path`` unless it already holds it (atomically: concurrent runs
-    never import half a file) and import it as module ``name``."""
+    never import half a file), stamp its cache entry used and import it as module
+    ``name``. Writing a new entry evicts the least recently used ones beyond the cache's
+    size cap (:mod:`cosim.core.cache`)."""
     if not path.exists() or path.read_text() != text:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text)
         tmp.replace(path)
+        cache.mark_used(path)
+        cache.evict(path.parent, keep=[*_stems, path.stem])
+    else:
+        cache.mark_used(path)
+    _stems.add(path.stem)
     spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None
     assert spec.loader is not None
@@ -168,28 +91,28 @@ def _import_generated(path: Path, text: str, name: str) -> Any:
     return module
 
 
+#: the cache entries this process loaded (never evicted by it)
+_stems: set[str] = set()
+
+
 def cacheable(code: LoopCode) -> bool:
-    """Whether every kernel's module has a source file to fingerprint: a loop calling a
-    kernel defined without one (``python -c``, a REPL, a notebook) is compiled without
+    """Whether all the code the loop calls has source files to fingerprint: a loop calling
+    a kernel defined without one (``python -c``, a REPL, a notebook) is compiled without
     numba's disk cache, which would replay another session's kernel of the same name."""
-    return all(
-        _source_file_safe(ref.split(":")[0]) is not None for _, ref in code.kernel_names.values()
-    )
+    return loop_fingerprint(code).complete
 
 
 def _compiled_source(code: LoopCode, n_blocks: int) -> str:
     imports = [f"from cosim.core._tick import {', '.join(_HELPERS)}"]
-    modules = ["cosim.core._tick", "cosim.core.ports"]
     for name, (_, ref) in code.kernel_names.items():
         module, qualname = ref.split(":")
         imports.append(f"from {module} import {qualname} as {name}")
-        modules.append(module)
-    stamps = "\n".join(f"#   {m} {h}" for m, h in fingerprint(sorted(set(modules))))
-    body = code.source.replace("def run(", f"@njit(cache={cacheable(code)})\ndef run(", 1)
+    print_ = loop_fingerprint(code)
+    body = code.source.replace("def run(", f"@njit(cache={print_.complete})\ndef run(", 1)
     return (
         f'"""Generated by cosim.core.compiled ({n_blocks} blocks); do not edit."""\n'
-        "# the sources of the code this loop calls (numba would not notice a changed callee):\n"
-        f"{stamps}\n"
+        "# the code this loop calls, by source (numba would not notice a changed callee):\n"
+        f"{print_.stamps()}\n"
         "from numba import njit\nfrom numpy import int64\n" + "\n".join(imports) + "\n\n\n" + body
     )
 
@@ -234,6 +157,7 @@ def compiled_loop(
     code, text, path = compiled_code(plan, jacobi, slopes, python_blocks)
     fn = _loaded.get(path.stem)
     if fn is None:
+        key_disk_caches(_loop_roots(code))
         module = _import_generated(path, text, f"cosim_loop_{path.stem}")
         fn = _Compiling(module.run, path, cacheable(code))
         _loaded[path.stem] = fn
@@ -311,16 +235,18 @@ def _wrapper_module(kernel: Any, kind: str) -> Any:
     if mod is not None:
         return mod
     params, call = _WRAPPER_CALLS[kind]
-    stamps = "\n".join(f"#   {m} {h}" for m, h in fingerprint([module]))
-    cache = _source_file_safe(module) is not None
+    roots = [kernel, KernelArgs]
+    print_ = fingerprint(roots)
+    key_disk_caches(roots)
+    cached = print_.complete
     text = (
         f'"""Generated by cosim.core.compiled: {kind} wrapper of {module}.{qualname}."""\n'
-        f"# the sources of the code it calls:\n{stamps}\n"
+        f"# the code it calls, by source:\n{print_.stamps()}\n"
         "from numba import njit\n"
         "from cosim.core.argpack import KernelArgs\n"
         f"from {module} import {qualname} as kernel\n\n\n"
-        f"@njit(cache={cache})\ndef call({params}):\n    kernel({call})\n\n\n"
-        f"@njit(cache={cache})\ndef make(P, x, u, du, y, dy):\n"
+        f"@njit(cache={cached})\ndef call({params}):\n    kernel({call})\n\n\n"
+        f"@njit(cache={cached})\ndef make(P, x, u, du, y, dy):\n"
         "    return KernelArgs(P, x, u, du, y, dy)\n"
     )
     digest = hashlib.sha256(text.encode()).hexdigest()[:20]
@@ -371,6 +297,7 @@ def interpreted_loop(
     entry points for ``helper_args`` (example arguments of the run's types), every site by
     its callable."""
     fn_code, code = interpreted_code(plan, jacobi, slopes, python_blocks)
+    key_disk_caches([getattr(_tick, name) for name in _HELPERS])
     g: dict[str, Any] = {"__builtins__": __builtins__, "int64": np.int64}
     for name in _HELPERS:
         fn = getattr(_tick, name)
@@ -433,7 +360,7 @@ def _leaves(value: Any) -> list[Any]:
 
 def _batch_source(
     plan: Plan, jacobi: bool, slopes: bool, stacked_P: list[Any], parallel: bool
-) -> tuple[str, int]:
+) -> tuple[str, LoopCode]:
     from cosim.core.block import KernelBlock
 
     code = loop_source(plan, compiled=True, jacobi=jacobi, slopes=slopes, python_blocks=set())
@@ -470,7 +397,6 @@ def _batch_source(
         lines.append(f"{ind}y_{i} = {port_classes[Out.__name__]}({', '.join(outs)})")
         lines.append(f"{ind}dy_{i} = {port_classes[Der.__name__]}({', '.join(ders)})")
         calls.append(f"P_{i}, XB{i}[b], u_{i}, du_{i}, y_{i}, dy_{i}")
-    n_p = len(leaves)
     loops = []
     for j, loop in enumerate(plan.loops):
         start = plan.tear_offset[loop.tears[0]]
@@ -514,7 +440,7 @@ def _batch_source(
         + "".join(f", {c}" for c in calls)
         + ")\n"
     )
-    return text, n_p
+    return text, code
 
 
 def batch_loop(
@@ -523,11 +449,12 @@ def batch_loop(
     """The compiled batch function of ``plan`` (see :mod:`cosim.core.batch`); its
     arguments after ``TEAR`` are the leaves of the stacked ``P`` (:func:`_leaves`), the
     stacked states, then the loops' stacked work arrays."""
-    text, _ = _batch_source(plan, jacobi, slopes, stacked_P, parallel)
+    text, code = _batch_source(plan, jacobi, slopes, stacked_P, parallel)
     digest = hashlib.sha256(text.encode()).hexdigest()[:20]
     path = cache_dir() / f"batch_{digest}.py"
     fn = _loaded.get(path.stem)
     if fn is None:
+        key_disk_caches(_loop_roots(code))
         fn = _import_generated(path, text, f"cosim_loop_{path.stem}").run_batch
         _loaded[path.stem] = fn
     return fn

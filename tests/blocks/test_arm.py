@@ -356,19 +356,18 @@ def test_check_run_warns_when_a_step_does_not_resolve_the_friction() -> None:
 
 def test_cached_arm_loops_are_keyed_by_the_robot_sources() -> None:
     """The arm's kernels call the robot's compiled code: a loop that runs them is keyed by
-    the robot's sources (a changed dynamics kernel makes a new loop), while the block
-    modules themselves import the robot by name only (tests/core/test_fingerprint.py:
-    other loops do not depend on it)."""
-    from cosim.core import compiled
+    the robot's sources they call (a changed dynamics kernel makes a new loop), not by
+    the robot modules they do not call (tests/core/test_fingerprint.py)."""
+    from cosim.blocks import _planner_kernels
+    from cosim.core.fingerprint import fingerprint
 
-    arm_loop = dict(compiled.fingerprint(["cosim.blocks._arm_kernels"]))
-    assert {"cosim.robot._dyn_kernels", "cosim.robot.kinematics", "cosim.robot._linalg"} <= set(
+    arm_loop = {p.module for p in fingerprint(ArmDynamics("arm", q0=Q0).kernels()).pieces}
+    assert {"cosim.robot._dyn_kernels", "cosim.robot.kinematics", "cosim.robot._linalg"} <= (
         arm_loop
     )
-    planner_loop = dict(compiled.fingerprint(["cosim.blocks._planner_kernels"]))
+    planner_loop = {p.module for p in fingerprint([_planner_kernels._planner_out]).pieces}
     assert "cosim.robot.trajectory._pp" in planner_loop
-    blocks = dict(compiled.fingerprint(["cosim.blocks.arm", "cosim.blocks.planner"]))
-    assert not any(m.startswith("cosim.robot") for m in blocks)
+    assert "cosim.robot.ik" not in arm_loop | planner_loop
     from cosim.blocks import arm
 
     assert arm.GRAVITY == dyn.GRAVITY
