@@ -58,7 +58,7 @@ def test_a_function_is_keyed_by_its_callees_sources_not_by_its_module() -> None:
     assert {p.name for p in fingerprint([_linalg.cholesky_factor]).pieces} == {"cholesky_factor"}
 
 
-_HELPER = '''
+_HELPER = """
 from numba import njit
 
 import deep
@@ -74,18 +74,18 @@ def gain():
 @njit(cache=True)
 def unrelated():
     return {unrelated!r}
-'''
+"""
 
-_DEEP = '''
+_DEEP = """
 from numba import njit
 
 
 @njit(cache=True)
 def base():
     return {base!r}
-'''
+"""
 
-_BLOCK = '''
+_BLOCK = """
 from numba import njit
 
 from cosim.core.block import KernelBlock
@@ -103,7 +103,7 @@ class Ramp(KernelBlock):
     def __init__(self, name):
         super().__init__(name)
         self.declare_output("y", 1)
-'''
+"""
 
 _RUN = """
 from cosim.core.diagram import Diagram
