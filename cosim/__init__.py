@@ -32,7 +32,7 @@ _LAZY = {
     "Results": "cosim.core.results",
     "Diagram": "cosim.core.diagram",
     "Block": "cosim.core.block",
-    "load_diagram": "cosim.config.loader",
+    "load_diagram": "cosim.config.files",
 }
 
 __all__ = [

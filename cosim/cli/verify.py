@@ -72,10 +72,12 @@ def _run_ik(args: argparse.Namespace) -> int:
     model = load_arm_model(args.arm)
     out = output_dir(args.out)  # before the draw, so a bad --out costs nothing
     output_files(out, FIGURES)  # and nothing in the way of a figure
+    from cosim.figures.kinematics import ik_report_figures
     from cosim.robot.arm import Arm
     from cosim.verify.ik import verify_ik
 
-    report = verify_ik(Arm(model), samples=args.samples, seed=args.seed, out=out)
+    arm = Arm(model)
+    report = ik_report_figures(arm, verify_ik(arm, samples=args.samples, seed=args.seed), out)
     print(report.table())
     return 0 if report.passed else 1
 

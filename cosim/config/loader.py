@@ -362,18 +362,13 @@ def loads_diagram(
 
 
 def load_diagram(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Diagram:
-    """Read a diagram file, apply ``overrides`` and build it (checked, not yet run).
+    """Read a TOML diagram file, apply ``overrides`` and build it (checked, not yet run).
 
-    A ``.ssp`` archive or ``.ssd`` file is an SSP 1.0 system of FMUs
-    (:func:`cosim.config.ssp.load_ssp`).
+    :func:`cosim.config.load_diagram` (:mod:`cosim.config.files`) reads SSP files too.
 
     >>> d = load_diagram("models/diagrams/servo_tf.toml", overrides={"ctl.num": [2.0, 10.0]})
     """
     p = Path(path)
-    if p.suffix.lower() in (".ssp", ".ssd"):  # an SSP system structure of FMUs
-        from cosim.config.ssp import load_ssp
-
-        return load_ssp(p, overrides)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -50,6 +51,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from cosim.robot.arm import Arm
+    from cosim.verify.ik import IKVerifyReport
 
 Array = NDArray[np.float64]
 
@@ -564,6 +566,57 @@ def ik_verification(arm: Arm, samples: int = 2000, seed: int = 0) -> Figure:
     return fig
 
 
+# --------------------------------------------------------------------------- cosim verify ik
+
+
+def ik_report_figures(arm: Arm, report: IKVerifyReport, out: str | Path) -> IKVerifyReport:
+    """Draw the :data:`cosim.verify.ik.FIGURES` of ``report`` (of
+    :func:`cosim.verify.ik.verify_ik` on ``arm``) into the directory ``out`` (created):
+    the pose error histograms, the convergence of the first ten numerical solves and of
+    the slowest, and the arm's typical poses. Returns the report with their paths."""
+    import dataclasses
+
+    from cosim.verify.ik import FIGURES
+
+    if report.solves is None:
+        raise InputError("the report carries no solves to draw (made by verify_ik?)")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (cf_pos, cf_ori), (ik_pos, ik_ori) = (
+        report.solves.closed_form_errors,
+        report.solves.numerical_errors,
+    )
+    results = report.solves.numerical
+    pos = {"numerical ik": ik_pos}
+    ori = {"numerical ik": ik_ori}
+    if cf_pos.size:
+        pos = {"closed form ik_all": cf_pos, **pos}
+        ori = {"closed form ik_all": cf_ori, **ori}
+    n = len(results)
+    histogram, convergence, poses = FIGURES
+    figs = {
+        histogram: error_histogram(
+            pos, ori, title=f"FK -> IK -> FK pose errors, {n} random configurations"
+        ),
+    }
+    # convergence: the first ten solves, and the slowest one
+    picks = list(range(min(10, n)))
+    slowest = int(np.argmax([r.iterations for r in results]))
+    if slowest not in picks:
+        picks.append(slowest)
+    labels = [f"sample {k} ({results[k].iterations} it, {results[k].restarts} restarts)"
+              for k in picks]  # fmt: skip
+    figs[convergence] = ik_convergence([results[k].history for k in picks], labels)
+    figs[poses] = arm_poses(arm) if arm.model.n == 6 else arm_poses(arm, {
+        "zero": np.zeros(arm.model.n)})  # fmt: skip
+    paths = []
+    for name, fig in figs.items():
+        path = out / name
+        fig.savefig(path, dpi=120)
+        paths.append(path)
+    return dataclasses.replace(report, figures=paths)
+
+
 __all__ = [
     "TYPICAL_POSES",
     "ZERO_FLOOR",
@@ -572,6 +625,7 @@ __all__ = [
     "error_histogram",
     "ik_convergence",
     "ik_damping",
+    "ik_report_figures",
     "ik_verification",
     "verification_errors",
     "workspace",

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 from cosim.errors import InputError, did_you_mean
 from cosim.figures import style
+from cosim.figures._paths import shipped_diagram
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -153,7 +154,7 @@ def _anti_windup(ctx: FigureContext) -> Figure:
     from cosim.core.master import simulate
     from cosim.figures.response import compare_responses
 
-    path = _shipped_diagram("servo_step.toml")
+    path = shipped_diagram("servo_step.toml")
     runs = {}
     for label, mode in (("no anti-windup", "none"), ("clamping", "clamping"),
                         ("back-calculation", "back-calculation")):  # fmt: skip
@@ -169,7 +170,7 @@ def _arm_run(name: str) -> Results:
     from cosim.config import load_diagram
     from cosim.core.master import simulate
 
-    return simulate(load_diagram(_shipped_diagram(f"{name}.toml")))
+    return simulate(load_diagram(shipped_diagram(f"{name}.toml")))
 
 
 def _tracking(ctx: FigureContext) -> Figure:
@@ -202,14 +203,6 @@ def _feedforward(ctx: FigureContext) -> Figure:
     return feedforward_comparison(_arm_run("arm_quintic"), _arm_run("arm_feedforward"))
 
 
-def _shipped_diagram(name: str) -> Path:
-    """A shipped diagram file (``models/diagrams`` beside the shipped arm files, in a
-    source tree or where the wheel installed them)."""
-    from cosim.robot.model import ARMS_DIR
-
-    return ARMS_DIR.parent / "diagrams" / name
-
-
 def _gain_sweep(ctx: FigureContext) -> Figure:
     from cosim.figures.sweep import gain_sweep
 
@@ -224,7 +217,7 @@ def _sweep_1d(ctx: FigureContext) -> Figure:
 
     n = 8 if ctx.quick else 25
     sweep = make_sweep([f"pid.kp*=logspace(0.25, 4, {n})"], [], None, None)
-    result = run_sweep(prepare(_shipped_diagram("servo_step.toml"), sweep))
+    result = run_sweep(prepare(shipped_diagram("servo_step.toml"), sweep))
     return sweep_figure(result, "overshoot")
 
 
@@ -236,7 +229,7 @@ def _monte_carlo(ctx: FigureContext) -> Figure:
 
     n = 20 if ctx.quick else 200
     sweep = make_sweep([], ["arm.payload_mass=uniform(2.4, 3.6)"], n, ctx.seed or 1)
-    result = run_sweep(prepare(_shipped_diagram("arm_quintic.toml"), sweep,
+    result = run_sweep(prepare(shipped_diagram("arm_quintic.toml"), sweep,
                                fixed={"simulation.t_end": 5.0}))  # fmt: skip
     return sweep_figure(result, "max_error")
 

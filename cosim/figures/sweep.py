@@ -233,11 +233,11 @@ def gain_sweep(*, points: tuple[int, int] = (16, 10)) -> Figure:
     ``pid.kp`` x ``pid.kd`` around the file's design (factors 1/4 .. 4; ``points``
     values each), one batched ensemble; the contour ``overshoot = 5 %`` (``gid =
     "constraint"``) bounds the designs a search under that constraint may pick."""
-    from cosim.figures.registry import _shipped_diagram
+    from cosim.figures._paths import shipped_diagram
     from cosim.sweep.driver import prepare, run_sweep
     from cosim.sweep.spec import make_sweep
 
-    path = _shipped_diagram("servo_step.toml")
+    path = shipped_diagram("servo_step.toml")
     nx, ny = points
     sweep = make_sweep([f"pid.kp*=logspace(0.25, 4, {nx})", f"pid.kd*=logspace(0.25, 4, {ny})"],
                        [], None, None)  # fmt: skip

@@ -48,7 +48,7 @@ CLOSED_FORM_TOL = (1e-10, 1e-10)
 NUMERICAL_TOL = (1e-10, 1e-9)
 NUMERICAL_RATE = 0.999
 
-#: The figures :func:`verify_ik` writes into ``out``.
+#: The figures of the report (:func:`cosim.figures.kinematics.ik_report_figures`).
 FIGURES = ("ik_error_histogram.png", "ik_convergence.png", "arm_poses.png")
 
 
@@ -70,6 +70,15 @@ class ErrorStats:
 
 
 @dataclass(frozen=True)
+class IKSolves:
+    """The per-sample results behind a report, which its figures draw."""
+
+    closed_form_errors: tuple[Array, Array]  # (position, orientation) of every solution
+    numerical_errors: tuple[Array, Array]  # (position, orientation) of every sample
+    numerical: list  # type: ignore[type-arg]  # the IK results, one per sample
+
+
+@dataclass(frozen=True)
 class IKVerifyReport:
     """Result of :func:`verify_ik`; ``table()`` prints it, ``passed`` applies the thresholds."""
 
@@ -88,6 +97,7 @@ class IKVerifyReport:
     manipulability_median: tuple[float, float]  # (all samples, restarted solves)
     figures: list[Path] = field(default_factory=list)
     seconds: float = 0.0
+    solves: IKSolves | None = field(default=None, repr=False, compare=False)
 
     @property
     def passed(self) -> bool:
@@ -148,13 +158,10 @@ def random_configurations(arm: Arm, samples: int, seed: int) -> Array:
     return joint_configurations(arm.model, np.random.default_rng(seed), samples)
 
 
-def verify_ik(
-    arm: Arm,
-    samples: int = 1000,
-    seed: int = 0,
-    out: str | Path | None = None,
-) -> IKVerifyReport:
-    """Run the FK -> IK -> FK check (module docstring); write figures to ``out`` if given.
+def verify_ik(arm: Arm, samples: int = 1000, seed: int = 0) -> IKVerifyReport:
+    """Run the FK -> IK -> FK check (module docstring); its figures are drawn by
+    :func:`cosim.figures.kinematics.ik_report_figures` (verification sits below the
+    figures, which draw its results).
 
     Parameters
     ----------
@@ -164,9 +171,6 @@ def verify_ik(
         Number of random configurations (>= 1).
     seed
         Seed of the draw.
-    out
-        Directory for the :data:`FIGURES` (``ik_error_histogram.png``,
-        ``ik_convergence.png`` and ``arm_poses.png``; created); None writes nothing.
 
     Returns
     -------
@@ -176,9 +180,6 @@ def verify_ik(
 
     if int(samples) < 1:
         raise InputError(f"samples: must be >= 1, got {samples}")
-    if out is not None:  # before the work: a directory that cannot be made costs nothing
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     m = arm.model
     Q = random_configurations(arm, int(samples), int(seed))
@@ -218,10 +219,6 @@ def verify_ik(
     outliers = [(int(k), float(ik_pos[k]), float(ik_ori[k]), float(w[k])) for k in worst]
     med = (float(np.median(w)), float(np.median(w[restarted])) if restarted.any() else np.nan)
 
-    figures: list[Path] = []
-    if out is not None:
-        figures = _figures(arm, out, cf_pos, cf_ori, ik_pos, ik_ori, results, ok, worst)
-
     return IKVerifyReport(
         arm=m.name,
         samples=int(samples),
@@ -236,49 +233,6 @@ def verify_ik(
         numerical_restarted=float(restarted.mean()),
         outliers=outliers,
         manipulability_median=med,
-        figures=figures,
         seconds=time.perf_counter() - t0,
+        solves=IKSolves((cf_pos, cf_ori), (ik_pos, ik_ori), results),
     )
-
-
-def _figures(
-    arm: Arm,
-    out: Path,
-    cf_pos: Array,
-    cf_ori: Array,
-    ik_pos: Array,
-    ik_ori: Array,
-    results: list,  # type: ignore[type-arg]
-    ok: NDArray[np.bool_],
-    worst: NDArray[np.int64],
-) -> list[Path]:
-    from cosim.figures.kinematics import arm_poses, error_histogram, ik_convergence
-
-    pos = {"numerical ik": ik_pos}
-    ori = {"numerical ik": ik_ori}
-    if cf_pos.size:
-        pos = {"closed form ik_all": cf_pos, **pos}
-        ori = {"closed form ik_all": cf_ori, **ori}
-    n = len(results)
-    histogram, convergence, poses = FIGURES
-    figs = {
-        histogram: error_histogram(
-            pos, ori, title=f"FK -> IK -> FK pose errors, {n} random configurations"
-        ),
-    }
-    # convergence: the first ten solves, and the slowest one
-    picks = list(range(min(10, n)))
-    slowest = int(np.argmax([r.iterations for r in results]))
-    if slowest not in picks:
-        picks.append(slowest)
-    labels = [f"sample {k} ({results[k].iterations} it, {results[k].restarts} restarts)"
-              for k in picks]  # fmt: skip
-    figs[convergence] = ik_convergence([results[k].history for k in picks], labels)
-    figs[poses] = arm_poses(arm) if arm.model.n == 6 else arm_poses(arm, {
-        "zero": np.zeros(arm.model.n)})  # fmt: skip
-    paths = []
-    for name, fig in figs.items():
-        path = out / name
-        fig.savefig(path, dpi=120)
-        paths.append(path)
-    return paths

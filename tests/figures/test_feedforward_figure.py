@@ -6,12 +6,12 @@ import numpy as np
 
 from cosim.config import load_diagram
 from cosim.core.master import simulate
-from cosim.figures.registry import _shipped_diagram
+from cosim.figures._paths import shipped_diagram
 from cosim.figures.tracking import feedforward_comparison
 
 
 def _run(name: str):  # type: ignore[no-untyped-def]
-    return simulate(load_diagram(_shipped_diagram(f"{name}.toml"), overrides={
+    return simulate(load_diagram(shipped_diagram(f"{name}.toml"), overrides={
         "simulation.t_end": 2.0}), engine="interpreted")  # fmt: skip
 
 

@@ -10,6 +10,7 @@ import pytest
 
 import cosim.verify.ik
 from cosim.cli import main
+from cosim.figures.kinematics import ik_report_figures
 from cosim.robot.arm import Arm
 from cosim.robot.model import ArmModel
 from cosim.verify.ik import FIGURES, random_configurations, verify_ik
@@ -24,7 +25,7 @@ def arm() -> Arm:
 
 
 def test_report_passes_and_writes_the_figures(arm: Arm, tmp_path: Path) -> None:
-    report = verify_ik(arm, samples=200, seed=3, out=tmp_path / "figs")
+    report = ik_report_figures(arm, verify_ik(arm, samples=200, seed=3), tmp_path / "figs")
     assert report.passed
     assert report.samples == 200
     assert report.closed_form is not None
