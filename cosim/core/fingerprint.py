@@ -23,14 +23,16 @@ cache is compiled again (loaded from the re-keyed cache when present).
 
 Limitations: mutually recursive jitted functions may see part of each other's callees;
 an ``@overload`` registered elsewhere for a plain function a kernel calls is not seen
-(the plain function's own source is).
+(the plain function's own source is); a kernel called from Python before any loop or
+wrapper reached it (a block's own ``outputs()``) runs what numba's own index held until
+then.
 """
 
 from __future__ import annotations
 
 import builtins
 import hashlib
-import inspect
+import linecache
 import sys
 import types
 from collections.abc import Iterable
@@ -155,10 +157,8 @@ def _describe(obj: Any) -> tuple[list[Piece], list[Any]]:
 
 
 def _describe_function(fn: types.FunctionType) -> tuple[list[Piece], list[Any]]:
-    try:
-        digest = _digest(inspect.getsource(fn).encode())
-    except (OSError, TypeError):  # no source file
-        digest = ""
+    source = _function_source(fn)
+    digest = "" if source is None else _digest(source)
     pieces = [Piece(fn.__module__, fn.__qualname__, digest)]
     callees: list[Any] = []
     names = _code_names(fn.__code__)
@@ -205,6 +205,25 @@ def _classify(
             value = type(value)
     if _followed(module):
         callees.append(value)
+
+
+def _function_source(fn: types.FunctionType) -> bytes | None:
+    """The source lines of ``fn``, from its first decorator to the end of its last
+    statement (the code's own positions: ``inspect.getsource`` tokenises the file anew
+    for every function, 10 ms each); None without a source file."""
+    code = fn.__code__
+    lines = linecache.getlines(code.co_filename)
+    if not lines:
+        return None
+    return "".join(lines[code.co_firstlineno - 1 : _last_line(code)]).encode()
+
+
+def _last_line(code: types.CodeType) -> int:
+    last = max((end for _, end, _, _ in code.co_positions() if end), default=0)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            last = max(last, _last_line(const))
+    return max(last, code.co_firstlineno)
 
 
 def _code_names(code: types.CodeType) -> set[str]:
