@@ -155,6 +155,32 @@ def test_editing_a_users_helper_module_takes_effect_in_both_engines(tmp_path: Pa
     assert any(p.name.startswith("ramp.ramp_out") for p in (code / "__pycache__").iterdir())
 
 
+def test_a_dispatcher_loaded_stale_from_numbas_cache_is_compiled_again(tmp_path: Path) -> None:
+    """numba keys a function's disk cache by its own file: after an edit of the helper it
+    calls, ``f`` loads its old machine code (numba 0.68; the reason for keying). Keyed
+    by its callees, a dispatcher that was already loaded so is compiled again."""
+    jit = "from numba import njit\n\n{}\n\n\n@njit(cache=True)\ndef {}():\n    return {}\n"
+    (tmp_path / "h.py").write_text(jit.format("", "gain", "2.0"))
+    (tmp_path / "k.py").write_text(jit.format("import h", "f", "h.gain() + 1.0"))
+    script = (
+        "import k\nfrom cosim.core.fingerprint import key_disk_caches\n"
+        "before = k.f()\nkey_disk_caches([k.f])\nprint(before, k.f())\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def run() -> list[str]:
+        out = subprocess.run(
+            [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=False
+        )
+        assert out.returncode == 0, out.stderr[-2000:]
+        return out.stdout.split()
+
+    assert run() == ["3.0", "3.0"]
+    (tmp_path / "h.py").write_text((tmp_path / "h.py").read_text().replace("2.0", "5.0"))
+    assert run() == ["3.0", "6.0"]  # stale from numba's own index, then compiled again
+
+
 def test_a_loop_calling_kernels_of_a_module_without_a_file_is_not_cached(tmp_path) -> None:
     """Kernels defined in ``python -c`` (a REPL, a notebook: a __main__ without a file)
     cannot be fingerprinted: two such sessions with different kernels under the same
