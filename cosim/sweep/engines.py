@@ -76,22 +76,6 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-def _numba_threads() -> bool:
-    """Whether numba's parallel threads run in this process (native threads: the
-    threading module does not list them)."""
-    import sys
-
-    if "numba" not in sys.modules:
-        return False
-    import numba
-
-    try:
-        numba.threading_layer()
-    except ValueError:  # "Threading layer is not initialized."
-        return False
-    return True
-
-
 def check_address(address: str) -> str:
     """``tcp://HOST:PORT`` (``HOST:PORT`` is taken as tcp)."""
     if not _ADDRESS.match(address.strip()):

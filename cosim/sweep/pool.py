@@ -49,6 +49,22 @@ PULSE = 0.1
 GRACE = 2.0
 
 
+def _numba_threads() -> bool:
+    """Whether numba's parallel threads run in this process (native threads: the
+    threading module does not list them)."""
+    import sys
+
+    if "numba" not in sys.modules:
+        return False
+    import numba
+
+    try:
+        numba.threading_layer()
+    except ValueError:  # "Threading layer is not initialized."
+        return False
+    return True
+
+
 def _die_with_parent() -> None:
     """Ask the kernel to SIGKILL this process when its parent ends (Linux only)."""
     try:
@@ -163,8 +179,6 @@ class LocalPool:
     def __init__(
         self, workers: int, start_method: str | None = None, unit_timeout: float | None = None
     ):
-        from cosim.sweep.engines import _numba_threads
-
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         if unit_timeout is not None and not unit_timeout > 0:

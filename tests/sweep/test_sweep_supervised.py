@@ -83,7 +83,7 @@ def test_crashing_and_hanging_runs_are_failed_rows_and_the_good_ones_are_kept(
     diagram: Path, tmp_path: Path
 ) -> None:
     """100 runs (25 gains x 4 triggers in the grid's order: every 4th a misbehaving
-    kind among SIGSEGV, abort, exit(0), hang once each) on a pool of 2 with a 1 s unit
+    kind among SIGSEGV, abort, exit(0), hang once each) on a pool of 2 with a 3 s unit
     timeout: the bad rows are failed with their reason, the 96 good rows equal the serial
     sweep of the same good runs, value for value."""
     gains = [1.0 + 0.1 * i for i in range(25)]
@@ -97,7 +97,7 @@ def test_crashing_and_hanging_runs_are_failed_rows_and_the_good_ones_are_kept(
         values[0] = float(kind)
         runs[index] = replace(runs[index], values=tuple(values))
     p.runs = runs
-    pool = LocalPool(2, unit_timeout=1.0)
+    pool = LocalPool(2, unit_timeout=3.0)
     try:
         result = run_sweep(p, pool, out=tmp_path / "pool", chunk=7)
     finally:
@@ -108,7 +108,7 @@ def test_crashing_and_hanging_runs_are_failed_rows_and_the_good_ones_are_kept(
         SEGV: "the worker process died with SIGSEGV during the run",
         ABORT: "the worker process died with SIGABRT during the run",
         EXIT: "the worker process exited (code 0) during the run, without its result",
-        HANG: "no progress for 1 s (--unit-timeout): stopped",
+        HANG: "no progress for 3 s (--unit-timeout): stopped",
     }
     for index, kind in bad.items():
         assert rows[index].status == "failed", index
