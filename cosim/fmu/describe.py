@@ -16,6 +16,10 @@ line naming the file (:class:`cosim.errors.ConfigError`)::
     x.fmu: no modelDescription.xml in the archive
     x.fmu: no binary for this platform (linux64); the FMU has: c-code, win64
     x.fmu: a Model Exchange FMU (no Co-Simulation interface): cosim co-simulates Co-Simulation FMUs
+    x.fmu: an FMI 3.0 Scheduled Execution FMU: Scheduled Execution is not supported ...
+
+``require_run=True`` checks what the FMU block needs instead: a Co-Simulation or a Model
+Exchange interface (the block integrates a Model Exchange FMU itself) and its binary.
 
 :meth:`FmuDescription.report` is the text of ``cosim fmu info``.
 """
@@ -64,6 +68,11 @@ class Capabilities:
     max_output_derivative_order: int = 0
     can_handle_variable_communication_step_size: bool = False
     provides_intermediate_update: bool = False  # FMI 3.0 only
+    scheduled_execution: bool = False  # FMI 3.0 only: clocked partitions, not run here
+    me_model_identifier: str = ""  # of the Model Exchange interface ("" without one)
+    number_of_continuous_states: int = 0  # Model Exchange
+    number_of_event_indicators: int = 0  # Model Exchange
+    needs_completed_integrator_step: bool = False  # Model Exchange
 
 
 @dataclass(frozen=True)
@@ -122,6 +131,7 @@ class FmuDescription:
             for k, on in (
                 ("Co-Simulation", cap.co_simulation),
                 ("Model Exchange", cap.model_exchange),
+                ("Scheduled Execution", cap.scheduled_execution),
             )
             if on
         ]
@@ -158,6 +168,18 @@ class FmuDescription:
                 ", ".join(f"{k} {_fmt(v)} s" for k, v in self.default_experiment.items()),
             ),
         ]
+        if cap.model_exchange:
+            facts.append(
+                (
+                    "model exch.",
+                    f"{cap.number_of_continuous_states} continuous states, "
+                    f"{cap.number_of_event_indicators} event indicators"
+                    + (", needsCompletedIntegratorStep" if cap.needs_completed_integrator_step
+                       else ""),
+                )
+            )
+        if cap.scheduled_execution and not (cap.co_simulation or cap.model_exchange):
+            facts.append(("note", _SE_REFUSED))
         lines += [f"  {label:<12}  {text}" for label, text in facts if text]
         rows = [
             (
@@ -191,7 +213,15 @@ class FmuDescription:
         return "\n".join(lines)
 
 
-def describe(path: str | os.PathLike[str], *, require_cs: bool = False) -> FmuDescription:
+#: why a Scheduled Execution-only FMU cannot be run
+_SE_REFUSED = (
+    "Scheduled Execution is not supported (cosim runs Co-Simulation and Model Exchange FMUs)"
+)
+
+
+def describe(
+    path: str | os.PathLike[str], *, require_cs: bool = False, require_run: bool = False
+) -> FmuDescription:
     """Read the model description of the FMU at ``path``.
 
     Parameters
@@ -201,13 +231,18 @@ def describe(path: str | os.PathLike[str], *, require_cs: bool = False) -> FmuDe
     require_cs
         Also check that the FMU can be co-simulated here: a Co-Simulation interface and a
         binary for this platform.
+    require_run
+        Also check that the FMU block can run it: a Co-Simulation or a Model Exchange
+        interface (not Scheduled Execution alone) and a binary for this platform.
 
     Raises
     ------
     ConfigError
         One line naming the file: missing, not a zip archive, corrupt, without
         ``modelDescription.xml``, an unreadable model description, and with
-        ``require_cs`` a Model Exchange-only FMU or no binary for this platform.
+        ``require_cs`` a Model Exchange-only FMU or no binary for this platform, with
+        ``require_run`` an FMU without Co-Simulation and Model Exchange interfaces; a
+        Scheduled Execution-only FMU is refused as such.
     """
     import fmpy
     from fmpy.model_description import read_model_description
@@ -219,6 +254,11 @@ def describe(path: str | os.PathLike[str], *, require_cs: bool = False) -> FmuDe
     except Exception as exc:  # lxml syntax errors, fmpy's own checks: all one line
         raise ConfigError(f"modelDescription.xml: {_one_line(exc)}", file=p) from None
     cs, me = md.coSimulation, md.modelExchange
+    se = getattr(md, "scheduledExecution", None)
+    if (require_cs or require_run) and cs is None and me is None:
+        if se is not None:
+            raise ConfigError(f"an FMI 3.0 Scheduled Execution FMU: {_SE_REFUSED}", file=p)
+        raise ConfigError("no Co-Simulation or Model Exchange interface", file=p)
     if require_cs and cs is None:
         raise ConfigError(
             "a Model Exchange FMU (no Co-Simulation interface): "
@@ -226,9 +266,9 @@ def describe(path: str | os.PathLike[str], *, require_cs: bool = False) -> FmuDe
             file=p,
         )
     platforms = tuple(fmpy.supported_platforms(str(p)))
-    interface = cs if cs is not None else me
+    interface = cs if cs is not None else me if me is not None else se
     identifier = interface.modelIdentifier if interface is not None else ""
-    if require_cs:
+    if require_cs or require_run:
         _check_binary(p, names, md.fmiVersion, identifier, platforms)
     variables = tuple(_variable(v) for v in md.modelVariables)
     dependencies: dict[str, tuple[str, ...] | None] = {}
@@ -253,6 +293,13 @@ def describe(path: str | os.PathLike[str], *, require_cs: bool = False) -> FmuDe
             getattr(cs, "canHandleVariableCommunicationStepSize", False)
         ),
         provides_intermediate_update=bool(getattr(cs, "providesIntermediateUpdate", False)),
+        scheduled_execution=se is not None,
+        me_model_identifier=me.modelIdentifier if me is not None else "",
+        number_of_continuous_states=int(getattr(md, "numberOfContinuousStates", 0) or 0),
+        number_of_event_indicators=int(getattr(md, "numberOfEventIndicators", 0) or 0),
+        needs_completed_integrator_step=bool(
+            getattr(me, "needsCompletedIntegratorStep", False)
+        ),
     )
     return FmuDescription(
         path=p,

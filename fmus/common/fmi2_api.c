@@ -303,13 +303,17 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     ME_ONLY("fmi2NewDiscreteStates")
-    info->newDiscreteStatesNeeded = fmi2False; /* no events: the models are smooth */
-    info->terminateSimulation = fmi2False;
+    FmuEventInfo event = {false, false, false, false, 0.0};
+    FmuStatus s = MODEL.update_discrete ? MODEL.update_discrete(FMU(c), FMU(c)->model, &event)
+                                        : FMU_OK;
+    if (event.terminate) fmu_request_termination(FMU(c));
+    info->newDiscreteStatesNeeded = event.more;
+    info->terminateSimulation = event.terminate;
     info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = fmi2False;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0.0;
-    return fmi2OK;
+    info->valuesOfContinuousStatesChanged = event.values_changed;
+    info->nextEventTimeDefined = event.next_time_defined;
+    info->nextEventTime = event.next_time;
+    return STATUS(s);
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
@@ -338,7 +342,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
     ME_ONLY("fmi2SetContinuousStates")
     if (nx != MODEL.nx) return STATUS(fmu_log(FMU(c), FMU_ERROR, "%s: %zu states, got %zu",
                                               MODEL.identifier, MODEL.nx, nx));
-    MODEL.set_states(FMU(c)->model, x);
+    if (nx > 0) MODEL.set_states(FMU(c)->model, x);
     return fmi2OK;
 }
 
@@ -346,21 +350,23 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
     ME_ONLY("fmi2GetDerivatives")
     if (nx != MODEL.nx) return STATUS(fmu_log(FMU(c), FMU_ERROR, "%s: %zu states, got %zu",
                                               MODEL.identifier, MODEL.nx, nx));
-    MODEL.get_derivatives(FMU(c)->model, derivatives);
+    if (nx > 0) MODEL.get_derivatives(FMU(c)->model, derivatives);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    (void)eventIndicators;
     ME_ONLY("fmi2GetEventIndicators")
-    return ni == 0 ? fmi2OK : fmi2Error;
+    if (ni != MODEL.nz) return STATUS(fmu_log(FMU(c), FMU_ERROR, "%s: %zu event indicators, got %zu",
+                                              MODEL.identifier, MODEL.nz, ni));
+    if (ni > 0) MODEL.get_event_indicators(FMU(c)->model, eventIndicators);
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     ME_ONLY("fmi2GetContinuousStates")
     if (nx != MODEL.nx) return STATUS(fmu_log(FMU(c), FMU_ERROR, "%s: %zu states, got %zu",
                                               MODEL.identifier, MODEL.nx, nx));
-    MODEL.get_states(FMU(c)->model, x);
+    if (nx > 0) MODEL.get_states(FMU(c)->model, x);
     return fmi2OK;
 }
 

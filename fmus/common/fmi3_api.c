@@ -1,9 +1,10 @@
 /* The FMI 3.0 Co-Simulation API over a model of fmu.h: the same model source as the
  * FMI 2.0 build, so both compute bit-identical values.
  *
- * Basic Co-Simulation only: no event mode, no early return, no intermediate update,
- * no clocks, no Model Exchange or Scheduled Execution (those functions are exported,
- * as fmpy resolves all of them, and return fmi3Error with a log message). FMI 3.0 has
+ * Basic Co-Simulation (no event mode, no early return, no intermediate update, no clocks)
+ * and Model Exchange (event mode, time and state events through the model's
+ * update_discrete and event indicators); no Scheduled Execution (its functions are
+ * exported, as fmpy resolves all of them, and return fmi3Error with a log message). FMI 3.0 has
  * no input derivatives (fmi2SetRealInputDerivatives was removed, with canInterpolateInputs),
  * so this build holds its inputs over a communication step.
  */
@@ -52,10 +53,22 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    UNUSED(instanceName), UNUSED(instantiationToken), UNUSED(resourcePath), UNUSED(visible);
-    UNUSED(loggingOn);
-    refuse(logMessage, instanceEnvironment, "has no FMI 3.0 Model Exchange interface");
-    return NULL;
+    UNUSED(resourcePath), UNUSED(visible);
+    char text[256];
+    if (!MODEL.model_exchange) {
+        refuse(logMessage, instanceEnvironment, "has no FMI 3.0 Model Exchange interface");
+        return NULL;
+    }
+    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0) {
+        snprintf(text, sizeof text, "expects the instantiation token %s, got %s", MODEL_GUID,
+                 instantiationToken ? instantiationToken : "NULL");
+        refuse(logMessage, instanceEnvironment, text);
+        return NULL;
+    }
+    FmuInstance *fmu = fmu_new(instanceName ? instanceName : MODEL.identifier, emit3,
+                               (void *)logMessage, instanceEnvironment, loggingOn);
+    if (!fmu) refuse(logMessage, instanceEnvironment, "is out of memory");
+    return fmu;
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(
@@ -120,8 +133,21 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     return STATUS(s == FMU_OK ? fmu_initialize(FMU(instance)) : s); /* to Step Mode */
 }
 
+/* A Model Exchange function: an Error for a model without that interface. */
+#define ME_ONLY(instance, function)                                      \
+    if (!(instance)) return fmi3Error;                                   \
+    if (!MODEL.model_exchange) return UNSUPPORTED(instance, function);
+
+static bool state_count(FmuInstance *fmu, const char *function, size_t n, size_t expected) {
+    if (n == expected) return true;
+    fmu_log(fmu, FMU_ERROR, "%s: %s: %zu values, the model has %zu", MODEL.identifier, function,
+            n, expected);
+    return false;
+}
+
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    return UNSUPPORTED(instance, "fmi3EnterEventMode");
+    ME_ONLY(instance, "fmi3EnterEventMode")
+    return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
@@ -381,69 +407,99 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    UNUSED(discreteStatesNeedUpdate), UNUSED(terminateSimulation);
-    UNUSED(nominalsOfContinuousStatesChanged), UNUSED(valuesOfContinuousStatesChanged);
-    UNUSED(nextEventTimeDefined), UNUSED(nextEventTime);
-    return UNSUPPORTED(instance, "fmi3UpdateDiscreteStates");
+    ME_ONLY(instance, "fmi3UpdateDiscreteStates")
+    FmuEventInfo event = {false, false, false, false, 0.0};
+    FmuStatus s = MODEL.update_discrete
+                      ? MODEL.update_discrete(FMU(instance), FMU(instance)->model, &event)
+                      : FMU_OK;
+    if (event.terminate) fmu_request_termination(FMU(instance));
+    *discreteStatesNeedUpdate = event.more;
+    *terminateSimulation = event.terminate;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = event.values_changed;
+    *nextEventTimeDefined = event.next_time_defined;
+    *nextEventTime = event.next_time;
+    return STATUS(s);
 }
 
-/* ---- Model Exchange: not provided by the FMI 3.0 builds ---- */
+/* ---- Model Exchange ---- */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    return UNSUPPORTED(instance, "fmi3EnterContinuousTimeMode");
+    ME_ONLY(instance, "fmi3EnterContinuousTimeMode")
+    return fmi3OK;
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation) {
-    UNUSED(noSetFMUStatePriorToCurrentPoint), UNUSED(enterEventMode), UNUSED(terminateSimulation);
-    return UNSUPPORTED(instance, "fmi3CompletedIntegratorStep");
+    UNUSED(noSetFMUStatePriorToCurrentPoint);
+    ME_ONLY(instance, "fmi3CompletedIntegratorStep")
+    *enterEventMode = fmi3False;
+    *terminateSimulation = FMU(instance)->terminate_requested;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    UNUSED(time);
-    return UNSUPPORTED(instance, "fmi3SetTime");
+    ME_ONLY(instance, "fmi3SetTime")
+    FMU(instance)->time = time;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    UNUSED(continuousStates), UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3SetContinuousStates");
+    ME_ONLY(instance, "fmi3SetContinuousStates")
+    if (!state_count(FMU(instance), "fmi3SetContinuousStates", nContinuousStates, MODEL.nx))
+        return fmi3Error;
+    if (MODEL.nx > 0) MODEL.set_states(FMU(instance)->model, continuousStates);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    UNUSED(derivatives), UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3GetContinuousStateDerivatives");
+    ME_ONLY(instance, "fmi3GetContinuousStateDerivatives")
+    if (!state_count(FMU(instance), "fmi3GetContinuousStateDerivatives", nContinuousStates,
+                     MODEL.nx))
+        return fmi3Error;
+    if (MODEL.nx > 0) MODEL.get_derivatives(FMU(instance)->model, derivatives);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators) {
-    UNUSED(eventIndicators), UNUSED(nEventIndicators);
-    return UNSUPPORTED(instance, "fmi3GetEventIndicators");
+    ME_ONLY(instance, "fmi3GetEventIndicators")
+    if (!state_count(FMU(instance), "fmi3GetEventIndicators", nEventIndicators, MODEL.nz))
+        return fmi3Error;
+    if (MODEL.nz > 0) MODEL.get_event_indicators(FMU(instance)->model, eventIndicators);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    UNUSED(continuousStates), UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3GetContinuousStates");
+    ME_ONLY(instance, "fmi3GetContinuousStates")
+    if (!state_count(FMU(instance), "fmi3GetContinuousStates", nContinuousStates, MODEL.nx))
+        return fmi3Error;
+    if (MODEL.nx > 0) MODEL.get_states(FMU(instance)->model, continuousStates);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    UNUSED(nominals), UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3GetNominalsOfContinuousStates");
+    ME_ONLY(instance, "fmi3GetNominalsOfContinuousStates")
+    for (size_t i = 0; i < nContinuousStates; i++) nominals[i] = 1.0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    UNUSED(nEventIndicators);
-    return UNSUPPORTED(instance, "fmi3GetNumberOfEventIndicators");
+    ME_ONLY(instance, "fmi3GetNumberOfEventIndicators")
+    *nEventIndicators = MODEL.nz;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3GetNumberOfContinuousStates");
+    ME_ONLY(instance, "fmi3GetNumberOfContinuousStates")
+    *nContinuousStates = MODEL.nx;
+    return fmi3OK;
 }
 
 /* ---- Co-Simulation ---- */

@@ -36,6 +36,16 @@ typedef enum {
 
 typedef struct FmuInstance FmuInstance;
 
+/* What an event update tells the importer (FMI 2.0 fmi2EventInfo, FMI 3.0's arguments of
+ * fmi3UpdateDiscreteStates). The API layer clears it before calling the model. */
+typedef struct {
+    bool more;              /* newDiscreteStatesNeeded: call the update again */
+    bool terminate;         /* terminateSimulation */
+    bool values_changed;    /* valuesOfContinuousStatesChanged: the importer reads x anew */
+    bool next_time_defined; /* a time event is due at next_time */
+    double next_time;
+} FmuEventInfo;
+
 typedef struct {
     const char *identifier; /* the model identifier (library name, messages) */
     size_t size;            /* sizeof the model's data */
@@ -63,6 +73,12 @@ typedef struct {
     void (*get_states)(const void *m, double x[]);
     void (*set_states)(void *m, const double x[]);
     void (*get_derivatives)(const void *m, double dx[]);
+    /* Model Exchange events; NULL: none. nz event indicators, z[i] changing sign is a
+     * state event; update_discrete runs in event mode at fmu_time(fmu) (initial event,
+     * time, state and step events) and fills `info` */
+    size_t nz;
+    void (*get_event_indicators)(const void *m, double z[]);
+    FmuStatus (*update_discrete)(FmuInstance *fmu, void *m, FmuEventInfo *info);
 } FmuModel;
 
 /* Defined by the model's C file. */
