@@ -24,6 +24,8 @@ stops the run, see :mod:`cosim.core.loopgen`)::
     status = [kind, function role, fmi status, instance, warnings]
     kind: 0 ok, FAIL_CALL a call returned Discard/Error/Fatal, FAIL_FREED the instance
           was freed (the diagram was closed), FAIL_TERMINATE the FMU asked to terminate
+          (the run then ends normally, see FMU.stop_request), FAIL_EVENTS a Model
+          Exchange event iteration did not converge
 
 Variables are grouped in **segments**: one per output group (the outputs it gets and the
 inputs they depend on, set first), and one more input segment with every input (set
@@ -76,15 +78,36 @@ from numpy.typing import NDArray
     H_SLOT,  # offset of each input variable's slot in the cache (input j: its FMU input)
     H_CACHE,  # address of the cache: the bits each input slot was last set to (int64)
     H_VALID,  # address of the cache's validity flags (int64; 0 after reset or restore)
-) = range(19)
-HEADER = 20
+    H_ME_NX,  # Model Exchange (cosim.blocks._fmu_me): continuous states per instance
+    H_ME_NZ,  # event indicators per instance
+    H_ME_SUBSTEPS,  # integrator steps per block step
+    H_ME_SOLVER,  # 0 RK4, 1 forward Euler
+    H_ME_BUF,  # address of the integrator's float64 scratch (H_ME_STRIDE per instance)
+    H_ME_STRIDE,  # float64 values per instance in that scratch
+    H_ME_CIS,  # 1: call completedIntegratorStep after each integrator step
+) = range(26)
+HEADER = 32
 #: a segment row: Real, Integer and Boolean counts, first variable index
 SEG = 4
 #: function roles (indices into the function addresses)
 F_GET_REAL, F_SET_REAL, F_GET_INT, F_SET_INT, F_GET_BOOL, F_SET_BOOL, F_SET_RDER, F_DO_STEP = range(
     8
 )
-ROLES = 8
+#: Model Exchange roles (cosim.blocks._fmu_me)
+(
+    F_SET_TIME,
+    F_SET_X,
+    F_GET_DX,
+    F_GET_Z,
+    F_GET_X,
+    F_COMPLETED,
+    F_ENTER_EVENT,
+    F_UPDATE,
+    F_ENTER_CT,
+) = range(8, 17)
+#: FMI 2.0 fmi2GetBooleanStatus (fmi2Terminated after a Discard)
+F_BOOL_STATUS = 17
+ROLES = 18
 #: the C functions of each role, FMI 2.0 and FMI 3.0 (None: the version has none)
 FUNCTION_NAMES = {
     2: (
@@ -96,6 +119,16 @@ FUNCTION_NAMES = {
         "fmi2SetBoolean",
         "fmi2SetRealInputDerivatives",
         "fmi2DoStep",
+        "fmi2SetTime",
+        "fmi2SetContinuousStates",
+        "fmi2GetDerivatives",
+        "fmi2GetEventIndicators",
+        "fmi2GetContinuousStates",
+        "fmi2CompletedIntegratorStep",
+        "fmi2EnterEventMode",
+        "fmi2NewDiscreteStates",
+        "fmi2EnterContinuousTimeMode",
+        "fmi2GetBooleanStatus",
     ),
     3: (
         "fmi3GetFloat64",
@@ -106,6 +139,16 @@ FUNCTION_NAMES = {
         "fmi3SetBoolean",
         None,
         "fmi3DoStep",
+        "fmi3SetTime",
+        "fmi3SetContinuousStates",
+        "fmi3GetContinuousStateDerivatives",
+        "fmi3GetEventIndicators",
+        "fmi3GetContinuousStates",
+        "fmi3CompletedIntegratorStep",
+        "fmi3EnterEventMode",
+        "fmi3UpdateDiscreteStates",
+        "fmi3EnterContinuousTimeMode",
+        None,
     ),
 }
 #: the set role of each variable kind (REAL, INTEGER, BOOLEAN)
@@ -117,7 +160,7 @@ B_FLAGS, B_VALUES = 0, 3
 #: status fields and failure kinds
 S_KIND, S_ROLE, S_FMI, S_INSTANCE, S_WARNINGS = range(5)
 STATUS_SIZE = 5
-FAIL_CALL, FAIL_FREED, FAIL_TERMINATE = 1, 2, 3
+FAIL_CALL, FAIL_FREED, FAIL_TERMINATE, FAIL_EVENTS = 1, 2, 3, 4
 #: variable kinds
 REAL, INTEGER, BOOLEAN = 0, 1, 2
 
@@ -184,6 +227,19 @@ def call_vsvv(typingctx, fn, inst, vr, n, order, values):  # type: ignore[no-unt
         return builder.call(
             callee, [_p(builder, c), _p(builder, v), k, _p(builder, o), _p(builder, x)]
         )
+
+    return sig, codegen
+
+
+@intrinsic
+def call_vip(typingctx, fn, inst, kind, value):  # type: ignore[no-untyped-def]
+    """``int fn(void *, int, void *)``: fmi2GetBooleanStatus."""
+    sig = types.int32(types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        f, c, k, p = args
+        callee = _fn(builder, f, _I32, [_I8P, _I32, _I8P])
+        return builder.call(callee, [_p(builder, c), builder.trunc(k, _I32), _p(builder, p)])
 
     return sig, codegen
 
@@ -471,6 +527,23 @@ def fmu_advance(t, h, P, x, u, du):  # type: ignore[no-untyped-def]
     _advance(t, h, address_of(P.meta), address_of(P.status))
 
 
+#: fmi2StatusKind fmi2Terminated
+_FMI2_TERMINATED = 3
+
+
+@njit(cache=True)
+def _terminated2(m, inst):  # type: ignore[no-untyped-def]
+    """Whether an FMI 2.0 FMU whose doStep returned Discard asks to terminate
+    (fmi2GetBooleanStatus(fmi2Terminated); False when it cannot say)."""
+    fn = _m(m, _m(m, H_FN) + F_BOOL_STATUS)
+    if fn == 0:
+        return False
+    flag = _m(m, H_IBUF)
+    store_i32(flag, np.int32(0))
+    s = call_vip(fn, inst, _FMI2_TERMINATED, flag)
+    return s <= 1 and load_i32(flag) != 0
+
+
 @njit(cache=True)
 def _advance(t, h, m, st):  # type: ignore[no-untyped-def]
     every = _m(m, H_NGROUPS)  # the input segment of all inputs
@@ -489,13 +562,17 @@ def _advance(t, h, m, st):  # type: ignore[no-untyped-def]
         if fmi3:
             flags = _m(m, H_BBUF) + B_FLAGS
             last = _m(m, H_RBUF) + 8 * R_LAST
+            store_u8(flags + 1, np.uint8(0))
             s = call_step3(fn, inst, t, h, noset, flags, flags + 1, flags + 2, last)
-            if not _ok(m, st, s, F_DO_STEP, i, t):
-                return
-            if load_u8(flags + 1) != 0:  # terminateSimulation
+            if s <= 2 and load_u8(flags + 1) != 0:  # terminateSimulation
                 _fail(m, st, FAIL_TERMINATE, F_DO_STEP, s, i, t)
+                return
+            if not _ok(m, st, s, F_DO_STEP, i, t):
                 return
         else:
             s = call_step2(fn, inst, t, h, noset)
+            if s == 2 and _terminated2(m, inst):  # Discard: the FMU may ask to stop
+                _fail(m, st, FAIL_TERMINATE, F_DO_STEP, s, i, t)
+                return
             if not _ok(m, st, s, F_DO_STEP, i, t):
                 return

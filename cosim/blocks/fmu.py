@@ -122,15 +122,16 @@ def port_name(variable: str, empty: str = "v", prefix: str = "v") -> str:
 def _describe(path: str, mtime_ns: int, size: int) -> Any:
     from cosim.fmu.describe import describe
 
-    return describe(path, require_cs=True)
+    return describe(path, require_run=True)
 
 
 def describe_cached(path: Path) -> Any:
-    """:func:`cosim.fmu.describe` (``require_cs``), read once per file version."""
+    """:func:`cosim.fmu.describe` (``require_run``: Co-Simulation or Model Exchange),
+    read once per file version."""
     if not path.is_file():  # describe says what is wrong with it
         from cosim.fmu.describe import describe
 
-        return describe(path, require_cs=True)
+        return describe(path, require_run=True)
     st = path.stat()
     return _describe(str(path.resolve()), st.st_mtime_ns, st.st_size)
 
@@ -139,13 +140,13 @@ def describe_cached(path: Path) -> Any:
 _LOADED: dict[str, Any] = {}
 
 
-def _load(path: Path, desc: Any) -> Any:
+def _load(path: Path, desc: Any, model_exchange: bool = False) -> Any:
     """The FMU's binary, unpacked and loaded once per process and file content (the
     library stays loaded: compiled loops may hold its function addresses)."""
     from cosim.fmu.capi import Fmi2Library, Fmi3Library
     from cosim.fmu.describe import binary_member
 
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    digest = hashlib.sha256(path.read_bytes()).hexdigest() + (":me" if model_exchange else "")
     loaded = _LOADED.get(digest)
     if loaded is not None:
         return loaded
@@ -153,7 +154,8 @@ def _load(path: Path, desc: Any) -> Any:
     atexit.register(shutil.rmtree, folder, True)
     with zipfile.ZipFile(path) as zf:
         zf.extractall(folder)
-    ident = desc.capabilities.model_identifier
+    cap = desc.capabilities
+    ident = cap.me_model_identifier if model_exchange else cap.model_identifier
     out = Path(folder)
     binary = out / binary_member(desc.fmi_major, ident)
     if desc.fmi_major == 2:
@@ -260,6 +262,10 @@ class FMU(KernelBlock):
         logging: bool = False,
         extrapolation: str | None = None,
         rate: int = 1,
+        interface: str | None = None,
+        solver: str | None = None,
+        substeps: int | None = None,
+        event_tolerance: float | None = None,
     ):
         super().__init__(name, rate=rate)
         for key, value in (
@@ -273,6 +279,10 @@ class FMU(KernelBlock):
             ("parameters", parameters),
             ("logging", logging),
             ("extrapolation", extrapolation),
+            ("interface", interface),
+            ("solver", solver),
+            ("substeps", substeps),
+            ("event_tolerance", event_tolerance),
         ):
             self.declare_parameter(key, value)
         self.file = self._file(path, fmu, fmi_version)
@@ -296,7 +306,11 @@ class FMU(KernelBlock):
         self.instances = instances
         self.logging = logging
         cap = self.desc.capabilities
-        self.can_interpolate = self.fmi == 2 and cap.can_interpolate_inputs
+        self.model_exchange = self._interface(interface)
+        self._integrator(solver, substeps, event_tolerance)
+        self.can_interpolate = (
+            self.fmi == 2 and cap.can_interpolate_inputs and not self.model_exchange
+        )
         self.can_get_state = cap.can_get_and_set_fmu_state
         self.can_serialize = cap.can_get_and_set_fmu_state and cap.can_serialize_fmu_state
         if extrapolation is not None and extrapolation not in EXTRAPOLATIONS:
@@ -324,6 +338,68 @@ class FMU(KernelBlock):
 
     def _key(self, param: str) -> str:
         return f"{self.name}.{param}"
+
+    def _interface(self, interface: str | None) -> bool:
+        """Whether the block runs the FMU's Model Exchange interface: ``interface = "me"``,
+        or by default when the FMU has no Co-Simulation interface."""
+        cap = self.desc.capabilities
+        if interface is None:
+            return not cap.co_simulation
+        if interface not in ("cs", "me"):
+            raise ConfigError(
+                f"must be 'cs' (Co-Simulation) or 'me' (Model Exchange), got {interface!r}",
+                key=self._key("interface"),
+            )
+        has = cap.co_simulation if interface == "cs" else cap.model_exchange
+        if not has:
+            kind = "Co-Simulation" if interface == "cs" else "Model Exchange"
+            raise ConfigError(
+                f"{self.file.name} has no {kind} interface", key=self._key("interface")
+            )
+        return interface == "me"
+
+    def _integrator(
+        self, solver: str | None, substeps: int | None, event_tolerance: float | None
+    ) -> None:
+        """The Model Exchange integrator's settings (:mod:`cosim.blocks._fmu_me`)."""
+        from cosim.blocks import _fmu_me as me
+
+        for key, value in (
+            ("solver", solver),
+            ("substeps", substeps),
+            ("event_tolerance", event_tolerance),
+        ):
+            if value is not None and not self.model_exchange:
+                raise ConfigError(
+                    "applies to Model Exchange (interface = 'me'); this block runs the FMU's "
+                    "Co-Simulation interface",
+                    key=self._key(key),
+                )
+        solver = "rk4" if solver is None else solver
+        if solver not in me.SOLVERS:
+            raise ConfigError(
+                f"must be one of {', '.join(repr(k) for k in me.SOLVERS)}, got {solver!r}",
+                key=self._key("solver"),
+            )
+        substeps = 10 if substeps is None else substeps
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ConfigError(
+                f"must be an integer >= 1, got {substeps!r}", key=self._key("substeps")
+            )
+        tol = 1e-12 if event_tolerance is None else event_tolerance
+        if (
+            isinstance(tol, bool)
+            or not isinstance(tol, (int, float))
+            or not math.isfinite(tol)
+            or tol <= 0
+        ):
+            raise ConfigError(
+                f"must be a number > 0 [s], got {event_tolerance!r}",
+                key=self._key("event_tolerance"),
+            )
+        self.solver, self.substeps, self.event_tolerance = solver, substeps, float(tol)
+        if self.model_exchange:  # the instance's kernel: integrate over each step
+            self.advance_kernel = me.fmu_me_advance  # type: ignore[misc]
 
     def _file(self, path: str | None, fmu: str | None, fmi_version: int | None) -> Path:
         if (path is None) == (fmu is None):
@@ -621,10 +697,29 @@ class FMU(KernelBlock):
         meta[fk.H_SLOT] = slot_at
         meta[fk.H_CACHE] = self._cache.ctypes.data
         meta[fk.H_VALID] = self._valid.ctypes.data
+        self._layout_integrator(meta)
         meta[inseg_at:addr_at] = np.array(rows, dtype=np.int64).ravel()
         self._template = meta
         self._metas: list[weakref.ref[NDArray[np.int64]]] = []  # the runs' metas, alive
         self._status = np.zeros(fk.STATUS_SIZE, dtype=np.int64)
+
+    def _layout_integrator(self, meta: NDArray[np.int64]) -> None:
+        """The Model Exchange fields of ``meta`` and the integrator's scratch."""
+        from cosim.blocks import _fmu_me as me
+
+        cap = self.desc.capabilities
+        nx = cap.number_of_continuous_states if self.model_exchange else 0
+        nz = cap.number_of_event_indicators if self.model_exchange else 0
+        stride = me.stride(nx, nz)
+        self._me = np.zeros(stride * self.instances)
+        meta[fk.H_ME_NX] = nx
+        meta[fk.H_ME_NZ] = nz
+        meta[fk.H_ME_SUBSTEPS] = self.substeps
+        meta[fk.H_ME_SOLVER] = me.SOLVERS[self.solver]
+        meta[fk.H_ME_BUF] = self._me.ctypes.data
+        meta[fk.H_ME_STRIDE] = stride
+        meta[fk.H_ME_CIS] = int(cap.needs_completed_integrator_step)
+        self._me_stride = stride
 
     def _live_metas(self) -> list[NDArray[np.int64]]:
         """The template and every run's ``meta`` still referenced (to update pointers)."""
@@ -641,7 +736,18 @@ class FMU(KernelBlock):
 
     def open(self) -> None:
         """Load the binary (once per process and file) and instantiate every instance."""
-        lib = _load(self.file, self.desc)
+        lib = _load(self.file, self.desc, self.model_exchange)
+        if self.model_exchange:
+            missing = [
+                f
+                for f in fk.FUNCTION_NAMES[self.fmi][fk.F_SET_TIME : fk.F_ENTER_CT + 1]
+                if f and not lib.has(f)
+            ]
+            if missing:
+                raise ConfigError(
+                    f"block '{self.name}': {self.file.name}: its binary lacks the Model "
+                    f"Exchange function {missing[0]}"
+                )
         for role, fname in enumerate(fk.FUNCTION_NAMES[self.fmi]):
             self._set_pointer("function", role, lib.address(fname) if fname else 0)
         self._lib = lib
@@ -660,7 +766,12 @@ class FMU(KernelBlock):
 
         sink = functools.partial(self._on_message, i)
         try:
-            inst = self._lib.instantiate(self._instance_name(i), logging=self.logging, sink=sink)
+            inst = self._lib.instantiate(
+                self._instance_name(i),
+                logging=self.logging,
+                sink=sink,
+                model_exchange=self.model_exchange,
+            )
         except FmiCallError as exc:
             function = exc.function
             said = self._last_message(i)
@@ -711,6 +822,24 @@ class FMU(KernelBlock):
                 raise SimulationError(
                     f"block '{self.name}' failed in initialize: {self._said(exc, t0)}"
                 ) from None
+        if self.model_exchange:
+            self._start_integrator(t0)
+
+    def _start_integrator(self, t0: float) -> None:
+        """Model Exchange: the initial event iteration (the FMU leaves initialization in
+        event mode), through the same kernel code as the events of the run."""
+        from cosim.blocks import _fmu_me as me
+
+        self._me[:] = 0.0
+        self._me[me.O_TOL :: self._me_stride] = self.event_tolerance
+        me.fmu_me_start(t0, self._template, self._status)
+        if self._status[fk.S_KIND] != 0:
+            self._note_kernel_failure()
+            what = self.failure_message()
+            self._status[:] = 0
+            raise SimulationError(
+                f"block '{self.name}' failed in initialize (the initial event update): {what}"
+            )
 
     def _initialize_instance(self, i: int, t0: float) -> None:
         lib, inst = self._lib, self._inst[i]
@@ -925,6 +1054,15 @@ class FMU(KernelBlock):
             f": {said}" if said else ""
         )
 
+    def stop_request(self) -> str | None:
+        """When the kernels stopped because the FMU asked to terminate the simulation
+        (FMI 2.0 ``fmi2Discard`` with ``fmi2Terminated``, FMI 3.0 ``terminateSimulation``,
+        a Model Exchange event update or completed step): what to say. The run then
+        ends normally at that tick, as fmpy's master ends it; None otherwise."""
+        if int(self._status[fk.S_KIND]) != fk.FAIL_TERMINATE:
+            return None
+        return self.failure_message()
+
     def failure_message(self) -> str:
         st = self._status
         kind, role, status, i = (int(v) for v in st[: fk.S_WARNINGS])
@@ -937,6 +1075,11 @@ class FMU(KernelBlock):
             return f"the FMU instance{who} was freed (the diagram was closed) at t = {t:.9g} s"
         if kind == fk.FAIL_TERMINATE:
             return f"{function}{who} asked to terminate the simulation at t = {t:.9g} s{tail}"
+        if kind == fk.FAIL_EVENTS:
+            return (
+                f"the event iteration{who} at t = {t:.9g} s did not converge ({function} "
+                "kept asking for new discrete states, or events kept coming at one time)"
+            )
         name = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         return f"{function}{who} returned {name} at t = {t:.9g} s{tail}"
 

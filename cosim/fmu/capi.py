@@ -87,7 +87,33 @@ FUNCTIONS: dict[str, tuple[Any, tuple[Any, ...]]] = {
     "fmi2DeSerializeFMUstate": (_I, (_P, _P, _S, _P)),
     "fmi2GetRealStatus": (_I, (_P, _I, _P)),
     "fmi2GetBooleanStatus": (_I, (_P, _I, _P)),
+    # Model Exchange (resolved when the binary has them: a Co-Simulation-only binary may not)
+    "fmi2EnterEventMode": (_I, (_P,)),
+    "fmi2NewDiscreteStates": (_I, (_P, _P)),
+    "fmi2EnterContinuousTimeMode": (_I, (_P,)),
+    "fmi2CompletedIntegratorStep": (_I, (_P, _I, _P, _P)),
+    "fmi2SetTime": (_I, (_P, _D)),
+    "fmi2SetContinuousStates": (_I, (_P, _P, _S)),
+    "fmi2GetDerivatives": (_I, (_P, _P, _S)),
+    "fmi2GetEventIndicators": (_I, (_P, _P, _S)),
+    "fmi2GetContinuousStates": (_I, (_P, _P, _S)),
 }
+#: fmi2Type values
+MODEL_EXCHANGE = 0
+#: the functions of one interface only: a binary without that interface may lack them
+INTERFACE_ONLY = frozenset(
+    {
+        "fmi2DoStep", "fmi2SetRealInputDerivatives", "fmi2GetRealStatus",
+        "fmi2GetBooleanStatus", "fmi2EnterEventMode", "fmi2NewDiscreteStates",
+        "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep", "fmi2SetTime",
+        "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2GetEventIndicators",
+        "fmi2GetContinuousStates", "fmi3InstantiateCoSimulation", "fmi3DoStep",
+        "fmi3InstantiateModelExchange", "fmi3EnterEventMode", "fmi3UpdateDiscreteStates",
+        "fmi3EnterContinuousTimeMode", "fmi3CompletedIntegratorStep", "fmi3SetTime",
+        "fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives",
+        "fmi3GetEventIndicators", "fmi3GetContinuousStates",
+    }
+)  # fmt: skip
 
 _B = c_bool  # fmi3Boolean
 #: name -> (restype, argtypes) of every FMI 3.0 function :class:`Fmi3Library` resolves
@@ -114,6 +140,17 @@ FUNCTIONS3: dict[str, tuple[Any, tuple[Any, ...]]] = {
     "fmi3SerializedFMUStateSize": (_I, (_P, _P, _P)),
     "fmi3SerializeFMUState": (_I, (_P, _P, _P, _S)),
     "fmi3DeserializeFMUState": (_I, (_P, _P, _S, _P)),
+    # Model Exchange
+    "fmi3InstantiateModelExchange": (_P, (c_char_p, c_char_p, c_char_p, _B, _B, _P, _P)),
+    "fmi3EnterEventMode": (_I, (_P,)),
+    "fmi3UpdateDiscreteStates": (_I, (_P, _P, _P, _P, _P, _P, _P)),
+    "fmi3EnterContinuousTimeMode": (_I, (_P,)),
+    "fmi3CompletedIntegratorStep": (_I, (_P, _B, _P, _P)),
+    "fmi3SetTime": (_I, (_P, _D)),
+    "fmi3SetContinuousStates": (_I, (_P, _P, _S)),
+    "fmi3GetContinuousStateDerivatives": (_I, (_P, _P, _S)),
+    "fmi3GetEventIndicators": (_I, (_P, _P, _S)),
+    "fmi3GetContinuousStates": (_I, (_P, _P, _S)),
 }
 
 #: environment keys of instances whose messages go to a sink of their own
@@ -180,12 +217,23 @@ class _Library:
         self._sinks: dict[int, Sink] = {}  # environment key -> where its messages go
         self._dll = ctypes.CDLL(str(self.path))
         for name, (restype, argtypes) in functions.items():
-            fn = getattr(self._dll, name)
+            try:
+                fn = getattr(self._dll, name)
+            except AttributeError:
+                if name in INTERFACE_ONLY:  # the binary lacks that interface
+                    continue
+                raise
             fn.restype, fn.argtypes = restype, list(argtypes)
             setattr(self, name, fn)
 
+    def has(self, name: str) -> bool:
+        """Whether the binary exports the function ``name``."""
+        return hasattr(self, name)
+
     def address(self, name: str) -> int:
-        """The C address of the function ``name``."""
+        """The C address of the function ``name`` (0 when the binary lacks it)."""
+        if not self.has(name):
+            return 0
         return int(ctypes.cast(getattr(self, name), c_void_p).value or 0)
 
     def check(self, function: str, status: int, since: int = 0) -> int:
@@ -339,8 +387,10 @@ class Fmi2Library(_Library):
         *,
         logging: bool = False,
         sink: Sink | None = None,
+        model_exchange: bool = False,
     ) -> int:
-        """fmi2Instantiate for Co-Simulation; returns the instance pointer as an int.
+        """fmi2Instantiate for Co-Simulation (``model_exchange``: for Model Exchange);
+        returns the instance pointer as an int.
 
         ``sink``: where this instance's messages go (instead of :attr:`messages`); it gets
         a callbacks structure of its own, kept until :meth:`free`.
@@ -362,7 +412,7 @@ class Fmi2Library(_Library):
             )
         inst = self.fmi2Instantiate(  # type: ignore[attr-defined]
             (name or self.model).encode(),
-            CO_SIMULATION,
+            MODEL_EXCHANGE if model_exchange else CO_SIMULATION,
             guid.encode(),
             self.resource_uri.encode(),
             ctypes.addressof(callbacks),
@@ -517,9 +567,11 @@ class Fmi3Library(_Library):
         *,
         logging: bool = False,
         sink: Sink | None = None,
+        model_exchange: bool = False,
     ) -> int:
-        """fmi3InstantiateCoSimulation (no event mode, no early return); returns the
-        instance pointer as an int. ``sink`` as for :meth:`Fmi2Library.instantiate`."""
+        """fmi3InstantiateCoSimulation (no event mode, no early return; ``model_exchange``:
+        fmi3InstantiateModelExchange); returns the instance pointer as an int. ``sink`` as
+        for :meth:`Fmi2Library.instantiate`."""
         since = len(self.messages)
         token = token if token is not None else self.guid
         if token is None:
@@ -529,26 +581,26 @@ class Fmi3Library(_Library):
         self._names[key] = name
         if sink is not None:
             self._sinks[key] = sink
-        inst = self.fmi3InstantiateCoSimulation(  # type: ignore[attr-defined]
-            name.encode(),
-            token.encode(),
-            self.resource_path.encode(),
-            False,
-            bool(logging),
-            False,
-            False,
-            None,
-            0,
-            key,
-            ctypes.cast(self._logger, c_void_p).value,
-            None,
+        logger = ctypes.cast(self._logger, c_void_p).value
+        function = (
+            "fmi3InstantiateModelExchange" if model_exchange else "fmi3InstantiateCoSimulation"
         )
+        if not self.has(function):
+            raise FmiCallError(self.model, function, ERROR, [])
+        if model_exchange:
+            inst = self.fmi3InstantiateModelExchange(  # type: ignore[attr-defined]
+                name.encode(), token.encode(), self.resource_path.encode(), False,
+                bool(logging), key, logger,
+            )  # fmt: skip
+        else:
+            inst = self.fmi3InstantiateCoSimulation(  # type: ignore[attr-defined]
+                name.encode(), token.encode(), self.resource_path.encode(), False,
+                bool(logging), False, False, None, 0, key, logger, None,
+            )  # fmt: skip
         if not inst:
             self._sinks.pop(key, None)
             self._names.pop(key, None)
-            raise FmiCallError(
-                self.model, "fmi3InstantiateCoSimulation", ERROR, self.messages[since:]
-            )
+            raise FmiCallError(self.model, function, ERROR, self.messages[since:])
         self._instances[int(inst)] = key
         return int(inst)
 

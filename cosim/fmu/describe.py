@@ -174,8 +174,11 @@ class FmuDescription:
                     "model exch.",
                     f"{cap.number_of_continuous_states} continuous states, "
                     f"{cap.number_of_event_indicators} event indicators"
-                    + (", needsCompletedIntegratorStep" if cap.needs_completed_integrator_step
-                       else ""),
+                    + (
+                        ", needsCompletedIntegratorStep"
+                        if cap.needs_completed_integrator_step
+                        else ""
+                    ),
                 )
             )
         if cap.scheduled_execution and not (cap.co_simulation or cap.model_exchange):
@@ -297,9 +300,7 @@ def describe(
         me_model_identifier=me.modelIdentifier if me is not None else "",
         number_of_continuous_states=int(getattr(md, "numberOfContinuousStates", 0) or 0),
         number_of_event_indicators=int(getattr(md, "numberOfEventIndicators", 0) or 0),
-        needs_completed_integrator_step=bool(
-            getattr(me, "needsCompletedIntegratorStep", False)
-        ),
+        needs_completed_integrator_step=bool(getattr(me, "needsCompletedIntegratorStep", False)),
     )
     return FmuDescription(
         path=p,
