@@ -264,7 +264,8 @@ def _setup_note(setup: float) -> str:
 def summary(result: Any, path: Path, figures: list[Path]) -> str:
     """The one-screen summary printed after a run."""
     m = result.metadata
-    if result.complete:
+    stopped = m.get("stopped")
+    if result.complete and not stopped:
         sim_time = m["t_end"] - m["t0"]
     else:
         sim_time = float(result.time[-1] - m["t0"]) if len(result) else 0.0
@@ -280,6 +281,11 @@ def summary(result: Any, path: Path, figures: list[Path]) -> str:
         f"results   {path}  ({len(result)} samples x {result.data.shape[1]} columns)"
         + ("" if result.complete else "  INCOMPLETE"),
     ]
+    if stopped:
+        lines.append(
+            f"stopped   block '{stopped['block']}' ended the run at t = {stopped['t']:.9g} s: "
+            f"{stopped['reason']}"
+        )
     for loop in m.get("loops", []):
         mean = loop["iterations"] / max(loop["ticks"], 1)
         lines.append(

@@ -552,6 +552,13 @@ class KernelBlock(Block):
         """``group_output_kernel`` as a plain function (None when the block has none)."""
         return inspect.getattr_static(self, "group_output_kernel")  # type: ignore[no-any-return]
 
+    def stop_request(self) -> str | None:
+        """When a kernel set ``P.status[0]`` to ask that the run end normally there (a
+        unit that reached the end of its own simulation): what to report; the master
+        then ends the run at that tick and keeps its results complete. None (the
+        default): the kernel failed."""
+        return None
+
     def failure_message(self) -> str:
         """What failed, when a kernel set ``P.status[0]`` (hook of blocks that
         ``reports_failures``; the master prefixes the block, phase, tick and time)."""

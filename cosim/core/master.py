@@ -541,6 +541,8 @@ class Run:
         self.m = 0  # records written
         self.wall = 0.0
         self.failure: SimulationError | None = None
+        #: a block that ended the run normally before its end (Block.stop_request)
+        self.stopped: dict[str, Any] | None = None
         self.started: list[Block] = []
         self._late = [0, 0.0]  # realtime: late ticks, worst lateness [s]
         self._closed = False
@@ -871,7 +873,22 @@ class Run:
         if status == STATUS_LOOP:
             self._raise_loop(int(st[S_TICK]), int(st[S_DETAIL]))
         if status == STATUS_BLOCK:
+            if self._stop_requested(int(st[S_TICK]), int(st[S_DETAIL])):
+                return
             self._raise_block_failure(int(st[S_TICK]), int(st[S_DETAIL]))
+
+    def _stop_requested(self, k: int, index: int) -> bool:
+        """Whether the kernel block that stopped the loop asked to end the run normally
+        (:meth:`~cosim.core.block.Block.stop_request`): the run is then done at tick k,
+        with the samples recorded up to it."""
+        block = self.plan.order[index]
+        reason = block.stop_request()
+        if not reason:
+            return False
+        t = self.spec.t0 + k * self.spec.dt
+        self.stopped = {"block": block.name, "tick": k, "t": t, "reason": reason}
+        self.k = self.spec.n + 1  # done: nothing more to compute
+        return True
 
     def _locate(self, exc: BaseException) -> None:
         """Where the interpreted loop was when ``exc`` came through it: its frame's tick and
@@ -1104,6 +1121,8 @@ class Run:
             "rates": {b.name: b.rate for b in self.plan.order},
             "warnings": warnings,
         }
+        if self.stopped is not None:
+            meta["stopped"] = dict(self.stopped)
         if self.loops:
             meta["loops"] = [
                 {

@@ -447,23 +447,20 @@ def test_an_fmu_that_cannot_save_its_state_refuses_a_checkpoint(fmus: dict[str, 
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-@pytest.mark.parametrize(
-    ("status", "word", "said"), [(2, "Discard", "discarded"), (3, "Error", "failed")]
-)
-def test_discard_and_error_stop_the_run_naming_function_time_and_message(
-    fmus: dict[str, Path], engine: str, status: int, word: str, said: str
+def test_an_error_stops_the_run_naming_function_time_and_message(
+    fmus: dict[str, Path], engine: str
 ) -> None:
     d = Diagram("faulty").add(
         Constant("c", value=2.0),
-        FMU("f", path=str(fmus["faulty"]), parameters={"fail_status": status}),
+        FMU("f", path=str(fmus["faulty"]), parameters={"fail_status": 3}),
     )
     d.connect("c.y -> f.u")
     with d:
         with pytest.raises(SimulationError) as err:
             simulate(d, 1.0, 0.125, engine=engine)  # type: ignore[arg-type]
         assert str(err.value) == (
-            f"block 'f' failed in advance: fmi2DoStep returned {word} at t = 0.5 s: faulty: "
-            f"doStep at t = 0.5 s {said} on purpose (t >= t_fail = 0.5 s) at tick 4 "
+            "block 'f' failed in advance: fmi2DoStep returned Error at t = 0.5 s: faulty: "
+            "doStep at t = 0.5 s failed on purpose (t >= t_fail = 0.5 s) at tick 4 "
             "(t = 0.5 s); 5 samples kept"
         )
         r = err.value.result
@@ -472,6 +469,67 @@ def test_discard_and_error_stop_the_run_naming_function_time_and_message(
         # the instance is reset for the next run, which fails at the same point again
         with pytest.raises(SimulationError, match="at tick 4"):
             simulate(d, 1.0, 0.125, engine=engine)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_termination_request_ends_the_run_normally_where_fmpy_ends_it(
+    fmus: dict[str, Path], engine: str
+) -> None:
+    """fmi2Discard with fmi2Terminated at t_fail: fmpy's simulate_fmu stops there (its
+    last sample at fmi2LastSuccessfulTime, t_fail) without an error; so does the block: the
+    results are complete up to that time, equal to fmpy's, and say which FMU ended the
+    run. A rerun ends at the same point again."""
+    from fmpy import simulate_fmu
+
+    u, t_fail = 2.0, 0.375
+    reference = simulate_fmu(
+        str(fmus["faulty"]),
+        stop_time=1.0,
+        output_interval=DT * 128,
+        start_values={"u": u, "t_fail": t_fail},
+        output=["y"],
+        fmi_type="CoSimulation",
+    )
+    d = Diagram("faulty").add(
+        Constant("c", value=u),
+        FMU("f", path=str(fmus["faulty"]), parameters={"t_fail": t_fail}),
+    )
+    d.connect("c.y -> f.u")
+    with d:
+        for _ in range(2):
+            r = simulate(d, 1.0, DT * 128, engine=engine)  # type: ignore[arg-type]
+            assert r.complete
+            # fmpy samples the last communication point twice (again when it stops)
+            times, first = np.unique(reference["time"], return_index=True)
+            assert times[-1] == t_fail
+            np.testing.assert_array_equal(r.time, times)
+            np.testing.assert_array_equal(r["f.y"][:, 0], reference["y"][first])
+            stopped = r.metadata["stopped"]
+            assert (stopped["block"], stopped["t"]) == ("f", t_fail)
+            assert stopped["reason"] == (
+                "fmi2DoStep asked to terminate the simulation at t = 0.375 s: faulty: doStep "
+                "at t = 0.375 s discarded on purpose (t >= t_fail = 0.375 s)"
+            )
+
+
+def test_the_cli_run_ends_with_exit_0_and_says_which_fmu_ended_it(
+    fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    diagram = tmp_path / "d.toml"
+    diagram.write_text(_fmu_diagram(fmus["faulty"], "parameters = { t_fail = 0.5 }\n"))
+    out = tmp_path / "run"
+    assert cli(["run", str(diagram), "--out", str(out), "--no-plot"]) == 0
+    printed = capsys.readouterr().out
+    assert (
+        "stopped   block 'f' ended the run at t = 0.5 s: fmi2DoStep asked to terminate the "
+        "simulation at t = 0.5 s: faulty: doStep at t = 0.5 s discarded on purpose"
+    ) in printed
+    from cosim.core.results import Results
+
+    saved = Results.load(out / "d.npz")
+    assert saved.complete
+    assert saved.time[-1] == 0.5
+    assert saved.metadata["stopped"]["block"] == "f"
 
 
 def test_the_fmus_warnings_are_logged_and_its_messages_kept_per_instance(
@@ -611,8 +669,8 @@ def test_bad_fmus_are_clear_errors_exit_2_and_a_failing_run_exit_1(
          "central directory)"),
         (no_binary, "", f"blocks.f.path: {no_binary}: no binary for this platform (linux64: "
          "binaries/linux64/faulty.so is missing); the FMU has: c-code"),
-        (me_only, "", f"blocks.f.path: {me_only}: a Model Exchange FMU (no Co-Simulation "
-         "interface): cosim co-simulates Co-Simulation FMUs"),
+        (me_only, 'interface = "cs"\n', "blocks.f.interface: me_only.fmu has no "
+         "Co-Simulation interface"),
         (faulty, "parameters = { t_fial = 1.0 }\n", "blocks.f.parameters: faulty.fmu has no "
          "variable 't_fial'; close: 't_fail'"),
     ]  # fmt: skip

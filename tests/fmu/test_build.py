@@ -19,13 +19,24 @@ from cosim.fmu.build import BuildError, available, build, fmu_sources
 # the module (the package's `build` attribute is the function of the same name)
 build_module = importlib.import_module("cosim.fmu.build")
 
-NAMES = ("faulty", "feedthrough", "me_only", "servo", "typed")
+NAMES = (
+    "bouncing_ball",
+    "dahlquist",
+    "faulty",
+    "feedthrough",
+    "me_only",
+    "servo",
+    "stair",
+    "typed",
+    "vanderpol",
+)
+NAMES3 = ("bouncing_ball", "dahlquist", "servo", "stair", "vanderpol")
 
 
 def test_every_fmu_is_built_and_passes_fmpy_validation(fmus: dict[str, Path]) -> None:
     assert available(2) == NAMES
-    assert available(3) == ("servo",)
-    assert set(fmus) == {*NAMES, "servo_fmi3"}
+    assert available(3) == NAMES3
+    assert set(fmus) == {*NAMES, *(f"{n}_fmi3" for n in NAMES3)}
     for key, path in fmus.items():
         assert validate_fmu(str(path)) == [], key
 
@@ -89,14 +100,15 @@ def test_an_unknown_name_lists_the_available_ones() -> None:
     with pytest.raises(InputError) as err:
         build("srvo")
     assert str(err.value) == (
-        "unknown FMU 'srvo' (did you mean 'servo'?); available: faulty, "
-        "feedthrough, me_only, servo, typed"
+        "unknown FMU 'srvo' (did you mean 'servo'?); available: bouncing_ball, dahlquist, "
+        "faulty, feedthrough, me_only, servo, stair, typed, vanderpol"
     )
     with pytest.raises(InputError) as err:
         build("feedthrough", fmi_version=3)
     assert str(err.value) == (
         "FMU 'feedthrough' has no FMI 3.0 model description "
-        "(modelDescription3.xml); FMI 3.0 builds: servo"
+        "(modelDescription3.xml); FMI 3.0 builds: bouncing_ball, dahlquist, servo, stair, "
+        "vanderpol"
     )
     with pytest.raises(InputError, match=r"^fmi_version must be 2 or 3, got 4$"):
         build("servo", fmi_version=4)

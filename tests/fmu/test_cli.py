@@ -29,14 +29,14 @@ def test_build_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     out, err = capsys.readouterr()
     assert out == ""  # nothing built: every name is checked first
     assert err == (
-        "cosim: error: unknown FMU 'srvo' (did you mean 'servo'?); available: faulty, "
-        "feedthrough, me_only, servo, typed\n"
+        "cosim: error: unknown FMU 'srvo' (did you mean 'servo'?); available: bouncing_ball, "
+        "dahlquist, faulty, feedthrough, me_only, servo, stair, typed, vanderpol\n"
     )
     assert main(["fmu", "build", "typed", "--fmi", "3"]) == 2
     assert capsys.readouterr().err == (
         "cosim: error: FMU 'typed' has no FMI 3.0 model "
         "description (modelDescription3.xml); FMI 3.0 builds: "
-        "servo\n"
+        "bouncing_ball, dahlquist, servo, stair, vanderpol\n"
     )
     assert main(["fmu", "build", "--fmi", "4"]) == 2
     assert "argument --fmi: invalid choice: 4" in capsys.readouterr().err
