@@ -58,6 +58,7 @@ from __future__ import annotations
 import atexit
 import collections
 import ctypes
+import dataclasses
 import difflib
 import functools
 import hashlib
@@ -324,6 +325,8 @@ class FMU(KernelBlock):
         self.uses_input_derivatives = self.can_interpolate  # type: ignore[misc]
         self._in_vars, self._out_vars = self._declare_ports(inputs, outputs, ports)
         self._starts = self._parameters(parameters)
+        #: inputs no connection feeds (released by the diagram): port -> what they keep
+        self.unconnected_inputs: dict[str, str] = {}
         self._layout()
         self._lib: Any = None
         self._inst = [0] * instances  # instance pointers (0: none)
@@ -630,6 +633,38 @@ class FMU(KernelBlock):
                 )
             )
         return out
+
+    def release_inputs(self, names: Sequence[str]) -> Sequence[str]:
+        """Unconnected inputs keep their start values (or the value ``parameters`` gives),
+        as in fmpy and OMSimulator: their ports are removed, outputs no longer depend on
+        them, and the FMU never gets them set. Listed by ``cosim check``."""
+        released = [n for n in names if n in self.in_ports]
+        if not released:
+            return ()
+        given = {var.name: values for var, values in self._starts}
+        old = list(self.in_ports)
+        for name in released:
+            variables = [v for v in self._in_vars if old[v.port] == name]
+            values = []
+            for v in variables:
+                start = given.get(v.name, [self.desc.variable(v.name).start])
+                values.append(f"{v.name} = {_shown(start)}")
+            self.unconnected_inputs[name] = ", ".join(values)
+            del self.in_ports[name]
+        kept = list(self.in_ports)
+        self._in_vars = [
+            dataclasses.replace(v, port=kept.index(old[v.port]))
+            for v in self._in_vars
+            if old[v.port] in self.in_ports
+        ]
+        for port in self.out_ports.values():
+            if not port.feedthrough:
+                continue
+            depends = [d for d in (port.depends or old) if d in self.in_ports]
+            port.feedthrough = bool(depends)
+            port.depends = tuple(depends) if depends else None
+        self._layout()
+        return released
 
     def _layout(self) -> None:
         """The kernels' tables: segments of variables per output group, and the buffers
@@ -1082,6 +1117,13 @@ class FMU(KernelBlock):
             )
         name = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         return f"{function}{who} returned {name} at t = {t:.9g} s{tail}"
+
+
+def _shown(values: list[Any]) -> str:
+    """A start value per instance, shown once when all are equal."""
+    if all(v == values[0] for v in values):
+        return repr(values[0])
+    return "[" + ", ".join(repr(v) for v in values) + "]"
 
 
 def _a(word: str) -> str:

@@ -31,5 +31,8 @@ def main(args: argparse.Namespace) -> int:
     diagram = load_diagram(args.diagram, overrides(args))
     check_options(diagram, args)  # settings, recorded signals and memory too, as run would
     print(diagram.describe(args.scheme))
+    for block in diagram.blocks.values():  # inputs a block runs without (an FMU's)
+        for port, kept in getattr(block, "unconnected_inputs", {}).items():
+            print(f"unconnected input {block.name}.{port} keeps its start value: {kept}")
     print(f"ok: {args.diagram} is valid")
     return 0

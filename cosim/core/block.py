@@ -253,6 +253,13 @@ class Block:
         (self.in_ports if direction == "in" else self.out_ports)[name] = port
         return port
 
+    def release_inputs(self, names: Sequence[str]) -> Sequence[str]:
+        """Hook of the diagram's build for the inputs ``names`` that no connection feeds:
+        the ones this block can run without (it removes those ports and keeps a value of
+        its own for them, e.g. an FMU input's start value). The default: none, so an
+        unconnected input is an error."""
+        return ()
+
     def declare_parameter(self, name: str, value: Any) -> Any:
         """Record a constructor parameter, for display and run metadata.
 

@@ -401,8 +401,10 @@ class Diagram:
                 )
             incoming[conn.dst] = conn
         for block in self.blocks.values():
-            for port in block.in_ports.values():
-                if port not in incoming:
+            missing = [p for p in block.in_ports.values() if p not in incoming]
+            released = set(block.release_inputs([p.name for p in missing]) if missing else ())
+            for port in missing:
+                if port.name not in released:
                     raise DiagramError(self._where(f"input '{port.path}' is not connected"))
         return incoming
 

@@ -277,6 +277,79 @@ def test_output_groups_follow_the_model_structure(fmus: dict[str, Path], engine:
     np.testing.assert_allclose(r["f.y3"][:, 0], (1.0 - x) + 0.75, rtol=0, atol=1e-15)
 
 
+@pytest.mark.parametrize("engine", ENGINES)
+def test_an_unconnected_input_keeps_its_start_value_as_in_fmpy(
+    fmus: dict[str, Path], engine: str
+) -> None:
+    """Only u1 connected: u2 keeps its start value (0.75 from parameters, as fmpy's
+    start_values sets it), y1 = 2 u2 no longer depends on an input port, and the outputs
+    equal fmpy's simulate_fmu with input u1 alone."""
+    from fmpy import simulate_fmu
+
+    h, n = 0.125, 8
+    t = np.arange(n + 1) * h
+    signals = np.zeros(n + 1, dtype=[("time", np.float64), ("u1", np.float64)])
+    signals["time"], signals["u1"] = t, 1.0
+    reference = simulate_fmu(
+        str(fmus["feedthrough"]),
+        stop_time=n * h,
+        output_interval=h,
+        input=signals,
+        start_values={"u2": 0.75},
+        output=["y1", "y2", "y3"],
+        fmi_type="CoSimulation",
+    )
+    d = Diagram("open").add(
+        Constant("c", value=1.0),
+        FMU("f", path=str(fmus["feedthrough"]), parameters={"u2": 0.75}),
+    )
+    d.connect("c.y -> f.u1")
+    d.build()
+    assert list(d["f"].in_ports) == ["u1"]
+    assert d["f"].unconnected_inputs == {"u2": "u2 = 0.75"}
+    assert not d["f"].out_ports["y1"].feedthrough
+    with d:
+        r = simulate(d, n * h, h, engine=engine)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(r.time, reference["time"])
+    for y in ("y1", "y2", "y3"):
+        np.testing.assert_array_equal(r[f"f.{y}"][:, 0], reference[y], err_msg=y)
+    # without a value in parameters: the model description's start value, 0
+    d = Diagram("open").add(Constant("c", value=1.0), FMU("f", path=str(fmus["feedthrough"])))
+    d.connect("c.y -> f.u1")
+    with d:
+        r = simulate(d, 0.5, h, engine=engine)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(r["f.y1"][:, 0], 0.0)
+    np.testing.assert_array_equal(r["f.y3"][:, 0], 1.0)
+
+
+def test_cosim_check_lists_the_unconnected_inputs(
+    fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    diagram = tmp_path / "d.toml"
+    diagram.write_text(
+        textwrap.dedent(
+            f"""\
+            connections = ["c.y -> f.u"]
+            [simulation]
+            t_end = 1.0
+            dt = 0.125
+            [blocks.c]
+            type = "Constant"
+            value = 1.0
+            [blocks.f]
+            type = "FMU"
+            path = "{fmus["servo"]}"
+            parameters = {{ mode = 2, tau_load = 0.5 }}
+            """
+        )
+    )
+    assert cli(["check", str(diagram)]) == 0
+    out = capsys.readouterr().out
+    assert "unconnected input f.tau_load keeps its start value: tau_load = 0.5\n" in out
+    assert "unconnected input f.q keeps its start value: q = 0.0\n" in out
+    assert "unconnected input f.qd keeps its start value: qd = 0.0\n" in out
+
+
 def test_a_loop_through_a_feedthrough_output_is_an_algebraic_loop(fmus: dict[str, Path]) -> None:
     d = Diagram("ft").add(Constant("c", value=1.0), FMU("f", path=str(fmus["feedthrough"])))
     d.connect("f.y3 -> f.u1").connect("c.y -> f.u2")
