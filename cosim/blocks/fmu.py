@@ -1,4 +1,4 @@
-"""The FMU block: an FMI 2.0 or 3.0 Co-Simulation FMU as a co-simulation unit.
+"""The FMU block: an FMI 2.0 or 3.0 Co-Simulation or Model Exchange FMU as a unit.
 
 Ports come from the model description: every input and output variable of a supported
 type is a port of its name (characters a port name cannot hold become ``_``:
@@ -17,6 +17,18 @@ type is a port of its name (characters a port name cannot hold become ``_``:
     parameters = { mode = 0, gear_ratio = [101, 101, 101, 101, 101, 101] }
     logging = false                    # the FMU's loggingOn (debug messages)
     extrapolation = "linear"           # pass input derivatives (canInterpolateInputs)
+    interface = "me"                   # Model Exchange (default: Co-Simulation when the
+                                       # FMU has it, else Model Exchange)
+    solver = "rk4"                     # Model Exchange: "rk4" (default) or "euler",
+    substeps = 10                      # fixed steps per block step (default 10),
+    event_tolerance = 1e-12            # state events located to this [s]
+
+An input no connection feeds keeps its start value (or its ``parameters`` value), as in
+fmpy and OMSimulator; ``cosim check`` lists such inputs. An FMU that asks to terminate
+the simulation (fmi2Discard with fmi2Terminated, FMI 3.0 ``terminateSimulation``) ends
+the run normally at that tick (:meth:`FMU.stop_request`). **Model Exchange** FMUs are
+integrated by the block over each step, with time, state and step events and event
+iteration (:mod:`cosim.blocks._fmu_me`). FMI 3.0 Scheduled Execution is refused.
 
 Real, Integer (FMI 3.0: Int32; FMI 2.0 Enumeration) and Boolean variables are carried as
 float64 signals and set and got through the FMI function of their type (an Integer input
@@ -196,7 +208,8 @@ class _CallFailedError(Exception):
 
 
 class FMU(KernelBlock):
-    """An FMI 2.0 / 3.0 Co-Simulation FMU (see the module docstring for the file keys).
+    """An FMI 2.0 / 3.0 Co-Simulation or Model Exchange FMU (see the module docstring for
+    the file keys).
 
     Its ports are named by the model description (a port per input and output variable,
     or per ``ports`` entry):
@@ -238,6 +251,12 @@ class FMU(KernelBlock):
         FMU can interpolate its inputs.
     rate
         Run every ``rate`` base ticks.
+    interface
+        ``"cs"`` or ``"me"``: which of the FMU's interfaces runs (default: Co-Simulation
+        when the FMU has it, else Model Exchange).
+    solver, substeps, event_tolerance
+        Model Exchange: the integrator (``"rk4"`` or ``"euler"``), its fixed steps per
+        block step (default 10) and the time tolerance of state events (default 1e-12 s).
     """
 
     PATH_PARAMETERS = ("path",)
@@ -997,6 +1016,8 @@ class FMU(KernelBlock):
                 raise SimulationError(
                     f"block '{self.name}' failed in get_state: {self._said(exc, None)}"
                 ) from None
+        if self.model_exchange:  # the integrator's own state: the next time events
+            states.append(self._me.copy())
         return tuple(states)
 
     def set_state(self, state: Any) -> None:
@@ -1006,6 +1027,9 @@ class FMU(KernelBlock):
                 f"block '{self.name}': {self.file.name} cannot get and set its state "
                 "(canGetAndSetFMUstate is false): a run with it cannot be restored"
             )
+        if self.model_exchange:
+            self._me[:] = state[-1]
+            state = state[:-1]
         for i, s in enumerate(state):
             try:
                 if self.can_serialize:

@@ -4,7 +4,7 @@
 <fmiModelDescription fmiVersion="3.0" modelName="vanderpol" instantiationToken="@GUID@"
   description="Van der Pol oscillator x0' = x1, x1' = mu (1 - x0^2) x1 - x0"
   generationTool="cosim fmu build" variableNamingConvention="structured">
-  <ModelExchange modelIdentifier="vanderpol" canGetAndSetFMUState="true" canSerializeFMUState="true"/>
+  <ModelExchange modelIdentifier="vanderpol" needsCompletedIntegratorStep="true" canGetAndSetFMUState="true" canSerializeFMUState="true"/>
   <DefaultExperiment startTime="0" stopTime="20"/>
   <ModelVariables>
     <Float64 name="time" valueReference="0" causality="independent" variability="continuous" description="simulation time"/>

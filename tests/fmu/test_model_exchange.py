@@ -259,3 +259,36 @@ def test_scheduled_execution_is_described_as_such_and_refused_as_such(
         f"{path}: an FMI 3.0 Scheduled Execution FMU: Scheduled Execution is not supported "
         "(cosim runs Co-Simulation and Model Exchange FMUs)"
     )
+
+
+@pytest.mark.parametrize("name", ["stair", "bouncing_ball_fmi3"])
+def test_a_rollback_replays_model_exchange_bit_for_bit(fmus: dict[str, Path], name: str) -> None:
+    """Run.save_state mid-run (the FMU state and the integrator's next time event),
+    run on, restore, run again: the same samples as one run, across time events and
+    bounces."""
+    from cosim.core.master import Run
+
+    d = Diagram("me").add(FMU("f", path=str(fmus[name])))
+    with d:
+        whole = simulate(d, 3.0, 2.0**-5)
+        with Run(d, 3.0, 2.0**-5) as run:
+            run.step(20)
+            snap = run.save_state()
+            first = run.step().results()
+            run.restore(snap)
+            again = run.step().results()
+    np.testing.assert_array_equal(first.data, whole.data)
+    np.testing.assert_array_equal(again.data, whole.data)
+
+
+def test_fmu_info_describes_a_model_exchange_fmu(
+    fmus: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert cli(["fmu", "info", str(fmus["vanderpol_fmi3"])]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("vanderpol_fmi3.fmu: FMI 3.0 Model Exchange, model 'vanderpol'")
+    assert (
+        "  model exch.   2 continuous states, 0 event indicators, needsCompletedIntegratorStep\n"
+    ) in out
+    assert cli(["fmu", "info", str(fmus["bouncing_ball"])]) == 0
+    assert "  model exch.   2 continuous states, 1 event indicators\n" in capsys.readouterr().out
