@@ -4,7 +4,7 @@
 <fmiModelDescription fmiVersion="2.0" modelName="vanderpol" guid="@GUID@"
   description="Van der Pol oscillator x0' = x1, x1' = mu (1 - x0^2) x1 - x0"
   generationTool="cosim fmu build" variableNamingConvention="structured" numberOfEventIndicators="0">
-  <ModelExchange modelIdentifier="vanderpol" needsCompletedIntegratorStep="true" canGetAndSetFMUstate="true"
+  <ModelExchange modelIdentifier="vanderpol" canGetAndSetFMUstate="true"
     canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true">
     <SourceFiles>
       <File name="fmu_instance.c"/>

@@ -290,5 +290,10 @@ def test_fmu_info_describes_a_model_exchange_fmu(
     assert (
         "  model exch.   2 continuous states, 0 event indicators, needsCompletedIntegratorStep\n"
     ) in out
+    # FMI 2.0: needed unless completedIntegratorStepNotNeeded; FMI 3.0: when declared
     assert cli(["fmu", "info", str(fmus["bouncing_ball"])]) == 0
+    assert (
+        "  model exch.   2 continuous states, 1 event indicators, needsCompletedIntegratorStep\n"
+    ) in capsys.readouterr().out
+    assert cli(["fmu", "info", str(fmus["bouncing_ball_fmi3"])]) == 0
     assert "  model exch.   2 continuous states, 1 event indicators\n" in capsys.readouterr().out
