@@ -31,8 +31,13 @@ ENGINES = ("interpreted", "compiled")
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus")
+def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("fmus")
+
+
+@pytest.fixture(scope="module")
+def fmus(fmu_dir: Path) -> dict[str, Path]:
+    out = fmu_dir
     built = {name: build(name, out, 2) for name in available(2)}
     built["servo_fmi3"] = build("servo", out, 3)
     return built
@@ -583,6 +588,30 @@ def test_a_termination_request_ends_the_run_normally_where_fmpy_ends_it(
                 "fmi2DoStep asked to terminate the simulation at t = 0.375 s: faulty: doStep "
                 "at t = 0.375 s discarded on purpose (t >= t_fail = 0.375 s)"
             )
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_fmi3s_terminate_simulation_ends_the_run_as_fmi2s_terminated(
+    fmu_dir: Path, fmus: dict[str, Path], engine: str
+) -> None:
+    """The FMI 3.0 build of faulty returns fmi3Discard with terminateSimulation at
+    t_fail: the run ends there normally, with the FMI 2.0 build's samples (which equal
+    fmpy's, above)."""
+    runs = []
+    for path in (fmus["faulty"], build("faulty", fmu_dir, 3)):
+        d = Diagram("faulty").add(
+            Constant("c", value=2.0), FMU("f", path=str(path), parameters={"t_fail": 0.375})
+        )
+        d.connect("c.y -> f.u")
+        with d:
+            runs.append(simulate(d, 1.0, 0.125, engine=engine))  # type: ignore[arg-type]
+    fmi2, fmi3 = runs
+    assert fmi3.complete
+    assert fmi3.time[-1] == 0.375
+    np.testing.assert_array_equal(fmi3.data, fmi2.data)
+    assert fmi3.metadata["stopped"]["reason"].startswith(
+        "fmi3DoStep asked to terminate the simulation at t = 0.375 s"
+    )
 
 
 def test_the_cli_run_ends_with_exit_0_and_says_which_fmu_ended_it(

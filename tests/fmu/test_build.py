@@ -30,7 +30,7 @@ NAMES = (
     "typed",
     "vanderpol",
 )
-NAMES3 = ("bouncing_ball", "dahlquist", "servo", "stair", "vanderpol")
+NAMES3 = ("bouncing_ball", "dahlquist", "faulty", "servo", "stair", "vanderpol")
 
 
 def test_every_fmu_is_built_and_passes_fmpy_validation(fmus: dict[str, Path]) -> None:
@@ -107,8 +107,8 @@ def test_an_unknown_name_lists_the_available_ones() -> None:
         build("feedthrough", fmi_version=3)
     assert str(err.value) == (
         "FMU 'feedthrough' has no FMI 3.0 model description "
-        "(modelDescription3.xml); FMI 3.0 builds: bouncing_ball, dahlquist, servo, stair, "
-        "vanderpol"
+        "(modelDescription3.xml); FMI 3.0 builds: bouncing_ball, dahlquist, faulty, servo, "
+        "stair, vanderpol"
     )
     with pytest.raises(InputError, match=r"^fmi_version must be 2 or 3, got 4$"):
         build("servo", fmi_version=4)

@@ -36,7 +36,7 @@ def test_build_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert capsys.readouterr().err == (
         "cosim: error: FMU 'typed' has no FMI 3.0 model "
         "description (modelDescription3.xml); FMI 3.0 builds: "
-        "bouncing_ball, dahlquist, servo, stair, vanderpol\n"
+        "bouncing_ball, dahlquist, faulty, servo, stair, vanderpol\n"
     )
     assert main(["fmu", "build", "--fmi", "4"]) == 2
     assert "argument --fmi: invalid choice: 4" in capsys.readouterr().err
