@@ -253,6 +253,13 @@ class Block:
         (self.in_ports if direction == "in" else self.out_ports)[name] = port
         return port
 
+    def release_inputs(self, names: Sequence[str]) -> Sequence[str]:
+        """Hook of the diagram's build for the inputs ``names`` that no connection feeds:
+        the ones this block can run without (it removes those ports and keeps a value of
+        its own for them, e.g. an FMU input's start value). The default: none, so an
+        unconnected input is an error."""
+        return ()
+
     def declare_parameter(self, name: str, value: Any) -> Any:
         """Record a constructor parameter, for display and run metadata.
 
@@ -551,6 +558,13 @@ class KernelBlock(Block):
     def group_kernel(self) -> KernelFn | None:
         """``group_output_kernel`` as a plain function (None when the block has none)."""
         return inspect.getattr_static(self, "group_output_kernel")  # type: ignore[no-any-return]
+
+    def stop_request(self) -> str | None:
+        """When a kernel set ``P.status[0]`` to ask that the run end normally there (a
+        unit that reached the end of its own simulation): what to report; the master
+        then ends the run at that tick and keeps its results complete. None (the
+        default): the kernel failed."""
+        return None
 
     def failure_message(self) -> str:
         """What failed, when a kernel set ``P.status[0]`` (hook of blocks that
