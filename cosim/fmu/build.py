@@ -337,6 +337,8 @@ def _write_zip(target: Path, members: list[tuple[str, bytes]]) -> None:
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = 0o644 << 16
                 zf.writestr(info, data)
+        # mkstemp creates 0600; an FMU is a shared artefact that other users and tools read
+        os.chmod(tmp, 0o644)
         os.replace(tmp, target)  # atomic: a concurrent reader sees the old or the new FMU
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

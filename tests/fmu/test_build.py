@@ -80,6 +80,12 @@ def test_builds_are_cached_until_a_source_changes(
     assert build("feedthrough", tmp_path / "out", force=True).stat().st_mtime_ns >= stamp
 
 
+def test_a_built_fmu_is_readable_by_everyone(fmus: dict[str, Path]) -> None:
+    """mkstemp's 0600 would keep other users and tools (a CI artefact, a shared folder) out."""
+    for key, path in fmus.items():
+        assert path.stat().st_mode & 0o777 == 0o644, key
+
+
 def _guid(path: Path) -> str:
     with zipfile.ZipFile(path) as zf:
         return re.search(r'guid="([^"]+)"', zf.read("modelDescription.xml").decode()).group(1)
