@@ -46,7 +46,7 @@ from cosim.errors import CosimError, did_you_mean
 
 _EPILOG = """examples:
   cosim tune --arm ur5e_motors --joint 2
-  cosim tune --joint all --crossover 8 --write models/diagrams/arm_pid.toml
+  cosim tune --joint all --crossover 8 --write models/diagrams/arm_quintic.toml
   cosim tune --joint 5 --q 0,-1.2,1.4,-1.6,-1.57,0 --type pid --phase-margin 50 --dt 0.002
   cosim tune --plant "1 / (s+1)^3" --crossover 0.0828 --type pi --dt 0.1
   cosim tune --plant "[1] / [1.5, 5, 0]" --crossover 10 --no-plot
@@ -276,6 +276,8 @@ def main(args: argparse.Namespace) -> int:
     cases, n_joints, arm = _cases(args)
     if search is not None and len(cases) != 1:
         raise TuneError("--search tunes one loop: give --joint J or --plant")
+    if target is not None:
+        check_write_width(target, cases, n_joints)
 
     from cosim.servo import evaluate, tune
 
@@ -486,6 +488,27 @@ class _Target:
     dt: float | None
     integrator: str | None
     derivative: str | None
+    width: int | None = None  # the PID's channels (None: the diagram does not say)
+
+
+_WIDTH_KEYS = ("kp", "ki", "kd", "tf", "N", "b", "c", "u_min", "u_max", "kb", "u0")
+
+
+def _pid_width(path: Path, block: str, spec: dict[str, Any]) -> int | None:
+    """The number of channels of the PID block ``spec``: an array parameter's length, else
+    the width the diagram's wiring gives it (built, not run); None when neither says."""
+    for key in _WIDTH_KEYS:
+        value = spec.get(key)
+        if isinstance(value, list):
+            return len(value)
+    from cosim.config import load_diagram
+
+    try:
+        diagram = load_diagram(path)
+        diagram.build()
+        return diagram[block].out_ports["u"].width
+    except CosimError:
+        return None  # a diagram that does not build yet: the edit decides on its own
 
 
 def _read_target(path: Path, block: str) -> _Target:
@@ -526,7 +549,8 @@ def _read_target(path: Path, block: str) -> _Target:
     }
     if not os.access(path, os.W_OK):
         raise TuneError(f"{where}: the file is not writable")
-    return _Target(path, block, text, h, methods["integrator"], methods["derivative"])
+    width = _pid_width(path, block, spec)
+    return _Target(path, block, text, h, methods["integrator"], methods["derivative"], width)
 
 
 def _toml_float(x: float) -> str:
@@ -536,13 +560,36 @@ def _toml_float(x: float) -> str:
     return text
 
 
+def check_write_width(target: _Target, cases: list[_Case], n: int | None) -> None:
+    """Refuse a --write whose PID block has a width the designed joints cannot fill.
+
+    A PID of the arm's ``n`` channels takes one joint's gains in that joint's channel; a
+    one-channel PID (a single servo, e.g. ``servo_step``) takes one joint's gains as its
+    scalars; any other width would widen or misplace the gains, so it is an error naming
+    the width (checked before anything is designed).
+    """
+    width = target.width
+    if width is None or cases[0].joint is None or width == n:
+        return
+    where = f"--write {target.path}: block '{target.block}'"
+    channels = f"{width} channel{'s' if width != 1 else ''}"
+    if len(cases) > 1:
+        raise TuneError(f"{where} has {channels}, --joint all designs {n} joints (give --joint J)")
+    if width != 1:
+        raise TuneError(
+            f"{where} has {channels}, neither 1 nor the arm's {n} joints: "
+            f"no channel is joint {cases[0].joint + 1}"
+        )
+
+
 def _write(target: _Target, cases: list[_Case], n: int | None) -> str:
     gains = [c.design.gains for c in cases]
     keys = [k for k in _GAIN_KEYS if k != "tf" or gains[0].form in ("pd", "pid", "pidf")]
+    one_channel = target.width == 1 and cases[0].joint is not None and len(cases) == 1
     new: dict[str, Any] = {}  # key -> str (scalar) | list[str] (vector) | (index, str)
     for k in keys:
         vals = [_toml_float(getattr(g, k)) for g in gains]
-        if cases[0].joint is None:
+        if cases[0].joint is None or one_channel:
             new[k] = vals[0]
         elif len(cases) == n:
             new[k] = vals
@@ -550,11 +597,14 @@ def _write(target: _Target, cases: list[_Case], n: int | None) -> str:
             new[k] = (cases[0].joint, vals[0])
     text = edit_block(target.text, target.block, new, n=n, where=f"--write {target.path}")
     _replace_file(target.path, text)
-    which = (
-        ""
-        if cases[0].joint is None
-        else (" (every joint)" if len(cases) == n else f" (joint {cases[0].joint + 1})")
-    )
+    if cases[0].joint is None:
+        which = ""
+    elif one_channel:
+        which = f" (its one channel: joint {cases[0].joint + 1})"
+    elif len(cases) == n:
+        which = " (every joint)"
+    else:
+        which = f" (joint {cases[0].joint + 1})"
     return f"wrote     {', '.join(keys)} of [blocks.{target.block}]{which} in {target.path}"
 
 

@@ -187,6 +187,40 @@ def test_write_one_joint_changes_its_elements_only(tmp_path, capsys) -> None:
     assert "ki = [1, 2, 3, 4, " in text
 
 
+def test_write_one_joint_into_a_one_channel_pid_keeps_it_one_channel(tmp_path, capsys) -> None:
+    """servo_step's PID serves one joint: joint 2's gains become its scalars (issue 19: they
+    used to widen it to six channels)."""
+    source = Path(__file__).parents[2] / "models" / "diagrams" / "servo_step.toml"
+    path = tmp_path / "servo_step.toml"
+    path.write_text(source.read_text())
+    code, out, err = _run(f"tune --joint 2 --no-plot --write {path}", capsys)
+    assert code == 0, err
+    assert out.splitlines()[-1].endswith("(its one channel: joint 2) in " + str(path))
+    pid = tomllib.loads(path.read_text())["blocks"]["pid"]
+    g = _joint_design(1, 0.001).gains
+    for key in ("kp", "ki", "kd", "tf"):
+        assert isinstance(pid[key], float), key
+        assert pid[key] == pytest.approx(getattr(g, key), rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("joint", "message"),
+    [
+        ("2", "has 3 channels, neither 1 nor the arm's 6 joints: no channel is joint 2"),
+        ("all", "has 3 channels, --joint all designs 6 joints (give --joint J)"),
+    ],
+)
+def test_write_into_a_pid_of_another_width_is_refused(tmp_path, capsys, joint, message) -> None:
+    path = tmp_path / "three.toml"
+    text = '[simulation]\ndt = 0.001\n\n[blocks.pid]\ntype = "PID"\nkp = [1.0, 2.0, 3.0]\n'
+    path.write_text(text)
+    code, out, err = _run(f"tune --joint {joint} --no-plot --write {path}", capsys)
+    assert code == 2
+    assert err == f"cosim: error: --write {path}: block 'pid' {message}\n"
+    assert out == ""
+    assert path.read_text() == text
+
+
 def test_write_a_scalar_plant_design(tmp_path, capsys) -> None:
     path = tmp_path / "servo.toml"
     path.write_text(
