@@ -11,9 +11,13 @@ from cosim.cli._paths import output_dir, output_files
 _EPILOG_IK = """example:
   cosim verify ik --samples 10000 --seed 1 --out out/verify-ik
 """
-_EPILOG_DYN = """example:
+_EPILOG_DYN = """examples:
   cosim verify dynamics --samples 200 --seed 1
+  cosim verify dynamics --arm ur5e_motors --out out/verify-dynamics
 """
+
+#: what ``cosim verify dynamics --out DIR`` writes (the printed table, one row per check)
+DYNAMICS_FILES = ("dynamics.csv",)
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -49,6 +53,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _common(dyn, default_samples=200)
+    dyn.add_argument(
+        "--out", type=Path, help="also write the table as DIR/dynamics.csv (default: print only)"
+    )
     dyn.set_defaults(func=_run_dynamics)
 
 
@@ -84,9 +91,26 @@ def _run_dynamics(args: argparse.Namespace) -> int:
     from cosim.robot.model import load_arm_model
 
     model = load_arm_model(args.arm)
+    csv_path = None
+    if args.out is not None:
+        (csv_path,) = output_files(output_dir(args.out), DYNAMICS_FILES)
     from cosim.robot.arm import Arm
     from cosim.verify.dynamics import verify_dynamics
 
     report = verify_dynamics(Arm(model), samples=args.samples, seed=args.seed)
     print(report.table())
+    if csv_path is not None:
+        _write_checks(csv_path, report)
+        print(f"wrote     {csv_path}")
     return 0 if report.passed else 1
+
+
+def _write_checks(path: Path, report: object) -> None:
+    """The report's rows as CSV: check, measured, tolerance, unit, passed, note."""
+    import csv
+
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["check", "measured", "tolerance", "unit", "passed", "note"])
+        for c in report.checks:  # type: ignore[attr-defined]
+            writer.writerow([c.name, repr(c.error), repr(c.tolerance), c.unit, c.passed, c.note])

@@ -111,3 +111,18 @@ def test_both_verifications_draw_configurations_by_one_rule() -> None:
     assert np.all((q >= arm.model.q_min) & (q <= arm.model.q_max))
     assert np.abs(q[:, [0, 1, 3, 4, 5]]).max() > np.pi  # the other joints use ±2π
     assert qd.shape == qdd.shape == (500, 6)
+
+
+def test_out_writes_the_table_as_csv(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The README's synopsis lists --out for both checks (issue 19)."""
+    import csv
+
+    rc = main(["verify", "dynamics", "--samples", "20", "--seed", "2", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0
+    rows = list(csv.DictReader((tmp_path / "dynamics.csv").open()))
+    printed = [line.split()[0] for line in out.splitlines()[2:-2]]
+    assert [r["check"].split()[0] for r in rows] == printed
+    assert all(r["passed"] == "True" for r in rows)
+    assert all(float(r["measured"]) <= float(r["tolerance"]) or r["check"].startswith("M ")
+               for r in rows)  # fmt: skip
