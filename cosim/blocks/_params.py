@@ -31,6 +31,17 @@ def array(
         raise ConfigError(
             "must be a number or an array of numbers, not a boolean", key=_key(block, name)
         )
+    text = _first_string(value)
+    if text is not None:  # numpy would read "1691" as 1691.0: a quoted number is a mistake
+        got = (
+            f"the string {text!r} (write numbers without quotes)"
+            if _reads_as_number(text)
+            else repr(value)
+        )
+        raise ConfigError(
+            f"must be a number or an array of numbers, got {got}",
+            key=_key(block, name),
+        )
     try:
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -49,6 +60,26 @@ def array(
     elif not np.all(np.isfinite(arr)):
         raise ConfigError("must be finite (no nan or inf)", key=_key(block, name))
     return arr
+
+
+def _first_string(value: Any) -> str | None:
+    """The first string in ``value`` (a scalar or nested lists), or None."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, list | tuple):
+        for item in value:
+            found = _first_string(item)
+            if found is not None:
+                return found
+    return None
+
+
+def _reads_as_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def vector(block: str, name: str, value: Any, *, allow_inf: bool = False) -> Array:

@@ -218,3 +218,53 @@ def test_errors_found_when_blocks_are_set_up_name_the_file_and_key() -> None:
     with pytest.raises(ConfigError) as info:
         loads_diagram(text, file="d.toml").build()
     assert str(info.value).startswith("d.toml: blocks.s.lower: ")
+
+
+MODELS = Path(__file__).resolve().parents[2] / "models" / "diagrams"
+
+
+def _numeric(value: object) -> bool:
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, list):
+        return bool(value) and all(_numeric(v) for v in value)
+    return isinstance(value, int | float)
+
+
+def _quoted(value: object) -> object:
+    return [_quoted(v) for v in value] if isinstance(value, list) else str(value)
+
+
+@pytest.mark.parametrize("name", ["servo_step", "arm_quintic"])
+def test_a_quoted_number_is_refused_wherever_a_number_is_expected(name: str) -> None:
+    """``kp = "1691"`` was read as 1691 (issue 19): every numeric parameter of the shipped
+    diagrams, given as strings instead, is an error naming its key."""
+    import tomllib
+
+    path = MODELS / f"{name}.toml"
+    blocks = tomllib.loads(path.read_text())["blocks"]
+    cases = [
+        (b, p, v)
+        for b, tab in blocks.items()
+        for p, v in tab.items()
+        if p != "rate" and _numeric(v)
+    ]
+    assert len(cases) >= 8
+    for b, p, v in cases:
+        with pytest.raises(ConfigError) as info:
+            load_diagram(path, {f"{b}.{p}": _quoted(v)})
+        assert f": blocks.{b}.{p}: must be a number" in str(info.value), (b, p)
+        assert "(write numbers without quotes)" in str(info.value)
+
+
+def test_a_quoted_gain_in_a_file_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    from cosim.cli import main
+
+    path = tmp_path / "d.toml"
+    path.write_text(GOOD.replace("k = 2.0", 'k = "1691"'))
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"cosim: error: {path}: blocks.g.k: must be a number or an array of numbers, got the "
+        "string '1691' (write numbers without quotes)\n"
+    )
