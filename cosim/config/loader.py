@@ -27,7 +27,8 @@ File layout (DESIGN.md, "Diagram files")::
 
 The wiring comes first in the file: in TOML a bare key after a ``[table]`` header belongs
 to that table. Files hold values only; nothing in them is evaluated. Parameters that are
-paths (a block type's ``PATH_PARAMETERS``) are relative to the diagram file.
+paths (a block type's ``PATH_PARAMETERS``) are relative to the diagram file; a bare name
+(``model = "ur5e_motors"``) names a shipped file (:func:`resolve_path`).
 
 Overrides ``{"block.param": value}`` (``--set block.param=value`` on the command line,
 ``simulation.dt`` for the settings) replace file values before the blocks are built;
@@ -327,20 +328,41 @@ def build_diagram(spec: DiagramSpec) -> Diagram:
     return diagram
 
 
+def resolve_path(value: str, base_dir: Path) -> str:
+    """A path parameter's value as the block reads it: an absolute path (or ``~``) as
+    given, a relative path against the diagram file's folder ``base_dir``; a bare name (no
+    folder, no suffix, e.g. ``"ur5e_motors"``) that is not a file there stays a name, which
+    the block looks up among the shipped files (arms), so a copied diagram still finds
+    them."""
+    path = Path(value).expanduser()
+    if path.is_absolute():
+        return str(path)
+    local = base_dir / path
+    if len(path.parts) == 1 and path.suffix == "" and not local.exists():
+        return value
+    return str(local)
+
+
 def _make_block(b: BlockSpec, spec: DiagramSpec) -> Block:
     cls = block_type(b.type)
     params = dict(b.params)
+    relative = set()  # the path parameters read from the diagram file's folder
     for p in getattr(cls, "PATH_PARAMETERS", ()):
         if isinstance(params.get(p), str):
-            path = Path(params[p]).expanduser()
-            params[p] = str(path if path.is_absolute() else spec.base_dir / path)
+            resolved = resolve_path(params[p], spec.base_dir)
+            if resolved != params[p]:
+                relative.add(f"{b.name}.{p}")
+            params[p] = resolved
     key = f"blocks.{b.name}"
     try:
         return cls(b.name, **params)
     except ConfigError as exc:
         # blocks key their errors "block.param"; in a file that is "blocks.block.param"
         sub = exc.key if exc.key is not None else b.name
-        raise ConfigError(exc.reason, file=spec.file, key=f"blocks.{sub}") from None
+        reason = exc.reason
+        if sub in relative and "no such" in reason:
+            reason += "; a path is relative to the diagram file"
+        raise ConfigError(reason, file=spec.file, key=f"blocks.{sub}") from None
     except DiagramError as exc:
         raise ConfigError(str(exc), file=spec.file, key=key) from None
     except (TypeError, ValueError) as exc:  # a safety net: a block's own check was missing

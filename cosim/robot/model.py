@@ -259,7 +259,8 @@ def load_arm_model(path: str | Path) -> ArmModel:
     ConfigError
         A bare name that is neither a file nor a shipped arm: ``"unknown arm 'ur6';
         shipped arms: ur5e, ur5e_mdh, ur5e_motors (or give a path to an arm file)"``; a
-        path that does not exist (``"<path>: no such arm file"``), cannot be read or is
+        path that does not exist (``"<path>: no such arm file; a shipped arm is named
+        without a path (ur5e, ur5e_mdh, ur5e_motors)"``), cannot be read or is
         not a valid arm file (naming the file and the key).
     """
     p = Path(path)
@@ -275,7 +276,10 @@ def load_arm_model(path: str | Path) -> ArmModel:
         with p.open("rb") as fh:
             data = tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError("no such arm file", file=p) from None
+        names = ", ".join(shipped_arms()) or "none"
+        raise ConfigError(
+            f"no such arm file; a shipped arm is named without a path ({names})", file=p
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"malformed TOML: {exc}", file=p) from None
     except OSError as exc:

@@ -316,7 +316,8 @@ def test_forward_kinematics_is_the_dh_product() -> None:
     ("make", "message"),
     [
         (lambda: ArmDynamics("arm", model="no_such_arm.toml"),
-         "arm.model: no_such_arm.toml: no such arm file"),
+         "arm.model: no_such_arm.toml: no such arm file; a shipped arm is named without a "
+         "path (ur5e, ur5e_mdh, ur5e_motors)"),
         (lambda: ArmDynamics("arm", model=3), "arm.model: must be the path of an arm file (or a "
          "shipped arm's name), got 3"),
         (lambda: ArmDynamics("arm", q0=[0.0, 1.0]),

@@ -384,7 +384,9 @@ model = "../arms/nothing.toml"
     with pytest.raises(ConfigError) as info:
         loads_diagram(text, file="d/servo.toml", base_dir="d")
     assert str(info.value) == (
-        "d/servo.toml: blocks.servo.model: d/../arms/nothing.toml: no such arm file"
+        "d/servo.toml: blocks.servo.model: d/../arms/nothing.toml: no such arm file; a "
+        "shipped arm is named without a path (ur5e, ur5e_mdh, ur5e_motors); a path is "
+        "relative to the diagram file"
     )
 
 

@@ -268,3 +268,31 @@ def test_a_quoted_gain_in_a_file_is_one_line_exit_2(tmp_path: Path, capsys) -> N
         f"cosim: error: {path}: blocks.g.k: must be a number or an array of numbers, got the "
         "string '1691' (write numbers without quotes)\n"
     )
+
+
+def test_an_arm_is_named_or_a_path_relative_to_the_diagram(tmp_path: Path) -> None:
+    """``--set 'arm.model="ur5e_motors"'`` read the name as a file next to the diagram, and a
+    copied diagram lost its ``../arms/…`` (issue 19): a bare name is a shipped arm, a path
+    is relative to the diagram file, and a missing one says both."""
+    main_job = MODELS / "arm_quintic.toml"
+    from cosim.robot.model import load_arm_model
+
+    for name in ("ur5e_motors", "ur5e_mdh"):
+        model = load_diagram(main_job, {"arm.model": name})["arm"].model
+        assert model.name == load_arm_model(name).name
+    copy = tmp_path / "elsewhere" / "mine.toml"
+    copy.parent.mkdir()
+    copy.write_text(main_job.read_text())
+    assert load_diagram(copy)["arm"].model.name == load_diagram(main_job)["arm"].model.name
+    # a path is the diagram's: a file next to the copy is found, a missing one is reported
+    (copy.parent / "my_arm.toml").write_text((MODELS.parent / "arms" / "ur5e.toml").read_text())
+    assert load_diagram(copy, {"arm.model": "my_arm.toml"})["arm"].model.has_motors is False
+    with pytest.raises(ConfigError) as info:
+        load_diagram(copy, {"arm.model": "../arms/ur5e_motors.toml"})
+    assert str(info.value) == (
+        f"{copy}: blocks.arm.model: {copy.parent}/../arms/ur5e_motors.toml: no such arm file; "
+        "a shipped arm is named without a path (ur5e, ur5e_mdh, ur5e_motors); a path is "
+        "relative to the diagram file"
+    )
+    with pytest.raises(ConfigError, match=r"blocks.arm.model: unknown arm 'ur6'; shipped arms"):
+        load_diagram(copy, {"arm.model": "ur6"})

@@ -194,7 +194,11 @@ def test_an_unknown_bare_name_lists_the_shipped_arms(tmp_path: Path, monkeypatch
     assert load_arm_model("ur6").name == "UR5e"
     # a path (a suffix or a directory) is a path: no list of names
     for path in ("ur6.toml", "arms/ur6"):
-        with pytest.raises(ConfigError, match=rf"^{path}: no such arm file$"):
+        with pytest.raises(
+            ConfigError,
+            match=rf"^{path}: no such arm file; a shipped arm is named without a path "
+            r"\(ur5e, ur5e_mdh, ur5e_motors\)$",
+        ):
             load_arm_model(path)
 
 
