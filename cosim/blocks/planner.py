@@ -86,6 +86,7 @@ class QuinticPlanner(KernelBlock):
             ("model", model), ("mode", mode), ("start", start),
         ):  # fmt: skip
             self.declare_parameter(key, value)
+        _check_rows(name, waypoints, model)
         W = prm.array(name, "waypoints", waypoints, ndim=(2,))
         if W.shape[0] < 2:
             raise ConfigError(
@@ -122,8 +123,14 @@ class QuinticPlanner(KernelBlock):
                 )
             T = prm.vector(name, "durations", durations)
             segments = W.shape[0] - 1
-            T = prm.broadcast(name, "durations", T, segments,
-                              what=(f"the number of segments ({segments})", "segment"))  # fmt: skip
+            if T.size not in (1, segments):
+                raise ConfigError(
+                    f"has {T.size} values but the {W.shape[0]} waypoints make {segments} "
+                    f"segment{'s' if segments != 1 else ''} (give one duration, or one per "
+                    "segment)",
+                    key=f"{name}.durations",
+                )
+            T = prm.broadcast(name, "durations", T, segments)
             if np.any(T <= 0.0):
                 i = int(np.flatnonzero(T <= 0.0)[0])
                 raise ConfigError(
@@ -147,6 +154,34 @@ class QuinticPlanner(KernelBlock):
 
     def kernel_params(self, h: float) -> Any:
         return kernels().planner_params(self.trajectory, self.start)
+
+
+def _check_rows(name: str, waypoints: Any, model: Any) -> None:
+    """A waypoints row of another length than the others is an error naming the row and
+    the length expected (numpy would only say the array is ragged)."""
+    if not isinstance(waypoints, list | tuple) or not all(
+        isinstance(row, list | tuple) for row in waypoints
+    ):
+        return  # not a list of rows: prm.array says what it must be
+    lengths = [len(row) for row in waypoints]
+    if len(set(lengths)) <= 1:
+        return
+    expected = max(set(lengths), key=lengths.count)  # what most rows have
+    arm_n = None
+    if model is not None:
+        try:
+            arm_n = load_model(name, model).n
+        except ConfigError:
+            arm_n = None  # the model's own error comes later, keyed on model
+    if arm_n is not None:
+        expected = arm_n
+    i = next(k for k, m in enumerate(lengths) if m != expected)
+    why = f"the arm has {arm_n} joints" if arm_n is not None else "the other rows have"
+    raise ConfigError(
+        f"row {i} has {lengths[i]} values, expected {expected} ({why}"
+        f"{f' {expected}' if arm_n is None else ''}: one angle per joint)",
+        key=f"{name}.waypoints",
+    )
 
 
 class CartesianLine(KernelBlock):

@@ -151,8 +151,18 @@ def test_derivative_outputs_reach_an_extrapolating_block_exactly() -> None:
         ({"waypoints": W3.tolist()},
          "planner.durations: needs 3 segment durations (or limits = true)"),
         ({"waypoints": W3.tolist(), "durations": [1.0, 2.0]},
-         "planner.durations: has 2 values but the number of segments (3) is 3 (give one "
-         "value, or one per segment)"),
+         "planner.durations: has 2 values but the 4 waypoints make 3 segments (give one "
+         "duration, or one per segment)"),
+        ({"waypoints": [[0.0, 1.0], [1.0, 2.0]], "durations": [1.0, 2.0, 3.0]},
+         "planner.durations: has 3 values but the 2 waypoints make 1 segment (give one "
+         "duration, or one per segment)"),
+        # issue 19: a row of another length was "must be a number or an array of numbers"
+        ({"waypoints": [[0.0, 1.0], [1.0, 2.0, 3.0], [0.0, 0.0]], "durations": 1.0},
+         "planner.waypoints: row 1 has 3 values, expected 2 (the other rows have 2: one angle "
+         "per joint)"),
+        ({"waypoints": [[0.0] * 6, [1.0] * 5], "durations": 1.0, "model": "ur5e"},
+         "planner.waypoints: row 1 has 5 values, expected 6 (the arm has 6 joints: one angle "
+         "per joint)"),
         ({"waypoints": W3.tolist(), "durations": [1.0, 0.0, 1.0]},
          "planner.durations: must be > 0, got durations[1] = 0.0"),
         ({"waypoints": W3.tolist(), "limits": True},
