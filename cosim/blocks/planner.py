@@ -63,7 +63,10 @@ class QuinticPlanner(KernelBlock):
     Timing: ``durations`` (``K − 1`` values [s], or one for every segment), or
     ``limits = true`` for the minimum time within the ``qd_max`` / ``qdd_max`` of the
     arm file ``model`` ("stop": each segment's own minimum; "through": the whole path
-    time-scaled until the limiting joint reaches its limit).
+    time-scaled until the limiting joint reaches its limit). With ``model`` and
+    ``durations``, a plan that exceeds the arm file's ``qd_max``, ``qdd_max`` or position
+    range is a run warning naming the joints (:func:`plan_excess`): the drives would
+    saturate and the arm lag the plan.
     """
 
     PATH_PARAMETERS: ClassVar[tuple[str, ...]] = ("model",)
@@ -146,14 +149,52 @@ class QuinticPlanner(KernelBlock):
         self.declare_output("q", n, "rad", derivative=True)
         self.declare_output("qd", n, "rad/s", derivative=True)
         self.declare_output("qdd", n, "rad/s^2", derivative=True)
+        self.limit_excess = [] if arm is None else plan_excess(self.trajectory, arm)
 
     @property
     def duration(self) -> float:
         """The time from ``start`` to the last waypoint [s]."""
         return self.trajectory.duration
 
+    def check_run(self, dt: float) -> list[str]:
+        """A warning when the plan asks more than the arm file's joint limits allow (the
+        drives would then saturate and the arm lag the plan): each joint over its
+        ``qd_max``, ``qdd_max`` or position range, with the plan's peak."""
+        if not self.limit_excess:
+            return []
+        return [
+            f"{self.name}: the plan exceeds the joint limits of the arm file: "
+            + "; ".join(self.limit_excess)
+            + " (longer durations, or limits = true for the shortest plan within them)"
+        ]
+
     def kernel_params(self, h: float) -> Any:
         return kernels().planner_params(self.trajectory, self.start)
+
+
+def plan_excess(trajectory: Any, arm: Any) -> list[str]:
+    """What of ``trajectory`` exceeds ``arm``'s joint limits, one text per joint (joints
+    1-based): the exact peaks of ``|qd|`` and ``|qdd|`` against ``qd_max`` / ``qdd_max``
+    (an infinite limit is none), and the positions against ``[q_min, q_max]``."""
+    qd_peak, qdd_peak = trajectory.peaks()
+    t = np.linspace(0.0, trajectory.duration, 64 * trajectory.n_segments + 1)
+    q = trajectory.sample(t)[0]
+    q_low, q_high = q.min(axis=0), q.max(axis=0)
+    out = []
+    for j in range(trajectory.n):
+        over = []
+        if qd_peak[j] > arm.qd_max[j] * (1.0 + 1e-9):
+            over.append(f"|qd| {qd_peak[j]:.3g} > qd_max {arm.qd_max[j]:.3g} rad/s")
+        if qdd_peak[j] > arm.qdd_max[j] * (1.0 + 1e-9):
+            over.append(f"|qdd| {qdd_peak[j]:.3g} > qdd_max {arm.qdd_max[j]:.3g} rad/s^2")
+        if q_low[j] < arm.q_min[j] or q_high[j] > arm.q_max[j]:
+            over.append(
+                f"q in [{q_low[j]:.3g}, {q_high[j]:.3g}] outside [{arm.q_min[j]:.3g}, "
+                f"{arm.q_max[j]:.3g}] rad"
+            )
+        if over:
+            out.append(f"joint {j + 1} " + ", ".join(over))
+    return out
 
 
 def _check_rows(name: str, waypoints: Any, model: Any) -> None:

@@ -55,6 +55,9 @@ REFERENCES: tuple[str, ...] = ("planner.q", "line.q")
 REFERENCE_POSES: tuple[str, ...] = ("line.pose", "planner.pose")
 #: The torque signals looked for by :func:`joint_torques`, in order.
 TORQUES: tuple[str, ...] = ("servo.tau", "arm.tau", "pid.u")
+#: A torque at this fraction of its limit or above counts as at the limit (saturated): a
+#: drive's current limit gives N Kt i_max, e.g. 101 x 0.11 x 13.5 = 149.985 N m for 150.
+AT_LIMIT = 0.995
 #: The tracking colour of the actual TCP path (a series colour, not a joint's).
 _ACTUAL = style.series_color(1)
 
@@ -119,6 +122,11 @@ class TrackingSummary:
         The torque signal (``"servo.tau"``), or None when the run records none.
     torque_peak, tau_max
         (n,) [N m]: ``max_t |τ|`` and the arm's limits (None without a torque signal).
+    time_at_limit
+        (n,) [s]: how long each joint's torque was at its limit (``|τ| >=``
+        :data:`AT_LIMIT` ``τ_max``; each sample counts for the time to the next), None
+        without a torque signal. A joint held there is saturated: the drive cannot give
+        what the loop asks, and the arm lags the plan.
     """
 
     reference: str
@@ -131,6 +139,14 @@ class TrackingSummary:
     torque: str | None = None
     torque_peak: Array | None = None
     tau_max: Array | None = None
+    time_at_limit: Array | None = None
+
+    @property
+    def saturated(self) -> list[int]:
+        """The joints (0-based) whose torque reached its limit."""
+        if self.time_at_limit is None:
+            return []
+        return [int(j) for j in np.flatnonzero(self.time_at_limit > 0.0)]
 
     @property
     def within_limits(self) -> bool | None:
@@ -144,7 +160,11 @@ class TrackingSummary:
             f"tracking {self.reference} - {self.actual}: RMS {self.rms:.3g} rad over all joints",
             f"{'':8} {'max |e| [rad]':>14} {'at t [s]':>9} {'final e [rad]':>14} "
             f"{'RMS e [rad]':>12}"
-            + (f" {'max |tau| [N m]':>16} {'limit':>7}" if self.torque_peak is not None else ""),
+            + (
+                f" {'max |tau| [N m]':>16} {'limit':>7} {'at limit [s]':>12}"
+                if self.torque_peak is not None
+                else ""
+            ),
         ]
         for j in range(self.max_error.size):
             row = (
@@ -153,7 +173,19 @@ class TrackingSummary:
             )
             if self.torque_peak is not None and self.tau_max is not None:
                 row += f" {self.torque_peak[j]:16.4g} {self.tau_max[j]:7.4g}"
+                if self.time_at_limit is not None:
+                    row += f" {self.time_at_limit[j]:12.3g}"
             rows.append(row)
+        if self.saturated and self.time_at_limit is not None and self.tau_max is not None:
+            at, limit = self.time_at_limit, self.tau_max
+            joints = ", ".join(
+                f"{style.joint_label(j)} {at[j]:.3g} s at ±{limit[j]:.4g} N m"
+                for j in self.saturated
+            )
+            rows.append(
+                f"SATURATED {joints}: the drives could not give the torque the loop asked "
+                "(a plan beyond the arm's limits?)"
+            )
         return "\n".join(rows)
 
 
@@ -197,9 +229,15 @@ def tracking_summary(
     except InputError:
         if torque is not None:
             raise
+    at_limit = None
     if tau_name is not None:
-        peak = np.max(np.abs(results[tau_name]), axis=0)
+        tau = np.abs(results[tau_name])
+        peak = np.max(tau, axis=0)
         limit = _limits(results, tau_max, peak.size)
+        held = np.diff(results.time, append=results.time[-1])  # each sample to the next
+        if held.size > 1:
+            held[-1] = held[-2]
+        at_limit = np.sum((tau >= AT_LIMIT * limit) * held[:, None], axis=0)
     return TrackingSummary(
         reference=ref,
         actual=act,
@@ -211,6 +249,7 @@ def tracking_summary(
         torque=tau_name,
         torque_peak=peak,
         tau_max=limit,
+        time_at_limit=at_limit,
     )
 
 

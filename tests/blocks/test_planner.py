@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy.interpolate import make_interp_spline
@@ -265,3 +267,28 @@ def test_bad_line_parameters_name_the_key(kwargs, message: str) -> None:
     with pytest.raises(ConfigError) as info:
         CartesianLine("line", q_start=Q_START, **kwargs)
     assert str(info.value) == message
+
+
+def test_a_plan_beyond_the_arm_files_limits_is_a_run_warning() -> None:
+    """A 3 rad move in 0.3 s ran without a word (issue 19). The rest-to-rest quintic of
+    amplitude A over T peaks at |qd| = 15 A / (8 T) and |qdd| = 10 A / (sqrt(3) T^2)."""
+    q0 = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
+    q1 = [3.0, *q0[1:]]
+    fast = QuinticPlanner("planner", waypoints=[q0, q1], durations=0.3, model="ur5e")
+    (warning,) = fast.check_run(0.001)
+    qd, qdd = 15 * 3.0 / (8 * 0.3), 10 * 3.0 / (np.sqrt(3) * 0.3**2)
+    found = re.fullmatch(
+        r"planner: the plan exceeds the joint limits of the arm file: joint 1 "
+        r"\|qd\| (\S+) > qd_max 3.14 rad/s, \|qdd\| (\S+) > qdd_max 3.14 rad/s\^2 "
+        r"\(longer durations, or limits = true for the shortest plan within them\)",
+        warning,
+    )
+    assert found, warning
+    assert float(found.group(1)) == pytest.approx(qd, rel=5e-3)
+    assert float(found.group(2)) == pytest.approx(qdd, rel=5e-3)
+    # 3 rad in 3 s: |qd| 1.875, |qdd| 1.92 rad/s^2, within pi
+    assert (
+        QuinticPlanner("p", waypoints=[q0, q1], durations=3.0, model="ur5e").check_run(1e-3) == []
+    )
+    # without an arm file there are no limits to check against
+    assert QuinticPlanner("p", waypoints=[q0, q1], durations=0.3).check_run(1e-3) == []

@@ -224,3 +224,31 @@ def test_no_pyplot_and_lazy_matplotlib() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "FigureCanvasAgg"
+
+
+def test_summary_flags_the_time_each_joint_is_at_its_torque_limit() -> None:
+    """A drive pinned at its limit was not mentioned (issue 19): joint 2's torque
+    ``120 cos t`` clipped at 100 N m is at the limit while ``|120 cos t| >= 0.995 * 100``,
+    i.e. for ``t <= arccos(99.5 / 120)`` on [0, 2] s."""
+    r = _results()
+    tau = r["servo.tau"].copy()
+    tau[:, 1] = np.clip(tau[:, 1], -100.0, 100.0)
+    columns = {key: r[key] for key in r.signals}
+    columns["servo.tau"] = tau
+    signals, offset = {}, 0
+    for key, block in columns.items():
+        signals[key] = (offset, block.shape[1])
+        offset += block.shape[1]
+    clipped = Results(r.time, np.column_stack(list(columns.values())), signals)
+    s = tracking_summary(clipped, tau_max=[150.0, 100.0, 150.0, 28.0, 28.0, 28.0])
+    dt = float(r.time[1] - r.time[0])
+    assert s.time_at_limit is not None
+    assert s.time_at_limit[1] == pytest.approx(np.arccos(99.5 / 120.0), abs=dt)
+    assert list(s.time_at_limit[[0, 2, 3, 4, 5]]) == [0.0] * 5
+    assert s.saturated == [1]
+    assert (
+        str(s)
+        .splitlines()[-1]
+        .startswith(f"SATURATED joint 2 {s.time_at_limit[1]:.3g} s at ±100 N m: ")
+    )
+    assert "SATURATED" not in str(tracking_summary(r))  # 120 N m peak, 150 N m limit
