@@ -144,6 +144,7 @@ def schedule(nodes: list[Node], edges: list[Edge], solve: bool) -> Schedule:
             if not solve:
                 raise AlgebraicLoopError(
                     f"algebraic loop (a cycle of direct-feedthrough ports): {cycle}"
+                    + _unsplit_hint(inner)
                 )
             steps.append(_tear(len([s for s in steps if isinstance(s, Loop)]), comp, inner, cycle))
         for j in sorted(out[i]):
@@ -200,6 +201,26 @@ def _components(nodes: list[Node], succ: dict[int, list[Edge]]) -> list[list[Nod
                         break
                 comps.append(sorted(comp, key=lambda n: n.position))
     return comps
+
+
+def _unsplit_hint(inner: list[Edge]) -> str:
+    """Why a port declared without feedthrough is in a loop: its block computes every
+    output in ``outputs()`` (one group, which needs the inputs), so the port's declaration
+    cannot take effect until the block splits its outputs (``state_outputs``)."""
+    for e in inner:
+        if e.src.group.kind != "all":
+            continue
+        name = e.text.split("[", 1)[0].rsplit(".", 1)[-1]
+        port = e.src.block.out_ports.get(name)
+        if port is not None and not port.feedthrough:
+            block = e.src.block
+            return (
+                f"; {block.name}.{name} is declared without feedthrough, but "
+                f"{type(block).__name__} computes every output in one call, after its "
+                "inputs: to break the loop there it must split its outputs (state_outputs(), "
+                "or a kernel block's state_output_kernel; docs/writing-blocks.md)"
+            )
+    return ""
 
 
 def _describe_cycle(comp: list[Node], inner: list[Edge]) -> str:

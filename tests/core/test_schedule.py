@@ -100,6 +100,10 @@ def test_without_the_split_the_same_wiring_is_a_loop() -> None:
         _accumulator_loop(split=False).build()
     assert str(info.value) == (
         "algebraic loop (a cycle of direct-feedthrough ports): a.x -> k.u -> k.y -> a.u -> a.x"
+        # issue 19: the loop runs through a port declared without feedthrough; say why
+        "; a.x is declared without feedthrough, but Accumulator computes every output in one "
+        "call, after its inputs: to break the loop there it must split its outputs "
+        "(state_outputs(), or a kernel block's state_output_kernel; docs/writing-blocks.md)"
     )
 
 
