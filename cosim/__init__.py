@@ -1,6 +1,6 @@
 """cosim: model a 6-DOF arm and co-simulate it as a block diagram of co-simulation units.
 
-The names users rely on (see DESIGN.md, "Public contract") are importable from here;
+The names users rely on (docs/design.md, "Public names") are importable from here;
 they are loaded on first use so that ``import cosim`` stays cheap.
 """
 

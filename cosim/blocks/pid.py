@@ -1,6 +1,6 @@
 """The discrete PID controller block (one block for every joint: a vector of channels).
 
-The equations are those of the project's servo specification (SERVO_SPEC.md, "The
+The equations are those of the project's servo specification (docs/servo.md, "The
 discrete PID"), shared by the servo design code (:mod:`cosim.servo`) and the tests; the
 class docstring repeats them.
 """
@@ -173,7 +173,7 @@ class PID(KernelBlock):
     u     out        n      ``unit``; feedthrough from ref, meas (and ff)
     ====  =========  =====  ==============================================
 
-    Equation (SERVO_SPEC.md, sample period ``h = rate·dt``), per channel: errors with
+    Equation (docs/servo.md, sample period ``h = rate·dt``), per channel: errors with
     setpoint weights ``e_p = b·r − y``, ``e_i = r − y``, ``e_d = c·r − y`` (r = ``ref``,
     y = ``meas``)::
 

@@ -1,6 +1,6 @@
 """The joint servo plant block: motor, gearbox and drive, in three modes.
 
-The equations are those of the project's servo specification (SERVO_SPEC.md), shared by
+The equations are those of the project's servo specification (docs/servo.md), shared by
 the C FMU (``fmus/servo``), the design code (:mod:`cosim.servo`) and the tests; the class
 docstring repeats them. Everything is link side (at the gearbox output).
 
@@ -47,7 +47,7 @@ MODES = ("rigid", "flexible", "bench")
 #: the spec's default number of RK4 sub-steps
 SUBSTEPS = 10
 
-#: the spec's defaults (SERVO_SPEC.md, "Parameters")
+#: the spec's defaults (docs/servo.md, "Parameters")
 DEFAULTS: dict[str, float] = {
     "gear_ratio": 101.0,
     "rotor_inertia": 1e-4,
@@ -254,7 +254,7 @@ _KERNELS = {
 
 
 class ServoPlant(KernelBlock):
-    """A joint servo per channel: motor, harmonic drive and drive (SERVO_SPEC.md).
+    """A joint servo per channel: motor, harmonic drive and drive (docs/servo.md).
 
     ========  =========  =====  ======
     port      direction  width  unit
@@ -320,7 +320,7 @@ class ServoPlant(KernelBlock):
 coulomb_velocity, gear_stiffness, gear_damping, torque_bandwidth, torque_damping
         N, Jm [kg m²], Bm [N m s/rad], Kt [N m/A], i_max [A] (inf: none), τc [N m],
         w [rad/s], k [N m/rad], c [N m s/rad], f_c [Hz], ζ: a scalar or one per joint
-        (defaults: SERVO_SPEC.md). A parameter the mode does not use is an error.
+        (defaults: docs/servo.md). A parameter the mode does not use is an error.
     substeps
         RK4 sub-steps per communication step. Default: the spec's 10, or, where 10 would
         be unstable at the run's step (a 1 kHz torque loop at dt = 0.1 s), the fewest

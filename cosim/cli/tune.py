@@ -10,7 +10,7 @@ Two kinds of plant:
 
 For each plant: :func:`cosim.servo.tune` at ``--crossover`` [Hz] and ``--phase-margin``,
 then :func:`cosim.servo.evaluate` of the continuous loop and of the sampled loop at
-``--dt`` (the discrete PID of SERVO_SPEC.md and the zero-order-hold plant); both are
+``--dt`` (the discrete PID of docs/servo.md and the zero-order-hold plant); both are
 printed, and the step response and Bode plot are drawn into ``--out``.
 
 ``--write DIAGRAM`` puts kp, ki, kd and tf (tf only for the forms with a derivative) into

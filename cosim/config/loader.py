@@ -1,6 +1,6 @@
 """TOML diagram files -> a validated, pure-data :class:`DiagramSpec` -> a :class:`Diagram`.
 
-File layout (DESIGN.md, "Diagram files")::
+File layout (docs/design.md, "Diagram files")::
 
     name = "servo"                     # optional; default: the file's stem
     description = "..."                # optional, free text

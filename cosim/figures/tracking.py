@@ -3,7 +3,7 @@
 A run of an arm diagram records the reference joints (``planner.q``, or ``line.q`` for a
 Cartesian line), the arm's joints ``arm.q``, its flange pose ``arm.pose`` (16 values,
 row-major 4x4: :mod:`cosim.blocks.arm`) and the drive torques (``servo.tau``; the names
-of DESIGN.md). From it:
+of the shipped arm diagrams). From it:
 
 * :func:`tracking_summary` -- per joint the largest, the final and the RMS tracking error
   ``e = q_ref − q`` and the torque peaks against the limits (what the CLI prints);

@@ -1,13 +1,13 @@
-"""Joint servo plants, PID design and loop analysis with python-control (SERVO_SPEC.md).
+"""Joint servo plants, PID design and loop analysis with python-control (docs/servo.md).
 
 Modules
 -------
 plant
-    :class:`ServoParams` (SERVO_SPEC.md's parameters), :func:`from_arm` (an arm file's
+    :class:`ServoParams` (docs/servo.md's parameters), :func:`from_arm` (an arm file's
     ``[motors]`` table), :func:`servo_tf`, :func:`joint_plant` (the rigid linearisation a
     joint's PID sees at a configuration), :func:`coupled_frequency`.
 pid
-    :class:`PIDGains`, the continuous ``C(s)`` and the discrete PID of SERVO_SPEC.md
+    :class:`PIDGains`, the continuous ``C(s)`` and the discrete PID of docs/servo.md
     (:func:`discrete_pid`, :func:`two_dof_pid` for setpoint weights).
 tuning
     :func:`tune` (loop shaping at a crossover and phase margin), SIMC and Ziegler-Nichols

@@ -29,7 +29,7 @@ skew 0), and the closed loop's bandwidth: the first frequency where ``|L/(1 + L)
 
 The sampled loop (:func:`evaluate` with ``dt``): the plant discretised with a zero-order
 hold (``control.sample_system(P, h, 'zoh')``: the servo's input is held over each
-communication step) in closed loop with the discrete PID of SERVO_SPEC.md
+communication step) in closed loop with the discrete PID of docs/servo.md
 (:func:`~cosim.servo.pid.discrete_pid`), which, as the PID block under the Gauss–Seidel
 scheme, computes ``u_k`` from ``y_k`` with no extra delay. Its step metrics are measured
 on the samples ``y_k`` (what a co-simulation records at its ticks), its margins on the
@@ -600,7 +600,7 @@ def evaluate(
         Sample period [s] of the sampled loop (the diagram's dt times the PID's rate);
         ``None``: continuous only.
     integrator, derivative
-        The discrete PID's methods (SERVO_SPEC.md).
+        The discrete PID's methods (docs/servo.md).
     units
         (input, output) units of the plant, e.g. ``("N m", "rad")``, for the table.
 

@@ -1,7 +1,7 @@
 """PID gains and their transfer functions: the continuous C(s) and the discrete PID of
-SERVO_SPEC.md.
+docs/servo.md.
 
-Continuous, parallel form with a filtered derivative (DESIGN.md's contract)::
+Continuous, parallel form with a filtered derivative (docs/servo.md)::
 
     C(s) = kp + ki/s + kd·s/(tf·s + 1)          Ti = kp/ki, Td = kd/kp, N = Td/tf
 
@@ -221,7 +221,7 @@ def discrete_pid(
     integrator: Method = "forward",
     derivative: Method = "backward",
 ) -> TransferFunction:
-    """The discrete PID of SERVO_SPEC.md as a discrete ``control.TransferFunction`` (dt = h).
+    """The discrete PID of docs/servo.md as a discrete ``control.TransferFunction`` (dt = h).
 
     Parameters
     ----------

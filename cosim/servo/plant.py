@@ -1,4 +1,4 @@
-"""Joint servo plants: the parameters of SERVO_SPEC.md and the transfer functions a PID sees.
+"""Joint servo plants: the parameters of docs/servo.md and the transfer functions a PID sees.
 
 Everything is **link side** (at the gearbox output): angles in rad, torques in N·m. The
 derived quantities are ``J = N²·Jm`` (reflected rotor inertia), ``B = N²·Bm`` (reflected
@@ -32,7 +32,7 @@ The arm file's ``[motors]`` table holds ``gear_ratio``, ``rotor_inertia`` (motor
 ``viscous`` (joint side), ``coulomb`` (joint side) and ``coulomb_velocity``;
 :func:`from_arm` converts ``viscous`` to the motor-side ``motor_viscous = viscous / N²``
 and takes the other servo parameters (torque constant, current limit, gear stiffness,
-torque loop) from SERVO_SPEC.md's defaults unless given.
+torque loop) from docs/servo.md's defaults unless given.
 
 ``control`` and ``cosim.robot`` are imported inside the functions that use them.
 """
@@ -89,7 +89,7 @@ _RULES: dict[str, tuple[str, bool]] = {
 
 @dataclass(frozen=True, eq=False)
 class ServoParams:
-    """The parameters of one joint servo, or of ``n`` joints (SERVO_SPEC.md's table).
+    """The parameters of one joint servo, or of ``n`` joints (docs/servo.md's table).
 
     Every numeric field is a scalar (shared by every joint) or a 1-D array with one value
     per joint; the arrays of one instance all have the same length :attr:`n`. Arrays are
@@ -324,7 +324,7 @@ def from_arm(model: ArmModel | Arm | str | Path, **overrides: Any) -> ServoParam
     they are; the arm file's joint-side ``viscous`` becomes the motor-side
     ``motor_viscous = viscous / N²``. The parameters an arm file does not hold (torque
     constant, current limit, gear stiffness and damping, torque loop, substeps, mode)
-    take SERVO_SPEC.md's defaults unless given in ``overrides`` (which may also replace
+    take docs/servo.md's defaults unless given in ``overrides`` (which may also replace
     the arm's own values, e.g. ``torque_constant=[0.11]*3 + [0.035]*3``).
 
     Raises
@@ -471,7 +471,7 @@ def joint_plant(
     j = _joint_index(joint, m.n)
     p = (from_arm(m) if params is None else params).joint(j)
     if flexible and torque_loop:
-        raise InputError("torque_loop: the flexible servo has no torque loop (SERVO_SPEC.md)")
+        raise InputError("torque_loop: the flexible servo has no torque loop (docs/servo.md)")
     if load_inertia is None:
         if q is None:
             raise InputError("q: a configuration is needed to evaluate M_jj (or pass load_inertia)")

@@ -26,7 +26,7 @@ DT = 1.0 / 1024  # binary-exact: rate-r runs sample the same instants exactly
 
 
 def _F(form: str, h: float) -> control.TransferFunction:
-    """Simulink's discrete integration forms F(z) (SERVO_SPEC.md)."""
+    """Simulink's discrete integration forms F(z) (docs/servo.md)."""
     return {
         "forward": control.tf([h], [1.0, -1.0], h),
         "backward": control.tf([h, 0.0], [1.0, -1.0], h),

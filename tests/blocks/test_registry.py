@@ -47,7 +47,7 @@ SOURCE_WIDTH = {"Demux": 2, "ArmDynamics": 6, "InverseDynamics": 6, "ForwardKine
 #: thousands of rad/s within this test's second (the arm falls under gravity alone)
 ZERO_INPUTS = {"ArmDynamics"}
 
-#: the standard blocks of DESIGN.md and issue 5
+#: the standard blocks of docs/design.md and issue 5
 STANDARD = {
     "Constant", "Step", "Ramp", "Sine", "Table", "Gain", "Sum", "Product", "Mux", "Demux",
     "Saturation", "DeadZone", "Quantizer", "UnitDelay", "ZeroOrderHold", "Integrator",

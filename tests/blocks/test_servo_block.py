@@ -414,7 +414,7 @@ _FMU_CASES = {
 @pytest.mark.parametrize("mode", sorted(_FMU_CASES))
 def test_the_block_is_the_c_fmu_bit_for_bit(servo_fmu: Path, mode: str, extrapolation: str
                                            ) -> None:  # fmt: skip
-    """SERVO_SPEC.md has two implementations, this block and fmus/servo/servo.c: driven by
+    """docs/servo.md has two implementations, this block and fmus/servo/servo.c: driven by
     the same inputs (sines through a Gain, so that the master passes the slopes
     (u_k − u_{k−1})/h, which the FMU gets by fmi2SetRealInputDerivatives), with
     saturation and Coulomb friction active, they agree bit for bit."""

@@ -1,7 +1,7 @@
 """The servo FMU (fmus/servo) against independent references: closed forms of the three
 modes under fmpy's own master (simulate_fmu), the convergence orders of its RK4 and of
 its input extrapolation, FMU-state rollback, and the FMI 3.0 build against the FMI 2.0
-build. Parameters are SERVO_SPEC.md's defaults unless a test sets them."""
+build. Parameters are docs/servo.md's defaults unless a test sets them."""
 
 from __future__ import annotations
 

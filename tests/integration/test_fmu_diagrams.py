@@ -1,6 +1,6 @@
 """The shipped FMU diagrams against their Python twins: the servo FMU (C) and the
 ServoPlant block (numba) implement the same equations with the same integrator
-(SERVO_SPEC.md), so a diagram that swaps one for the other must give the same closed
+(docs/servo.md), so a diagram that swaps one for the other must give the same closed
 loop — the step response on the bench, and the UR5e's joint trajectories under six FMU
 instances — in both engines."""
 

@@ -96,7 +96,7 @@ def test_the_cycle_finder_finds_a_cycle() -> None:
 
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_robot_imports_only_numpy_scipy_numba_and_cosim_errors(module: str) -> None:
-    """DESIGN.md's dependency rule (control is allowed there; nothing here needs it)."""
+    """docs/design.md's dependency rule (control is allowed there; nothing here needs it)."""
     allowed_third_party = {"numpy", "scipy", "numba"}
     for name in sorted(GRAPH[module]):
         top = name.split(".")[0]

@@ -1,4 +1,4 @@
-"""The discrete PID of SERVO_SPEC.md: its transfer function against a hand run of the spec's
+"""The discrete PID of docs/servo.md: its transfer function against a hand run of the spec's
 state recursions and against python-control's discretisation of C(s)."""
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ def _spec_pid(
     b: float = 1.0,
     c: float = 1.0,
 ) -> np.ndarray:
-    """SERVO_SPEC.md's recursions, literally, from rest (every past value 0)."""
+    """docs/servo.md's recursions, literally, from rest (every past value 0)."""
     kp, ki, kd, tf = gains.kp, gains.ki, gains.kd, gains.tf
     nf = 1.0 / tf if tf > 0 else math.inf
     xi = 0.0  # forward: xi_k; backward / trapezoidal: xi_{k-1}

@@ -1,4 +1,4 @@
-"""Servo parameters and plants: SERVO_SPEC.md's derived values, the arm file's motor table,
+"""Servo parameters and plants: docs/servo.md's derived values, the arm file's motor table,
 and the transfer functions against closed forms and state-space models built from the
 equations of motion."""
 
@@ -272,7 +272,7 @@ def test_an_arm_without_motors_gives_the_bare_link_inertia() -> None:
         ({"joint": 1, "load_inertia": -1.0}, "load_inertia: must be finite and > 0, got -1.0"),
         (
             {"joint": 1, "load_inertia": 1.0, "flexible": True, "torque_loop": True},
-            "torque_loop: the flexible servo has no torque loop (SERVO_SPEC.md)",
+            "torque_loop: the flexible servo has no torque loop (docs/servo.md)",
         ),
     ],
 )
