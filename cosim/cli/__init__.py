@@ -18,7 +18,9 @@ from cosim import __version__
 from cosim.errors import CosimError, SimulationError
 
 #: The command modules, in the order ``cosim --help`` lists them.
-COMMANDS = ("run", "check", "tune", "sweep", "verify", "figures", "diagram", "animate", "fmu")
+COMMANDS = (
+    "run", "check", "tune", "sweep", "verify", "figures", "diagram", "animate", "fmu", "blocks",
+)  # fmt: skip
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -55,6 +57,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
+        if getattr(args, "plugin", None):  # the user's block types, before any diagram
+            from cosim.blocks.registry import load_plugin
+
+            for module in args.plugin:
+                load_plugin(module)
         return int(args.func(args) or EXIT_OK)
     except SimulationError as exc:
         print(f"cosim: error: {exc}", file=sys.stderr)

@@ -68,3 +68,17 @@ class ProgressBar:
         if self.shown and self.stream.isatty():
             self.stream.write("\n")
             self.stream.flush()
+
+
+def add_plugin_argument(p: argparse.ArgumentParser) -> None:
+    """``--plugin MODULE`` (repeatable): import a module of the user's block types before
+    the diagram is read (:func:`cosim.blocks.registry.load_plugin`); ``cosim.cli.main``
+    loads them. The user's explicit consent: a diagram file itself runs no code."""
+    p.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="load block types from MODULE (a module on the Python path or a .py file that "
+        "defines BLOCK_TYPES = {name: Block class}; repeatable)",
+    )

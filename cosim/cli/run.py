@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cosim.cli._args import ProgressBar, positive_int
+from cosim.cli._args import ProgressBar, add_plugin_argument, positive_int
 from cosim.cli._paths import output_dir
 from cosim.errors import InputError, SimulationError
 
@@ -126,7 +126,7 @@ def check_options(diagram: Any, args: argparse.Namespace) -> None:
 
 
 def add_diagram_arguments(p: argparse.ArgumentParser) -> None:
-    """DIAGRAM, --set and --scheme, shared with ``cosim check``."""
+    """DIAGRAM, --set, --scheme and --plugin, shared with ``cosim check``."""
     p.add_argument(
         "diagram", type=Path, metavar="DIAGRAM", help="diagram file (.toml; or an SSP .ssp, .ssd)"
     )
@@ -143,6 +143,7 @@ def add_diagram_arguments(p: argparse.ArgumentParser) -> None:
         choices=("gauss-seidel", "jacobi"),
         help="coupling scheme (default: from the file)",
     )
+    add_plugin_argument(p)
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:

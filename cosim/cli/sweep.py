@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from cosim.cli._args import ProgressBar, positive_int
+from cosim.cli._args import ProgressBar, add_plugin_argument, positive_int
 from cosim.cli._paths import output_dir
 from cosim.errors import CosimError
 
@@ -96,6 +96,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         metavar="KEY=VALUE",
         help="a fixed override of every run (repeatable; as cosim run --set)",
     )
+    add_plugin_argument(what)
     sig = p.add_argument_group("metrics")
     sig.add_argument("--reference", metavar="BLOCK.PORT", help="the reference signal")
     sig.add_argument("--actual", metavar="BLOCK.PORT", help="the signal that tracks it")

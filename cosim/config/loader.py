@@ -21,7 +21,7 @@ File layout (docs/design.md, "Diagram files")::
     memory_limit = 4e9                 # bytes a recording may take (default: half the free memory)
 
     [blocks.NAME]
-    type = "Gain"                      # a name of cosim.blocks.registry.BLOCK_TYPES
+    type = "Gain"                      # a registered type (cosim.blocks.registry)
     rate = 1                           # optional: run every `rate` base ticks
     k = 2.0                            # the block type's parameters
 
@@ -50,7 +50,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from cosim.blocks.registry import REQUIRED, block_type, parameters_of_type
+from cosim.blocks.registry import (
+    REQUIRED,
+    block_type,
+    load_plugin,
+    parameters_of_type,
+    plugin_modules,
+)
 from cosim.core.block import EXTRAPOLATIONS, Block, suggest
 from cosim.core.diagram import LOOP_MODES, SCHEMES, Diagram, Settings
 from cosim.errors import ConfigError, DiagramError
@@ -93,6 +99,7 @@ class DiagramSpec:
     blocks: tuple[BlockSpec, ...]
     connections: tuple[str, ...]
     overrides: Mapping[str, Any] = field(default_factory=dict)  # applied on top of the file
+    plugins: tuple[str, ...] = ()  # the --plugin modules its block types come from
 
 
 _suggest = suggest
@@ -154,7 +161,10 @@ def parse_diagram(
         _check_block(blocks[-1], fname)
 
     base = Path(base_dir) if base_dir is not None else (Path(fname).parent if fname else Path.cwd())
-    return DiagramSpec(name, fname, text, base, settings, tuple(blocks), tuple(conns))
+    plugins = plugin_modules(b.type for b in blocks)  # so a sweep's workers load them too
+    return DiagramSpec(
+        name, fname, text, base, settings, tuple(blocks), tuple(conns), plugins=plugins
+    )
 
 
 def _settings(tab: Any, fname: str | None) -> Settings:
@@ -319,6 +329,8 @@ def apply_overrides(spec: DiagramSpec, overrides: Mapping[str, Any]) -> DiagramS
 
 def build_diagram(spec: DiagramSpec) -> Diagram:
     """Construct the blocks and wire them; the result is checked by ``Diagram.build``."""
+    for module in spec.plugins:  # a worker process of a sweep: the parent's --plugin
+        load_plugin(module)
     diagram = Diagram(spec.name, file=spec.file, text=spec.text, settings=replace(spec.settings))
     diagram.overrides = dict(spec.overrides)
     for b in spec.blocks:

@@ -15,6 +15,13 @@ y     out        n      that of u
 Equation: ``y_k = y_{k-1} + clip(u_k - y_{k-1}, -r h, r h)`` with ``h = rate * dt`` and
 ``y_{-1} = y0`` — the output follows its input at most ``rising`` per second. ``y`` has
 feedthrough (it depends on ``u_k``); the state is ``y_{k-1}``.
+
+From a diagram file, without editing cosim: ``BLOCK_TYPES`` below registers the type for
+``--plugin`` (``rate_limited_step.toml`` next to this file names it)::
+
+    cd examples/blocks
+    python -m cosim run rate_limited_step.toml --plugin rate_limiter.py
+    python -m cosim blocks RateLimiter --plugin rate_limiter.py
 """
 
 from __future__ import annotations
@@ -65,6 +72,10 @@ class RateLimiter(Block):
 
     def set_state(self, state: Any) -> None:
         self.last[:] = state
+
+
+#: the types this module gives ``--plugin`` (cosim.blocks.registry.load_plugin)
+BLOCK_TYPES = {"RateLimiter": RateLimiter}
 
 
 def main() -> None:

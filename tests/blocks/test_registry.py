@@ -18,6 +18,7 @@ from cosim.blocks import (
     block_type,
     parameters_of_type,
 )
+from cosim.blocks.registry import HOW_TO_REGISTER
 from cosim.core.block import Block
 from cosim.core.diagram import Diagram
 from cosim.core.master import simulate
@@ -101,7 +102,7 @@ def test_every_entry_builds_with_minimal_parameters_and_runs(name: str) -> None:
 def test_unknown_block_type_suggests_the_closest(typo: str, message: str) -> None:
     with pytest.raises(ConfigError) as info:
         block_type(typo)
-    assert str(info.value) == message
+    assert str(info.value) == f"{message}; {HOW_TO_REGISTER}"  # and how to add one (issue 19)
 
 
 def test_block_type_lookup() -> None:

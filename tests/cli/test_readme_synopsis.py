@@ -117,3 +117,30 @@ def test_every_file_a_help_example_names_exists() -> None:
     paths = {p for text in _helps(build_parser()) for p in re.findall(r"models/[\w/]+\.toml", text)}
     assert "models/diagrams/arm_quintic.toml" in paths
     assert [p for p in sorted(paths) if not (ROOT / p).is_file()] == []
+
+
+def test_the_main_job_recipe_commands_check(capsys, monkeypatch) -> None:
+    """The README's recipe for changing the main job: its example edit builds, and the
+    payload line gives the gravity torque the shipped u0 and tau0 hold without payload."""
+    import shlex
+    import tomllib
+
+    import numpy as np
+
+    import cosim
+    from cosim.cli import main
+
+    text = (ROOT / "README.md").read_text()
+    section = text.split("### Changing the main job", 1)[1].split("\n### ", 1)[0]
+    commands = re.findall(r"`(cosim run [^`]+)`", section)
+    assert commands
+    monkeypatch.chdir(ROOT)
+    for command in commands:
+        argv = shlex.split(command)[1:]
+        argv[0] = "check"
+        assert main(argv) == 0, command
+    capsys.readouterr()
+    blocks = tomllib.loads((ROOT / "models/diagrams/arm_quintic.toml").read_text())["blocks"]
+    g = cosim.Arm.load("ur5e_motors").gravity(np.array(blocks["arm"]["q0"]))
+    np.testing.assert_allclose(blocks["pid"]["u0"], g, atol=1e-5)
+    np.testing.assert_allclose(blocks["servo"]["tau0"], g, atol=1e-5)

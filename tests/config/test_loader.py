@@ -78,7 +78,9 @@ def test_parse_override_reads_toml_values() -> None:
         ("[blocks.a]\nk = 1\n", "d.toml: blocks.a.type: missing key"),
         (
             '[blocks.a]\ntype = "Gian"\n',
-            "d.toml: blocks.a: unknown block type 'Gian' (did you mean 'Gain'?)",
+            "d.toml: blocks.a: unknown block type 'Gian' (did you mean 'Gain'?); a type of "
+            "your own is registered by an installed package's 'cosim.blocks' entry point or by "
+            "--plugin MODULE (docs/writing-blocks.md)",
         ),
         (
             '[blocks.a]\ntype = "Gain"\nkk = 1\n',
