@@ -244,16 +244,29 @@ def loop_report(result: Any) -> str:
     step = find_step_signals(result)
     if step is None:
         return ""
+    diverged = _diverged(result, step[1])
     try:
-        m = step_metrics_of(result, *step)
+        m = step_metrics_of(result, *step) if diverged is None else None
     except InputError:
         return ""
+    if m is not None and math.isfinite(m.diverged_at):
+        diverged = f"{m.t_step + m.diverged_at:.4g} s (beyond 100 step sizes)"
+    if diverged is not None or m is None:
+        return f"step      {step[1]} following {step[0]}: diverged at t = {diverged}: unstable"
     unit = result.units.get(step[1], "")
     return (
         f"step      {step[1]} following {step[0]}: rise {1e3 * m.rise_time:.3g} ms, "
         f"settling (2 %) {1e3 * m.settling_time:.3g} ms, overshoot {m.overshoot:.3g} %, "
         f"peak {m.peak:.4g} {unit}".rstrip()
     )
+
+
+def _diverged(result: Any, signal: str) -> str | None:
+    """When ``signal`` stopped being finite (an unstable loop's overflow), or None."""
+    import numpy as np
+
+    bad = np.flatnonzero(~np.isfinite(np.asarray(result[signal])[:, 0]))
+    return None if bad.size == 0 else f"{float(result.time[bad[0]]):.4g} s (not finite)"
 
 
 def _setup_note(setup: float) -> str:

@@ -335,7 +335,7 @@ def main(args: argparse.Namespace) -> int:
         or (c.design.sampled is not None and not c.design.sampled.stable)
     ]
     if unstable:
-        which = ", ".join(c.label for c in unstable)
+        which = "; ".join(_unstable_text(c) for c in unstable)
         note = " (nothing written)" if target else ""
         print(f"cosim: error: unstable closed loop: {which}{note}", file=sys.stderr)
         return 1
@@ -348,6 +348,39 @@ def main(args: argparse.Namespace) -> int:
             _use_searched(cases[0], searched.best.gains)
         print(_write(target, cases, n_joints))
     return 0
+
+
+def _unstable_text(case: _Case) -> str:
+    """``joint 1 (1 / (...)), kp = ..., ...: sampled (dt = 50 ms) poles |z| > 1: ...``: the
+    plant, the gains and the unstable poles of each loop that is unstable."""
+    import numpy as np
+
+    from cosim.servo import format_tf
+
+    d = case.design
+    g = d.gains
+    gains = f"kp = {g.kp:.4g}, ki = {g.ki:.4g}, kd = {g.kd:.4g}, tf = {g.tf:.4g}"
+    parts = []
+    for loop in (d.continuous, d.sampled):
+        if loop is None or loop.stable:
+            continue
+        poles = np.asarray(loop.poles)
+        if loop.dt:
+            bad = poles[np.abs(poles) >= 1.0 - 1e-12]
+            where = f"sampled (dt = {loop.dt * 1e3:.4g} ms) poles |z| >= 1"
+        else:
+            bad = poles[poles.real >= 0.0]
+            where = "continuous poles Re >= 0"
+        shown = ", ".join(_complex(p) for p in sorted(bad, key=lambda p: (-abs(p), p.imag))[:4])
+        more = f" (+{bad.size - 4} more)" if bad.size > 4 else ""
+        parts.append(f"{where}: {shown}{more}")
+    return f"{case.label} ({format_tf(case.plant)}) with {gains}: {'; '.join(parts)}"
+
+
+def _complex(p: complex) -> str:
+    if abs(p.imag) < 1e-12 * max(1.0, abs(p)):
+        return f"{p.real:.4g}"
+    return f"{p.real:.4g}{'+' if p.imag >= 0 else '-'}{abs(p.imag):.4g}j"
 
 
 def _use_searched(case: _Case, gains: dict[str, float]) -> None:

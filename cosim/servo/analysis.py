@@ -76,6 +76,8 @@ __all__ = [
 ]
 
 _NAN = math.nan
+#: a response this many step sizes away from its final value has diverged
+DIVERGED = 100.0
 
 
 # --------------------------------------------------------------------------- step metrics
@@ -87,7 +89,11 @@ class StepMetrics:
 
     ``rise_start``/``rise_end`` are the times (from the step) of the 10 % and 90 %
     crossings, ``band`` the settling band (0.02), ``y0`` the value before the step and
-    ``t_step`` the step's time on the signal's own time axis.
+    ``t_step`` the step's time on the signal's own time axis. ``horizon`` is how long
+    after the step the response was measured: a nan ``settling_time`` means "not settled
+    within ``horizon``". ``diverged_at`` (nan unless) is the time from the step when the
+    response left ``DIVERGED`` times the step's size from its final value: an unstable
+    run, whose other metrics mean nothing.
     """
 
     rise_time: float
@@ -102,6 +108,8 @@ class StepMetrics:
     band: float = 0.02
     y0: float = 0.0
     t_step: float = 0.0
+    horizon: float = _NAN
+    diverged_at: float = _NAN
 
     @staticmethod
     def undefined(band: float = 0.02) -> StepMetrics:
@@ -178,6 +186,8 @@ def response_metrics(
     if not math.isfinite(delta) or delta == 0.0:
         raise InputError(f"y: the response does not move (final {yf:g} = initial {v0:g})")
     z = (yy - v0) / delta
+    far = np.flatnonzero(np.abs(z - 1.0) > DIVERGED)
+    diverged = float(tt[far[0]]) if far.size and final is not None else _NAN
     r10 = _crossing(tt, z, 0.1, interpolate)
     r90 = _crossing(tt, z, 0.9, interpolate)
     outside = np.flatnonzero(np.abs(z - 1.0) > band)
@@ -206,6 +216,8 @@ def response_metrics(
         band=band,
         y0=v0,
         t_step=ts,
+        horizon=float(tt[-1]),
+        diverged_at=diverged,
     )
 
 
@@ -255,19 +267,22 @@ def step_metrics(
     return response_metrics(resp.time, y, final=final, band=band, interpolate=interpolate)
 
 
-def _time_grid(poles: Array, dt: float, points: int = 5001, max_samples: int = 200_000) -> Array:
+def _time_grid(poles: Array, dt: float, points: int = 5001, max_samples: int = 400_000) -> Array:
     """A step-response horizon long enough for the slowest pole to decay by e⁻⁸ (at most
-    10,000 time constants of the fastest): ``points`` uniform times, or every sample of a
+    10⁶ time constants of the fastest), so that a slow tail (a small integral gain) shows
+    in the settling time instead of being cut off: uniform times, at least ``points`` and
+    up to 20 per fastest time constant (at most ``max_samples``), or every sample of a
     discrete system (at most ``max_samples``)."""
     sigma = _decay_rates(poles, dt)
     sigma = sigma[sigma > 0.0]
     fast = float(np.max(sigma)) if sigma.size else 1.0
     t_end = 8.0 / float(np.min(sigma)) if sigma.size else 10.0
-    t_end = min(t_end, 1e4 / fast)
+    t_end = min(t_end, 1e6 / fast)
     if dt:
         n = int(min(math.ceil(t_end / dt), max_samples))
         return np.arange(n + 1) * dt
-    return np.linspace(0.0, t_end, points)
+    n = int(min(max(points, math.ceil(20.0 * t_end * fast)), max_samples))
+    return np.linspace(0.0, t_end, n)
 
 
 # --------------------------------------------------------------------------- frequency domain
@@ -679,7 +694,8 @@ def design_table(d: ServoDesign) -> str:
     row("disk margin alpha", lambda lp: _fmt(lp.margins.disk_margin, ".3g"))
     row("bandwidth -3 dB [rad/s]", lambda lp: _fmt(lp.margins.bandwidth))
     row("rise time 10-90% [s]", lambda lp: _fmt(lp.step.rise_time))
-    row("settling time 2% [s]", lambda lp: _fmt(lp.step.settling_time))
+    row("gain crossovers", _crossings)
+    row("settling time 2% [s]", _settling)
     row("overshoot [%]", lambda lp: _fmt(lp.step.overshoot, ".3g"))
     row("peak (at t [s])", lambda lp: f"{_fmt(lp.step.peak)} ({_fmt(lp.step.peak_time)})")
     row("steady state", lambda lp: _fmt(lp.step.steady_state))
@@ -690,6 +706,20 @@ def design_table(d: ServoDesign) -> str:
         )
     lines.append(aligned(rows))
     return "\n".join(lines)
+
+
+def _crossings(lp: LoopReport) -> str:
+    """How many times |L| crosses 0 dB; more than one is flagged: the loop's gain dips
+    back below 1 (or rises above it again), and the step can sag or creep."""
+    n = len(lp.margins.crossovers)
+    return f"{n} (SEVERAL)" if n > 1 else str(n)
+
+
+def _settling(lp: LoopReport) -> str:
+    s = lp.step
+    if lp.stable and math.isnan(s.settling_time) and math.isfinite(s.horizon):
+        return f"not within {_fmt(s.horizon, '.3g')}"
+    return _fmt(s.settling_time)
 
 
 def aligned(rows: Sequence[Sequence[str]]) -> str:

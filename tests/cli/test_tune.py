@@ -245,9 +245,29 @@ def test_an_unstable_sampled_loop_exits_1_and_writes_nothing(tmp_path, capsys) -
     path.write_text(DIAGRAM)
     code, out, err = _run(f"tune --joint 1 --dt 0.05 --no-plot --write {path}", capsys)
     assert code == 1
-    assert err == "cosim: error: unstable closed loop: joint 1 (nothing written)\n"
     assert "UNSTABLE" in out
     assert path.read_text() == DIAGRAM
+    # the message names the plant, the gains and the unstable poles (issue 19), which are
+    # python-control's: the ZOH plant under the discrete PID at 50 ms
+    from cosim.servo import discrete_pid, format_tf
+
+    d = _joint_design(0, 0.05)
+    g = d.gains
+    Pd = control.sample_system(d.plant, 0.05, "zoh")
+    poles = control.feedback(discrete_pid(g, 0.05, derivative="backward") * Pd, 1).poles()
+    bad = sorted(p for p in poles if abs(p) >= 1.0)
+    assert bad
+    head = (
+        f"cosim: error: unstable closed loop: joint 1 ({format_tf(d.plant)}) with "
+        f"kp = {g.kp:.4g}, ki = {g.ki:.4g}, kd = {g.kd:.4g}, tf = {g.tf:.4g}: sampled (dt = 50 ms) "
+        "poles |z| >= 1: "
+    )
+    assert err.startswith(head), err
+    assert err.endswith(" (nothing written)\n")
+    listed = [complex(p) for p in err[len(head) : -len(" (nothing written)\n")].split(", ")]
+    assert sorted(listed, key=lambda p: (p.real, p.imag)) == pytest.approx(
+        sorted(bad, key=lambda p: (p.real, p.imag)), rel=1e-3
+    )
 
 
 @pytest.mark.parametrize(
