@@ -39,7 +39,11 @@ Targets. The phase margin is a **minimum** (as in ``pidtune``) and the crossover
 * θ above the range (the form cannot add that much lead at ωc): the crossover is lowered
   to the highest frequency in ``[ωc·1e-4, ωc]`` at which the form meets the phase margin
   (for PI with its zero a decade below that crossover, ``ω·Ti = 10``), and that design is
-  returned with ``met = False``. When no frequency in that range gives the margin, the
+  returned with ``met = False``. For the pid forms that highest crossover needs their
+  largest lead, which can leave a tiny integral gain and a loop that crosses 0 dB three
+  times (a step that peaks, sags and creeps for minutes); they return instead, of the
+  crossovers in ``[w/100, w]``, the design that meets the margin with one gain crossover
+  and the fastest settling step (:func:`_best_reachable`). When no frequency in that range gives the margin, the
   design at ωc with the largest phase margin the form can give there is returned
   (``met = False``).
 
@@ -379,7 +383,10 @@ def tune(
     if sign < 0:
         p = _Plant(-num, den)
 
-    w_design, need, note, reachable = _operating_point(p, wc, pm, form, r, n)
+    w_design, need, note, reachable, lowered = _operating_point(p, wc, pm, form, r, n)
+    if lowered and form in ("pid", "pidf"):  # the best reachable crossover, not the highest
+        w_design, need, note = _best_reachable(p, control.tf(num, den), w_design, pm, form,
+                                               r, n, sign, note)  # fmt: skip
     gains = _design(form, w_design, float(p.magnitude(w_design)), need, r, n)
     if sign < 0:
         gains = replace(gains, kp=-gains.kp, ki=-gains.ki, kd=-gains.kd)
@@ -411,6 +418,64 @@ class _Point(NamedTuple):
     theta: float  # the controller phase there [rad]
     note: str
     reachable: bool
+    lowered: bool = False  # w is the highest crossover that meets the margin
+
+
+def _best_reachable(
+    p: _Plant,
+    plant_tf: Any,
+    w_top: float,
+    pm: float,
+    form: str,
+    r: float,
+    n: float,
+    sign: float,
+    note: str,
+) -> tuple[float, float, str]:
+    """The crossover, controller phase and note of the best design when the target
+    crossover is out of reach: among crossovers in ``[w_top/100, w_top]`` (``w_top`` the
+    highest that meets the margin), the designs that meet the phase margin with a stable
+    loop crossing 0 dB once, the one whose step settles fastest (2 % band, on a horizon
+    of the slowest pole). The highest crossover alone is no good choice: there the form
+    needs its largest lead, which can leave a tiny integral gain (a step that sags and
+    creeps for minutes) and a loop gain that dips back through 0 dB."""
+    from cosim.servo.analysis import _time_grid, step_metrics
+
+    th_lo, th_hi = _lead_range(form, r, n)
+    th_best = math.radians(_PI_FALLBACK_LAG) if form == "pi" else th_hi
+    best: tuple[float, float, float] | None = None  # (settling, w, theta)
+    for w in w_top * np.logspace(0.0, -2.0, 25):
+        need = math.radians(-180.0 + pm) - float(p.phase(w))
+        theta = min(max(need, th_lo), th_best)
+        if need > th_best + 1e-9:
+            continue
+        gains = _design(form, float(w), float(p.magnitude(w)), theta, r, n)
+        if sign < 0:
+            gains = replace(gains, kp=-gains.kp, ki=-gains.ki, kd=-gains.kd)
+        c = _verify(gains, plant_tf)
+        if not c.stable or c.crossings != 1 or c.phase_margin < pm - _PM_TOL:
+            continue
+        import control
+
+        closed = control.feedback(continuous_pid(gains) * plant_tf, 1)
+        poles = np.asarray(closed.poles(), dtype=np.complex128)
+        settling = step_metrics(closed, _time_grid(poles, 0.0, max_samples=20_001)).settling_time
+        if math.isfinite(settling) and (best is None or settling < best[0]):
+            best = (settling, float(w), theta)
+    if best is None:  # nothing better found: the highest reachable crossover, as before
+        need = math.radians(-180.0 + pm) - float(p.phase(w_top))
+        return w_top, min(max(need, th_lo), th_best), note
+    settling, w, theta = best
+    head = note.split(f"; {pm:g} deg is met", 1)[0]
+    return (
+        w,
+        theta,
+        (
+            f"{head}; {pm:g} deg is met at crossovers up to {w_top:.4g} rad/s, and this design "
+            f"uses {w:.4g} rad/s, where the step settles fastest ({settling:.3g} s) with one "
+            "gain crossover"
+        ),
+    )
 
 
 def _operating_point(p: _Plant, wc: float, pm: float, form: str, r: float, n: float) -> _Point:
@@ -453,19 +518,20 @@ def _operating_point(p: _Plant, wc: float, pm: float, form: str, r: float, n: fl
     w = wc if i == 0 else float(brentq(lambda x: float(best_pm(x)) - pm, grid[i], grid[i - 1],
                                        xtol=1e-12 * wc))  # fmt: skip
     note = f"{head}; {pm:g} deg is met at the lower crossover {w:.4g} rad/s, which this design uses"
-    return _Point(w, th_best, note, False)
+    return _Point(w, th_best, note, False, True)
 
 
 def _message(c: _Check, met: bool, reachable: bool, note: str) -> str:
     achieved = f"crossover {c.crossover:.4g} rad/s, phase margin {c.phase_margin:.1f} deg"
+    if c.crossings > 1:  # |L| dips back through 0 dB: the step can sag and creep
+        achieved += f" (the loop crosses 0 dB {c.crossings} times)"
     if not c.stable:
         return f"the closed loop is unstable ({achieved}); {note or 'check the plant'}"
     if met:
         return f"met: {achieved}" + (f"; {note}" if note else "")
     if not reachable:
         return f"{note}: {achieved}"
-    extra = "" if c.crossings <= 1 else f" (the loop crosses 0 dB {c.crossings} times)"
-    return f"not met: {achieved}{extra}" + (f"; {note}" if note else "")
+    return f"not met: {achieved}" + (f"; {note}" if note else "")
 
 
 # --------------------------------------------------------------------------- Ziegler-Nichols

@@ -5,6 +5,7 @@ form); every margin is measured by control.stability_margins on the resulting lo
 from __future__ import annotations
 
 import math
+import re
 
 import control
 import numpy as np
@@ -358,3 +359,52 @@ def test_rule_errors(call, message) -> None:
     with pytest.raises(InputError) as info:
         call()
     assert str(info.value) == message
+
+
+def test_an_unreachable_crossover_gets_the_best_reachable_design_not_a_sagging_one() -> None:
+    """1/(s+1)^3 at 10 Hz is out of reach. The highest crossover that meets 60 deg needed
+    the form's largest lead: ki = 0.0136, |L| crossing 0 dB three times and a step that
+    peaked at 0.90, sagged to 0.47 and was 0.77 after 120 s, reported as "overshoot 0 %,
+    steady state 1" (issue 19). Judged by python-control on a 600 s horizon."""
+    import control
+
+    from cosim.servo import continuous_pid
+
+    g = tune(THIRD, 2 * math.pi * 10, 60, "pidf")
+    assert g.met is False
+    assert "with one gain crossover" in g.message
+    L = continuous_pid(g) * THIRD
+    _, pms, _, _, wcs, _ = control.stability_margins(L, returnall=True)
+    assert len(wcs) == 1
+    assert pms[0] >= 59.5
+    closed = control.feedback(L, 1)
+    assert np.all(closed.poles().real < 0)
+    t = np.linspace(0.0, 600.0, 6001)
+    y = control.step_response(closed, t).outputs.reshape(-1)
+    info = control.step_info(closed, T=t)
+    assert info["SettlingTime"] < 20.0
+    assert abs(y[-1] - 1.0) < 1e-6
+    assert y[np.argmax(y) :].min() > 0.95  # no sag after the peak
+    # the design the fallback used to return, for contrast: three crossings, a slow sag
+    old = PIDGains(kp=0.6675, ki=0.0136, kd=8.191, tf=0.01227, form="pidf")
+    _, _, _, _, wcs_old, _ = control.stability_margins(continuous_pid(old) * THIRD, returnall=True)
+    assert len(wcs_old) == 3
+
+
+def test_the_design_table_flags_several_crossovers_and_measures_the_slow_tail() -> None:
+    """The old fallback's loop: the table says it crosses 0 dB three times, and its settling
+    time is measured on a horizon long enough to see the tail (python-control's step_info
+    over 3000 s agrees), not "overshoot 0 %, settling -"."""
+    import control
+
+    from cosim.servo import continuous_pid, evaluate
+
+    old = PIDGains(kp=0.6675, ki=0.0136, kd=8.191, tf=0.01227, form="pidf")
+    d = evaluate(THIRD, old, dt=None)
+    table = d.table()
+    assert re.search(r"^gain crossovers\s+3 \(SEVERAL\)$", table, re.M), table
+    closed = control.feedback(continuous_pid(old) * THIRD, 1)
+    t = np.linspace(0.0, 3000.0, 30001)
+    reference = control.step_info(closed, T=t)["SettlingTime"]
+    assert d.continuous.step.horizon > reference
+    assert d.continuous.step.settling_time == pytest.approx(reference, rel=0.01)
