@@ -51,7 +51,10 @@ _EPILOG = """examples:
   cosim tune --plant "1 / (s+1)^3" --crossover 0.0828 --type pi --dt 0.1
   cosim tune --plant "[1] / [1.5, 5, 0]" --crossover 10 --no-plot
 
---crossover is in Hz (rad/s = 2 pi Hz); joints are numbered 1..n. The design's target
+--crossover is in Hz (rad/s = 2 pi Hz); joints are numbered 1..n from the base, as in
+the tables, or named as the arm file names them (--joint elbow is --joint 3 on the UR5e;
+in Python, joint_plant(arm, 2, ...), joint_plant(arm, "joint 3", ...) and
+joint_plant(arm, "elbow", ...) are that joint: docs/design.md). The design's target
 is the crossover with at least the phase margin (as MATLAB's pidtune); when a form cannot
 reach it the printout says so and shows what the design achieves.
 
@@ -82,7 +85,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     what = p.add_argument_group("plant (an arm's joint, or --plant)")
     what.add_argument("--arm", help=f"arm file or shipped arm name (default: {DEFAULT_ARM})")
-    what.add_argument("--joint", help="joint number 1..n, or 'all' (default: all)")
+    what.add_argument(
+        "--joint",
+        help="joint number 1..n (counted from the base), the arm file's joint name (e.g. "
+        "elbow), or 'all' (default: all)",
+    )
     what.add_argument(
         "--q",
         type=_floats,
@@ -413,7 +420,7 @@ def _cases(args: argparse.Namespace) -> tuple[list[_Case], int | None, Any]:
     q = list(NOMINAL_Q) if args.q is None else args.q
     if len(q) != n:
         raise TuneError(f"--q: expected {n} angles [rad] for {arm.name}, got {len(q)}")
-    joints = _joints(args.joint, n)
+    joints = _joints(args.joint, arm)
     params = from_arm(arm)
     torque = not args.no_torque_loop
     qtext = "[" + ", ".join(f"{x:g}" for x in q) + "]"
@@ -429,7 +436,7 @@ def _cases(args: argparse.Namespace) -> tuple[list[_Case], int | None, Any]:
             else ""
         )
         header = [
-            f"joint {j + 1} of {arm.name} ({arm.source}) at q = {qtext} rad",
+            f"{arm.joint_label(j)} of {arm.name} ({arm.source}) at q = {qtext} rad",
             f"plant     1 / (J s^2 + B s){lag}: J = N^2 Jm + M_jj = {J:.4g} + {M:.4g} = "
             f"{J + M:.4g} kg m^2, B = N^2 Bm = {B:.4g} N m s/rad",
             f"          = {format_tf(plant)}",
@@ -440,20 +447,29 @@ def _cases(args: argparse.Namespace) -> tuple[list[_Case], int | None, Any]:
                 f"link inertia (use --arm {DEFAULT_ARM} for the reflected rotor)"
             )
         cases.append(
-            _Case(f"joint {j + 1}", f"joint{j + 1}", plant, header, ("N m", "rad"), joint=j, load=M)
+            _Case(
+                arm.joint_label(j), f"joint{j + 1}", plant, header, ("N m", "rad"), joint=j, load=M
+            )
         )
     return cases, n, arm
 
 
-def _joints(text: str | None, n: int) -> list[int]:
+def _joints(text: str | None, arm: Any) -> list[int]:
+    """The 0-based joints ``--joint`` names: a number 1..n, a joint name, or 'all'."""
+    n = arm.n
     if text is None or text.strip().lower() == "all":
         return list(range(n))
+    names = f", a joint name ({', '.join(arm.joint_names)})" if arm.joint_names else ""
+    if text.strip() in arm.joint_names:
+        return [arm.joint_names.index(text.strip())]
     try:
         j = int(text)
     except ValueError:
-        raise TuneError(f"--joint: expected a joint number 1..{n} or 'all', got {text!r}") from None
+        raise TuneError(
+            f"--joint: expected a joint number 1..{n}{names} or 'all', got {text!r}"
+        ) from None
     if not 1 <= j <= n:
-        raise TuneError(f"--joint {j}: the arm has {n} joints (1..{n} or 'all')")
+        raise TuneError(f"--joint {j}: the arm has {n} joints (1..{n}{names} or 'all')")
     return [j - 1]
 
 

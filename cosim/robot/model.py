@@ -23,6 +23,7 @@ File layout (every group carries a ``source`` line in the shipped files)::
 
     name = "UR5e"
     convention = "standard"          # or "modified"
+    joints = ["shoulder_pan", ...]   # optional: n names, base to flange (tables show them)
     [dh]      a, d, alpha, theta_offset (optional, default 0)
     [links]   mass, com (n x 3), inertia (n x 6: Ixx, Ixy, Ixz, Iyy, Iyz, Izz about the COM)
     [limits]  q_min, q_max, qd_max, tau_max, qdd_max (optional, default inf)
@@ -96,7 +97,9 @@ def _shipped_arms(files: Callable[[str], Any] | None = None) -> Path:
 #: Where the shipped arm files live (``models/arms`` of the repository).
 ARMS_DIR = _shipped_arms()
 
-_TOP_KEYS = {"name", "convention", "source", "dh", "links", "limits", "motors", "payload"}
+_TOP_KEYS = {
+    "name", "convention", "source", "joints", "dh", "links", "limits", "motors", "payload"
+}  # fmt: skip
 _TABLE_KEYS: dict[str, dict[str, bool]] = {  # key -> required
     "dh": {"a": True, "d": True, "alpha": True, "theta_offset": False},
     "links": {"mass": True, "com": True, "inertia": True},
@@ -178,6 +181,7 @@ class ArmModel:
     coulomb_velocity: Array  # (n,) rad/s, width of the smooth Coulomb law
     payload: Payload = field(default_factory=Payload.none)
     source: str | None = None
+    joint_names: tuple[str, ...] = ()  # the arm file's `joints`, base to flange (or none)
     joint_pre: Array = field(init=False, repr=False)  # (n, 4, 4)
     joint_post: Array = field(init=False, repr=False)  # (n, 4, 4)
 
@@ -202,6 +206,46 @@ class ArmModel:
     def n(self) -> int:
         """Number of joints."""
         return int(self.a.shape[0])
+
+    def joint_label(self, j: int) -> str:
+        """``"joint 3 (elbow)"`` for the 0-based index ``j = 2``: the number people read
+        and type (1..n) with the arm file's name for it, when it has one."""
+        name = self.joint_names[j] if j < len(self.joint_names) else ""
+        return f"joint {j + 1}" + (f" ({name})" if name else "")
+
+    def joint_index(self, joint: object) -> int:
+        """The 0-based index of ``joint``: an int is an index (0..n-1, as into ``q``); a
+        string is one of the arm file's joint names (``"elbow"``) or ``"joint K"`` with the
+        1-based number ``K`` of the tables and the command line.
+
+        Raises
+        ------
+        InputError
+            ``joint: ...`` naming what is accepted.
+        """
+        n = self.n
+        names = f", or a joint name ({', '.join(self.joint_names)})" if self.joint_names else ""
+        if isinstance(joint, str):
+            text = joint.strip()
+            if text in self.joint_names:
+                return self.joint_names.index(text)
+            low = text.lower()
+            if low.startswith("joint ") and low[6:].strip().isdigit():
+                k = int(low[6:])
+                if 1 <= k <= n:
+                    return k - 1
+            raise InputError(
+                f"joint: {joint!r} is no joint of {self.name}: give 'joint 1'..'joint {n}'"
+                f"{names}, or a 0-based index 0..{n - 1}"
+            )
+        if isinstance(joint, bool) or not isinstance(joint, int | np.integer):
+            raise InputError(f"joint: expected a 0-based index, 'joint K' or a name, got {joint!r}")
+        if not 0 <= int(joint) < n:
+            raise InputError(
+                f"joint: index {joint} out of range for {n} joints (0..{n - 1}, 0-based; "
+                f"'joint 1'..'joint {n}' counts from 1)"
+            )
+        return int(joint)
 
     @property
     def has_motors(self) -> bool:
@@ -389,6 +433,18 @@ def _parse(data: dict[str, Any], file: str | None) -> ArmModel:
         raise ConfigError("must be an array of numbers", file=file, key="dh.a") from None
     if n < 1:
         raise ConfigError("needs at least one joint", file=file, key="dh.a")
+    joints = data.get("joints", [])
+    if (
+        not isinstance(joints, list)
+        or not all(isinstance(x, str) and x.strip() for x in joints)
+        or (joints and len(joints) != n)
+        or len(set(joints)) != len(joints)
+    ):
+        raise ConfigError(
+            f"must be {n} distinct joint names, base to flange, got {joints!r}",
+            file=file,
+            key="joints",
+        )
 
     def vec(table: str, key: str, default: float | None = None) -> Array:
         tab = tables.get(table, {})
@@ -459,6 +515,7 @@ def _parse(data: dict[str, Any], file: str | None) -> ArmModel:
         tau_max=tau_max,
         payload=payload,
         source=file,
+        joint_names=tuple(joints),
         **motors,
     )
 

@@ -877,10 +877,10 @@ def inertia_samples(
     """``M_jj`` [kg·m²] of joint ``joint`` at ``n`` seeded random configurations, uniform
     within the joint limits clipped to ``±q_range``."""
     from cosim.robot.dynamics import mass_matrix
-    from cosim.servo.plant import _joint_index, _model
+    from cosim.servo.plant import _model
 
     m = _model(model)
-    j = _joint_index(joint, m.n)
+    j = m.joint_index(joint)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise InputError(f"n: expected an integer >= 1, got {n!r}")
     rng = np.random.default_rng(seed)

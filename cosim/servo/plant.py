@@ -346,13 +346,14 @@ def from_arm(model: ArmModel | Arm | str | Path, **overrides: Any) -> ServoParam
     return ServoParams.from_dict(values, file=m.source, key="motors")
 
 
-def link_inertia(model: ArmModel | Arm | str | Path, joint: int, q: ArrayLike) -> float:
+def link_inertia(model: ArmModel | Arm | str | Path, joint: int | str, q: ArrayLike) -> float:
     """``M_jj(q)`` [kg·m²]: the diagonal entry of the rigid arm's mass matrix (no
-    armature) for joint ``joint`` (0-based) at configuration ``q`` (n,)."""
+    armature) for joint ``joint`` at configuration ``q`` (n,); ``joint`` as in
+    :func:`joint_plant`."""
     from cosim.robot.dynamics import mass_matrix
 
     m = _model(model)
-    j = _joint_index(joint, m.n)
+    j = m.joint_index(joint)  # 0-based, 'joint K' (1-based) or the arm file's name
     qa = np.asarray(q, dtype=np.float64)
     if qa.shape != (m.n,):
         raise InputError(f"q: expected shape ({m.n},), got {qa.shape}")
@@ -430,7 +431,7 @@ def _torque_loop(p: ServoParams) -> TransferFunction:
 
 def joint_plant(
     model: ArmModel | Arm | str | Path,
-    joint: int,
+    joint: int | str,
     q: ArrayLike | None = None,
     *,
     params: ServoParams | None = None,
@@ -445,7 +446,9 @@ def joint_plant(
     model
         The arm (ArmModel, Arm, arm file or shipped name).
     joint
-        Joint index, 0-based.
+        Which joint: a 0-based index into ``q`` (``2`` is the third joint), or, to say it
+        the way the command line and the tables do, ``"joint 3"`` (counted from 1) or the
+        arm file's name for it (``"elbow"``); see docs/design.md, "Joint numbering".
     q
         (n,) configuration [rad] at which ``M_jj`` is evaluated; not needed when
         ``load_inertia`` is given.
@@ -468,7 +471,7 @@ def joint_plant(
     import control
 
     m = _model(model)
-    j = _joint_index(joint, m.n)
+    j = m.joint_index(joint)  # 0-based, 'joint K' (1-based) or the arm file's name
     p = (from_arm(m) if params is None else params).joint(j)
     if flexible and torque_loop:
         raise InputError("torque_loop: the flexible servo has no torque loop (docs/servo.md)")

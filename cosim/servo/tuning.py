@@ -43,9 +43,9 @@ Targets. The phase margin is a **minimum** (as in ``pidtune``) and the crossover
   largest lead, which can leave a tiny integral gain and a loop that crosses 0 dB three
   times (a step that peaks, sags and creeps for minutes); they return instead, of the
   crossovers in ``[w/100, w]``, the design that meets the margin with one gain crossover
-  and the fastest settling step (:func:`_best_reachable`). When no frequency in that range gives the margin, the
-  design at ωc with the largest phase margin the form can give there is returned
-  (``met = False``).
+  and the fastest settling step (:func:`_best_reachable`). When no frequency in that range
+  gives the margin, the design at ωc with the largest phase margin the form can give
+  there is returned (``met = False``).
 
 Every design is then verified on the full loop with ``control``: ``stability_margins``
 gives the crossover, phase and gain margins reported (independently of the algebra above;

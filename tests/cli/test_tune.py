@@ -67,7 +67,7 @@ def test_one_joint_prints_the_librarys_design_and_draws(tmp_path, capsys) -> Non
     expected = _joint_design(1, 0.001).table()
     assert expected in out  # the table, line for line
     lines = out.splitlines()
-    assert lines[0].startswith("joint 2 of UR5e (class-typical motors) (")
+    assert lines[0].startswith("joint 2 (shoulder_lift) of UR5e (class-typical motors) (")
     assert lines[0].endswith(" at q = [0, -1.2, 1.4, -1.6, -1.57, 0] rad")
     assert lines[1].startswith(
         "plant     1 / (J s^2 + B s) x torque loop (1000 Hz, zeta 0.7): "
@@ -85,10 +85,13 @@ def test_all_joints_summary(capsys) -> None:
     assert code == 0, err
     summary = out.split("\n\n")[-1].splitlines()
     assert summary[0].split()[:3] == ["M_jj", "[kg", "m^2]"]
-    assert [row.split()[0:2] for row in summary[1:]] == [["joint", str(j)] for j in range(1, 7)]
+    names = load_arm_model("ur5e_motors").joint_names
+    assert [row.split()[0:3] for row in summary[1:]] == [
+        ["joint", str(j + 1), f"({names[j]})"] for j in range(6)
+    ]  # as the arm file names them
     for j, row in enumerate(summary[1:]):
         d = _joint_design(j, 0.002)
-        assert row.split()[3] == f"{d.gains.kp:.4g}"
+        assert row.split()[4] == f"{d.gains.kp:.4g}"
         assert row.split()[-1] == "met"
 
 
@@ -258,7 +261,7 @@ def test_an_unstable_sampled_loop_exits_1_and_writes_nothing(tmp_path, capsys) -
     bad = sorted(p for p in poles if abs(p) >= 1.0)
     assert bad
     head = (
-        f"cosim: error: unstable closed loop: joint 1 ({format_tf(d.plant)}) with "
+        f"cosim: error: unstable closed loop: joint 1 (shoulder_pan) ({format_tf(d.plant)}) with "
         f"kp = {g.kp:.4g}, ki = {g.ki:.4g}, kd = {g.kd:.4g}, tf = {g.tf:.4g}: sampled (dt = 50 ms) "
         "poles |z| >= 1: "
     )
@@ -282,8 +285,16 @@ def test_an_unstable_sampled_loop_exits_1_and_writes_nothing(tmp_path, capsys) -
             "--plant 's^2 / (s+1)': improper: numerator degree 2 > denominator degree 1",
         ),
         (["--plant", "1/(s+1)", "--joint", "2"], "--plant cannot be combined with --joint"),
-        (["--joint", "7"], "--joint 7: the arm has 6 joints (1..6 or 'all')"),
-        (["--joint", "two"], "--joint: expected a joint number 1..6 or 'all', got 'two'"),
+        (
+            ["--joint", "7"],
+            "--joint 7: the arm has 6 joints (1..6, a joint name (shoulder_pan, "
+            "shoulder_lift, elbow, wrist_1, wrist_2, wrist_3) or 'all')",
+        ),
+        (
+            ["--joint", "two"],
+            "--joint: expected a joint number 1..6, a joint name (shoulder_pan, "
+            "shoulder_lift, elbow, wrist_1, wrist_2, wrist_3) or 'all', got 'two'",
+        ),
         (["--q", "0,1"], "--q: expected 6 angles [rad] for UR5e (class-typical motors), got 2"),
         (
             ["--crossover", "-1"],
@@ -361,6 +372,17 @@ def test_help_has_an_example_and_stays_light() -> None:
 def test_tune_is_listed_by_cosim_help(capsys) -> None:
     main([])
     assert "tune" in capsys.readouterr().out
+
+
+def test_a_joint_is_named_by_number_or_by_the_arm_files_name(capsys) -> None:
+    """--joint 3 and --joint elbow design the same joint, the one joint_plant(arm, 2, ...)
+    and joint_plant(arm, "elbow", ...) give (issue 19: one stated convention)."""
+    outs = [_run(f"tune --joint {j} --no-plot", capsys) for j in ("3", "elbow")]
+    assert [code for code, _, _ in outs] == [0, 0]
+    assert outs[0][1] == outs[1][1]
+    assert outs[0][1].startswith("joint 3 (elbow) of UR5e")
+    g = _joint_design(2, 0.001).gains
+    assert f"kp = {g.kp:.4g}" in outs[0][1]
 
 
 def test_written_dt_matches_a_direct_design(tmp_path: Path, capsys) -> None:

@@ -266,7 +266,17 @@ def test_an_arm_without_motors_gives_the_bare_link_inertia() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"joint": 6, "q": Q_NOMINAL}, "joint: index 6 out of range for 6 joints (0..5)"),
+        (
+            {"joint": 6, "q": Q_NOMINAL},
+            "joint: index 6 out of range for 6 joints (0..5, "
+            "0-based; 'joint 1'..'joint 6' counts from 1)",
+        ),
+        (
+            {"joint": "elbo", "q": Q_NOMINAL},
+            "joint: 'elbo' is no joint of UR5e (class-typical "
+            "motors): give 'joint 1'..'joint 6', or a joint name (shoulder_pan, shoulder_lift, "
+            "elbow, wrist_1, wrist_2, wrist_3), or a 0-based index 0..5",
+        ),
         ({"joint": 1}, "q: a configuration is needed to evaluate M_jj (or pass load_inertia)"),
         ({"joint": 1, "q": [0, 1]}, "q: expected shape (6,), got (2,)"),
         ({"joint": 1, "load_inertia": -1.0}, "load_inertia: must be finite and > 0, got -1.0"),
@@ -280,3 +290,22 @@ def test_joint_plant_errors(motors, kwargs, message) -> None:
     with pytest.raises(InputError) as info:
         joint_plant(motors, **kwargs)
     assert str(info.value) == message
+
+
+def test_one_joint_numbering_convention_names_the_same_joint_three_ways() -> None:
+    """Issue 19: the CLI counted joints 1..6 while joint_plant(arm, 2, ...) was the third.
+    A 0-based index (as into q), "joint 3" (as the CLI and the tables count) and the arm
+    file's name all name the elbow; its plant is the elbow's by the mass matrix itself."""
+    from cosim.robot.dynamics import mass_matrix
+
+    arm = load_arm_model("ur5e_motors")
+    assert arm.joint_names[2] == "elbow"
+    plants = [joint_plant(arm, j, Q_NOMINAL) for j in (2, "joint 3", "elbow")]
+    for P in plants[1:]:
+        np.testing.assert_array_equal(P.den[0][0], plants[0].den[0][0])
+    M = mass_matrix(arm, np.asarray(Q_NOMINAL), motors=False)
+    N, Jm = arm.gear_ratio[2], arm.rotor_inertia[2]
+    assert plants[0].den[0][0][0] / plants[0].num[0][0][-1] == pytest.approx(
+        N**2 * Jm + M[2, 2], rel=1e-12
+    )
+    assert arm.joint_label(2) == "joint 3 (elbow)"
