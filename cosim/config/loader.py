@@ -340,17 +340,21 @@ def build_diagram(spec: DiagramSpec) -> Diagram:
     return diagram
 
 
-def resolve_path(value: str, base_dir: Path) -> str:
+#: path parameters that may also name a shipped file (an arm file: ``model = "ur5e"``)
+SHIPPED_NAMES = ("model",)
+
+
+def resolve_path(value: str, base_dir: Path, *, names: bool = False) -> str:
     """A path parameter's value as the block reads it: an absolute path (or ``~``) as
-    given, a relative path against the diagram file's folder ``base_dir``; a bare name (no
-    folder, no suffix, e.g. ``"ur5e_motors"``) that is not a file there stays a name, which
-    the block looks up among the shipped files (arms), so a copied diagram still finds
-    them."""
+    given, a relative path against the diagram file's folder ``base_dir``; with ``names``,
+    a bare name (no folder, no suffix, e.g. ``"ur5e_motors"``) that is not a file there
+    stays a name, which the block looks up among the shipped files (arms), so a copied
+    diagram still finds them."""
     path = Path(value).expanduser()
     if path.is_absolute():
         return str(path)
     local = base_dir / path
-    if len(path.parts) == 1 and path.suffix == "" and not local.exists():
+    if names and len(path.parts) == 1 and path.suffix == "" and not local.exists():
         return value
     return str(local)
 
@@ -361,7 +365,7 @@ def _make_block(b: BlockSpec, spec: DiagramSpec) -> Block:
     relative = set()  # the path parameters read from the diagram file's folder
     for p in getattr(cls, "PATH_PARAMETERS", ()):
         if isinstance(params.get(p), str):
-            resolved = resolve_path(params[p], spec.base_dir)
+            resolved = resolve_path(params[p], spec.base_dir, names=p in SHIPPED_NAMES)
             if resolved != params[p]:
                 relative.add(f"{b.name}.{p}")
             params[p] = resolved
