@@ -270,9 +270,10 @@ def step_metrics(
 def _time_grid(poles: Array, dt: float, points: int = 5001, max_samples: int = 400_000) -> Array:
     """A step-response horizon long enough for the slowest pole to decay by e⁻⁸ (at most
     10⁶ time constants of the fastest), so that a slow tail (a small integral gain) shows
-    in the settling time instead of being cut off: uniform times, at least ``points`` and
-    up to 20 per fastest time constant (at most ``max_samples``), or every sample of a
-    discrete system (at most ``max_samples``)."""
+    in the settling time instead of being cut off: ``points`` uniform times, more (at the
+    resolution of ``points`` over 10⁴ fastest time constants, at most ``max_samples``) when
+    the horizon is longer than that, or every sample of a discrete system (at most
+    ``max_samples``)."""
     sigma = _decay_rates(poles, dt)
     sigma = sigma[sigma > 0.0]
     fast = float(np.max(sigma)) if sigma.size else 1.0
@@ -281,7 +282,7 @@ def _time_grid(poles: Array, dt: float, points: int = 5001, max_samples: int = 4
     if dt:
         n = int(min(math.ceil(t_end / dt), max_samples))
         return np.arange(n + 1) * dt
-    n = int(min(max(points, math.ceil(20.0 * t_end * fast)), max_samples))
+    n = int(min(max(points, math.ceil(points * t_end * fast / 1e4)), max_samples))
     return np.linspace(0.0, t_end, n)
 
 
