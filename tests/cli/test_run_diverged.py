@@ -17,8 +17,9 @@ SERVO_STEP = Path(__file__).resolve().parents[2] / "models" / "diagrams" / "serv
 def test_an_unstable_servo_step_says_diverged_at(tmp_path: Path, capsys) -> None:
     code = main(["run", str(SERVO_STEP), "--set", "pid.kp=1e5", "--no-plot", "--out",
                  str(tmp_path), "--engine", "interpreted"])  # fmt: skip
-    out = capsys.readouterr().out
-    assert code == 0
+    captured = capsys.readouterr()
+    out = captured.out
+    assert code == 0, captured.err
     (line,) = [row for row in out.splitlines() if row.startswith("step ")]
     found = re.fullmatch(
         r"step      servo\.theta following ref\.y: diverged at t = (\S+) s \(beyond 100 step "
