@@ -19,17 +19,9 @@ from cosim.errors import CosimError, SimulationError, printable
 
 #: The command modules, in the order ``cosim --help`` lists them.
 COMMANDS = (
-    "run",
-    "check",
-    "tune",
-    "sweep",
-    "verify",
-    "figures",
-    "diagram",
-    "animate",
-    "fmu",
+    "run", "check", "tune", "sweep", "verify", "figures", "diagram", "animate", "fmu", "blocks",
     "cache",
-)
+)  # fmt: skip
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -66,6 +58,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
+        if getattr(args, "plugin", None):  # the user's block types, before any diagram
+            from cosim.blocks.registry import load_plugin
+
+            for module in args.plugin:
+                load_plugin(module)
         return int(args.func(args) or EXIT_OK)
     except SimulationError as exc:
         print(f"cosim: error: {printable(exc)}", file=sys.stderr)

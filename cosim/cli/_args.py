@@ -48,8 +48,10 @@ class ProgressBar:
 
     unit = "tick"
 
-    def __init__(self, stream: TextIO = sys.stderr, delay: float = 2.0):
-        self.stream, self.delay = stream, delay
+    def __init__(self, stream: TextIO | None = None, delay: float = 2.0):
+        # sys.stderr now, not when this module was imported (it may have been replaced since)
+        self.stream = sys.stderr if stream is None else stream
+        self.delay = delay
         self.start = time.perf_counter()
         self.shown = False
         self.last = -1
@@ -79,3 +81,17 @@ class ProgressBar:
         if self.shown and self.stream.isatty():
             self.stream.write("\n")
             self.stream.flush()
+
+
+def add_plugin_argument(p: argparse.ArgumentParser) -> None:
+    """``--plugin MODULE`` (repeatable): import a module of the user's block types before
+    the diagram is read (:func:`cosim.blocks.registry.load_plugin`); ``cosim.cli.main``
+    loads them. The user's explicit consent: a diagram file itself runs no code."""
+    p.add_argument(
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="load block types from MODULE (a module on the Python path or a .py file that "
+        "defines BLOCK_TYPES = {name: Block class}; repeatable)",
+    )

@@ -10,7 +10,7 @@ Two kinds of plant:
 
 For each plant: :func:`cosim.servo.tune` at ``--crossover`` [Hz] and ``--phase-margin``,
 then :func:`cosim.servo.evaluate` of the continuous loop and of the sampled loop at
-``--dt`` (the discrete PID of SERVO_SPEC.md and the zero-order-hold plant); both are
+``--dt`` (the discrete PID of docs/servo.md and the zero-order-hold plant); both are
 printed, and the step response and Bode plot are drawn into ``--out``.
 
 ``--write DIAGRAM`` puts kp, ki, kd and tf (tf only for the forms with a derivative) into
@@ -46,12 +46,15 @@ from cosim.errors import CosimError, did_you_mean
 
 _EPILOG = """examples:
   cosim tune --arm ur5e_motors --joint 2
-  cosim tune --joint all --crossover 8 --write models/diagrams/arm_pid.toml
+  cosim tune --joint all --crossover 8 --write models/diagrams/arm_quintic.toml
   cosim tune --joint 5 --q 0,-1.2,1.4,-1.6,-1.57,0 --type pid --phase-margin 50 --dt 0.002
   cosim tune --plant "1 / (s+1)^3" --crossover 0.0828 --type pi --dt 0.1
   cosim tune --plant "[1] / [1.5, 5, 0]" --crossover 10 --no-plot
 
---crossover is in Hz (rad/s = 2 pi Hz); joints are numbered 1..n. The design's target
+--crossover is in Hz (rad/s = 2 pi Hz); joints are numbered 1..n from the base, as in
+the tables, or named as the arm file names them (--joint elbow is --joint 3 on the UR5e;
+in Python, joint_plant(arm, 2, ...), joint_plant(arm, "joint 3", ...) and
+joint_plant(arm, "elbow", ...) are that joint: docs/design.md). The design's target
 is the crossover with at least the phase margin (as MATLAB's pidtune); when a form cannot
 reach it the printout says so and shows what the design achieves.
 
@@ -82,7 +85,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     what = p.add_argument_group("plant (an arm's joint, or --plant)")
     what.add_argument("--arm", help=f"arm file or shipped arm name (default: {DEFAULT_ARM})")
-    what.add_argument("--joint", help="joint number 1..n, or 'all' (default: all)")
+    what.add_argument(
+        "--joint",
+        help="joint number 1..n (counted from the base), the arm file's joint name (e.g. "
+        "elbow), or 'all' (default: all)",
+    )
     what.add_argument(
         "--q",
         type=_floats,
@@ -276,6 +283,8 @@ def main(args: argparse.Namespace) -> int:
     cases, n_joints, arm = _cases(args)
     if search is not None and len(cases) != 1:
         raise TuneError("--search tunes one loop: give --joint J or --plant")
+    if target is not None:
+        check_write_width(target, cases, n_joints)
 
     from cosim.servo import evaluate, tune
 
@@ -333,7 +342,7 @@ def main(args: argparse.Namespace) -> int:
         or (c.design.sampled is not None and not c.design.sampled.stable)
     ]
     if unstable:
-        which = ", ".join(c.label for c in unstable)
+        which = "; ".join(_unstable_text(c) for c in unstable)
         note = " (nothing written)" if target else ""
         print(f"cosim: error: unstable closed loop: {which}{note}", file=sys.stderr)
         return 1
@@ -346,6 +355,39 @@ def main(args: argparse.Namespace) -> int:
             _use_searched(cases[0], searched.best.gains)
         print(_write(target, cases, n_joints))
     return 0
+
+
+def _unstable_text(case: _Case) -> str:
+    """``joint 1 (1 / (...)), kp = ..., ...: sampled (dt = 50 ms) poles |z| > 1: ...``: the
+    plant, the gains and the unstable poles of each loop that is unstable."""
+    import numpy as np
+
+    from cosim.servo import format_tf
+
+    d = case.design
+    g = d.gains
+    gains = f"kp = {g.kp:.4g}, ki = {g.ki:.4g}, kd = {g.kd:.4g}, tf = {g.tf:.4g}"
+    parts = []
+    for loop in (d.continuous, d.sampled):
+        if loop is None or loop.stable:
+            continue
+        poles = np.asarray(loop.poles)
+        if loop.dt:
+            bad = poles[np.abs(poles) >= 1.0 - 1e-12]
+            where = f"sampled (dt = {loop.dt * 1e3:.4g} ms) poles |z| >= 1"
+        else:
+            bad = poles[poles.real >= 0.0]
+            where = "continuous poles Re >= 0"
+        shown = ", ".join(_complex(p) for p in sorted(bad, key=lambda p: (-abs(p), p.imag))[:4])
+        more = f" (+{bad.size - 4} more)" if bad.size > 4 else ""
+        parts.append(f"{where}: {shown}{more}")
+    return f"{case.label} ({format_tf(case.plant)}) with {gains}: {'; '.join(parts)}"
+
+
+def _complex(p: complex) -> str:
+    if abs(p.imag) < 1e-12 * max(1.0, abs(p)):
+        return f"{p.real:.4g}"
+    return f"{p.real:.4g}{'+' if p.imag >= 0 else '-'}{abs(p.imag):.4g}j"
 
 
 def _use_searched(case: _Case, gains: dict[str, float]) -> None:
@@ -378,7 +420,7 @@ def _cases(args: argparse.Namespace) -> tuple[list[_Case], int | None, Any]:
     q = list(NOMINAL_Q) if args.q is None else args.q
     if len(q) != n:
         raise TuneError(f"--q: expected {n} angles [rad] for {arm.name}, got {len(q)}")
-    joints = _joints(args.joint, n)
+    joints = _joints(args.joint, arm)
     params = from_arm(arm)
     torque = not args.no_torque_loop
     qtext = "[" + ", ".join(f"{x:g}" for x in q) + "]"
@@ -394,7 +436,7 @@ def _cases(args: argparse.Namespace) -> tuple[list[_Case], int | None, Any]:
             else ""
         )
         header = [
-            f"joint {j + 1} of {arm.name} ({arm.source}) at q = {qtext} rad",
+            f"{arm.joint_label(j)} of {arm.name} ({arm.source}) at q = {qtext} rad",
             f"plant     1 / (J s^2 + B s){lag}: J = N^2 Jm + M_jj = {J:.4g} + {M:.4g} = "
             f"{J + M:.4g} kg m^2, B = N^2 Bm = {B:.4g} N m s/rad",
             f"          = {format_tf(plant)}",
@@ -405,20 +447,29 @@ def _cases(args: argparse.Namespace) -> tuple[list[_Case], int | None, Any]:
                 f"link inertia (use --arm {DEFAULT_ARM} for the reflected rotor)"
             )
         cases.append(
-            _Case(f"joint {j + 1}", f"joint{j + 1}", plant, header, ("N m", "rad"), joint=j, load=M)
+            _Case(
+                arm.joint_label(j), f"joint{j + 1}", plant, header, ("N m", "rad"), joint=j, load=M
+            )
         )
     return cases, n, arm
 
 
-def _joints(text: str | None, n: int) -> list[int]:
+def _joints(text: str | None, arm: Any) -> list[int]:
+    """The 0-based joints ``--joint`` names: a number 1..n, a joint name, or 'all'."""
+    n = arm.n
     if text is None or text.strip().lower() == "all":
         return list(range(n))
+    names = f", a joint name ({', '.join(arm.joint_names)})" if arm.joint_names else ""
+    if text.strip() in arm.joint_names:
+        return [arm.joint_names.index(text.strip())]
     try:
         j = int(text)
     except ValueError:
-        raise TuneError(f"--joint: expected a joint number 1..{n} or 'all', got {text!r}") from None
+        raise TuneError(
+            f"--joint: expected a joint number 1..{n}{names} or 'all', got {text!r}"
+        ) from None
     if not 1 <= j <= n:
-        raise TuneError(f"--joint {j}: the arm has {n} joints (1..{n} or 'all')")
+        raise TuneError(f"--joint {j}: the arm has {n} joints (1..{n}{names} or 'all')")
     return [j - 1]
 
 
@@ -486,6 +537,27 @@ class _Target:
     dt: float | None
     integrator: str | None
     derivative: str | None
+    width: int | None = None  # the PID's channels (None: the diagram does not say)
+
+
+_WIDTH_KEYS = ("kp", "ki", "kd", "tf", "N", "b", "c", "u_min", "u_max", "kb", "u0")
+
+
+def _pid_width(path: Path, block: str, spec: dict[str, Any]) -> int | None:
+    """The number of channels of the PID block ``spec``: an array parameter's length, else
+    the width the diagram's wiring gives it (built, not run); None when neither says."""
+    for key in _WIDTH_KEYS:
+        value = spec.get(key)
+        if isinstance(value, list):
+            return len(value)
+    from cosim.config import load_diagram
+
+    try:
+        diagram = load_diagram(path)
+        diagram.build()
+        return diagram[block].out_ports["u"].width
+    except CosimError:
+        return None  # a diagram that does not build yet: the edit decides on its own
 
 
 def _read_target(path: Path, block: str) -> _Target:
@@ -526,7 +598,8 @@ def _read_target(path: Path, block: str) -> _Target:
     }
     if not os.access(path, os.W_OK):
         raise TuneError(f"{where}: the file is not writable")
-    return _Target(path, block, text, h, methods["integrator"], methods["derivative"])
+    width = _pid_width(path, block, spec)
+    return _Target(path, block, text, h, methods["integrator"], methods["derivative"], width)
 
 
 def _toml_float(x: float) -> str:
@@ -536,13 +609,36 @@ def _toml_float(x: float) -> str:
     return text
 
 
+def check_write_width(target: _Target, cases: list[_Case], n: int | None) -> None:
+    """Refuse a --write whose PID block has a width the designed joints cannot fill.
+
+    A PID of the arm's ``n`` channels takes one joint's gains in that joint's channel; a
+    one-channel PID (a single servo, e.g. ``servo_step``) takes one joint's gains as its
+    scalars; any other width would widen or misplace the gains, so it is an error naming
+    the width (checked before anything is designed).
+    """
+    width = target.width
+    if width is None or cases[0].joint is None or width == n:
+        return
+    where = f"--write {target.path}: block '{target.block}'"
+    channels = f"{width} channel{'s' if width != 1 else ''}"
+    if len(cases) > 1:
+        raise TuneError(f"{where} has {channels}, --joint all designs {n} joints (give --joint J)")
+    if width != 1:
+        raise TuneError(
+            f"{where} has {channels}, neither 1 nor the arm's {n} joints: "
+            f"no channel is joint {cases[0].joint + 1}"
+        )
+
+
 def _write(target: _Target, cases: list[_Case], n: int | None) -> str:
     gains = [c.design.gains for c in cases]
     keys = [k for k in _GAIN_KEYS if k != "tf" or gains[0].form in ("pd", "pid", "pidf")]
+    one_channel = target.width == 1 and cases[0].joint is not None and len(cases) == 1
     new: dict[str, Any] = {}  # key -> str (scalar) | list[str] (vector) | (index, str)
     for k in keys:
         vals = [_toml_float(getattr(g, k)) for g in gains]
-        if cases[0].joint is None:
+        if cases[0].joint is None or one_channel:
             new[k] = vals[0]
         elif len(cases) == n:
             new[k] = vals
@@ -550,11 +646,14 @@ def _write(target: _Target, cases: list[_Case], n: int | None) -> str:
             new[k] = (cases[0].joint, vals[0])
     text = edit_block(target.text, target.block, new, n=n, where=f"--write {target.path}")
     _replace_file(target.path, text)
-    which = (
-        ""
-        if cases[0].joint is None
-        else (" (every joint)" if len(cases) == n else f" (joint {cases[0].joint + 1})")
-    )
+    if cases[0].joint is None:
+        which = ""
+    elif one_channel:
+        which = f" (its one channel: joint {cases[0].joint + 1})"
+    elif len(cases) == n:
+        which = " (every joint)"
+    else:
+        which = f" (joint {cases[0].joint + 1})"
     return f"wrote     {', '.join(keys)} of [blocks.{target.block}]{which} in {target.path}"
 
 

@@ -1,6 +1,6 @@
 """TOML diagram files -> a validated, pure-data :class:`DiagramSpec` -> a :class:`Diagram`.
 
-File layout (DESIGN.md, "Diagram files")::
+File layout (docs/design.md, "Diagram files")::
 
     name = "servo"                     # optional; default: the file's stem
     description = "..."                # optional, free text
@@ -21,13 +21,14 @@ File layout (DESIGN.md, "Diagram files")::
     memory_limit = 4e9                 # bytes a recording may take (default: half the free memory)
 
     [blocks.NAME]
-    type = "Gain"                      # a name of cosim.blocks.registry.BLOCK_TYPES
+    type = "Gain"                      # a registered type (cosim.blocks.registry)
     rate = 1                           # optional: run every `rate` base ticks
     k = 2.0                            # the block type's parameters
 
 The wiring comes first in the file: in TOML a bare key after a ``[table]`` header belongs
 to that table. Files hold values only; nothing in them is evaluated. Parameters that are
-paths (a block type's ``PATH_PARAMETERS``) are relative to the diagram file.
+paths (a block type's ``PATH_PARAMETERS``) are relative to the diagram file; a bare name
+(``model = "ur5e_motors"``) names a shipped file (:func:`resolve_path`).
 
 Overrides ``{"block.param": value}`` (``--set block.param=value`` on the command line,
 ``simulation.dt`` for the settings) replace file values before the blocks are built;
@@ -49,7 +50,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from cosim.blocks.registry import REQUIRED, block_type, parameters_of_type
+from cosim.blocks.registry import (
+    REQUIRED,
+    block_type,
+    load_plugin,
+    parameters_of_type,
+    plugin_modules,
+)
 from cosim.core.block import EXTRAPOLATIONS, Block, suggest
 from cosim.core.diagram import LOOP_MODES, SCHEMES, Diagram, Settings
 from cosim.errors import ConfigError, DiagramError
@@ -92,6 +99,7 @@ class DiagramSpec:
     blocks: tuple[BlockSpec, ...]
     connections: tuple[str, ...]
     overrides: Mapping[str, Any] = field(default_factory=dict)  # applied on top of the file
+    plugins: tuple[str, ...] = ()  # the --plugin modules its block types come from
 
 
 _suggest = suggest
@@ -157,7 +165,10 @@ def parse_diagram(
         _check_block(blocks[-1], fname)
 
     base = Path(base_dir) if base_dir is not None else (Path(fname).parent if fname else Path.cwd())
-    return DiagramSpec(name, fname, text, base, settings, tuple(blocks), tuple(conns))
+    plugins = plugin_modules(b.type for b in blocks)  # so a sweep's workers load them too
+    return DiagramSpec(
+        name, fname, text, base, settings, tuple(blocks), tuple(conns), plugins=plugins
+    )
 
 
 def _settings(tab: Any, fname: str | None) -> Settings:
@@ -324,6 +335,8 @@ def apply_overrides(spec: DiagramSpec, overrides: Mapping[str, Any]) -> DiagramS
 
 def build_diagram(spec: DiagramSpec) -> Diagram:
     """Construct the blocks and wire them; the result is checked by ``Diagram.build``."""
+    for module in spec.plugins:  # a worker process of a sweep: the parent's --plugin
+        load_plugin(module)
     diagram = Diagram(spec.name, file=spec.file, text=spec.text, settings=replace(spec.settings))
     diagram.overrides = dict(spec.overrides)
     for b in spec.blocks:
@@ -333,20 +346,45 @@ def build_diagram(spec: DiagramSpec) -> Diagram:
     return diagram
 
 
+#: path parameters that may also name a shipped file (an arm file: ``model = "ur5e"``)
+SHIPPED_NAMES = ("model",)
+
+
+def resolve_path(value: str, base_dir: Path, *, names: bool = False) -> str:
+    """A path parameter's value as the block reads it: an absolute path (or ``~``) as
+    given, a relative path against the diagram file's folder ``base_dir``; with ``names``,
+    a bare name (no folder, no suffix, e.g. ``"ur5e_motors"``) that is not a file there
+    stays a name, which the block looks up among the shipped files (arms), so a copied
+    diagram still finds them."""
+    path = Path(value).expanduser()
+    if path.is_absolute():
+        return str(path)
+    local = base_dir / path
+    if names and len(path.parts) == 1 and path.suffix == "" and not local.exists():
+        return value
+    return str(local)
+
+
 def _make_block(b: BlockSpec, spec: DiagramSpec) -> Block:
     cls = block_type(b.type)
     params = dict(b.params)
+    relative = set()  # the path parameters read from the diagram file's folder
     for p in getattr(cls, "PATH_PARAMETERS", ()):
         if isinstance(params.get(p), str):
-            path = Path(params[p]).expanduser()
-            params[p] = str(path if path.is_absolute() else spec.base_dir / path)
+            resolved = resolve_path(params[p], spec.base_dir, names=p in SHIPPED_NAMES)
+            if resolved != params[p]:
+                relative.add(f"{b.name}.{p}")
+            params[p] = resolved
     key = f"blocks.{b.name}"
     try:
         return cls(b.name, **params)
     except ConfigError as exc:
         # blocks key their errors "block.param"; in a file that is "blocks.block.param"
         sub = exc.key if exc.key is not None else b.name
-        raise ConfigError(exc.reason, file=spec.file, key=f"blocks.{sub}") from None
+        reason = exc.reason
+        if sub in relative and "no such" in reason:
+            reason += "; a path is relative to the diagram file"
+        raise ConfigError(reason, file=spec.file, key=f"blocks.{sub}") from None
     except DiagramError as exc:
         raise ConfigError(str(exc), file=spec.file, key=key) from None
     except (TypeError, ValueError) as exc:  # a safety net: a block's own check was missing

@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy.interpolate import make_interp_spline
@@ -151,8 +153,18 @@ def test_derivative_outputs_reach_an_extrapolating_block_exactly() -> None:
         ({"waypoints": W3.tolist()},
          "planner.durations: needs 3 segment durations (or limits = true)"),
         ({"waypoints": W3.tolist(), "durations": [1.0, 2.0]},
-         "planner.durations: has 2 values but the number of segments (3) is 3 (give one "
-         "value, or one per segment)"),
+         "planner.durations: has 2 values but the 4 waypoints make 3 segments (give one "
+         "duration, or one per segment)"),
+        ({"waypoints": [[0.0, 1.0], [1.0, 2.0]], "durations": [1.0, 2.0, 3.0]},
+         "planner.durations: has 3 values but the 2 waypoints make 1 segment (give one "
+         "duration, or one per segment)"),
+        # issue 19: a row of another length was "must be a number or an array of numbers"
+        ({"waypoints": [[0.0, 1.0], [1.0, 2.0, 3.0], [0.0, 0.0]], "durations": 1.0},
+         "planner.waypoints: row 1 has 3 values, expected 2 (the other rows have 2: one angle "
+         "per joint)"),
+        ({"waypoints": [[0.0] * 6, [1.0] * 5], "durations": 1.0, "model": "ur5e"},
+         "planner.waypoints: row 1 has 5 values, expected 6 (the arm has 6 joints: one angle "
+         "per joint)"),
         ({"waypoints": W3.tolist(), "durations": [1.0, 0.0, 1.0]},
          "planner.durations: must be > 0, got durations[1] = 0.0"),
         ({"waypoints": W3.tolist(), "limits": True},
@@ -255,3 +267,28 @@ def test_bad_line_parameters_name_the_key(kwargs, message: str) -> None:
     with pytest.raises(ConfigError) as info:
         CartesianLine("line", q_start=Q_START, **kwargs)
     assert str(info.value) == message
+
+
+def test_a_plan_beyond_the_arm_files_limits_is_a_run_warning() -> None:
+    """A 3 rad move in 0.3 s ran without a word (issue 19). The rest-to-rest quintic of
+    amplitude A over T peaks at |qd| = 15 A / (8 T) and |qdd| = 10 A / (sqrt(3) T^2)."""
+    q0 = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
+    q1 = [3.0, *q0[1:]]
+    fast = QuinticPlanner("planner", waypoints=[q0, q1], durations=0.3, model="ur5e")
+    (warning,) = fast.check_run(0.001)
+    qd, qdd = 15 * 3.0 / (8 * 0.3), 10 * 3.0 / (np.sqrt(3) * 0.3**2)
+    found = re.fullmatch(
+        r"planner: the plan exceeds the joint limits of the arm file: joint 1 "
+        r"\|qd\| (\S+) > qd_max 3.14 rad/s, \|qdd\| (\S+) > qdd_max 3.14 rad/s\^2 "
+        r"\(longer durations, or limits = true for the shortest plan within them\)",
+        warning,
+    )
+    assert found, warning
+    assert float(found.group(1)) == pytest.approx(qd, rel=5e-3)
+    assert float(found.group(2)) == pytest.approx(qdd, rel=5e-3)
+    # 3 rad in 3 s: |qd| 1.875, |qdd| 1.92 rad/s^2, within pi
+    assert (
+        QuinticPlanner("p", waypoints=[q0, q1], durations=3.0, model="ur5e").check_run(1e-3) == []
+    )
+    # without an arm file there are no limits to check against
+    assert QuinticPlanner("p", waypoints=[q0, q1], durations=0.3).check_run(1e-3) == []

@@ -18,6 +18,7 @@ from cosim.blocks import (
     block_type,
     parameters_of_type,
 )
+from cosim.blocks.registry import HOW_TO_REGISTER
 from cosim.core.block import Block
 from cosim.core.diagram import Diagram
 from cosim.core.master import simulate
@@ -47,7 +48,7 @@ SOURCE_WIDTH = {"Demux": 2, "ArmDynamics": 6, "InverseDynamics": 6, "ForwardKine
 #: thousands of rad/s within this test's second (the arm falls under gravity alone)
 ZERO_INPUTS = {"ArmDynamics"}
 
-#: the standard blocks of DESIGN.md and issue 5
+#: the standard blocks of docs/design.md and issue 5
 STANDARD = {
     "Constant", "Step", "Ramp", "Sine", "Table", "Gain", "Sum", "Product", "Mux", "Demux",
     "Saturation", "DeadZone", "Quantizer", "UnitDelay", "ZeroOrderHold", "Integrator",
@@ -101,7 +102,7 @@ def test_every_entry_builds_with_minimal_parameters_and_runs(name: str) -> None:
 def test_unknown_block_type_suggests_the_closest(typo: str, message: str) -> None:
     with pytest.raises(ConfigError) as info:
         block_type(typo)
-    assert str(info.value) == message
+    assert str(info.value) == f"{message}; {HOW_TO_REGISTER}"  # and how to add one (issue 19)
 
 
 def test_block_type_lookup() -> None:

@@ -67,7 +67,7 @@ def test_one_joint_prints_the_librarys_design_and_draws(tmp_path, capsys) -> Non
     expected = _joint_design(1, 0.001).table()
     assert expected in out  # the table, line for line
     lines = out.splitlines()
-    assert lines[0].startswith("joint 2 of UR5e (class-typical motors) (")
+    assert lines[0].startswith("joint 2 (shoulder_lift) of UR5e (class-typical motors) (")
     assert lines[0].endswith(" at q = [0, -1.2, 1.4, -1.6, -1.57, 0] rad")
     assert lines[1].startswith(
         "plant     1 / (J s^2 + B s) x torque loop (1000 Hz, zeta 0.7): "
@@ -85,10 +85,13 @@ def test_all_joints_summary(capsys) -> None:
     assert code == 0, err
     summary = out.split("\n\n")[-1].splitlines()
     assert summary[0].split()[:3] == ["M_jj", "[kg", "m^2]"]
-    assert [row.split()[0:2] for row in summary[1:]] == [["joint", str(j)] for j in range(1, 7)]
+    names = load_arm_model("ur5e_motors").joint_names
+    assert [row.split()[0:3] for row in summary[1:]] == [
+        ["joint", str(j + 1), f"({names[j]})"] for j in range(6)
+    ]  # as the arm file names them
     for j, row in enumerate(summary[1:]):
         d = _joint_design(j, 0.002)
-        assert row.split()[3] == f"{d.gains.kp:.4g}"
+        assert row.split()[4] == f"{d.gains.kp:.4g}"
         assert row.split()[-1] == "met"
 
 
@@ -187,6 +190,40 @@ def test_write_one_joint_changes_its_elements_only(tmp_path, capsys) -> None:
     assert "ki = [1, 2, 3, 4, " in text
 
 
+def test_write_one_joint_into_a_one_channel_pid_keeps_it_one_channel(tmp_path, capsys) -> None:
+    """servo_step's PID serves one joint: joint 2's gains become its scalars (issue 19: they
+    used to widen it to six channels)."""
+    source = Path(__file__).parents[2] / "models" / "diagrams" / "servo_step.toml"
+    path = tmp_path / "servo_step.toml"
+    path.write_text(source.read_text())
+    code, out, err = _run(f"tune --joint 2 --no-plot --write {path}", capsys)
+    assert code == 0, err
+    assert out.splitlines()[-1].endswith("(its one channel: joint 2) in " + str(path))
+    pid = tomllib.loads(path.read_text())["blocks"]["pid"]
+    g = _joint_design(1, 0.001).gains
+    for key in ("kp", "ki", "kd", "tf"):
+        assert isinstance(pid[key], float), key
+        assert pid[key] == pytest.approx(getattr(g, key), rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("joint", "message"),
+    [
+        ("2", "has 3 channels, neither 1 nor the arm's 6 joints: no channel is joint 2"),
+        ("all", "has 3 channels, --joint all designs 6 joints (give --joint J)"),
+    ],
+)
+def test_write_into_a_pid_of_another_width_is_refused(tmp_path, capsys, joint, message) -> None:
+    path = tmp_path / "three.toml"
+    text = '[simulation]\ndt = 0.001\n\n[blocks.pid]\ntype = "PID"\nkp = [1.0, 2.0, 3.0]\n'
+    path.write_text(text)
+    code, out, err = _run(f"tune --joint {joint} --no-plot --write {path}", capsys)
+    assert code == 2
+    assert err == f"cosim: error: --write {path}: block 'pid' {message}\n"
+    assert out == ""
+    assert path.read_text() == text
+
+
 def test_write_a_scalar_plant_design(tmp_path, capsys) -> None:
     path = tmp_path / "servo.toml"
     path.write_text(
@@ -211,9 +248,29 @@ def test_an_unstable_sampled_loop_exits_1_and_writes_nothing(tmp_path, capsys) -
     path.write_text(DIAGRAM)
     code, out, err = _run(f"tune --joint 1 --dt 0.05 --no-plot --write {path}", capsys)
     assert code == 1
-    assert err == "cosim: error: unstable closed loop: joint 1 (nothing written)\n"
     assert "UNSTABLE" in out
     assert path.read_text() == DIAGRAM
+    # the message names the plant, the gains and the unstable poles (issue 19), which are
+    # python-control's: the ZOH plant under the discrete PID at 50 ms
+    from cosim.servo import discrete_pid, format_tf
+
+    d = _joint_design(0, 0.05)
+    g = d.gains
+    Pd = control.sample_system(d.plant, 0.05, "zoh")
+    poles = control.feedback(discrete_pid(g, 0.05, derivative="backward") * Pd, 1).poles()
+    bad = sorted(p for p in poles if abs(p) >= 1.0)
+    assert bad
+    head = (
+        f"cosim: error: unstable closed loop: joint 1 (shoulder_pan) ({format_tf(d.plant)}) with "
+        f"kp = {g.kp:.4g}, ki = {g.ki:.4g}, kd = {g.kd:.4g}, tf = {g.tf:.4g}: sampled (dt = 50 ms) "
+        "poles |z| >= 1: "
+    )
+    assert err.startswith(head), err
+    assert err.endswith(" (nothing written)\n")
+    listed = [complex(p) for p in err[len(head) : -len(" (nothing written)\n")].split(", ")]
+    assert sorted(listed, key=lambda p: (p.real, p.imag)) == pytest.approx(
+        sorted(bad, key=lambda p: (p.real, p.imag)), rel=1e-3
+    )
 
 
 @pytest.mark.parametrize(
@@ -228,8 +285,16 @@ def test_an_unstable_sampled_loop_exits_1_and_writes_nothing(tmp_path, capsys) -
             "--plant 's^2 / (s+1)': improper: numerator degree 2 > denominator degree 1",
         ),
         (["--plant", "1/(s+1)", "--joint", "2"], "--plant cannot be combined with --joint"),
-        (["--joint", "7"], "--joint 7: the arm has 6 joints (1..6 or 'all')"),
-        (["--joint", "two"], "--joint: expected a joint number 1..6 or 'all', got 'two'"),
+        (
+            ["--joint", "7"],
+            "--joint 7: the arm has 6 joints (1..6, a joint name (shoulder_pan, "
+            "shoulder_lift, elbow, wrist_1, wrist_2, wrist_3) or 'all')",
+        ),
+        (
+            ["--joint", "two"],
+            "--joint: expected a joint number 1..6, a joint name (shoulder_pan, "
+            "shoulder_lift, elbow, wrist_1, wrist_2, wrist_3) or 'all', got 'two'",
+        ),
         (["--q", "0,1"], "--q: expected 6 angles [rad] for UR5e (class-typical motors), got 2"),
         (
             ["--crossover", "-1"],
@@ -307,6 +372,17 @@ def test_help_has_an_example_and_stays_light() -> None:
 def test_tune_is_listed_by_cosim_help(capsys) -> None:
     main([])
     assert "tune" in capsys.readouterr().out
+
+
+def test_a_joint_is_named_by_number_or_by_the_arm_files_name(capsys) -> None:
+    """--joint 3 and --joint elbow design the same joint, the one joint_plant(arm, 2, ...)
+    and joint_plant(arm, "elbow", ...) give (issue 19: one stated convention)."""
+    outs = [_run(f"tune --joint {j} --no-plot", capsys) for j in ("3", "elbow")]
+    assert [code for code, _, _ in outs] == [0, 0]
+    assert outs[0][1] == outs[1][1]
+    assert outs[0][1].startswith("joint 3 (elbow) of UR5e")
+    g = _joint_design(2, 0.001).gains
+    assert f"kp = {g.kp:.4g}" in outs[0][1]
 
 
 def test_written_dt_matches_a_direct_design(tmp_path: Path, capsys) -> None:

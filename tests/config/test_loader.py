@@ -78,7 +78,9 @@ def test_parse_override_reads_toml_values() -> None:
         ("[blocks.a]\nk = 1\n", "d.toml: blocks.a.type: missing key"),
         (
             '[blocks.a]\ntype = "Gian"\n',
-            "d.toml: blocks.a: unknown block type 'Gian' (did you mean 'Gain'?)",
+            "d.toml: blocks.a: unknown block type 'Gian' (did you mean 'Gain'?); a type of "
+            "your own is registered by an installed package's 'cosim.blocks' entry point or by "
+            "--plugin MODULE (docs/writing-blocks.md)",
         ),
         (
             '[blocks.a]\ntype = "Gain"\nkk = 1\n',
@@ -218,3 +220,81 @@ def test_errors_found_when_blocks_are_set_up_name_the_file_and_key() -> None:
     with pytest.raises(ConfigError) as info:
         loads_diagram(text, file="d.toml").build()
     assert str(info.value).startswith("d.toml: blocks.s.lower: ")
+
+
+MODELS = Path(__file__).resolve().parents[2] / "models" / "diagrams"
+
+
+def _numeric(value: object) -> bool:
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, list):
+        return bool(value) and all(_numeric(v) for v in value)
+    return isinstance(value, int | float)
+
+
+def _quoted(value: object) -> object:
+    return [_quoted(v) for v in value] if isinstance(value, list) else str(value)
+
+
+@pytest.mark.parametrize("name", ["servo_step", "arm_quintic"])
+def test_a_quoted_number_is_refused_wherever_a_number_is_expected(name: str) -> None:
+    """``kp = "1691"`` was read as 1691 (issue 19): every numeric parameter of the shipped
+    diagrams, given as strings instead, is an error naming its key."""
+    import tomllib
+
+    path = MODELS / f"{name}.toml"
+    blocks = tomllib.loads(path.read_text())["blocks"]
+    cases = [
+        (b, p, v)
+        for b, tab in blocks.items()
+        for p, v in tab.items()
+        if p != "rate" and _numeric(v)
+    ]
+    assert len(cases) >= 8
+    for b, p, v in cases:
+        with pytest.raises(ConfigError) as info:
+            load_diagram(path, {f"{b}.{p}": _quoted(v)})
+        assert f": blocks.{b}.{p}: must be a number" in str(info.value), (b, p)
+        assert "(write numbers without quotes)" in str(info.value)
+
+
+def test_a_quoted_gain_in_a_file_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    from cosim.cli import main
+
+    path = tmp_path / "d.toml"
+    path.write_text(GOOD.replace("k = 2.0", 'k = "1691"'))
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"cosim: error: {path}: blocks.g.k: must be a number or an array of numbers, got the "
+        "string '1691' (write numbers without quotes)\n"
+    )
+
+
+def test_an_arm_is_named_or_a_path_relative_to_the_diagram(tmp_path: Path) -> None:
+    """``--set 'arm.model="ur5e_motors"'`` read the name as a file next to the diagram, and a
+    copied diagram lost its ``../arms/…`` (issue 19): a bare name is a shipped arm, a path
+    is relative to the diagram file, and a missing one says both."""
+    main_job = MODELS / "arm_quintic.toml"
+    from cosim.robot.model import load_arm_model
+
+    for name in ("ur5e_motors", "ur5e_mdh"):
+        model = load_diagram(main_job, {"arm.model": name})["arm"].model
+        assert model.name == load_arm_model(name).name
+    copy = tmp_path / "elsewhere" / "mine.toml"
+    copy.parent.mkdir()
+    copy.write_text(main_job.read_text())
+    assert load_diagram(copy)["arm"].model.name == load_diagram(main_job)["arm"].model.name
+    # a path is the diagram's: a file next to the copy is found, a missing one is reported
+    (copy.parent / "my_arm.toml").write_text((MODELS.parent / "arms" / "ur5e.toml").read_text())
+    assert load_diagram(copy, {"arm.model": "my_arm.toml"})["arm"].model.has_motors is False
+    with pytest.raises(ConfigError) as info:
+        load_diagram(copy, {"arm.model": "../arms/ur5e_motors.toml"})
+    assert str(info.value) == (
+        f"{copy}: blocks.arm.model: {copy.parent}/../arms/ur5e_motors.toml: no such arm file; "
+        "a shipped arm is named without a path (ur5e, ur5e_mdh, ur5e_motors); a path is "
+        "relative to the diagram file"
+    )
+    with pytest.raises(ConfigError, match=r"blocks.arm.model: unknown arm 'ur6'; shipped arms"):
+        load_diagram(copy, {"arm.model": "ur6"})
