@@ -1,4 +1,5 @@
-"""``cosim fmu build|info|validate``: build the C FMUs of fmus/, describe and validate FMUs."""
+"""``cosim fmu build|info|validate|export``: build the C FMUs of fmus/, describe and validate
+FMUs, export a block as an FMU (:mod:`cosim.cli._fmu_export`)."""
 
 from __future__ import annotations
 
@@ -82,6 +83,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     validate.add_argument("path", type=Path, metavar="PATH", help="an .fmu file")
     validate.set_defaults(func=_validate)
+
+    from cosim.cli import _fmu_export
+
+    _fmu_export.register(actions)
 
 
 def _build(args: argparse.Namespace) -> int:

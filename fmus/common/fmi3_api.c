@@ -1,9 +1,11 @@
 /* The FMI 3.0 Co-Simulation API over a model of fmu.h: the same model source as the
  * FMI 2.0 build, so both compute bit-identical values.
  *
- * Basic Co-Simulation only: no event mode, no early return, no intermediate update,
- * no clocks, no Model Exchange or Scheduled Execution (those functions are exported,
- * as fmpy resolves all of them, and return fmi3Error with a log message). FMI 3.0 has
+ * Basic Co-Simulation: no event mode, no early return, no intermediate update, no clocks.
+ * Model Exchange for the models that declare it (continuous states, no events: event
+ * mode and fmi3UpdateDiscreteStates report nothing to update). No Scheduled Execution
+ * (those functions are exported, as fmpy resolves all of them, and return fmi3Error with
+ * a log message). FMI 3.0 has
  * no input derivatives (fmi2SetRealInputDerivatives was removed, with canInterpolateInputs),
  * so this build holds its inputs over a communication step.
  */
@@ -47,15 +49,34 @@ static void refuse(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, cons
     }
 }
 
+static fmi3Instance instantiate(fmi3String instanceName, fmi3String instantiationToken,
+                                fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                                fmi3LogMessageCallback logMessage) {
+    char text[256];
+    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0) {
+        snprintf(text, sizeof text, "expects the instantiation token %s, got %s", MODEL_GUID,
+                 instantiationToken ? instantiationToken : "NULL");
+        refuse(logMessage, instanceEnvironment, text);
+        return NULL;
+    }
+    FmuInstance *fmu = fmu_new(instanceName ? instanceName : MODEL.identifier, emit3,
+                               (void *)logMessage, instanceEnvironment, loggingOn);
+    if (!fmu) refuse(logMessage, instanceEnvironment, "is out of memory");
+    return fmu;
+}
+
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
                                           fmi3String resourcePath, fmi3Boolean visible,
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    UNUSED(instanceName), UNUSED(instantiationToken), UNUSED(resourcePath), UNUSED(visible);
-    UNUSED(loggingOn);
-    refuse(logMessage, instanceEnvironment, "has no FMI 3.0 Model Exchange interface");
-    return NULL;
+    UNUSED(resourcePath), UNUSED(visible);
+    if (!MODEL.model_exchange) {
+        refuse(logMessage, instanceEnvironment, "has no FMI 3.0 Model Exchange interface");
+        return NULL;
+    }
+    return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment,
+                       logMessage);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(
@@ -67,7 +88,6 @@ fmi3Instance fmi3InstantiateCoSimulation(
     UNUSED(resourcePath), UNUSED(visible), UNUSED(earlyReturnAllowed);
     UNUSED(requiredIntermediateVariables), UNUSED(nRequiredIntermediateVariables);
     UNUSED(intermediateUpdate);
-    char text[256];
     if (!MODEL.co_simulation) {
         refuse(logMessage, instanceEnvironment, "has no Co-Simulation interface");
         return NULL;
@@ -76,16 +96,8 @@ fmi3Instance fmi3InstantiateCoSimulation(
         refuse(logMessage, instanceEnvironment, "has no event mode (hasEventMode=\"false\")");
         return NULL;
     }
-    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0) {
-        snprintf(text, sizeof text, "expects the instantiation token %s, got %s", MODEL_GUID,
-                 instantiationToken ? instantiationToken : "NULL");
-        refuse(logMessage, instanceEnvironment, text);
-        return NULL;
-    }
-    FmuInstance *fmu = fmu_new(instanceName ? instanceName : MODEL.identifier, emit3,
-                               (void *)logMessage, instanceEnvironment, loggingOn);
-    if (!fmu) refuse(logMessage, instanceEnvironment, "is out of memory");
-    return fmu;
+    return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment,
+                       logMessage);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -120,8 +132,14 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     return STATUS(s == FMU_OK ? fmu_initialize(FMU(instance)) : s); /* to Step Mode */
 }
 
+/* Model Exchange functions: an Error for a model without the interface */
+#define ME_ONLY(instance, function)                                       \
+    if (!(instance)) return fmi3Error;                                    \
+    if (!MODEL.model_exchange) return UNSUPPORTED(instance, function);
+
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    return UNSUPPORTED(instance, "fmi3EnterEventMode");
+    ME_ONLY(instance, "fmi3EnterEventMode")
+    return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
@@ -381,69 +399,94 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    UNUSED(discreteStatesNeedUpdate), UNUSED(terminateSimulation);
-    UNUSED(nominalsOfContinuousStatesChanged), UNUSED(valuesOfContinuousStatesChanged);
-    UNUSED(nextEventTimeDefined), UNUSED(nextEventTime);
-    return UNSUPPORTED(instance, "fmi3UpdateDiscreteStates");
+    ME_ONLY(instance, "fmi3UpdateDiscreteStates")
+    *discreteStatesNeedUpdate = fmi3False; /* no events: the models are smooth */
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;
+    *nextEventTime = 0.0;
+    return fmi3OK;
 }
 
-/* ---- Model Exchange: not provided by the FMI 3.0 builds ---- */
+/* ---- Model Exchange (the models that declare it) ---- */
+
+static fmi3Status check_nx(fmi3Instance instance, size_t nx) {
+    if (nx == MODEL.nx) return fmi3OK;
+    return STATUS(fmu_log(FMU(instance), FMU_ERROR, "%s: %zu continuous states, got %zu",
+                          MODEL.identifier, MODEL.nx, nx));
+}
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    return UNSUPPORTED(instance, "fmi3EnterContinuousTimeMode");
+    ME_ONLY(instance, "fmi3EnterContinuousTimeMode")
+    return fmi3OK;
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation) {
-    UNUSED(noSetFMUStatePriorToCurrentPoint), UNUSED(enterEventMode), UNUSED(terminateSimulation);
-    return UNSUPPORTED(instance, "fmi3CompletedIntegratorStep");
+    UNUSED(noSetFMUStatePriorToCurrentPoint);
+    ME_ONLY(instance, "fmi3CompletedIntegratorStep")
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    UNUSED(time);
-    return UNSUPPORTED(instance, "fmi3SetTime");
+    ME_ONLY(instance, "fmi3SetTime")
+    FMU(instance)->time = time;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    UNUSED(continuousStates), UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3SetContinuousStates");
+    ME_ONLY(instance, "fmi3SetContinuousStates")
+    if (check_nx(instance, nContinuousStates) != fmi3OK) return fmi3Error;
+    MODEL.set_states(FMU(instance)->model, continuousStates);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    UNUSED(derivatives), UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3GetContinuousStateDerivatives");
+    ME_ONLY(instance, "fmi3GetContinuousStateDerivatives")
+    if (check_nx(instance, nContinuousStates) != fmi3OK) return fmi3Error;
+    MODEL.get_derivatives(FMU(instance)->model, derivatives);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators) {
-    UNUSED(eventIndicators), UNUSED(nEventIndicators);
-    return UNSUPPORTED(instance, "fmi3GetEventIndicators");
+    UNUSED(eventIndicators);
+    ME_ONLY(instance, "fmi3GetEventIndicators")
+    return nEventIndicators == 0 ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    UNUSED(continuousStates), UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3GetContinuousStates");
+    ME_ONLY(instance, "fmi3GetContinuousStates")
+    if (check_nx(instance, nContinuousStates) != fmi3OK) return fmi3Error;
+    MODEL.get_states(FMU(instance)->model, continuousStates);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    UNUSED(nominals), UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3GetNominalsOfContinuousStates");
+    ME_ONLY(instance, "fmi3GetNominalsOfContinuousStates")
+    for (size_t i = 0; i < nContinuousStates; i++) nominals[i] = 1.0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    UNUSED(nEventIndicators);
-    return UNSUPPORTED(instance, "fmi3GetNumberOfEventIndicators");
+    ME_ONLY(instance, "fmi3GetNumberOfEventIndicators")
+    *nEventIndicators = 0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    UNUSED(nContinuousStates);
-    return UNSUPPORTED(instance, "fmi3GetNumberOfContinuousStates");
+    ME_ONLY(instance, "fmi3GetNumberOfContinuousStates")
+    *nContinuousStates = MODEL.nx;
+    return fmi3OK;
 }
 
 /* ---- Co-Simulation ---- */
