@@ -30,8 +30,14 @@ def register(actions: argparse._SubParsersAction) -> None:  # type: ignore[type-
     export.add_argument(
         "--diagram", type=Path, required=True, metavar="FILE", help="the diagram file"
     )
-    export.add_argument("-o", "--out", type=Path, required=True, metavar="NAME.fmu",
-                        help="the FMU to write (its stem is the model identifier)")  # fmt: skip
+    export.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        required=True,
+        metavar="NAME.fmu",
+        help="the FMU to write (its stem is the model identifier)",
+    )
     export.add_argument(
         "--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default: %(default)s)"
     )

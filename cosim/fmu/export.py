@@ -65,19 +65,19 @@ EXPORTABLE = ("ArmDynamics", "ServoPlant")
 
 _GENERATOR = "cosim fmu export"
 _UNITS = {
-    "rad": "rad=\"1\"",
-    "rad/s": "s=\"-1\" rad=\"1\"",
-    "rad/s2": "s=\"-2\" rad=\"1\"",
-    "N.m": "kg=\"1\" m=\"2\" s=\"-2\"",
-    "kg": "kg=\"1\"",
-    "m": "m=\"1\"",
-    "m/s2": "m=\"1\" s=\"-2\"",
-    "kg.m2": "kg=\"1\" m=\"2\"",
-    "N.m.s/rad": "kg=\"1\" m=\"2\" s=\"-1\" rad=\"-1\"",
-    "A": "A=\"1\"",
-    "N.m/A": "kg=\"1\" m=\"2\" s=\"-2\" A=\"-1\"",
-    "N.m/rad": "kg=\"1\" m=\"2\" s=\"-2\" rad=\"-1\"",
-    "Hz": "s=\"-1\"",
+    "rad": 'rad="1"',
+    "rad/s": 's="-1" rad="1"',
+    "rad/s2": 's="-2" rad="1"',
+    "N.m": 'kg="1" m="2" s="-2"',
+    "kg": 'kg="1"',
+    "m": 'm="1"',
+    "m/s2": 'm="1" s="-2"',
+    "kg.m2": 'kg="1" m="2"',
+    "N.m.s/rad": 'kg="1" m="2" s="-1" rad="-1"',
+    "A": 'A="1"',
+    "N.m/A": 'kg="1" m="2" s="-2" A="-1"',
+    "N.m/rad": 'kg="1" m="2" s="-2" rad="-1"',
+    "Hz": 's="-1"',
 }
 
 
@@ -246,17 +246,31 @@ def _arm_model(block: Any, identifier: str, h: float) -> _Model:
     Ip = np.asarray(payload.inertia, dtype=np.float64)
     six = [Ip[0, 0], Ip[0, 1], Ip[0, 2], Ip[1, 1], Ip[1, 2], Ip[2, 2]]
     arrays = {
-        "ARM_PRE": kp.pre, "ARM_POST": kp.post, "ARM_OFFSET": kp.offset,
-        "ARM_MASS": np.asarray(arm.mass, float), "ARM_COM": np.asarray(arm.com, float),
-        "ARM_INERTIA": np.asarray(arm.inertia, float), "ARM_ARMATURE": kp.armature,
-        "ARM_VISCOUS": kp.viscous, "ARM_COULOMB": kp.coulomb,
-        "ARM_COULOMB_VELOCITY": kp.coulomb_velocity, "ARM_Q0": block.q0, "ARM_QD0": block.qd0,
-        "ARM_PAYLOAD_COM": np.asarray(payload.com, float), "ARM_PAYLOAD_INERTIA": six,
+        "ARM_PRE": kp.pre,
+        "ARM_POST": kp.post,
+        "ARM_OFFSET": kp.offset,
+        "ARM_MASS": np.asarray(arm.mass, float),
+        "ARM_COM": np.asarray(arm.com, float),
+        "ARM_INERTIA": np.asarray(arm.inertia, float),
+        "ARM_ARMATURE": kp.armature,
+        "ARM_VISCOUS": kp.viscous,
+        "ARM_COULOMB": kp.coulomb,
+        "ARM_COULOMB_VELOCITY": kp.coulomb_velocity,
+        "ARM_Q0": block.q0,
+        "ARM_QD0": block.qd0,
+        "ARM_PAYLOAD_COM": np.asarray(payload.com, float),
+        "ARM_PAYLOAD_INERTIA": six,
         "ARM_GRAVITY": block.gravity,
-    }  # fmt: skip
-    dims = {"ARM_PRE": "[ARM_N][4][4]", "ARM_POST": "[ARM_N][4][4]", "ARM_COM": "[ARM_N][3]",
-            "ARM_INERTIA": "[ARM_N][3][3]", "ARM_PAYLOAD_COM": "[3]",
-            "ARM_PAYLOAD_INERTIA": "[6]", "ARM_GRAVITY": "[3]"}  # fmt: skip
+    }
+    dims = {
+        "ARM_PRE": "[ARM_N][4][4]",
+        "ARM_POST": "[ARM_N][4][4]",
+        "ARM_COM": "[ARM_N][3]",
+        "ARM_INERTIA": "[ARM_N][3][3]",
+        "ARM_PAYLOAD_COM": "[3]",
+        "ARM_PAYLOAD_INERTIA": "[6]",
+        "ARM_GRAVITY": "[3]",
+    }
     lines = [
         f"/* {identifier}: the numbers of ArmDynamics block '{block.name}' ({_arm_name(arm)}, "
         f"motors = {str(block.motors).lower()}), written by {_GENERATOR}. */",
@@ -279,28 +293,96 @@ def _arm_model(block: Any, identifier: str, h: float) -> _Model:
     tau, q, qd, qdd = j(1), j(101), j(201), j(301)
     v: list[_Var] = []
     for i in range(n):
-        v.append(_Var(f"tau[{i + 1}]", tau[i], "input", "continuous", 0.0, "N.m",
-                      f"torque at joint {i + 1}"))  # fmt: skip
+        v.append(
+            _Var(
+                f"tau[{i + 1}]",
+                tau[i],
+                "input",
+                "continuous",
+                0.0,
+                "N.m",
+                f"torque at joint {i + 1}",
+            )
+        )
     for i in range(n):
-        v.append(_Var(f"q[{i + 1}]", q[i], "output", "continuous", float(block.q0[i]), "rad",
-                      f"position of joint {i + 1} (state)", "exact", depends=()))  # fmt: skip
+        v.append(
+            _Var(
+                f"q[{i + 1}]",
+                q[i],
+                "output",
+                "continuous",
+                float(block.q0[i]),
+                "rad",
+                f"position of joint {i + 1} (state)",
+                "exact",
+                depends=(),
+            )
+        )
     for i in range(n):
-        v.append(_Var(f"qd[{i + 1}]", qd[i], "output", "continuous", float(block.qd0[i]),
-                      "rad/s", f"velocity of joint {i + 1} (state)", "exact",
-                      derivative_of=q[i], depends=()))  # fmt: skip
+        v.append(
+            _Var(
+                f"qd[{i + 1}]",
+                qd[i],
+                "output",
+                "continuous",
+                float(block.qd0[i]),
+                "rad/s",
+                f"velocity of joint {i + 1} (state)",
+                "exact",
+                derivative_of=q[i],
+                depends=(),
+            )
+        )
     for i in range(n):
-        v.append(_Var(f"qdd[{i + 1}]", qdd[i], "output", "continuous", None, "rad/s2",
-                      f"acceleration of joint {i + 1} (forward dynamics)", "calculated",
-                      derivative_of=qd[i], depends=(*tau, *q, *qd)))  # fmt: skip
-    v.append(_Var("payload_mass", 401, "parameter", "tunable", float(payload.mass), "kg",
-                  "payload at the flange: mass"))  # fmt: skip
+        v.append(
+            _Var(
+                f"qdd[{i + 1}]",
+                qdd[i],
+                "output",
+                "continuous",
+                None,
+                "rad/s2",
+                f"acceleration of joint {i + 1} (forward dynamics)",
+                "calculated",
+                derivative_of=qd[i],
+                depends=(*tau, *q, *qd),
+            )
+        )
+    v.append(
+        _Var(
+            "payload_mass",
+            401,
+            "parameter",
+            "tunable",
+            float(payload.mass),
+            "kg",
+            "payload at the flange: mass",
+        )
+    )
     for r, axis in enumerate("xyz"):
-        v.append(_Var(f"payload_com[{r + 1}]", 402 + r, "parameter", "tunable",
-                      float(payload.com[r]), "m",
-                      f"payload COM, {axis} in the flange frame"))  # fmt: skip
+        v.append(
+            _Var(
+                f"payload_com[{r + 1}]",
+                402 + r,
+                "parameter",
+                "tunable",
+                float(payload.com[r]),
+                "m",
+                f"payload COM, {axis} in the flange frame",
+            )
+        )
     for r, comp in enumerate(("xx", "xy", "xz", "yy", "yz", "zz")):
-        v.append(_Var(f"payload_inertia[{r + 1}]", 405 + r, "parameter", "tunable", six[r],
-                      "kg.m2", f"payload inertia I{comp} about its COM, flange axes"))  # fmt: skip
+        v.append(
+            _Var(
+                f"payload_inertia[{r + 1}]",
+                405 + r,
+                "parameter",
+                "tunable",
+                six[r],
+                "kg.m2",
+                f"payload inertia I{comp} about its COM, flange axes",
+            )
+        )
     for base, key, unit, what in (
         (501, "viscous", "N.m.s/rad", "viscous friction"),
         (601, "coulomb", "N.m", "Coulomb friction (tanh-smoothed)"),
@@ -308,13 +390,41 @@ def _arm_model(block: Any, identifier: str, h: float) -> _Model:
     ):
         values = getattr(kp, key)
         for i in range(n):
-            v.append(_Var(f"{key}[{i + 1}]", base + i, "parameter", "tunable",
-                          float(values[i]), unit, f"joint {i + 1}: {what}"))  # fmt: skip
-    v.append(_Var("substeps", 801, "parameter", "fixed", int(block.substeps), None,
-                  "classical RK4 sub-steps per communication step", integer=True))  # fmt: skip
+            v.append(
+                _Var(
+                    f"{key}[{i + 1}]",
+                    base + i,
+                    "parameter",
+                    "tunable",
+                    float(values[i]),
+                    unit,
+                    f"joint {i + 1}: {what}",
+                )
+            )
+    v.append(
+        _Var(
+            "substeps",
+            801,
+            "parameter",
+            "fixed",
+            int(block.substeps),
+            None,
+            "classical RK4 sub-steps per communication step",
+            integer=True,
+        )
+    )
     for r, axis in enumerate("xyz"):
-        v.append(_Var(f"gravity[{r + 1}]", 901 + r, "parameter", "fixed",
-                      float(block.gravity[r]), "m/s2", f"gravity, {axis} in the base frame"))  # fmt: skip
+        v.append(
+            _Var(
+                f"gravity[{r + 1}]",
+                901 + r,
+                "parameter",
+                "fixed",
+                float(block.gravity[r]),
+                "m/s2",
+                f"gravity, {axis} in the base frame",
+            )
+        )
     return _Model(
         identifier=identifier,
         description=f"Rigid arm {_arm_name(arm)} ({n} joints): forward dynamics by RNEA and "
@@ -354,8 +464,14 @@ _SERVO_PARAMETERS = (  # (name, unit, default, description) in the C order of se
     ("gear_stiffness", "N.m/rad", 0.0, "torsional stiffness k (flexible mode)"),
     ("gear_damping", "N.m.s/rad", 0.0, "torsional damping c (flexible mode)"),
 )
-_TUNABLE = {"current_limit", "torque_bandwidth", "torque_damping", "motor_viscous", "coulomb",
-            "coulomb_velocity"}  # fmt: skip
+_TUNABLE = {
+    "current_limit",
+    "torque_bandwidth",
+    "torque_damping",
+    "motor_viscous",
+    "coulomb",
+    "coulomb_velocity",
+}
 
 
 def _servo_model(block: Any, identifier: str, h: float) -> _Model:
@@ -363,81 +479,178 @@ def _servo_model(block: Any, identifier: str, h: float) -> _Model:
 
     n = block.in_ports["u"].width
     if n is None:
-        raise ExportError("its width is not resolved: export it from a built diagram",
-                          key=block.name)  # fmt: skip
+        raise ExportError(
+            "its width is not resolved: export it from a built diagram", key=block.name
+        )
     mode = block.mode
     P = block.kernel_params(h)
-    values = [np.broadcast_to(block._value(name, default), (n,)).astype(np.float64)
-              for name, _, default, _ in _SERVO_PARAMETERS]  # fmt: skip
+    values = [
+        np.broadcast_to(block._value(name, default), (n,)).astype(np.float64)
+        for name, _, default, _ in _SERVO_PARAMETERS
+    ]
     x0 = np.asarray(block.initial_state(), dtype=np.float64)
-    header = "\n".join([
-        f"/* {identifier}: the numbers of ServoPlant block '{block.name}' (mode {mode}), "
-        f"written by {_GENERATOR}. */",
-        "#ifndef SERVO_PARAMS_H",
-        "#define SERVO_PARAMS_H",
-        "#include <math.h>",
-        f"#define SERVO_N {n}",
-        f"#define SERVO_MODE {MODES.index(mode)}",
-        f'#define SERVO_IDENTIFIER "{identifier}"',
-        f"#define SERVO_SUBSTEPS {int(P.substeps)}",
-        f"static const double SERVO_PARAMETERS[{len(values)}][SERVO_N] = {_c_array(values)};",
-        f"static const double SERVO_X0[2 * SERVO_N] = {_c_array(x0)};",
-        "#endif",
-    ]) + "\n"  # fmt: skip
+    header = (
+        "\n".join(
+            [
+                f"/* {identifier}: the numbers of ServoPlant block '{block.name}' (mode {mode}), "
+                f"written by {_GENERATOR}. */",
+                "#ifndef SERVO_PARAMS_H",
+                "#define SERVO_PARAMS_H",
+                "#include <math.h>",
+                f"#define SERVO_N {n}",
+                f"#define SERVO_MODE {MODES.index(mode)}",
+                f'#define SERVO_IDENTIFIER "{identifier}"',
+                f"#define SERVO_SUBSTEPS {int(P.substeps)}",
+                f"static const double SERVO_PARAMETERS[{len(values)}][SERVO_N] = "
+                f"{_c_array(values)};",
+                f"static const double SERVO_X0[2 * SERVO_N] = {_c_array(x0)};",
+                "#endif",
+            ]
+        )
+        + "\n"
+    )
 
     def j(base: int) -> list[int]:
         return [base + i for i in range(n)]
 
     u, q, qd, load = j(1), j(101), j(201), j(301)
     a, b, der_b, tau, current = j(401), j(501), j(601), j(701), j(801)
-    inputs = {"rigid": [("u", u)], "flexible": [("u", u), ("q", q), ("qd", qd)],
-              "bench": [("u", u), ("tau_load", load)]}[mode]  # fmt: skip
+    inputs = {
+        "rigid": [("u", u)],
+        "flexible": [("u", u), ("q", q), ("qd", qd)],
+        "bench": [("u", u), ("tau_load", load)],
+    }[mode]
     units = {"u": "N.m", "q": "rad", "qd": "rad/s", "tau_load": "N.m"}
-    what = {"u": "torque command", "q": "link angle", "qd": "link velocity",
-            "tau_load": "load torque"}  # fmt: skip
+    what = {
+        "u": "torque command",
+        "q": "link angle",
+        "qd": "link velocity",
+        "tau_load": "load torque",
+    }
     v: list[_Var] = []
     for name, vrs in inputs:
         for i in range(n):
-            v.append(_Var(f"{name}[{i + 1}]", vrs[i], "input", "continuous", 0.0, units[name],
-                          f"joint {i + 1}: {what[name]}"))  # fmt: skip
+            v.append(
+                _Var(
+                    f"{name}[{i + 1}]",
+                    vrs[i],
+                    "input",
+                    "continuous",
+                    0.0,
+                    units[name],
+                    f"joint {i + 1}: {what[name]}",
+                )
+            )
     rigid = mode == "rigid"
     sa, sb = ("tau", "tau_rate") if rigid else ("theta", "omega")
     ua, ub, ud = ("N.m", None, None) if rigid else ("rad", "rad/s", "rad/s2")
     for i in range(n):
-        v.append(_Var(f"{sa}[{i + 1}]", a[i], "output", "continuous", float(x0[i]), ua,
-                      f"joint {i + 1}: " + ("the torque loop's output (state)" if rigid
-                                            else "motor angle, link side (state)"),
-                      "exact", depends=()))  # fmt: skip
+        v.append(
+            _Var(
+                f"{sa}[{i + 1}]",
+                a[i],
+                "output",
+                "continuous",
+                float(x0[i]),
+                ua,
+                f"joint {i + 1}: "
+                + (
+                    "the torque loop's output (state)"
+                    if rigid
+                    else "motor angle, link side (state)"
+                ),
+                "exact",
+                depends=(),
+            )
+        )
     for i in range(n):
-        v.append(_Var(f"{sb}[{i + 1}]", b[i], "local" if rigid else "output", "continuous",
-                      float(x0[n + i]), "N.m/s" if rigid else ub,
-                      f"joint {i + 1}: " + ("the torque's rate (state)" if rigid
-                                            else "motor velocity, link side (state)"),
-                      "exact", derivative_of=a[i], depends=None if rigid else ()))  # fmt: skip
+        v.append(
+            _Var(
+                f"{sb}[{i + 1}]",
+                b[i],
+                "local" if rigid else "output",
+                "continuous",
+                float(x0[n + i]),
+                "N.m/s" if rigid else ub,
+                f"joint {i + 1}: "
+                + ("the torque's rate (state)" if rigid else "motor velocity, link side (state)"),
+                "exact",
+                derivative_of=a[i],
+                depends=None if rigid else (),
+            )
+        )
     for i in range(n):
-        v.append(_Var(f"der({sb}[{i + 1}])", der_b[i], "local", "continuous", None,
-                      "N.m/s2" if rigid else ud, f"joint {i + 1}: d/dt of {sb}",
-                      "calculated", derivative_of=b[i]))  # fmt: skip
+        v.append(
+            _Var(
+                f"der({sb}[{i + 1}])",
+                der_b[i],
+                "local",
+                "continuous",
+                None,
+                "N.m/s2" if rigid else ud,
+                f"joint {i + 1}: d/dt of {sb}",
+                "calculated",
+                derivative_of=b[i],
+            )
+        )
     if not rigid:
         for i in range(n):
             deps = (q[i], qd[i], a[i], b[i]) if mode == "flexible" else (u[i],)
-            v.append(_Var(f"tau[{i + 1}]", tau[i], "output", "continuous", None, "N.m",
-                          f"joint {i + 1}: " + ("the gear torque" if mode == "flexible"
-                                                else "the motor torque"),
-                          "calculated", depends=deps))  # fmt: skip
+            v.append(
+                _Var(
+                    f"tau[{i + 1}]",
+                    tau[i],
+                    "output",
+                    "continuous",
+                    None,
+                    "N.m",
+                    f"joint {i + 1}: "
+                    + ("the gear torque" if mode == "flexible" else "the motor torque"),
+                    "calculated",
+                    depends=deps,
+                )
+            )
     for i in range(n):
-        v.append(_Var(f"current[{i + 1}]", current[i], "output", "continuous", None, "A",
-                      f"joint {i + 1}: motor current after the saturation", "calculated",
-                      depends=(u[i],)))  # fmt: skip
+        v.append(
+            _Var(
+                f"current[{i + 1}]",
+                current[i],
+                "output",
+                "continuous",
+                None,
+                "A",
+                f"joint {i + 1}: motor current after the saturation",
+                "calculated",
+                depends=(u[i],),
+            )
+        )
     for p, (name, unit, _, text) in enumerate(_SERVO_PARAMETERS):
         if name not in USES[mode]:
             continue
         for i in range(n):
-            v.append(_Var(f"{name}[{i + 1}]", 1001 + 100 * p + i, "parameter",
-                          "tunable" if name in _TUNABLE else "fixed", float(values[p][i]), unit,
-                          f"joint {i + 1}: {text}"))  # fmt: skip
-    v.append(_Var("substeps", 2101, "parameter", "fixed", int(P.substeps), None,
-                  "classical RK4 sub-steps per communication step", integer=True))  # fmt: skip
+            v.append(
+                _Var(
+                    f"{name}[{i + 1}]",
+                    1001 + 100 * p + i,
+                    "parameter",
+                    "tunable" if name in _TUNABLE else "fixed",
+                    float(values[p][i]),
+                    unit,
+                    f"joint {i + 1}: {text}",
+                )
+            )
+    v.append(
+        _Var(
+            "substeps",
+            2101,
+            "parameter",
+            "fixed",
+            int(P.substeps),
+            None,
+            "classical RK4 sub-steps per communication step",
+            integer=True,
+        )
+    )
     return _Model(
         identifier=identifier,
         description=f"Joint servo plant ({n} joints, {mode} mode), exported from ServoPlant "
@@ -486,8 +699,10 @@ def _start(x: float | int) -> str:
 def _description2(m: _Model, sources: list[str]) -> str:
     index = {v.vr: k + 1 for k, v in enumerate(m.variables)}
     files = "\n".join(f'      <File name="{s}"/>' for s in sources)
-    common = ('canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
-              'canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"')
+    common = (
+        'canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
+        'canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"'
+    )
     out = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<fmiModelDescription",
@@ -513,8 +728,10 @@ def _description2(m: _Model, sources: list[str]) -> str:
         "  <ModelVariables>",
     ]
     for k, v in enumerate(m.variables):
-        attrs = (f'name="{v.name}" valueReference="{v.vr}" causality="{v.causality}" '
-                 f'variability="{v.variability}"')  # fmt: skip
+        attrs = (
+            f'name="{v.name}" valueReference="{v.vr}" causality="{v.causality}" '
+            f'variability="{v.variability}"'
+        )
         if v.initial:
             attrs += f' initial="{v.initial}"'
         inner = ""
@@ -527,8 +744,10 @@ def _description2(m: _Model, sources: list[str]) -> str:
         if v.derivative_of is not None:
             inner += f' derivative="{index[v.derivative_of]}"'
         kind = "Integer" if v.integer else "Real"
-        out.append(f"    <!-- {k + 1} --> <ScalarVariable {attrs} "
-                   f"description={quoteattr(v.description)}><{kind}{inner}/></ScalarVariable>")  # fmt: skip
+        out.append(
+            f"    <!-- {k + 1} --> <ScalarVariable {attrs} "
+            f"description={quoteattr(v.description)}><{kind}{inner}/></ScalarVariable>"
+        )
     out += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
     for v in m.variables:
         if v.causality == "output":
@@ -571,8 +790,10 @@ def _description3(m: _Model) -> str:
         'variability="continuous" description="simulation time"/>',
     ]
     for v in m.variables:
-        attrs = (f'name="{v.name}" valueReference="{v.vr}" causality="{v.causality}" '
-                 f'variability="{v.variability}"')  # fmt: skip
+        attrs = (
+            f'name="{v.name}" valueReference="{v.vr}" causality="{v.causality}" '
+            f'variability="{v.variability}"'
+        )
         if v.initial:
             attrs += f' initial="{v.initial}"'
         if v.start is not None:
@@ -638,8 +859,16 @@ def _build_fmu(m: _Model, target: Path, fmi_version: int) -> Path:
         for name, data in {**c_sources, **headers}.items():
             (work / name).write_bytes(data)
         binary = work / member.rpartition("/")[2]
-        command = [compiler, *_build._FLAGS, f"-I{work}", f"-I{_build._fmi_headers()}",
-                   *c_sources, "-o", str(binary), "-lm"]  # fmt: skip
+        command = [
+            compiler,
+            *_build._FLAGS,
+            f"-I{work}",
+            f"-I{_build._fmi_headers()}",
+            *c_sources,
+            "-o",
+            str(binary),
+            "-lm",
+        ]
         done = subprocess.run(command, cwd=work, capture_output=True, text=True, check=False)
         if done.returncode != 0 or "warning:" in done.stderr:
             kind = "error" if done.returncode != 0 else "warning"
@@ -654,7 +883,11 @@ def _build_fmu(m: _Model, target: Path, fmi_version: int) -> Path:
         ]
         members += [(f"sources/{name}", data) for name, data in {**c_sources, **headers}.items()]
         if fmi_version == 3:
-            members.append(("sources/buildDescription.xml",
-                            _build._build_description(m.identifier, [Path(c) for c in c_sources])))  # fmt: skip
+            members.append(
+                (
+                    "sources/buildDescription.xml",
+                    _build._build_description(m.identifier, [Path(c) for c in c_sources]),
+                )
+            )
         _build._write_zip(target, members)
     return target

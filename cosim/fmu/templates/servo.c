@@ -99,7 +99,7 @@ static double stage(const Joint *j, double a, double b, double ds, double u, dou
     (void)load, (void)dload;
     double tau_out = j->k * (a - (q + dq * ds)) + j->c * (b - (qd + dqd * ds));
 #else
-    (void)q, (void)dq, (void)qd, (void)dqd;
+    (void)a, (void)q, (void)dq, (void)qd, (void)dqd;
     double tau_out = load + dload * ds;
 #endif
     double rest = tau_m - tau_out - j->B * b;
