@@ -25,6 +25,12 @@ The result is ``fmus/build/<name>.fmu`` (FMI 2.0) or ``fmus/build/<name>_fmi3.fm
 may be read-only: ``$COSIM_CACHE_DIR/fmus``, default ``~/.cache/cosim/fmus``). A build is
 skipped when the archive is newer than every source. Compiler warnings become a
 :class:`BuildWarning`; the shipped FMUs compile without any.
+
+A folder holding ``export.toml`` instead (``diagram = "...toml"``, relative to it, and
+``block = "name"``) is a block of a shipped diagram exported by :mod:`cosim.fmu.export`
+(``cosim fmu export``): :func:`build` of its name runs the exporter, so a diagram can name
+an exported FMU with ``fmu = "name"`` and have it built on demand. Such folders are not in
+:func:`available` (the hand-written FMUs).
 """
 
 from __future__ import annotations
@@ -49,6 +55,8 @@ from cosim.fmu.describe import binary_member
 FMI_VERSIONS = (2, 3)
 
 _DESCRIPTION = {2: "modelDescription.xml", 3: "modelDescription3.xml"}
+#: a folder of fmus/ holding this file is a block exported by cosim.fmu.export
+EXPORT_SPEC = "export.toml"
 _API = {2: "fmi2_api.c", 3: "fmi3_api.c"}
 _COMMON_HEADERS = ("fmu.h", "fmu_instance.h")
 _FLAGS = ("-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
@@ -153,6 +161,8 @@ def build(
     """
     fmi_version = _check_version(fmi_version)
     sources = fmu_sources()
+    if isinstance(name, str) and (sources / name / EXPORT_SPEC).is_file():
+        return _build_exported(name, sources / name / EXPORT_SPEC, out_dir, fmi_version, force)
     folder = _model_folder(name, fmi_version, sources)
     template = folder / _DESCRIPTION[fmi_version]
     common = sources / "common"
@@ -211,6 +221,43 @@ def build(
             )
         _write_zip(target, members)
     return target
+
+
+def _build_exported(
+    name: str,
+    spec_file: Path,
+    out_dir: str | os.PathLike[str] | None,
+    fmi_version: int,
+    force: bool,
+) -> Path:
+    """``fmus/<name>/export.toml`` names a block of a shipped diagram (``diagram``, relative
+    to the file, and ``block``): :func:`cosim.fmu.export.export_diagram` makes the FMU,
+    rebuilt when the spec, the diagram, an arm file or the exporter is newer."""
+    import tomllib
+
+    from cosim.fmu import export
+
+    try:
+        spec = tomllib.loads(spec_file.read_text(encoding="utf-8"))
+        diagram = (spec_file.parent / spec["diagram"]).resolve()
+        block = str(spec["block"])
+    except (OSError, tomllib.TOMLDecodeError, KeyError, TypeError) as exc:
+        reason = f"not an export spec (diagram, block): {exc}"
+        raise BuildError(reason, file=_shown(spec_file)) from None
+    target = fmu_path(name, Path(out_dir) if out_dir is not None else None, fmi_version)
+    arms = diagram.parents[1] / "arms"
+    inputs = [
+        spec_file,
+        diagram,
+        Path(export.__file__),
+        *export.templates().glob("*.c"),
+        *(spec_file.parents[1] / "common").iterdir(),
+        *arms.glob("*.toml"),
+    ]
+    newest = max(p.stat().st_mtime for p in inputs if p.is_file())
+    if not force and target.is_file() and target.stat().st_mtime > newest:
+        return target
+    return export.export_diagram(diagram, block, target, fmi_version=fmi_version)
 
 
 def build_all(
