@@ -29,17 +29,31 @@ Printed: µs per step (median of the repeats, wall clock; cosim's includes setti
 run: binding, instantiating, initializing) and the ratios behind the targets: the
 interpreted block at most 1.2x the hand fmpy loop, the compiled one at most 2x the numba
 floor and faster than ecospy.
+
+Exported FMUs (``cosim fmu export``; ``--export`` runs these sections alone):
+
+4. **export time**: ``cosim fmu export arm`` of arm_quintic's UR5e (ur5e_motors.toml), a
+   fresh interpreter, the C compile (gcc -O2) included: wall clock, target <= 10 s;
+5. **arm doStep in the compiled loop**: 8 s at 1 ms of the exported arm FMU (an FMU block)
+   against the ArmDynamics block it was exported from (the same RK4 sub-step), both in
+   the compiled engine under the same held torque: CPU per step beyond the run's set-up,
+   target FMU <= 1.5x block;
+6. **fmpy and pybullet**: fmpy's ``simulate_fmu`` (Co-Simulation, 1 ms) running the
+   exported arm FMU on arm_quintic's recorded torques for 8 s, beside pybullet (DIRECT,
+   1e-4 s steps, the same torques; the arm without its motors, which URDF cannot carry).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import tempfile
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from _common import measure, table
@@ -50,7 +64,7 @@ sys.path.insert(0, str(ROOT))
 
 from cosim.blocks import Sine  # noqa: E402
 from cosim.blocks.fmu import FMU  # noqa: E402
-from cosim.core.diagram import Diagram  # noqa: E402
+from cosim.core.diagram import Diagram, Settings  # noqa: E402
 from cosim.core.master import simulate  # noqa: E402
 from cosim.fmu.build import build  # noqa: E402
 from cosim.fmu.capi import Fmi2Library  # noqa: E402
@@ -277,8 +291,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--export", action="store_true", help="only the exported-FMU sections")
     args = parser.parse_args()
     steps, repeats = args.steps, args.repeats
+    if args.export:
+        export_sections(min(repeats, 3))
+        return
     t_end = steps * DT
 
     work = Path(tempfile.mkdtemp(prefix="cosim-bench-fmu-block-"))
@@ -405,6 +423,156 @@ def main() -> None:
             ]
         )
     print(table(["workload", "interpreted ÷ fmpy", "compiled ÷ numba", "compiled ÷ ecospy"], rows))
+    export_sections(min(repeats, 3))
+
+
+# ------------------------------------------------------------------- exported FMUs
+
+QUINTIC = ROOT / "models" / "diagrams" / "arm_quintic.toml"
+
+
+def _arm_diagram(arm: Any, tau: Any) -> Diagram:
+    """A held torque into ``arm`` (an ArmDynamics or an FMU block of the exported arm)."""
+    from cosim.blocks import Constant
+
+    d = Diagram("arm_step", settings=Settings(t_end=8.0, dt=DT, record=["arm.q"]))
+    d.add(Constant("tau", value=list(tau)), arm)
+    d.connect("tau.y -> arm.tau")
+    return d
+
+
+def export_sections(repeats: int) -> None:
+    """Sections 4-6 of the module docstring."""
+    import subprocess
+
+    import fmpy
+
+    from cosim.blocks.arm import ArmDynamics
+    from cosim.config import load_diagram
+    from cosim.fmu.export import export_diagram
+
+    work = Path(tempfile.mkdtemp(prefix="cosim-bench-export-"))
+    # 4. the export, as a user runs it
+    import resource
+
+    walls, cpus = [], []
+    for k in range(repeats):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "cosim",
+                "fmu",
+                "export",
+                "arm",
+                "--diagram",
+                str(QUINTIC),
+                "-o",
+                str(work / f"ur5e_{k}.fmu"),
+            ],
+            check=True,
+            cwd=ROOT,
+            capture_output=True,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+        )
+        walls.append(time.perf_counter() - start)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+    print("\ncosim fmu export arm (UR5e, fresh interpreter, gcc -O2 included)")
+    print(
+        table(
+            ["", "wall s (median)", "CPU s (median: Python + gcc)", "target"],
+            [["export", f"{np.median(walls):.2f}", f"{np.median(cpus):.2f}", "<= 10 s"]],
+        )
+    )
+    print(
+        f"(load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: the wall clock "
+        "waits for the CPU when the machine is shared)"
+    )
+
+    # 5. doStep in the compiled loop against the block's own step
+    fmu_file = export_diagram(QUINTIC, "arm", work / "ur5e_arm.fmu")
+    with load_diagram(QUINTIC) as q:
+        tau0 = list(q["pid"].parameters["u0"])
+    q_ports = {"tau": [f"tau[{i + 1}]" for i in range(6)], "q": [f"q[{i + 1}]" for i in range(6)]}
+    model = ROOT / "models" / "arms" / "ur5e_motors.toml"
+    q0 = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
+
+    def block_run(n: int) -> None:
+        d = _arm_diagram(ArmDynamics("arm", model=str(model), q0=q0), tau0)
+        simulate(d, engine="compiled", t_end=max(n, 1) * DT)
+
+    def fmu_run(n: int) -> None:
+        block = FMU(
+            "arm", path=str(fmu_file), inputs=q_ports["tau"], outputs=q_ports["q"], ports=q_ports
+        )
+        simulate(_arm_diagram(block, tau0), engine="compiled", t_end=max(n, 1) * DT)
+
+    n = 8000
+    a, b = block_run(n), fmu_run(n)  # compile and cache both loops
+    del a, b
+    t_block, t_fmu = _timed(block_run, n, repeats), _timed(fmu_run, n, repeats)
+    per_block, per_fmu = _per_step(t_block, n), _per_step(t_fmu, n)
+    print("\nexported arm FMU's doStep in cosim's compiled loop vs the ArmDynamics block")
+    print(
+        table(
+            ["loop", "µs/step CPU", "÷ block", "target"],
+            [
+                ["ArmDynamics block (RK4, 1 sub-step)", f"{per_block * 1e6:.3f}", "1.00", ""],
+                [
+                    "exported FMU (FMU block)",
+                    f"{per_fmu * 1e6:.3f}",
+                    f"{per_fmu / per_block:.2f}",
+                    "<= 1.5",
+                ],
+            ],
+        )
+    )
+
+    # 6. fmpy's simulate_fmu beside pybullet, 8 s of the recorded torques
+    with load_diagram(QUINTIC) as q:
+        run = simulate(q, engine="compiled")
+    t, tau = run.time, run["servo.tau"]
+    sig = np.zeros(len(t), dtype=[("time", float)] + [(f"tau[{i + 1}]", float) for i in range(6)])
+    sig["time"] = t
+    for i in range(6):
+        sig[f"tau[{i + 1}]"] = tau[:, i]
+
+    def fmpy_run() -> None:
+        fmpy.simulate_fmu(
+            str(fmu_file),
+            fmi_type="CoSimulation",
+            stop_time=8.0,
+            step_size=DT,
+            output_interval=DT,
+            input=sig,
+            output=q_ports["q"],
+        )
+
+    fmpy_wall = measure(fmpy_run, repeats=repeats).median
+    rows = [["fmpy simulate_fmu, exported FMU (CS, 1 ms)", f"{fmpy_wall:.2f}"]]
+    try:
+        from cosim.robot.model import load_arm_model
+        from cosim.verify.bullet import load
+
+        rigid = load_arm_model(str(ROOT / "models" / "arms" / "ur5e.toml"))
+
+        def bullet_run() -> None:
+            b = load(rigid, work / "ur5e.urdf", dt=1e-4)
+            b.reset(q0, [0.0] * 6)
+            for k in range(len(t) - 1):
+                for _ in range(10):
+                    b.step(tau[k])
+            b.close()
+
+        bullet_wall = measure(bullet_run, repeats=repeats).median
+        rows.append(["pybullet DIRECT, 1e-4 s steps (no motors)", f"{bullet_wall:.2f}"])
+    except ImportError:
+        rows.append(["pybullet", "not installed (pip install 'armcosim[bullet]')"])
+    print("\n8 s of arm_quintic's recorded torques")
+    print(table(["simulator", "wall s (median)"], rows))
 
 
 if __name__ == "__main__":
