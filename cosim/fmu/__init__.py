@@ -6,6 +6,8 @@
   :class:`FmuDescription` (variables, capabilities, output dependencies) and a text
   report (:mod:`cosim.fmu.describe`);
 * :func:`validate` is fmpy's validation of an FMU;
+* :mod:`cosim.fmu.export` writes a ServoPlant or ArmDynamics block as a native FMU
+  (``cosim fmu export``: C generated from the block's parameters, CS and ME);
 * :mod:`cosim.fmu.capi` calls an FMI 2.0 binary's C functions through ctypes function
   pointers with plain argument types, which numba can call in nopython mode.
 
