@@ -69,7 +69,12 @@ def urdf(model: Any) -> str:
     offset = np.asarray(model.theta_offset, dtype=np.float64)
     mass, com, inertia = merge_payload(model)
     name = str(getattr(model, "name", "") or "arm")
-    out = [f'<?xml version="1.0"?>\n<robot name="{name}">', '  <link name="base"/>']
+    out = [
+        f'<?xml version="1.0"?>\n<robot name="{name}">',
+        '  <link name="base">\n    <inertial>\n      <mass value="1.0"/>\n'
+        '      <inertia ixx="1.0" ixy="0" ixz="0" iyy="1.0" iyz="0" izz="1.0"/>\n'
+        "    </inertial>\n  </link>",
+    ]
     for i in range(n):
         parent = "base" if i == 0 else f"link{i}"
         origin = (np.eye(4) if i == 0 else post[i - 1]) @ pre[i] @ _rz(offset[i])

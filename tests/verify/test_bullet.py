@@ -40,7 +40,7 @@ def bullet(arm: Any, tmp_path: Path) -> Any:
 def test_the_urdf_has_the_arm_files_links_and_continuous_joints(arm: Any) -> None:
     text = urdf(arm)
     assert text.count('type="continuous"') == arm.n
-    assert text.count("<inertial>") == arm.n
+    assert text.count("<inertial>") == arm.n + 1  # the fixed base has one too (pybullet asks)
     assert "<mesh" not in text
     assert f'<mass value="{float(arm.mass[1])!r}"/>' in text
 
