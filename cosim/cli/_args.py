@@ -37,8 +37,10 @@ class ProgressBar:
 
     unit = "tick"
 
-    def __init__(self, stream: TextIO = sys.stderr, delay: float = 2.0):
-        self.stream, self.delay = stream, delay
+    def __init__(self, stream: TextIO | None = None, delay: float = 2.0):
+        # sys.stderr when called, not at import: a stream bound at import may be closed
+        # by then (a test's captured stderr)
+        self.stream, self.delay = stream or sys.stderr, delay
         self.start = time.perf_counter()
         self.shown = False
         self.last = -1
