@@ -49,7 +49,8 @@ class ProgressBar:
     unit = "tick"
 
     def __init__(self, stream: TextIO | None = None, delay: float = 2.0):
-        # sys.stderr now, not when this module was imported (it may have been replaced since)
+        # sys.stderr when called, not at import: a stream bound at import may be closed
+        # by then (a test's captured stderr)
         self.stream = sys.stderr if stream is None else stream
         self.delay = delay
         self.start = time.perf_counter()
