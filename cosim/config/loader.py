@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.blocks.registry import REQUIRED, block_type, parameters_of_type
+from cosim.config import subsystem
 from cosim.core.block import EXTRAPOLATIONS, Block, suggest
 from cosim.core.diagram import LOOP_MODES, SCHEMES, Diagram, Settings
 from cosim.errors import ConfigError, DiagramError
@@ -236,6 +237,9 @@ def _settings(tab: Any, fname: str | None) -> Settings:
 
 
 def _check_block(spec: BlockSpec, fname: str | None) -> None:
+    if spec.type == subsystem.SUBSYSTEM:  # another diagram file as a block
+        subsystem.check_spec(spec, fname)
+        return
     key = f"blocks.{spec.name}"
     try:
         cls = block_type(spec.type)
@@ -289,6 +293,9 @@ def apply_overrides(spec: DiagramSpec, overrides: Mapping[str, Any]) -> DiagramS
     sim: dict[str, Any] = {}
     for key, value in overrides.items():
         head, dot, param = key.partition(".")
+        if head in blocks and blocks[head].type == subsystem.SUBSYSTEM and param:
+            blocks[head] = subsystem.override(blocks[head], param, value, spec.file)
+            continue
         if not dot or not head or not param or "." in param:
             raise ConfigError(
                 f"override {key!r}: expected 'block.parameter' or 'simulation.key'",
@@ -321,7 +328,10 @@ def build_diagram(spec: DiagramSpec) -> Diagram:
     diagram = Diagram(spec.name, file=spec.file, text=spec.text, settings=replace(spec.settings))
     diagram.overrides = dict(spec.overrides)
     for b in spec.blocks:
-        diagram.add(_make_block(b, spec))
+        if b.type == subsystem.SUBSYSTEM:
+            subsystem.add_to(diagram, b, spec)
+        else:
+            diagram.add(_make_block(b, spec))
     for c in spec.connections:
         diagram.connect(c)
     return diagram

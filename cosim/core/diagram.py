@@ -31,12 +31,13 @@ from __future__ import annotations
 
 import re
 import weakref
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal
 
-from cosim.core.block import Block, Port, suggest
+from cosim.core.block import _NAME, Block, Port, suggest
 from cosim.core.schedule import (
     AlgebraicLoopError,
     Loop,
@@ -46,6 +47,7 @@ from cosim.core.schedule import (
     make_nodes,
     schedule,
 )
+from cosim.core.subsystem import SubsystemPorts, compose, flatten_into
 from cosim.errors import ConfigError, DiagramError
 
 Scheme = Literal["gauss-seidel", "jacobi"]
@@ -208,6 +210,8 @@ class Diagram:
         self._plans: dict[str, Plan] = {}
         self._finalizer: weakref.finalize | None = None
         self._opened_blocks: list[Block] = []
+        #: the subsystems flattened into it, by name (:mod:`cosim.core.subsystem`)
+        self.subsystems: dict[str, SubsystemPorts] = {}
 
     # ------------------------------------------------------------------ construction
 
@@ -216,10 +220,39 @@ class Diagram:
         for b in blocks:
             if not isinstance(b, Block):
                 raise DiagramError(self._where(f"not a Block: {b!r}"))
-            if b.name in self.blocks:
+            if b.name in self.blocks or b.name in self.subsystems:
                 raise DiagramError(self._where(f"duplicate block name '{b.name}'"))
             self.blocks[b.name] = b
         self._plans.clear()
+        return self
+
+    def add_subsystem(
+        self,
+        name: str,
+        diagram: Diagram,
+        inputs: Mapping[str, str | Sequence[str]] | None = None,
+        outputs: Mapping[str, str] | None = None,
+    ) -> Diagram:
+        """Use ``diagram`` as a block ``name`` of this one, with the exposed ports
+        ``inputs`` (``{"ref": "err.u1"}``: an exposed input feeds inner inputs) and
+        ``outputs`` (``{"y": "plant.y"}``: an exposed output is an inner output).
+
+        The subsystem is flattened now (:mod:`cosim.core.subsystem`): its blocks join
+        this diagram as ``name__<block>`` and connections to ``name.port`` are rewritten
+        onto the inner ports, so a run equals the same blocks inlined, bit for bit.
+        ``diagram`` is consumed. Returns this diagram for chaining.
+        """
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise DiagramError(
+                self._where(f"invalid subsystem name {name!r}: use letters, digits and '_'")
+            )
+        if name in self.blocks or name in self.subsystems:
+            raise DiagramError(self._where(f"duplicate block name '{name}'"))
+        try:
+            ports = flatten_into(self, name, diagram, inputs or {}, outputs or {})
+        except DiagramError as exc:
+            raise DiagramError(self._where(str(exc))) from None
+        self.subsystems[name] = ports
         return self
 
     def __getitem__(self, name: str) -> Block:
@@ -243,16 +276,17 @@ class Diagram:
         text = f"{src} -> {dst}"
         s_end = self._endpoint(src, text)
         d_end = self._endpoint(dst, text)
-        s_port = self._resolve(s_end, text)
-        d_port = self._resolve(d_end, text)
+        s_port, lo, hi = self._source(s_end, text)
+        d_ports = self._destinations(d_end, text)
         if s_port.direction != "out":
             raise DiagramError(
                 self._where(f"connection '{text}': '{s_port.path}' is an input, not an output")
             )
-        if d_port.direction != "in":
-            raise DiagramError(
-                self._where(f"connection '{text}': '{d_port.path}' is an output, not an input")
-            )
+        for d_port in d_ports:
+            if d_port.direction != "in":
+                raise DiagramError(
+                    self._where(f"connection '{text}': '{d_port.path}' is an output, not an input")
+                )
         if d_end.lo is not None:
             raise DiagramError(
                 self._where(
@@ -262,9 +296,33 @@ class Diagram:
             )
         if s_end.lo is not None and (s_end.hi is None or s_end.hi <= s_end.lo):
             raise DiagramError(self._where(f"connection '{text}': empty channel range"))
-        self.connections.append(Connection(s_port, d_port, s_end.lo, s_end.hi))
+        for d_port in d_ports:
+            self.connections.append(Connection(s_port, d_port, lo, hi))
         self._plans.clear()
         return self
+
+    def _source(self, end: Endpoint, text: str) -> tuple[Port, int | None, int | None]:
+        """The output port and channels a connection's source names (through a
+        subsystem's exposed output)."""
+        sub = self.subsystems.get(end.block)
+        if sub is None:
+            return self._resolve(end, text), end.lo, end.hi
+        if end.port not in sub.outputs:
+            raise DiagramError(self._where(f"connection '{text}': {_no_port(sub, end.port)}"))
+        try:
+            return compose(sub.outputs[end.port], end.lo, end.hi, f"connection '{text}'")
+        except DiagramError as exc:
+            raise DiagramError(self._where(str(exc))) from None
+
+    def _destinations(self, end: Endpoint, text: str) -> tuple[Port, ...]:
+        """The input ports a connection's destination names (all the inner inputs a
+        subsystem's exposed input feeds)."""
+        sub = self.subsystems.get(end.block)
+        if sub is None:
+            return (self._resolve(end, text),)
+        if end.port not in sub.inputs:
+            raise DiagramError(self._where(f"connection '{text}': {_no_port(sub, end.port)}"))
+        return sub.inputs[end.port]
 
     def _endpoint(self, ref: str | Port, text: str) -> Endpoint:
         if isinstance(ref, Port):
@@ -277,10 +335,10 @@ class Diagram:
     def _resolve(self, end: Endpoint, text: str) -> Port:
         block = self.blocks.get(end.block)
         if block is None:
+            known = [*self.blocks, *self.subsystems]
             raise DiagramError(
                 self._where(
-                    f"connection '{text}': unknown block "
-                    f"'{end.block}'{suggest(end.block, self.blocks)}"
+                    f"connection '{text}': unknown block '{end.block}'{suggest(end.block, known)}"
                 )
             )
         try:
@@ -610,6 +668,14 @@ class Diagram:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _no_port(sub: SubsystemPorts, port: str) -> str:
+    names = sub.port_names()
+    return (
+        f"subsystem '{sub.name}' has no port '{port}'{suggest(port, names)}; "
+        f"ports: {', '.join(names) or 'none'}"
+    )
 
 
 def _close_blocks(blocks: list[Block]) -> None:
