@@ -308,7 +308,9 @@ class Diagram:
         if sub is None:
             return self._resolve(end, text), end.lo, end.hi
         if end.port not in sub.outputs:
-            raise DiagramError(self._where(f"connection '{text}': {_no_port(sub, end.port)}"))
+            raise DiagramError(
+                self._where(f"connection '{text}': {_no_port(sub, end.port, 'out')}")
+            )
         try:
             return compose(sub.outputs[end.port], end.lo, end.hi, f"connection '{text}'")
         except DiagramError as exc:
@@ -321,7 +323,7 @@ class Diagram:
         if sub is None:
             return (self._resolve(end, text),)
         if end.port not in sub.inputs:
-            raise DiagramError(self._where(f"connection '{text}': {_no_port(sub, end.port)}"))
+            raise DiagramError(self._where(f"connection '{text}': {_no_port(sub, end.port, 'in')}"))
         return sub.inputs[end.port]
 
     def _endpoint(self, ref: str | Port, text: str) -> Endpoint:
@@ -670,7 +672,11 @@ class Diagram:
         self.close()
 
 
-def _no_port(sub: SubsystemPorts, port: str) -> str:
+def _no_port(sub: SubsystemPorts, port: str, direction: str) -> str:
+    if direction == "out" and port in sub.inputs:
+        return f"'{sub.name}.{port}' is an input, not an output"
+    if direction == "in" and port in sub.outputs:
+        return f"'{sub.name}.{port}' is an output, not an input"
     names = sub.port_names()
     return (
         f"subsystem '{sub.name}' has no port '{port}'{suggest(port, names)}; "
