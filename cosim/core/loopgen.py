@@ -21,13 +21,33 @@ their order and arguments, and the master's arithmetic (:mod:`cosim.core._tick`)
 same, so the engines are bit-identical by construction. The loop's arguments::
 
     run(k0, k1, n, t0, dt, dec, st, sig, src, dsig, rec, cols, all_cols, grow, S, L,
-        P_i, x_i, u_i, du_i, y_i, dy_i   for every kernel block i)
+        P_pid, x_pid, u_pid, y_pid, dy_pid, ...   the arguments each kernel block uses,
+        run0_Gain, ..., RB                        the runs (below) and their bases)
 
-``st`` (int64) is where the loop is: ``[tick, records, node, phase, status, detail]``,
-status 0 ok, 1 a non-finite signal (detail: its column), 2 an algebraic loop that did not
-converge (detail: its index), 3 a kernel block reported a failure (detail: its index in
-``plan.order``). ``S`` is the slope work (:class:`~cosim.core._tick.Slopes`) or ``()``,
-``L`` the tuple of loop workspaces.
+named after the blocks (``out_pid`` is block ``pid``'s output kernel, ``adv_servo`` the
+advance kernel of ``servo``); only the arguments a block's kernels read are passed.
+``st`` (int64) is where the loop is: ``st[S_TICK], st[S_RECORDS], st[S_NODE],
+st[S_PHASE], st[S_STATUS], st[S_DETAIL]``, the status ``OK``, ``NON_FINITE`` (detail: the
+column), ``LOOP_FAILED`` (detail: the loop's index) or ``BLOCK_FAILED`` (detail: the
+block's index in ``plan.order``); the generated module defines these names. ``S`` is the
+slope work (:class:`~cosim.core._tick.Slopes`) or ``()``, ``L`` the tuple of loop
+workspaces. The master passes every kernel block's ``(P, x, u, du, y, dy)`` in
+``kernel_blocks`` order; :attr:`LoopCode.arguments` says which of them the loop takes.
+
+**Runs** (compiled loop only): at least :data:`RUN_MIN` consecutive calls of the same
+kernels on arguments of the same types (a chain of Gain blocks, a bank of PIDs), at the
+same rate, are one loop over a numba typed list of the blocks' argument packs
+(:class:`~cosim.core.argpack.KernelArgs`)::
+
+    for j in range(len(run0_Gain)):
+        A = run0_Gain[j]
+        st[S_NODE] = RB[0] + j
+        out_Gain(t, A.P, A.x, A.u, A.y, A.dy)
+
+The list is one argument whatever its length, and its length is data: the loop's source,
+and so its compilation, does not grow with the blocks of a run, and a diagram that
+differs only in the length of its runs reuses the compiled loop. Blocks that report
+failures or compute output groups by dependency (FMUs) are always called one by one.
 
 **Kernel blocks that can fail** (an FMU whose C function returns an error status) set
 ``reports_failures``: their ``P`` has a field ``status``, an int64 array whose element 0 a
@@ -43,6 +63,7 @@ constant of the loop, so numba compiles the kernel once, not once per group).
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,6 +74,31 @@ from cosim.core.schedule import Loop, Node
 #: st fields
 S_TICK, S_RECORDS, S_NODE, S_PHASE, S_STATUS, S_DETAIL = range(6)
 STATUS_OK, STATUS_NON_FINITE, STATUS_LOOP, STATUS_BLOCK = 0, 1, 2, 3
+#: the names the generated source uses for them (defined in the generated module)
+CONSTANTS: dict[str, int] = {
+    "S_TICK": S_TICK,
+    "S_RECORDS": S_RECORDS,
+    "S_NODE": S_NODE,
+    "S_PHASE": S_PHASE,
+    "S_STATUS": S_STATUS,
+    "S_DETAIL": S_DETAIL,
+    "OK": STATUS_OK,
+    "NON_FINITE": STATUS_NON_FINITE,
+    "LOOP_FAILED": STATUS_LOOP,
+    "BLOCK_FAILED": STATUS_BLOCK,
+}
+_ST = {v: k for k, v in CONSTANTS.items() if k.startswith("S_")}
+_STATUS = {
+    STATUS_NON_FINITE: "NON_FINITE",
+    STATUS_LOOP: "LOOP_FAILED",
+    STATUS_BLOCK: "BLOCK_FAILED",
+}
+#: the fields of a block's run arguments, in the order the master passes them
+FIELDS = ("P", "x", "u", "du", "y", "dy")
+_OUT_FIELDS = ("P", "x", "u", "y", "dy")
+_ADV_FIELDS = ("P", "x", "u", "du")
+#: the fewest consecutive calls the compiled loop makes a run of
+RUN_MIN = 4
 
 
 @dataclass
@@ -65,17 +111,43 @@ class Site:
     fn: Any = None  # bound per run
 
 
+@dataclass(frozen=True)
+class KernelRef:
+    """A kernel the loop calls under a local name."""
+
+    kernel: Any
+    ref: str  # "module:qualname"
+    kind: str  # "out", "state_out", "adv" or "grp"
+    block: int  # index in kernel_blocks of the (first) block it is called for
+
+
+@dataclass(frozen=True)
+class Run:
+    """Consecutive calls of the same kernels for ``members`` (indices in kernel_blocks),
+    made by a loop over a typed list of their argument packs."""
+
+    name: str  # the list's argument name
+    members: tuple[int, ...]
+    kernel: Any  # the first kernel called (its wrapper module makes the packs and list)
+    kind: str
+    base: int  # st[S_NODE] of member 0; member j is base + j (advance: base - j)
+
+
 @dataclass
 class LoopCode:
     """A generated loop's source and what it refers to."""
 
     source: str
-    kernel_blocks: list[KernelBlock]  # in argument order
-    kernel_names: dict[str, tuple[Any, str]]  # local name -> (kernel, "module:qualname")
+    kernel_blocks: list[KernelBlock]  # the master passes their arguments in this order
+    kernel_names: dict[str, KernelRef]  # local name -> kernel
     sites: list[Site] = field(default_factory=list)  # yield codes (compiled) / callables
     yields: bool = False  # compiled mode: the loop is a generator
     #: interpreted mode: line number of the source -> (node, phase) of that line
     where: dict[int, tuple[int, int]] = field(default_factory=dict)
+    #: the loop's arguments after ``L``: ``(block, field)`` (indices in kernel_blocks and
+    #: FIELDS) of a block argument, or a run's name (then ``RB``, when there are runs)
+    arguments: list[tuple[int, int] | str] = field(default_factory=list)
+    runs: list[Run] = field(default_factory=list)
 
 
 def block_index(plan: Plan) -> dict[int, int]:
@@ -84,33 +156,51 @@ def block_index(plan: Plan) -> dict[int, int]:
 
 
 def loop_source(
-    plan: Plan, *, compiled: bool, jacobi: bool, slopes: bool, python_blocks: set[int]
+    plan: Plan,
+    *,
+    compiled: bool,
+    jacobi: bool,
+    slopes: bool,
+    python_blocks: set[int],
+    signatures: Mapping[int, Hashable] | None = None,
 ) -> LoopCode:
     """The tick loop of ``plan`` as source (see the module docstring).
 
     ``python_blocks``: ids of the blocks called from Python (no kernels, or forced).
+    ``signatures``: the types of every kernel block's arguments, by block id (compiled
+    loop: blocks of equal signatures may form runs); None: no runs.
     """
-    g = _Gen(plan, compiled, jacobi, slopes, python_blocks)
+    g = _Gen(plan, compiled, jacobi, slopes, python_blocks, signatures)
     return g.code()
 
 
 class _Gen:
     def __init__(
-        self, plan: Plan, compiled: bool, jacobi: bool, slopes: bool, python_blocks: set[int]
+        self,
+        plan: Plan,
+        compiled: bool,
+        jacobi: bool,
+        slopes: bool,
+        python_blocks: set[int],
+        signatures: Mapping[int, Hashable] | None,
     ):
         self.plan, self.compiled, self.jacobi, self.slopes = plan, compiled, jacobi, slopes
         self.python = python_blocks
+        self.signatures = signatures if compiled else None
         self.lines: list[str] = []
         self.sites: list[Site] = []
-        self.kernels: dict[str, tuple[Any, str]] = {}
+        self.kernels: dict[str, KernelRef] = {}
         self.kblocks = [
             b for b in plan.order if isinstance(b, KernelBlock) and id(b) not in python_blocks
         ]
         self.karg = {id(b): i for i, b in enumerate(self.kblocks)}
+        self.order_index = block_index(plan)
         self.node_index = {id(n): i for i, n in enumerate(plan.nodes)}
         self.constants: set[int] = set()  # int64 group indices the loop passes
         self.where: dict[int, tuple[int, int]] = {}  # line index -> (node, phase)
         self.node, self.phase = -1, 0
+        self.used: dict[int, set[str]] = {}  # kernel block -> the fields its calls read
+        self.runs: list[Run] = []
 
     # ---------------------------------------------------------------- emitting
 
@@ -119,16 +209,17 @@ class _Gen:
             self.where[len(self.lines)] = (self.node, self.phase)
         self.lines.append("    " * depth + text)
 
-    def mark(self, depth: int, field_: str, value: int) -> None:
+    def mark(self, depth: int, field_: str, value: int | str) -> None:
         """Bookkeeping of where the loop is: ``st[...] = value`` in the compiled loop
         (kernels cannot say where they failed); nothing in the interpreted one, where the
         master reads the failing line from the traceback (:attr:`LoopCode.where`)."""
-        if field_ == "node":
-            self.node = value
-        else:
-            self.phase = value
+        if isinstance(value, int):
+            if field_ == "node":
+                self.node = value
+            else:
+                self.phase = value
         if self.compiled:
-            index = {"node": S_NODE, "phase": S_PHASE}[field_]
+            index = {"node": "S_NODE", "phase": "S_PHASE"}[field_]
             self.emit(depth, f"st[{index}] = {value}")
 
     def due(self, block: Block, depth: int) -> int:
@@ -137,20 +228,37 @@ class _Gen:
             return depth + 1
         return depth
 
-    def kernel(self, fn: Any, prefix: str, i: int) -> str:
-        name = f"{prefix}_{i}"
+    def kernel(self, fn: Any, kind: str, owner: str, b: int) -> str:
+        """The local name of kernel ``fn`` called for ``owner`` (a block or a run)."""
         py = getattr(fn, "py_func", None)
         if py is None:
             raise TypeError(f"kernel {fn!r} is not a numba @njit function")
-        self.kernels[name] = (fn, f"{py.__module__}:{py.__qualname__}")
+        ref = f"{py.__module__}:{py.__qualname__}"
+        name, n = f"{kind}_{owner}", 1
+        while name in self.kernels and self.kernels[name].ref != ref:
+            n += 1
+            name = f"{kind}_{owner}_{n}"
+        self.kernels.setdefault(name, KernelRef(fn, ref, kind, b))
         return name
 
-    def operands(self, b: int, advance: bool = False) -> str:
-        """Kernel block ``b``'s run arguments after ``t`` (and ``h``): the arrays in the
-        compiled loop, the block's argument pack in the interpreted one (argpack.py)."""
+    def operands(self, b: int, names: tuple[str, ...]) -> str:
+        """Kernel block ``b``'s run arguments ``names`` after ``t`` (and ``h``): the
+        arrays in the compiled loop, the block's argument pack in the interpreted one
+        (argpack.py: its compiled wrapper unpacks it)."""
+        self.used.setdefault(b, set()).update(names)
+        block = self.kblocks[b].name
         if not self.compiled:
-            return f"A_{b}"
-        return f"P_{b}, x_{b}, u_{b}, du_{b}" if advance else f"P_{b}, x_{b}, u_{b}, y_{b}, dy_{b}"
+            return f"A_{block}"
+        return ", ".join(f"{f}_{block}" for f in names)
+
+    def output_calls(self, block: KernelBlock, node: Node) -> list[tuple[Any, str]]:
+        """``(kernel, kind)`` of the calls that compute ``node``'s outputs."""
+        out, state_out, _ = block.kernels()
+        if state_out is not None and node.group.kind == "state":
+            return [(state_out, "state_out")]
+        if state_out is not None and node.group.kind == "all":  # one kind of outputs
+            return [(state_out, "state_out"), (out, "out")]
+        return [(out, "out")]
 
     def node_call(self, node: Node, depth: int) -> None:
         block = node.block
@@ -166,37 +274,34 @@ class _Gen:
         if group_kernel is not None:
             g = node.group.index
             self.constants.add(g)
-            name = self.kernel(group_kernel, "grp", b)
-            self.emit(d, f"{name}(t, {self.operands(b)}, G{g})")
-        else:
-            out, state_out, _ = block.kernels()
-            calls = [(out, "out")]
-            if state_out is not None and node.group.kind == "state":
-                calls = [(state_out, "state_out")]
-            elif state_out is not None and node.group.kind == "all":  # one kind of outputs
-                calls = [(state_out, "state_out"), (out, "out")]
-            for fn, prefix in calls:
-                self.emit(d, f"{self.kernel(fn, prefix, b)}(t, {self.operands(b)})")
-                self.check_failure(block, b, d)
+            name = self.kernel(group_kernel, "grp", block.name, b)
+            self.emit(d, f"{name}(t, {self.operands(b, _OUT_FIELDS)}, G{g})")
+            self.check_failure(block, b, d)
             return
-        self.check_failure(block, b, d)
+        for fn, kind in self.output_calls(block, node):
+            name = self.kernel(fn, kind, block.name, b)
+            self.emit(d, f"{name}(t, {self.operands(b, _OUT_FIELDS)})")
+            self.check_failure(block, b, d)
 
     def check_failure(self, block: KernelBlock, b: int, depth: int) -> None:
         """After a call of a block that reports failures: stop when its status is set."""
         if block.reports_failures:
-            self.emit(depth, f"if P_{b}.status[0] != 0:")
-            self.fail(depth + 1, STATUS_BLOCK, str(self.plan.order.index(block)))
+            if self.compiled:
+                self.emit(depth, f"if {self.operands(b, ('P',))}.status[0] != 0:")
+            else:  # the status array itself (bound by the interpreted loop)
+                self.emit(depth, f"if status_{block.name}[0] != 0:")
+            self.fail(depth + 1, STATUS_BLOCK, str(self.order_index[id(block)]))
 
     def call_python(self, block: Block, node: int, phase: str, n: Node | None, d: int) -> None:
         code = len(self.sites)
         self.sites.append(Site(block, node, phase))
         if self.compiled:
-            self.emit(d, f"yield {code}")
+            self.emit(d, f"yield {code}  # {block.name}.{phase}")
         elif phase == "outputs":
-            self.emit(d, f"site_{code}(k, t)")
+            self.emit(d, f"site_{code}(k, t)  # {block.name}.outputs")
         else:
             h = f"{block.rate}.0 * dt" if block.rate > 1 else "dt"
-            self.emit(d, f"site_{code}(k, t, {h})")
+            self.emit(d, f"site_{code}(k, t, {h})  # {block.name}.advance")
 
     def loop_step(self, loop: Loop, depth: int) -> None:
         j = loop.index
@@ -211,42 +316,140 @@ class _Gen:
         self.fail(depth + 1, STATUS_LOOP, str(j))
 
     def fail(self, depth: int, status: int, detail: str) -> None:
-        self.emit(depth, f"st[{S_TICK}] = k")
-        self.emit(depth, f"st[{S_RECORDS}] = m")
-        self.emit(depth, f"st[{S_STATUS}] = {status}")
-        self.emit(depth, f"st[{S_DETAIL}] = {detail}")
+        self.emit(depth, "st[S_TICK] = k")
+        self.emit(depth, "st[S_RECORDS] = m")
+        self.emit(depth, f"st[S_STATUS] = {_STATUS[status]}")
+        self.emit(depth, f"st[S_DETAIL] = {detail}")
         if not self.compiled:  # known here: where this exit is
-            self.emit(depth, f"st[{S_NODE}] = {self.node}")
-            self.emit(depth, f"st[{S_PHASE}] = {self.phase}")
+            self.emit(depth, f"st[S_NODE] = {self.node}")
+            self.emit(depth, f"st[S_PHASE] = {self.phase}")
         self.emit(depth, "return")
+
+    # ---------------------------------------------------------------- runs
+
+    def run_key(self, block: Block, calls: tuple[Any, ...]) -> Hashable | None:
+        """What blocks of one run share (None: the block is called on its own)."""
+        if self.signatures is None or id(block) in self.python:
+            return None
+        if not isinstance(block, KernelBlock):
+            return None
+        if block.reports_failures or block.groups_by_dependency:
+            return None
+        sig = self.signatures.get(id(block))
+        if sig is None:
+            return None
+        return (calls, block.rate, sig)
+
+    def split(self, items: list[Any], key: Any, index: Any) -> list[list[Any]]:
+        """``items`` cut into maximal stretches of equal keys and consecutive indices."""
+        out: list[list[Any]] = []
+        last_key: Any = None
+        for item in items:
+            k = key(item)
+            if out and k is not None and k == last_key and index(item) == index(out[-1][-1]) + 1:
+                out[-1].append(item)
+            else:
+                out.append([item])
+            last_key = k
+        return out
+
+    def node_key(self, step: Any) -> Hashable | None:
+        if not isinstance(step, Node) or not isinstance(step.block, KernelBlock):
+            return None
+        if id(step.block) in self.python:
+            return None
+        calls = tuple((fn, kind) for fn, kind in self.output_calls(step.block, step))
+        return self.run_key(step.block, calls)
+
+    def run(
+        self,
+        blocks: list[KernelBlock],
+        calls: list[tuple[Any, str]],
+        base: int,
+        d: int,
+        advance: bool,
+    ) -> None:
+        """One loop over the argument packs of ``blocks`` (see the module docstring)."""
+        members = tuple(self.karg[id(b)] for b in blocks)
+        cls = type(blocks[0]).__name__
+        name = f"run{len(self.runs)}_{cls}"
+        self.runs.append(Run(name, members, calls[0][0], calls[0][1], base))
+        d = self.due(blocks[0], d)
+        # no block names here: a diagram whose runs differ in length only reuses the loop
+        self.emit(d, f"for j in range(len({name})):  # a run of {cls} blocks")
+        self.emit(d + 1, f"A = {name}[j]")
+        sign = "-" if advance else "+"
+        self.mark(d + 1, "node", f"RB[{len(self.runs) - 1}] {sign} j")
+        for fn, kind in calls:
+            local = self.kernel(fn, kind, cls, members[0])
+            if advance:
+                h = f"{blocks[0].rate}.0 * dt" if blocks[0].rate > 1 else "dt"
+                self.emit(d + 1, f"{local}(t, {h}, A.P, A.x, A.u, A.du)")
+            else:
+                self.emit(d + 1, f"{local}(t, A.P, A.x, A.u, A.y, A.dy)")
+
+    def output_steps(self, steps: list[Any], d: int) -> None:
+        for part in self.split(steps, self.node_key, lambda s: self.node_index.get(id(s), -9)):
+            key = self.node_key(part[0])
+            if key is not None and len(part) >= RUN_MIN:
+                calls = self.output_calls(part[0].block, part[0])
+                base = self.node_index[id(part[0])]
+                self.node = base
+                self.run([s.block for s in part], calls, base, d, advance=False)
+                continue
+            for step in part:
+                if isinstance(step, Loop):
+                    self.loop_step(step, d)
+                else:
+                    self.node_call(step, d)
+
+    def advance_key(self, block: Block) -> Hashable | None:
+        if not isinstance(block, KernelBlock):
+            return None
+        return self.run_key(block, ((block.kernels()[2], "adv"),))
+
+    def advance_steps(self, d: int) -> bool:
+        blocks = [b for b in self.plan.order if b.has_state]
+        for part in self.split(blocks, self.advance_key, lambda b: self.order_index[id(b)]):
+            if self.advance_key(part[0]) is not None and len(part) >= RUN_MIN:
+                adv = part[0].kernels()[2]
+                base = -1 - self.order_index[id(part[0])]
+                self.node = base
+                self.run(part, [(adv, "adv")], base, d, advance=True)
+                continue
+            for block in part:
+                self.advance_call(block, d)
+        return bool(blocks)
+
+    def advance_call(self, block: Block, d: int) -> None:
+        dd = self.due(block, d)
+        self.mark(dd, "node", -1 - self.order_index[id(block)])
+        if id(block) in self.python:
+            self.call_python(block, -1, "advance", None, dd)
+            return
+        assert isinstance(block, KernelBlock)
+        b = self.karg[id(block)]
+        name = self.kernel(block.kernels()[2], "adv", block.name, b)
+        h = f"{block.rate}.0 * dt" if block.rate > 1 else "dt"
+        self.emit(dd, f"{name}(t, {h}, {self.operands(b, _ADV_FIELDS)})")
+        self.check_failure(block, b, dd)
 
     # ---------------------------------------------------------------- the loop
 
     def code(self) -> LoopCode:
         plan = self.plan
-        params = []
-        for b in range(len(self.kblocks)):
-            params.append(f"P_{b}, x_{b}, u_{b}, du_{b}, y_{b}, dy_{b}")
-        args = (
-            "k0, k1, n, t0, dt, dec, st, sig, src, dsig, rec, cols, all_cols, grow, S, L"
-            + "".join(f", {p}" for p in params)
-        )
-        self.emit(0, f"def run({args}):")
+        self.emit(0, "def run():")  # the arguments are known at the end
         if not self.compiled:
             self.emit(1, "k = k0")
-        self.emit(1, f"m = st[{S_RECORDS}]")
+        self.emit(1, "m = st[S_RECORDS]")
         d = 1
         self.emit(d, "for k in range(k0, k1):")
         d += 1
         self.emit(d, "t = t0 + k * dt")
         if self.compiled:
-            self.emit(d, f"st[{S_TICK}] = k")
+            self.emit(d, "st[S_TICK] = k")
         self.mark(d, "phase", 0)
-        for step in plan.schedule.steps:
-            if isinstance(step, Loop):
-                self.loop_step(step, d)
-            else:
-                self.node_call(step, d)
+        self.output_steps(list(plan.schedule.steps), d)
         if self.compiled:
             self.emit(d, "m2 = check_record(sig, rec, m, cols, all_cols, k % dec == 0, grow, k)")
         else:
@@ -255,7 +458,7 @@ class _Gen:
         self.fail(d + 1, STATUS_NON_FINITE, "-1 - m2")
         self.emit(d, "m = m2")
         if self.compiled:
-            self.emit(d, f"st[{S_RECORDS}] = m")
+            self.emit(d, "st[S_RECORDS] = m")
         self.emit(d, "if k < n:")
         d += 1
         if self.jacobi:
@@ -263,27 +466,27 @@ class _Gen:
         if self.slopes:
             self.emit(d, "fill_slopes(k, src, dsig, S)")
         self.mark(d, "phase", 1)
-        advancing = False
-        for block in plan.order:
-            if not block.has_state:
-                continue
-            advancing = True
-            dd = self.due(block, d)
-            self.mark(dd, "node", -1 - plan.order.index(block))
-            if id(block) in self.python:
-                self.call_python(block, -1, "advance", None, dd)
-                continue
-            assert isinstance(block, KernelBlock)
-            b = self.karg[id(block)]
-            adv = block.kernels()[2]
-            name = self.kernel(adv, "adv", b)
-            h = f"{block.rate}.0 * dt" if block.rate > 1 else "dt"
-            self.emit(dd, f"{name}(t, {h}, {self.operands(b, advance=True)})")
-            self.check_failure(block, b, dd)
+        advancing = self.advance_steps(d)
         if not advancing and not self.jacobi and not self.slopes:
             self.emit(d, "pass")
-        self.emit(1, f"st[{S_TICK}] = k1")
-        self.emit(1, f"st[{S_RECORDS}] = m")
+        self.emit(1, "st[S_TICK] = k1")
+        self.emit(1, "st[S_RECORDS] = m")
+        arguments: list[tuple[int, int] | str] = []
+        names = []
+        if self.compiled:
+            for b, block in enumerate(self.kblocks):
+                for f, field_ in enumerate(FIELDS):
+                    if field_ in self.used.get(b, ()):
+                        arguments.append((b, f))
+                        names.append(f"{field_}_{block.name}")
+            arguments += [r.name for r in self.runs]
+            names += [r.name for r in self.runs] + (["RB"] if self.runs else [])
+        args = "k0, k1, n, t0, dt, dec, st, sig, src, dsig, rec, cols, all_cols, grow, S, L"
+        if self.compiled:
+            args += "".join(f", {a}" for a in names)
+        else:  # the master passes the blocks' arrays; this loop has them bound as packs
+            args += ", *arrays"
+        self.lines[0] = f"def run({args}):"
         # the group indices as int64 values (a literal would make numba compile the group
         # kernel once per value)
         constants = [f"    G{g} = int64({g})" for g in sorted(self.constants)]
@@ -299,4 +502,6 @@ class _Gen:
             self.sites,
             yields=self.compiled and bool(self.sites),
             where=where,
+            arguments=arguments,
+            runs=self.runs,
         )
