@@ -178,7 +178,8 @@ def cacheable(code: LoopCode) -> bool:
 
 
 def _compiled_source(code: LoopCode, n_blocks: int) -> str:
-    imports = [f"from cosim.core._tick import {', '.join(_HELPERS)}"]
+    used = [h for h in _HELPERS if f"{h}(" in code.source]
+    imports = [f"from cosim.core._tick import {', '.join(used)}"] if used else []
     modules = ["cosim.core._tick", "cosim.core.ports"]
     for name, k in code.kernel_names.items():
         module, qualname = k.ref.split(":")
