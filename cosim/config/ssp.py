@@ -26,7 +26,12 @@ What maps:
 * ``ssd:DefaultExperiment`` → ``t0`` and ``t_end``; the step ``dt`` is the smallest
   ``DefaultExperiment/stepSize`` of the components' FMUs (SSP 1.0 has no master step).
 
-What does not, each one error naming the element: nested systems, signal dictionaries,
+* a nested ``ssd:System`` → a ``Subsystem`` block (:mod:`cosim.config.subsystem`) named
+  after it, its components and connections inside, its own ``input`` / ``output``
+  connectors the subsystem's exposed ports (blocks ``system__component`` in the flat
+  diagram; its parameter bindings bind its own components);
+
+What does not, each one error naming the element: signal dictionaries,
 connection transformations and differing connector units (unit conversions), parameter
 mappings, String / Enumeration / Binary parameter values, inout and parameter
 connections, inputs of the system itself (nothing outside drives them), components that
@@ -41,6 +46,7 @@ import shutil
 import tempfile
 import zipfile
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -92,73 +98,8 @@ class _Reader:
         self.validate(root, "SystemStructureDescription.xsd")
         system = root.find("ssd:System", NS)
         assert system is not None  # the schema requires it
-        sname = system.get("name")
-        where = f"system '{sname}'"
-        for child in system:
-            tag = _tag(child)
-            if tag == "SignalDictionaries":
-                raise self.refuse(
-                    f"{where}: SignalDictionaries", "signal dictionaries are not supported"
-                )
-        components: dict[str, tuple[str, Any]] = {}  # SSD name -> (block name, element)
-        for element in system.findall("ssd:Elements/*", NS):
-            tag, ename = _tag(element), element.get("name")
-            if tag == "System":
-                raise self.refuse(
-                    f"{where}: nested system '{ename}'",
-                    "cosim builds flat systems (components in one system)",
-                )
-            if tag == "SignalDictionaryReference":
-                raise self.refuse(
-                    f"{where}: signal dictionary reference '{ename}'",
-                    "signal dictionaries are not supported",
-                )
-            block = port_name(ename, empty="component", prefix="c")
-            if any(b == block for b, _ in components.values()):
-                raise self.refuse(
-                    f"{where}: component '{ename}'", f"its block name '{block}' is taken"
-                )
-            components[ename] = (block, element)
-        if not components:
-            raise self.refuse(where, "has no components")
-        system_ports = {
-            c.get("name"): c.get("kind") for c in system.findall("ssd:Connectors/ssd:Connector", NS)
-        }
-        connections, inputs = self.connections(system, where, components, system_ports)
-        params: dict[str, dict[str, Any]] = {ename: {} for ename in components}
-        for name, value in self.bindings(system, where, system=True):
-            comp, dot, var = name.partition(".")
-            if not dot or comp not in components:
-                raise self.refuse(
-                    f"{where}: parameter '{name}'",
-                    "a system's parameters name a component's variable as 'component.variable'",
-                )
-            params[comp][var] = value
-        blocks = []
-        steps: list[float] = []
-        for ename, (block, element) in components.items():
-            cwhere = f"component '{ename}'"
-            path = self.component_file(element, cwhere)
-            steps += self.default_step(path)
-            outputs = [
-                c.get("name")
-                for c in element.findall("ssd:Connectors/ssd:Connector", NS)
-                if c.get("kind") == "output"
-            ]
-            for c in element.findall("ssd:Connectors/ssd:Connector", NS):
-                if c.get("kind") == "inout":
-                    raise self.refuse(
-                        f"{cwhere}: connector '{c.get('name')}'",
-                        "inout connectors are not supported",
-                    )
-            own = dict(self.bindings(element, cwhere, system=False))
-            values = {**own, **params[ename]}
-            p: dict[str, Any] = {"path": str(path), "inputs": inputs.get(ename, [])}
-            if outputs:
-                p["outputs"] = outputs
-            if values:
-                p["parameters"] = values
-            blocks.append(BlockSpec(block, "FMU", p))
+        inner = self.system(system, None)
+        blocks, connections, steps = inner.blocks, inner.connections, inner.steps
         settings = Settings()
         experiment = root.find("ssd:DefaultExperiment", NS)
         if experiment is not None:
@@ -179,6 +120,101 @@ class _Reader:
             connections=tuple(connections),
         )
 
+    def system(self, system: Any, parent: str | None) -> _System:
+        """The blocks and connections of ``system`` (``parent``: the enclosing system's
+        description, None at the top): FMU components become FMU blocks, a nested system
+        a ``Subsystem`` block of the spec of its own contents, its connectors the
+        subsystem's exposed ports."""
+        sname = system.get("name")
+        where = f"system '{sname}'" if parent is None else f"{parent}: system '{sname}'"
+        for child in system:
+            tag = _tag(child)
+            if tag == "SignalDictionaries":
+                raise self.refuse(
+                    f"{where}: SignalDictionaries", "signal dictionaries are not supported"
+                )
+        components: dict[str, tuple[str, Any]] = {}  # SSD name -> (block name, element)
+        for element in system.findall("ssd:Elements/*", NS):
+            tag, ename = _tag(element), element.get("name")
+            if tag == "SignalDictionaryReference":
+                raise self.refuse(
+                    f"{where}: signal dictionary reference '{ename}'",
+                    "signal dictionaries are not supported",
+                )
+            block = port_name(ename, empty="component", prefix="c")
+            if any(b == block for b, _ in components.values()):
+                raise self.refuse(
+                    f"{where}: component '{ename}'", f"its block name '{block}' is taken"
+                )
+            components[ename] = (block, element)
+        if not components:
+            raise self.refuse(where, "has no components")
+        system_ports = {
+            c.get("name"): c.get("kind") for c in system.findall("ssd:Connectors/ssd:Connector", NS)
+        }
+        out = _System()
+        connections, inputs = self.connections(
+            system, where, components, system_ports, out if parent is not None else None
+        )
+        out.connections = connections
+        params: dict[str, dict[str, Any]] = {ename: {} for ename in components}
+        for name, value in self.bindings(system, where, system=True):
+            comp, dot, var = name.partition(".")
+            if not dot or comp not in components:
+                raise self.refuse(
+                    f"{where}: parameter '{name}'",
+                    "a system's parameters name a component's variable as 'component.variable'",
+                )
+            if _tag(components[comp][1]) == "System":
+                raise self.refuse(
+                    f"{where}: parameter '{name}'",
+                    f"names a variable inside the nested system '{comp}': bind it there",
+                )
+            params[comp][var] = value
+        for ename, (block, element) in components.items():
+            if _tag(element) == "System":  # a nested system: a subsystem
+                inner = self.system(element, where)
+                out.steps += inner.steps
+                spec = DiagramSpec(
+                    name=block,
+                    file=str(self.file),
+                    text=None,
+                    base_dir=self.root_dir,
+                    settings=Settings(),
+                    blocks=tuple(inner.blocks),
+                    connections=tuple(inner.connections),
+                )
+                sub: dict[str, Any] = {"diagram": spec}
+                if inner.inputs:
+                    sub["inputs"] = dict(inner.inputs)
+                if inner.outputs:
+                    sub["outputs"] = dict(inner.outputs)
+                out.blocks.append(BlockSpec(block, "Subsystem", sub))
+                continue
+            cwhere = f"component '{ename}'" if parent is None else f"{where}: component '{ename}'"
+            path = self.component_file(element, cwhere)
+            out.steps += self.default_step(path)
+            outputs = [
+                c.get("name")
+                for c in element.findall("ssd:Connectors/ssd:Connector", NS)
+                if c.get("kind") == "output"
+            ]
+            for c in element.findall("ssd:Connectors/ssd:Connector", NS):
+                if c.get("kind") == "inout":
+                    raise self.refuse(
+                        f"{cwhere}: connector '{c.get('name')}'",
+                        "inout connectors are not supported",
+                    )
+            own = dict(self.bindings(element, cwhere, system=False))
+            values = {**own, **params[ename]}
+            p: dict[str, Any] = {"path": str(path), "inputs": inputs.get(ename, [])}
+            if outputs:
+                p["outputs"] = outputs
+            if values:
+                p["parameters"] = values
+            out.blocks.append(BlockSpec(block, "FMU", p))
+        return out
+
     def validate(self, root: Any, schema: str) -> None:
         """fmpy's SSP 1.0 schemas (one line naming the first problem)."""
         from fmpy.ssp.ssd import validate_tree
@@ -196,8 +232,10 @@ class _Reader:
         where: str,
         components: dict[str, tuple[str, Any]],
         system_ports: dict[str, str | None],
+        exposed: _System | None = None,
     ) -> tuple[list[str], dict[str, list[str]]]:
-        """The diagram's connection strings and each component's connected inputs."""
+        """The diagram's connection strings and each component's connected inputs; in a
+        nested system (``exposed``), what its own connectors expose."""
         kinds: dict[tuple[str, str], tuple[str | None, str | None]] = {}
         for ename, (_, element) in components.items():
             for c in element.findall("ssd:Connectors/ssd:Connector", NS):
@@ -219,6 +257,19 @@ class _Reader:
             if a is None or b is None:  # the system's own connectors
                 outer = ac if a is None else bc
                 kind = system_ports.get(outer)
+                inside = b if a is None else a
+                if exposed is not None and inside in components and (a is None) != (b is None):
+                    block = components[inside][0]
+                    if kind == "input" and a is None:  # the nested system's input feeds it
+                        exposed.inputs.setdefault(port_name(outer), []).append(
+                            f"{block}.{port_name(bc)}"
+                        )
+                        if _tag(components[inside][1]) != "System":
+                            inputs.setdefault(inside, []).append(bc)
+                        continue
+                    if kind == "output" and b is None:  # shown outside: an exposed output
+                        exposed.outputs[port_name(outer)] = f"{block}.{port_name(ac)}"
+                        continue
                 if kind == "output" and b is None:
                     continue  # a component output shown outside: recorded anyway
                 raise self.refuse(
@@ -244,7 +295,8 @@ class _Reader:
                     text, f"connects '{ua}' to '{ub}': unit conversions are not supported"
                 )
             out.append(f"{components[a][0]}.{port_name(ac)} -> {components[b][0]}.{port_name(bc)}")
-            inputs.setdefault(b, []).append(bc)
+            if _tag(components[b][1]) != "System":  # a nested system's input is exposed
+                inputs.setdefault(b, []).append(bc)
         return out, inputs
 
     def bindings(self, element: Any, where: str, *, system: bool) -> list[tuple[str, Any]]:
@@ -319,6 +371,17 @@ class _Reader:
         except ConfigError:
             return []  # the FMU block reports the problem with its key
         return [] if step is None else [float(step)]
+
+
+@dataclass
+class _System:
+    """What :meth:`_Reader.system` reads from one ``ssd:System``."""
+
+    blocks: list[BlockSpec] = field(default_factory=list)
+    connections: list[str] = field(default_factory=list)
+    steps: list[float] = field(default_factory=list)
+    inputs: dict[str, list[str]] = field(default_factory=dict)  # exposed input -> inner
+    outputs: dict[str, str] = field(default_factory=dict)  # exposed output -> inner
 
 
 def sname(system: Any) -> str:

@@ -55,7 +55,9 @@ def check_spec(spec: BlockSpec, fname: str | None) -> None:
                 f"unknown key{suggest(p, _KEYS)}; {_HELP}", file=fname, key=f"{key}.{p}"
             )
     path = spec.params.get("diagram")
-    if not isinstance(path, str) or not path:
+    if _inline(path):  # a nested SSP system: its spec, read with the parent's
+        pass
+    elif not isinstance(path, str) or not path:
         raise ConfigError(f"missing or not a file name; {_HELP}", file=fname, key=f"{key}.diagram")
     for table in ("inputs", "outputs", "set"):
         value = spec.params.get(table, {})
@@ -97,11 +99,22 @@ def override(spec: BlockSpec, param: str, value: Any, fname: str | None) -> Bloc
     return out
 
 
+def _inline(value: Any) -> bool:
+    from cosim.config.loader import DiagramSpec
+
+    return isinstance(value, DiagramSpec)
+
+
 def add_to(diagram: Diagram, spec: BlockSpec, parent: DiagramSpec) -> None:
-    """Load the subsystem's diagram file and flatten it into ``diagram``."""
-    from cosim.config.loader import load_diagram
+    """Load the subsystem's diagram file (or build its inline spec: a nested SSP system)
+    and flatten it into ``diagram``."""
+    from cosim.config.loader import apply_overrides, build_diagram, load_diagram
 
     key = f"blocks.{spec.name}"
+    if _inline(spec.params["diagram"]):
+        inner_spec = apply_overrides(spec.params["diagram"], dict(spec.params.get("set", {})))
+        _flatten(diagram, spec, parent, build_diagram(inner_spec))
+        return
     raw = Path(str(spec.params["diagram"])).expanduser()
     path = raw if raw.is_absolute() else parent.base_dir / raw
     resolved = str(path.resolve())
@@ -120,6 +133,11 @@ def add_to(diagram: Diagram, spec: BlockSpec, parent: DiagramSpec) -> None:
         inner = load_diagram(path, overrides=dict(spec.params.get("set", {})))
     finally:
         _loading.reset(token)
+    _flatten(diagram, spec, parent, inner)
+
+
+def _flatten(diagram: Diagram, spec: BlockSpec, parent: DiagramSpec, inner: Diagram) -> None:
+    key = f"blocks.{spec.name}"
     inputs: Mapping[str, Any] = spec.params.get("inputs", {})
     outputs: Mapping[str, str] = spec.params.get("outputs", {})
     try:

@@ -245,8 +245,7 @@ def test_what_cannot_be_expressed_is_one_error_naming_the_element(
     cases = [
         (
             ssd(s, f, elements='      <ssd:System name="inner"/>\n'),
-            "system 'bench': nested system 'inner': cosim builds flat systems (components "
-            "in one system)",
+            "system 'bench': system 'inner': has no components",
         ),
         (
             ssd(
@@ -313,4 +312,69 @@ def test_what_cannot_be_expressed_is_one_error_naming_the_element(
     assert capsys.readouterr().err == (
         f"cosim: error: {path}: blocks.servo.parameters: servo.fmu has no variable "
         "'gear_ration'; close: 'gear_ratio', 'gear_damping', 'gear_stiffness'\n"
+    )
+
+
+# the spring inside a nested system "load", reached through its connectors angle, torque
+NESTED_LOAD = """\
+      <ssd:System name="load">
+        <ssd:Connectors>
+          <ssd:Connector name="angle" kind="input"/>
+          <ssd:Connector name="torque" kind="output"/>
+        </ssd:Connectors>
+        <ssd:Elements>
+{spring}        </ssd:Elements>
+        <ssd:Connections>
+          <ssd:Connection startConnector="angle" endElement="spring" endConnector="u1"/>
+          <ssd:Connection startElement="spring" startConnector="y3" endConnector="torque"/>
+        </ssd:Connections>
+      </ssd:System>
+"""
+NESTED_CONNECTIONS = """\
+    <ssd:Connections>
+      <ssd:Connection startElement="servo" startConnector="theta"
+        endElement="load" endConnector="angle"/>
+      <ssd:Connection startElement="load" startConnector="torque"
+        endElement="servo" endConnector="tau_load"/>
+    </ssd:Connections>
+"""
+
+
+def nested_ssd(tmp_path: Path, fmus: dict[str, Path]) -> Path:
+    """The spring bench with its spring in a nested system (the same FMUs and values)."""
+    flat = ssd(str(fmus["servo"]), str(fmus["feedthrough"]))
+    spring = SPRING.format(spring=str(fmus["feedthrough"]))
+    text = flat.replace(spring, NESTED_LOAD.format(spring=textwrap.indent(spring, "    ")))
+    text = text.replace(CONNECTIONS.format(extra=""), NESTED_CONNECTIONS)
+    assert "load" in text
+    return _write(tmp_path, fmus, text)
+
+
+@pytest.mark.parametrize("engine", ["interpreted", "compiled"])
+def test_a_nested_system_is_a_subsystem_equal_to_the_flat_system_bit_for_bit(
+    fmus: dict[str, Path], tmp_path: Path, engine: str
+) -> None:
+    with load_diagram(nested_ssd(tmp_path, fmus)) as d:
+        assert list(d.blocks) == ["servo", "load__spring"]
+        assert set(d.subsystems) == {"load"}
+        r = simulate(d, engine=engine)
+    (tmp_path / "flat").mkdir()
+    flat = _write(tmp_path / "flat", fmus, ssd(str(fmus["servo"]), str(fmus["feedthrough"])))
+    with load_diagram(flat) as f:
+        ref = simulate(f, engine=engine)
+    assert r.names == tuple(n.replace("spring.", "load__spring.") for n in ref.names)
+    np.testing.assert_array_equal(r.data, ref.data)
+    assert r["servo.theta"][-1, 0] > 0.01
+    assert np.ptp(r["load__spring.y3"][:, 0]) > 0.01
+
+
+def test_a_nested_systems_missing_fmu_is_one_error_naming_the_nested_element(
+    fmus: dict[str, Path], tmp_path: Path
+) -> None:
+    path = nested_ssd(tmp_path, fmus)
+    path.write_text(path.read_text().replace(str(fmus["feedthrough"]), "resources/none.fmu"))
+    with pytest.raises(ConfigError) as info:
+        load_diagram(path)
+    assert str(info.value) == (
+        f"{path}: system 'bench': system 'load': component 'spring': no FMU 'resources/none.fmu'"
     )
