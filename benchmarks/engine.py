@@ -759,21 +759,43 @@ class Part3:
 
 
 def _compile_child(kind: str) -> None:
-    """In a fresh process (fresh COSIM_CACHE_DIR): time the first compiled simulate()."""
-    d = single_joint_loop() if kind == "single" else chain(int(kind))
+    """In a fresh process: time the first compiled simulate() of diagram ``kind``
+    (``single``, ``N`` a chain of N gains, ``N-other`` the same chain with other values)."""
+    if kind == "single":
+        d = single_joint_loop()
+    else:
+        n, _, other = kind.partition("-")
+        d = chain(int(n))
+        if other:  # another diagram of the same block types: other gains and input
+            d = Diagram(f"chain-{n}-other", settings=Settings(t_end=T_END, dt=DT))
+            d.add(Constant("c", value=2.0), *(Gain(f"b{i}", k=0.5) for i in range(int(n))))
+            d.connect("c.y -> b0.u")
+            for i in range(1, int(n)):
+                d.connect(f"b{i - 1}.y -> b{i}.u")
     t = time.perf_counter()
     simulate(d, engine="compiled", t_end=0.01)
     print(json.dumps({"first": time.perf_counter() - t}))
 
 
-def compile_scaling(sizes: tuple[str, ...] = ("single", "10", "50", "100")) -> dict[str, float]:
-    """First compile of a loop in a fresh cache, per diagram (block kernels cached)."""
+#: (label, diagram kind, cache): a fresh COSIM_CACHE_DIR per cache name, in this order
+SCALING: tuple[tuple[str, str, str], ...] = (
+    ("single-joint loop (4 blocks)", "single", "single"),
+    ("Gain chain, 10 blocks", "10", "10"),
+    ("Gain chain, 100 blocks", "100", "100"),
+    ("then: 100 other gains, same cache (a second diagram)", "100-other", "100"),
+    ("then: 37 gains, same cache (another run length)", "37", "100"),
+)
+
+
+def compile_scaling() -> dict[str, float]:
+    """First compiled simulate() per diagram, each in a fresh process: a fresh
+    COSIM_CACHE_DIR per cache name of :data:`SCALING` (block kernels in numba's cache)."""
     script = os.path.abspath(__file__)
     out: dict[str, float] = {}
     base = {k: v for k, v in os.environ.items() if k != "COSIM_CACHE_DIR"}
-    for kind in sizes:
-        with tempfile.TemporaryDirectory(prefix="cosim-bench-") as tmp:
-            env = {**base, "COSIM_CACHE_DIR": tmp}
+    with tempfile.TemporaryDirectory(prefix="cosim-bench-") as tmp:
+        for label, kind, cache in SCALING:
+            env = {**base, "COSIM_CACHE_DIR": os.path.join(tmp, cache)}
             proc = subprocess.run(
                 [sys.executable, script, "--compile-child", kind],
                 env=env,
@@ -782,25 +804,35 @@ def compile_scaling(sizes: tuple[str, ...] = ("single", "10", "50", "100")) -> d
             )
             if proc.returncode != 0:
                 raise RuntimeError(f"compile child {kind} failed:\n{proc.stderr}")
-            out[kind] = json.loads(proc.stdout.strip().splitlines()[-1])["first"]
+            out[label] = json.loads(proc.stdout.strip().splitlines()[-1])["first"]
     return out
 
 
+def compile_scaling_targets(times: dict[str, float]) -> list[list[str]]:
+    """Issue 17's compile targets: ``[metric, value, target, verdict]`` rows."""
+    ten, hundred = times[SCALING[1][0]], times[SCALING[2][0]]
+    second = times[SCALING[3][0]]
+    return [
+        ["100-Gain chain / 10-Gain chain, first compile", _ratio(hundred / ten), "<= 3x",
+         _verdict(hundred <= 3 * ten)],
+        ["100-Gain chain, first compile", fmt_time(hundred), "<= 5 s", _verdict(hundred <= 5)],
+        ["a second diagram of compiled block types", fmt_time(second), "<= 1 s",
+         _verdict(second <= 1)],
+    ]  # fmt: skip
+
+
 def compile_scaling_report(times: dict[str, float]) -> str:
-    rows = [
-        [
-            "single-joint loop (4 blocks)" if k == "single" else f"Gain chain, {k} blocks",
-            fmt_time(v),
-        ]
-        for k, v in times.items()
-    ]
+    rows = [[label, fmt_time(v)] for label, v in times.items()]
     return "\n".join(
         [
-            "PART 5 — first compile of a loop in a fresh COSIM_CACHE_DIR (block kernels in "
-            "numba's cache; a fresh process each)",
-            table(["diagram", "first simulate(), compile included"], rows),
+            "PART 5 — first compiled simulate() (compile included) in fresh processes, block "
+            "kernels in numba's cache; a fresh COSIM_CACHE_DIR unless said",
+            table(["diagram", "first simulate()"], rows),
+            "",
+            table(["target (issue 17)", "value", "target", "verdict"],
+                  compile_scaling_targets(times)),
         ]
-    )
+    )  # fmt: skip
 
 
 def summary(
@@ -866,7 +898,7 @@ def summary(
             "",
         ]
     )
-    first = scaling.get("single")
+    first = scaling.get(SCALING[0][0])
     if first is not None:
         rows.append(
             [
@@ -941,12 +973,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-peers", action="store_true", help="skip bdsim and python-control")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--compile-child", help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--compile-scaling", action="store_true", help="only part 5: first compiles"
+    )
     args = parser.parse_args(argv)
     if args.child:
         _child()
         return 0
     if args.compile_child:
         _compile_child(args.compile_child)
+        return 0
+    if args.compile_scaling:
+        print(compile_scaling_report(compile_scaling()))
         return 0
     import numba
 

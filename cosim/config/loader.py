@@ -244,7 +244,9 @@ def _check_block(spec: BlockSpec, fname: str | None) -> None:
     try:
         cls = block_type(spec.type)
     except ConfigError as exc:
-        raise ConfigError(exc.reason, file=fname, key=key) from None
+        raise ConfigError(
+            subsystem.unknown_type(spec.type, exc.reason), file=fname, key=key
+        ) from None
     valid = parameters_of_type(cls)
     for p in spec.params:
         if p not in valid:

@@ -44,6 +44,17 @@ _loading: contextvars.ContextVar[tuple[str, ...]] = contextvars.ContextVar(
 )
 
 
+def unknown_type(name: object, reason: str) -> str:
+    """The loader's message for an unknown block type, which also names ``Subsystem``."""
+    import difflib
+
+    if isinstance(name, str) and difflib.get_close_matches(name.lower(), ["subsystem"], n=1):
+        return f"unknown block type '{name}' (did you mean '{SUBSYSTEM}'?)"
+    if "valid types:" in reason:  # no close match: the list names Subsystem too
+        return f"{reason}; or {SUBSYSTEM} (another diagram file as a block)"
+    return reason
+
+
 def check_spec(spec: BlockSpec, fname: str | None) -> None:
     """Check the keys of a ``type = "Subsystem"`` table (the inner file is read later)."""
     key = f"blocks.{spec.name}"

@@ -157,3 +157,16 @@ def test_a_missing_or_self_containing_diagram_is_refused(
     err = capsys.readouterr().err
     assert "contains itself" in err
     assert "Traceback" not in err
+
+
+def test_a_misspelt_subsystem_type_is_suggested(tmp_path: Path) -> None:
+    path = tmp_path / "d.toml"
+    path.write_text('[blocks.a]\ntype = "SubSystem"\ndiagram = "x.toml"\n')
+    with pytest.raises(ConfigError) as info:
+        load_diagram(path)
+    assert str(info.value) == (
+        f"{path}: blocks.a: unknown block type 'SubSystem' (did you mean 'Subsystem'?)"
+    )
+    path.write_text('[blocks.a]\ntype = "Xyzzy"\n')
+    with pytest.raises(ConfigError, match=r"; or Subsystem \(another diagram file as a block\)$"):
+        load_diagram(path)
