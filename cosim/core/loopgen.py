@@ -36,7 +36,7 @@ workspaces. The master passes every kernel block's ``(P, x, u, du, y, dy)`` in
 
 **Runs** (compiled loop only): at least :data:`RUN_MIN` consecutive calls of the same
 kernels on arguments of the same types (a chain of Gain blocks, a bank of PIDs), at the
-same rate, are one loop over a numba typed list of the blocks' argument packs
+same rate, are one loop over a tuple of the blocks' argument packs
 (:class:`~cosim.core.argpack.KernelArgs`)::
 
     for j in range(len(run0_Gain)):
@@ -44,10 +44,12 @@ same rate, are one loop over a numba typed list of the blocks' argument packs
         st[S_NODE] = RB[0] + j
         out_Gain(t, A.P, A.x, A.u, A.y, A.dy)
 
-The list is one argument whatever its length, and its length is data: the loop's source,
-and so its compilation, does not grow with the blocks of a run, and a diagram that
-differs only in the length of its runs reuses the compiled loop. Blocks that report
-failures or compute output groups by dependency (FMUs) are always called one by one.
+The tuple is one argument whatever its length and the source names none of its members
+(where the run starts, for error messages, is the data ``RB``): the loop's source, and so
+its compilation, does not grow with the blocks of a run, and a diagram whose runs have the
+same lengths reuses the compiled loop (numba compiles the source once per tuple length,
+which the tuple's type carries). Blocks that report failures or compute output groups by
+dependency (FMUs) are always called one by one.
 
 **Kernel blocks that can fail** (an FMU whose C function returns an error status) set
 ``reports_failures``: their ``P`` has a field ``status``, an int64 array whose element 0 a
@@ -124,7 +126,7 @@ class KernelRef:
 @dataclass(frozen=True)
 class Run:
     """Consecutive calls of the same kernels for ``members`` (indices in kernel_blocks),
-    made by a loop over a typed list of their argument packs."""
+    made by a loop over the tuple of their argument packs."""
 
     name: str  # the list's argument name
     members: tuple[int, ...]
