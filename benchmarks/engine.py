@@ -34,6 +34,12 @@ A diagnostic table shows where the interpreted engine's time goes: the cost of o
 ``outputs()`` / ``advance()`` call per block, of its kernel called through numba's
 dispatcher, and of the same compiled function called directly (``entry_point``).
 
+Part 5 — the first compiled run in fresh processes (a fresh ``COSIM_CACHE_DIR``): the
+single-joint loop, Gain chains of 10 and 100 blocks, a second diagram of the same block
+types and a chain of another length in the 100-chain's cache, against issue 17's targets
+(100-chain <= 3x the 10-chain and <= 5 s; a second diagram <= 1 s); ``--compile-scaling``
+runs only this part.
+
 Targets (issue 5): engine <= 3x the inline loop, >= 50x faster than bdsim, <= 2 µs per
 block per tick. Every time printed is a median of repeated runs in this one process. The
 first run on a machine also compiles the chains' loops (about 15 s for B = 50, once; they
