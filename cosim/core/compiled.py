@@ -36,7 +36,7 @@ from cosim.core.block import entry_point
 from cosim.core.diagram import Plan
 from cosim.core.loopgen import CONSTANTS, FIELDS, LoopCode, Run, loop_source
 
-_loaded: dict[str, Callable[..., Any]] = {}
+_loaded: dict[str, Any] = {}  # loops (a _Loop: its dispatcher is .fn) and batch functions
 _HELPERS = ("check_record", "copy_into", "fill_slopes", "loop_start", "loop_next")
 
 
@@ -262,12 +262,13 @@ def compiled_loop(
 ) -> tuple[Callable[..., Any], LoopCode]:
     """The compiled loop (generated, written and imported on first use) and its code."""
     code, text, path = compiled_code(plan, jacobi, slopes, python_blocks)
-    fn = _loaded.get(path.stem)
-    if fn is None:
+    loaded = _loaded.get(path.stem)
+    if loaded is None:
         module = _import_generated(path, text, f"cosim_loop_{path.stem}")
-        fn = module.run
-        _loaded[path.stem] = fn
-    return _Loop(fn, path, code, cacheable(code)), code
+        loaded = _Loop(module.run, path, code, cacheable(code))
+        _loaded[path.stem] = loaded
+    # a run's own caller (its packs), the loop's dispatcher shared
+    return _Loop(loaded.fn, path, code, cacheable(code)), code
 
 
 #: the loop's arguments before the blocks' (the master's own)
