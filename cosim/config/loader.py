@@ -110,6 +110,10 @@ def parse_diagram(
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"malformed TOML: {exc}", file=fname) from None
+    except RecursionError:  # tomllib recurses once per level of nested arrays and tables
+        raise ConfigError(
+            "malformed TOML: arrays or tables nested too deeply", file=fname
+        ) from None
     for key in data:
         if key not in _TOP_KEYS:
             raise ConfigError(f"unknown key{_suggest(key, _TOP_KEYS)}", file=fname, key=key)
@@ -277,6 +281,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"override {text!r}: empty key")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
+    except RecursionError:
+        raise ConfigError(f"override {key!r}: the value is nested too deeply") from None
     except tomllib.TOMLDecodeError as exc:
         if raw and raw[0] in "[{\"'":  # meant as an array, table or string, but broken
             reason = re.sub(r" \(at [^)]*\)$", "", str(exc))  # its position is ours
@@ -374,18 +380,13 @@ def loads_diagram(
 
 
 def load_diagram(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Diagram:
-    """Read a diagram file, apply ``overrides`` and build it (checked, not yet run).
+    """Read a TOML diagram file, apply ``overrides`` and build it (checked, not yet run).
 
-    A ``.ssp`` archive or ``.ssd`` file is an SSP 1.0 system of FMUs
-    (:func:`cosim.config.ssp.load_ssp`).
+    :func:`cosim.config.load_diagram` (:mod:`cosim.config.files`) reads SSP files too.
 
     >>> d = load_diagram("models/diagrams/servo_tf.toml", overrides={"ctl.num": [2.0, 10.0]})
     """
     p = Path(path)
-    if p.suffix.lower() in (".ssp", ".ssd"):  # an SSP system structure of FMUs
-        from cosim.config.ssp import load_ssp
-
-        return load_ssp(p, overrides)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -31,8 +31,13 @@ ENGINES = ("interpreted", "compiled")
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus")
+def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("fmus")
+
+
+@pytest.fixture(scope="module")
+def fmus(fmu_dir: Path) -> dict[str, Path]:
+    out = fmu_dir
     built = {name: build(name, out, 2) for name in available(2)}
     built["servo_fmi3"] = build("servo", out, 3)
     return built
@@ -277,6 +282,79 @@ def test_output_groups_follow_the_model_structure(fmus: dict[str, Path], engine:
     np.testing.assert_allclose(r["f.y3"][:, 0], (1.0 - x) + 0.75, rtol=0, atol=1e-15)
 
 
+@pytest.mark.parametrize("engine", ENGINES)
+def test_an_unconnected_input_keeps_its_start_value_as_in_fmpy(
+    fmus: dict[str, Path], engine: str
+) -> None:
+    """Only u1 connected: u2 keeps its start value (0.75 from parameters, as fmpy's
+    start_values sets it), y1 = 2 u2 no longer depends on an input port, and the outputs
+    equal fmpy's simulate_fmu with input u1 alone."""
+    from fmpy import simulate_fmu
+
+    h, n = 0.125, 8
+    t = np.arange(n + 1) * h
+    signals = np.zeros(n + 1, dtype=[("time", np.float64), ("u1", np.float64)])
+    signals["time"], signals["u1"] = t, 1.0
+    reference = simulate_fmu(
+        str(fmus["feedthrough"]),
+        stop_time=n * h,
+        output_interval=h,
+        input=signals,
+        start_values={"u2": 0.75},
+        output=["y1", "y2", "y3"],
+        fmi_type="CoSimulation",
+    )
+    d = Diagram("open").add(
+        Constant("c", value=1.0),
+        FMU("f", path=str(fmus["feedthrough"]), parameters={"u2": 0.75}),
+    )
+    d.connect("c.y -> f.u1")
+    d.build()
+    assert list(d["f"].in_ports) == ["u1"]
+    assert d["f"].unconnected_inputs == {"u2": "u2 = 0.75"}
+    assert not d["f"].out_ports["y1"].feedthrough
+    with d:
+        r = simulate(d, n * h, h, engine=engine)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(r.time, reference["time"])
+    for y in ("y1", "y2", "y3"):
+        np.testing.assert_array_equal(r[f"f.{y}"][:, 0], reference[y], err_msg=y)
+    # without a value in parameters: the model description's start value, 0
+    d = Diagram("open").add(Constant("c", value=1.0), FMU("f", path=str(fmus["feedthrough"])))
+    d.connect("c.y -> f.u1")
+    with d:
+        r = simulate(d, 0.5, h, engine=engine)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(r["f.y1"][:, 0], 0.0)
+    np.testing.assert_array_equal(r["f.y3"][:, 0], 1.0)
+
+
+def test_cosim_check_lists_the_unconnected_inputs(
+    fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    diagram = tmp_path / "d.toml"
+    diagram.write_text(
+        textwrap.dedent(
+            f"""\
+            connections = ["c.y -> f.u"]
+            [simulation]
+            t_end = 1.0
+            dt = 0.125
+            [blocks.c]
+            type = "Constant"
+            value = 1.0
+            [blocks.f]
+            type = "FMU"
+            path = "{fmus["servo"]}"
+            parameters = {{ mode = 2, tau_load = 0.5 }}
+            """
+        )
+    )
+    assert cli(["check", str(diagram)]) == 0
+    out = capsys.readouterr().out
+    assert "unconnected input f.tau_load keeps its start value: tau_load = 0.5\n" in out
+    assert "unconnected input f.q keeps its start value: q = 0.0\n" in out
+    assert "unconnected input f.qd keeps its start value: qd = 0.0\n" in out
+
+
 def test_a_loop_through_a_feedthrough_output_is_an_algebraic_loop(fmus: dict[str, Path]) -> None:
     d = Diagram("ft").add(Constant("c", value=1.0), FMU("f", path=str(fmus["feedthrough"])))
     d.connect("f.y3 -> f.u1").connect("c.y -> f.u2")
@@ -447,23 +525,20 @@ def test_an_fmu_that_cannot_save_its_state_refuses_a_checkpoint(fmus: dict[str, 
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-@pytest.mark.parametrize(
-    ("status", "word", "said"), [(2, "Discard", "discarded"), (3, "Error", "failed")]
-)
-def test_discard_and_error_stop_the_run_naming_function_time_and_message(
-    fmus: dict[str, Path], engine: str, status: int, word: str, said: str
+def test_an_error_stops_the_run_naming_function_time_and_message(
+    fmus: dict[str, Path], engine: str
 ) -> None:
     d = Diagram("faulty").add(
         Constant("c", value=2.0),
-        FMU("f", path=str(fmus["faulty"]), parameters={"fail_status": status}),
+        FMU("f", path=str(fmus["faulty"]), parameters={"fail_status": 3}),
     )
     d.connect("c.y -> f.u")
     with d:
         with pytest.raises(SimulationError) as err:
             simulate(d, 1.0, 0.125, engine=engine)  # type: ignore[arg-type]
         assert str(err.value) == (
-            f"block 'f' failed in advance: fmi2DoStep returned {word} at t = 0.5 s: faulty: "
-            f"doStep at t = 0.5 s {said} on purpose (t >= t_fail = 0.5 s) at tick 4 "
+            "block 'f' failed in advance: fmi2DoStep returned Error at t = 0.5 s: faulty: "
+            "doStep at t = 0.5 s failed on purpose (t >= t_fail = 0.5 s) at tick 4 "
             "(t = 0.5 s); 5 samples kept"
         )
         r = err.value.result
@@ -472,6 +547,91 @@ def test_discard_and_error_stop_the_run_naming_function_time_and_message(
         # the instance is reset for the next run, which fails at the same point again
         with pytest.raises(SimulationError, match="at tick 4"):
             simulate(d, 1.0, 0.125, engine=engine)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_termination_request_ends_the_run_normally_where_fmpy_ends_it(
+    fmus: dict[str, Path], engine: str
+) -> None:
+    """fmi2Discard with fmi2Terminated at t_fail: fmpy's simulate_fmu stops there (its
+    last sample at fmi2LastSuccessfulTime, t_fail) without an error; so does the block: the
+    results are complete up to that time, equal to fmpy's, and say which FMU ended the
+    run. A rerun ends at the same point again."""
+    from fmpy import simulate_fmu
+
+    u, t_fail = 2.0, 0.375
+    reference = simulate_fmu(
+        str(fmus["faulty"]),
+        stop_time=1.0,
+        output_interval=DT * 128,
+        start_values={"u": u, "t_fail": t_fail},
+        output=["y"],
+        fmi_type="CoSimulation",
+    )
+    d = Diagram("faulty").add(
+        Constant("c", value=u),
+        FMU("f", path=str(fmus["faulty"]), parameters={"t_fail": t_fail}),
+    )
+    d.connect("c.y -> f.u")
+    with d:
+        for _ in range(2):
+            r = simulate(d, 1.0, DT * 128, engine=engine)  # type: ignore[arg-type]
+            assert r.complete
+            # fmpy samples the last communication point twice (again when it stops)
+            times, first = np.unique(reference["time"], return_index=True)
+            assert times[-1] == t_fail
+            np.testing.assert_array_equal(r.time, times)
+            np.testing.assert_array_equal(r["f.y"][:, 0], reference["y"][first])
+            stopped = r.metadata["stopped"]
+            assert (stopped["block"], stopped["t"]) == ("f", t_fail)
+            assert stopped["reason"] == (
+                "fmi2DoStep asked to terminate the simulation at t = 0.375 s: faulty: doStep "
+                "at t = 0.375 s discarded on purpose (t >= t_fail = 0.375 s)"
+            )
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_fmi3s_terminate_simulation_ends_the_run_as_fmi2s_terminated(
+    fmu_dir: Path, fmus: dict[str, Path], engine: str
+) -> None:
+    """The FMI 3.0 build of faulty returns fmi3Discard with terminateSimulation at
+    t_fail: the run ends there normally, with the FMI 2.0 build's samples (which equal
+    fmpy's, above)."""
+    runs = []
+    for path in (fmus["faulty"], build("faulty", fmu_dir, 3)):
+        d = Diagram("faulty").add(
+            Constant("c", value=2.0), FMU("f", path=str(path), parameters={"t_fail": 0.375})
+        )
+        d.connect("c.y -> f.u")
+        with d:
+            runs.append(simulate(d, 1.0, 0.125, engine=engine))  # type: ignore[arg-type]
+    fmi2, fmi3 = runs
+    assert fmi3.complete
+    assert fmi3.time[-1] == 0.375
+    np.testing.assert_array_equal(fmi3.data, fmi2.data)
+    assert fmi3.metadata["stopped"]["reason"].startswith(
+        "fmi3DoStep asked to terminate the simulation at t = 0.375 s"
+    )
+
+
+def test_the_cli_run_ends_with_exit_0_and_says_which_fmu_ended_it(
+    fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    diagram = tmp_path / "d.toml"
+    diagram.write_text(_fmu_diagram(fmus["faulty"], "parameters = { t_fail = 0.5 }\n"))
+    out = tmp_path / "run"
+    assert cli(["run", str(diagram), "--out", str(out), "--no-plot"]) == 0
+    printed = capsys.readouterr().out
+    assert (
+        "stopped   block 'f' ended the run at t = 0.5 s: fmi2DoStep asked to terminate the "
+        "simulation at t = 0.5 s: faulty: doStep at t = 0.5 s discarded on purpose"
+    ) in printed
+    from cosim.core.results import Results
+
+    saved = Results.load(out / "d.npz")
+    assert saved.complete
+    assert saved.time[-1] == 0.5
+    assert saved.metadata["stopped"]["block"] == "f"
 
 
 def test_the_fmus_warnings_are_logged_and_its_messages_kept_per_instance(
@@ -611,8 +771,8 @@ def test_bad_fmus_are_clear_errors_exit_2_and_a_failing_run_exit_1(
          "central directory)"),
         (no_binary, "", f"blocks.f.path: {no_binary}: no binary for this platform (linux64: "
          "binaries/linux64/faulty.so is missing); the FMU has: c-code"),
-        (me_only, "", f"blocks.f.path: {me_only}: a Model Exchange FMU (no Co-Simulation "
-         "interface): cosim co-simulates Co-Simulation FMUs"),
+        (me_only, 'interface = "cs"\n', "blocks.f.interface: me_only.fmu has no "
+         "Co-Simulation interface"),
         (faulty, "parameters = { t_fial = 1.0 }\n", "blocks.f.parameters: faulty.fmu has no "
          "variable 't_fial'; close: 't_fail'"),
     ]  # fmt: skip
