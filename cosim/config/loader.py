@@ -337,12 +337,16 @@ def build_diagram(spec: DiagramSpec) -> Diagram:
     diagram.overrides = dict(spec.overrides)
     for b in spec.blocks:
         if b.type == subsystem.SUBSYSTEM:
-            subsystem.add_to(diagram, b, spec)
+            subsystem.add_to(diagram, b, spec, load_file=load_diagram, load_spec=_build_spec)
         else:
             diagram.add(_make_block(b, spec))
     for c in spec.connections:
         diagram.connect(c)
     return diagram
+
+
+def _build_spec(spec: DiagramSpec, overrides: Mapping[str, Any]) -> Diagram:
+    return build_diagram(apply_overrides(spec, overrides))
 
 
 def _make_block(b: BlockSpec, spec: DiagramSpec) -> Block:

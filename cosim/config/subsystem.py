@@ -20,7 +20,7 @@ so a run equals the same blocks written inline, bit for bit.
 from __future__ import annotations
 
 import contextvars
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,8 +28,11 @@ from typing import TYPE_CHECKING, Any
 from cosim.errors import ConfigError, DiagramError
 
 if TYPE_CHECKING:
-    from cosim.config.loader import BlockSpec, DiagramSpec
     from cosim.core.diagram import Diagram
+
+# the loader's BlockSpec and DiagramSpec (not imported: the loader imports this module)
+BlockSpec = Any
+DiagramSpec = Any
 
 #: the ``type`` of a subsystem in a diagram file
 SUBSYSTEM = "Subsystem"
@@ -111,20 +114,24 @@ def override(spec: BlockSpec, param: str, value: Any, fname: str | None) -> Bloc
 
 
 def _inline(value: Any) -> bool:
-    from cosim.config.loader import DiagramSpec
+    """Whether ``diagram`` holds a spec (a nested SSP system) rather than a file name."""
+    return not isinstance(value, str) and hasattr(value, "blocks")
 
-    return isinstance(value, DiagramSpec)
 
-
-def add_to(diagram: Diagram, spec: BlockSpec, parent: DiagramSpec) -> None:
+def add_to(
+    diagram: Diagram,
+    spec: BlockSpec,
+    parent: DiagramSpec,
+    *,
+    load_file: Callable[[Path, Mapping[str, Any]], Diagram],
+    load_spec: Callable[[DiagramSpec, Mapping[str, Any]], Diagram],
+) -> None:
     """Load the subsystem's diagram file (or build its inline spec: a nested SSP system)
-    and flatten it into ``diagram``."""
-    from cosim.config.loader import apply_overrides, build_diagram, load_diagram
-
+    with the loader's ``load_file`` / ``load_spec`` and flatten it into ``diagram``."""
     key = f"blocks.{spec.name}"
+    overrides = dict(spec.params.get("set", {}))
     if _inline(spec.params["diagram"]):
-        inner_spec = apply_overrides(spec.params["diagram"], dict(spec.params.get("set", {})))
-        _flatten(diagram, spec, parent, build_diagram(inner_spec))
+        _flatten(diagram, spec, parent, load_spec(spec.params["diagram"], overrides))
         return
     raw = Path(str(spec.params["diagram"])).expanduser()
     path = raw if raw.is_absolute() else parent.base_dir / raw
@@ -141,7 +148,7 @@ def add_to(diagram: Diagram, spec: BlockSpec, parent: DiagramSpec) -> None:
     outer = (str(Path(parent.file).resolve()),) if parent.file else ()
     token = _loading.set(chain + outer + (resolved,))
     try:
-        inner = load_diagram(path, overrides=dict(spec.params.get("set", {})))
+        inner = load_file(path, overrides)
     finally:
         _loading.reset(token)
     _flatten(diagram, spec, parent, inner)

@@ -249,7 +249,9 @@ class Diagram:
         if name in self.blocks or name in self.subsystems:
             raise DiagramError(self._where(f"duplicate block name '{name}'"))
         try:
-            ports = flatten_into(self, name, diagram, inputs or {}, outputs or {})
+            ports = flatten_into(
+                self, name, diagram, inputs or {}, outputs or {}, parse=Endpoint.parse
+            )
         except DiagramError as exc:
             raise DiagramError(self._where(str(exc))) from None
         self.subsystems[name] = ports

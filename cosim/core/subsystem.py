@@ -21,15 +21,17 @@ them); the inner diagram is consumed (its blocks now belong to the parent).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from cosim.core.block import Port, suggest
 from cosim.errors import DiagramError
 
-if TYPE_CHECKING:
-    from cosim.core.diagram import Diagram
+#: a :class:`cosim.core.diagram.Diagram` (not imported: the diagram imports this module)
+Diagram = Any
+#: ``Endpoint.parse`` of cosim.core.diagram: ``"block.port[i:j]"`` -> its parts
+Parse = Callable[[str], Any]
 
 #: joins a subsystem's name and an inner block's name into the flat block name
 SEPARATOR = "__"
@@ -67,6 +69,7 @@ def flatten_into(
     inner: Diagram,
     inputs: Mapping[str, str | Sequence[str]],
     outputs: Mapping[str, str],
+    parse: Parse,
 ) -> SubsystemPorts:
     """Move ``inner``'s blocks and connections into ``parent`` (see the module doc) and
     return the exposed ports; DiagramError naming the subsystem and the port otherwise."""
@@ -86,7 +89,9 @@ def flatten_into(
             )
         ports: list[Port] = []
         for ref in refs:
-            for port in _inner_inputs(inner, f"{where}: input '{port_name}' -> '{ref}'", ref):
+            for port in _inner_inputs(
+                inner, parse, f"{where}: input '{port_name}' -> '{ref}'", ref
+            ):
                 if id(port) in connected:
                     raise DiagramError(
                         f"{where}: input '{port_name}' -> '{ref}': that input is already "
@@ -100,7 +105,7 @@ def flatten_into(
         what = f"{where}: output '{port_name}' -> '{ref}'"
         if not isinstance(ref, str):
             raise DiagramError(f"{where}: output '{port_name}' must name an inner output")
-        exposed_out[port_name] = _inner_output(inner, what, ref)
+        exposed_out[port_name] = _inner_output(inner, parse, what, ref)
     for block in inner.blocks.values():
         new = flat_name(name, block.name)
         if new in parent.blocks or new in parent.subsystems:
@@ -117,9 +122,9 @@ def flatten_into(
     return SubsystemPorts(name, exposed_in, exposed_out)
 
 
-def _inner_inputs(inner: Diagram, what: str, ref: str) -> tuple[Port, ...]:
+def _inner_inputs(inner: Diagram, parse: Parse, what: str, ref: str) -> tuple[Port, ...]:
     """The inner input ports ``ref`` names (a subsystem's exposed input: all it feeds)."""
-    end = _parse(what, ref)
+    end = _parse(parse, what, ref)
     if end.lo is not None:
         raise DiagramError(f"{what}: must name a whole inner input")
     sub = inner.subsystems.get(end.block)
@@ -136,9 +141,9 @@ def _inner_inputs(inner: Diagram, what: str, ref: str) -> tuple[Port, ...]:
     return (port,)
 
 
-def _inner_output(inner: Diagram, what: str, ref: str) -> ExposedOutput:
+def _inner_output(inner: Diagram, parse: Parse, what: str, ref: str) -> ExposedOutput:
     """The inner output (and channels) ``ref`` names."""
-    end = _parse(what, ref)
+    end = _parse(parse, what, ref)
     if end.lo is not None and (end.hi is None or end.hi <= end.lo):
         raise DiagramError(f"{what}: empty channel range")
     sub = inner.subsystems.get(end.block)
@@ -167,11 +172,9 @@ def _block_port(inner: Diagram, what: str, block: str, port: str) -> Port:
         raise DiagramError(f"{what}: {exc}") from None
 
 
-def _parse(what: str, ref: str) -> Any:
-    from cosim.core.diagram import Endpoint
-
+def _parse(parse: Parse, what: str, ref: str) -> Any:
     try:
-        return Endpoint.parse(ref)
+        return parse(ref)
     except DiagramError as exc:
         raise DiagramError(f"{what}: {exc}") from None
 
