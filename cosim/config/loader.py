@@ -57,6 +57,7 @@ from cosim.blocks.registry import (
     parameters_of_type,
     plugin_modules,
 )
+from cosim.config import subsystem
 from cosim.core.block import EXTRAPOLATIONS, Block, suggest
 from cosim.core.diagram import LOOP_MODES, SCHEMES, Diagram, Settings
 from cosim.errors import ConfigError, DiagramError
@@ -251,11 +252,16 @@ def _settings(tab: Any, fname: str | None) -> Settings:
 
 
 def _check_block(spec: BlockSpec, fname: str | None) -> None:
+    if spec.type == subsystem.SUBSYSTEM:  # another diagram file as a block
+        subsystem.check_spec(spec, fname)
+        return
     key = f"blocks.{spec.name}"
     try:
         cls = block_type(spec.type)
     except ConfigError as exc:
-        raise ConfigError(exc.reason, file=fname, key=key) from None
+        raise ConfigError(
+            subsystem.unknown_type(spec.type, exc.reason), file=fname, key=key
+        ) from None
     valid = parameters_of_type(cls)
     for p in spec.params:
         if p not in valid:
@@ -306,6 +312,9 @@ def apply_overrides(spec: DiagramSpec, overrides: Mapping[str, Any]) -> DiagramS
     sim: dict[str, Any] = {}
     for key, value in overrides.items():
         head, dot, param = key.partition(".")
+        if head in blocks and blocks[head].type == subsystem.SUBSYSTEM and param:
+            blocks[head] = subsystem.override(blocks[head], param, value, spec.file)
+            continue
         if not dot or not head or not param or "." in param:
             raise ConfigError(
                 f"override {key!r}: expected 'block.parameter' or 'simulation.key'",
@@ -340,7 +349,10 @@ def build_diagram(spec: DiagramSpec) -> Diagram:
     diagram = Diagram(spec.name, file=spec.file, text=spec.text, settings=replace(spec.settings))
     diagram.overrides = dict(spec.overrides)
     for b in spec.blocks:
-        diagram.add(_make_block(b, spec))
+        if b.type == subsystem.SUBSYSTEM:
+            subsystem.add_to(diagram, b, spec, load_file=load_diagram, load_spec=_build_spec)
+        else:
+            diagram.add(_make_block(b, spec))
     for c in spec.connections:
         diagram.connect(c)
     return diagram
@@ -363,6 +375,10 @@ def resolve_path(value: str, base_dir: Path, *, names: bool = False) -> str:
     if names and len(path.parts) == 1 and path.suffix == "" and not local.exists():
         return value
     return str(local)
+
+
+def _build_spec(spec: DiagramSpec, overrides: Mapping[str, Any]) -> Diagram:
+    return build_diagram(apply_overrides(spec, overrides))
 
 
 def _make_block(b: BlockSpec, spec: DiagramSpec) -> Block:
