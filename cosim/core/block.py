@@ -169,8 +169,11 @@ class Block:
         self.parameters: dict[str, Any] = {}
         #: ``"hold"`` / ``"linear"`` overrides the run's ``extrapolation`` for this block
         self.extrapolation: str | None = None
-        self._has_run = False  # set by the master: a block that ran is reset before rerunning
-        self._opened = False  # set by the diagram: open() was called, close() is due
+        # the lifecycle's invariants, kept by the methods below (ensure_open, ensure_closed,
+        # prepare_run, enter_context), never set from outside
+        self._has_run = False  # a block that ran is reset before it runs again
+        self._opened = False  # open() was called, close() is due
+        self._context: Any = None  # weak reference to the run context it computes in
 
     # ------------------------------------------------------------------ declaration
 
@@ -383,6 +386,65 @@ class Block:
         """
         return []
 
+    # ------------------------------------------------------------------ lifecycle invariants
+
+    @property
+    def is_open(self) -> bool:
+        """Whether :meth:`open` ran and :meth:`close` is due."""
+        return self._opened
+
+    def ensure_open(self) -> bool:
+        """Call :meth:`open` unless the block is open; returns whether it was called."""
+        if self._opened:
+            return False
+        self.open()
+        self._opened = True
+        return True
+
+    def ensure_closed(self) -> None:
+        """Call :meth:`close` once if the block is open (it counts as closed even when
+        ``close`` raises: it is not called twice)."""
+        if self._opened:
+            self._opened = False
+            self.close()
+
+    def prepare_run(self) -> None:
+        """Before a run's :meth:`initialize`: :meth:`reset` when the block ran before."""
+        if self._has_run:
+            self.reset()
+        self._has_run = True
+
+    @property
+    def state_outside_context(self) -> bool:
+        """Whether the block keeps run state where a run's context cannot hold it (its
+        own attributes: a Python block with ``advance``); such a block's state moves
+        between the contexts of live runs through :meth:`get_state` / :meth:`set_state`
+        (:mod:`cosim.core.context`)."""
+        return self.has_state
+
+    @property
+    def bound_context(self) -> Any:
+        """Weak reference to the run context the block computes in now (None: none)."""
+        return self._context
+
+    def enter_context(self, context: Any) -> None:
+        """Compute in ``context`` from now on (called by the context's activation).
+
+        A block that keeps its state outside the context leaves it with the context it
+        computed in until now (if that run is alive), and takes ``context``'s back.
+        """
+        current = None if self._context is None else self._context()
+        if current is context:
+            return
+        if self.state_outside_context and current is not None and current.holds(self):
+            try:
+                current.saved[self] = self.get_state()
+            except NotImplementedError:
+                current.lost[self] = "it has no get_state"
+        self._context = context.ref
+        if self in context.saved:
+            self.set_state(context.saved.pop(self))
+
     # ------------------------------------------------------------------ lifecycle
 
     def open(self) -> None:
@@ -570,20 +632,39 @@ class KernelBlock(Block):
             port_tuple(derivs),
         )
 
-    def bind_kernel(self, h: float) -> None:
-        """Called by the master once per run, after the ports are bound: build ``P``,
-        ``x`` and the port tuples from the ports' views."""
+    @property
+    def state_outside_context(self) -> bool:
+        # the state is x, held by the context; unless it lives in an external instance
+        return self.has_state and not self.batchable
+
+    def make_kernel_arguments(self, h: float) -> Any:
+        """A run context's arguments, built once per run after the ports are bound to the
+        context's views: ``P`` (:meth:`kernel_params`), ``x`` and ``x0``
+        (:meth:`initial_state`) and the port tuples of the views
+        (a :class:`cosim.core.context.KernelArguments`)."""
+        from cosim.core.context import KernelArguments
+
         In, Out, Der = self.port_tuples()
-        self._u = In(*(p.value for p in self.in_ports.values()))
-        self._du = In(*(p.slope for p in self.in_ports.values()))
-        self._y = Out(*(p.value for p in self.out_ports.values()))
-        self._dy = Der(*(self.out_ports[n].dvalue for n in Der._fields))
-        self._P = self.kernel_params(h)
-        self._x0 = np.ascontiguousarray(self.initial_state(), dtype=np.float64)
-        self._x = self._x0.copy()
+        u = In(*(p.value for p in self.in_ports.values()))
+        du = In(*(p.slope for p in self.in_ports.values()))
+        y = Out(*(p.value for p in self.out_ports.values()))
+        dy = Der(*(self.out_ports[n].dvalue for n in Der._fields))
+        # the Python lifecycle methods of kernel_params/initial_state read the tuples
+        self._u, self._du, self._y, self._dy = u, du, y, dy
+        P = self.kernel_params(h)
+        x0 = np.ascontiguousarray(self.initial_state(), dtype=np.float64)
+        return KernelArguments(P, x0.copy(), x0, u, du, y, dy)
+
+    def use_kernel_arguments(self, args: Any) -> None:
+        """Compute with the arguments of a run context (its activation calls this)."""
+        self._P, self._x, self._x0, self._u, self._du, self._y, self._dy = args
+
+    def bind_kernel(self, h: float) -> None:
+        """Build and use arguments from the ports' current views (a block on its own)."""
+        self.use_kernel_arguments(self.make_kernel_arguments(h))
 
     def kernel_arguments(self) -> tuple[Any, Any, Any, Any, Any, Any]:
-        """``(P, x, u, du, y, dy)`` of this run (after :meth:`bind_kernel`)."""
+        """``(P, x, u, du, y, dy)`` of the context the block computes in."""
         return self._P, self._x, self._u, self._du, self._y, self._dy
 
     def initialize(self, t0: float) -> None:

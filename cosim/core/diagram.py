@@ -544,9 +544,7 @@ class Diagram:
         opened: list[Block] = []
         try:
             for block in self.blocks.values():
-                if not block._opened:
-                    block.open()
-                    block._opened = True
+                if block.ensure_open():
                     opened.append(block)
                     self._opened_blocks.append(block)
         except BaseException:
@@ -572,6 +570,31 @@ class Diagram:
         closed if it was opened. A sweep replaces the blocks it varies and keeps the others
         (an FMU instance is reset between runs, not created again).
         """
+        old = self._put(block)
+        if old.is_open:
+            _close_blocks([old])
+            if old in self._opened_blocks:
+                self._opened_blocks.remove(old)
+        return old
+
+    def variant(self, blocks: Any) -> Diagram:
+        """A diagram sharing this one's blocks and settings, with ``blocks`` (an iterable
+        of blocks, or a mapping of names to blocks) each in the place of the block of its
+        name, rewired as :meth:`replace` does; this diagram is not changed and no shared
+        block is closed. A run's own overrides (``Run(..., replace=...)``, ``fork``) are
+        variants of its diagram."""
+        new = blocks.values() if hasattr(blocks, "values") else blocks
+        other = Diagram(self.name, file=self.file, text=self.text, settings=self.settings)
+        other.overrides = dict(self.overrides)
+        other.blocks = dict(self.blocks)
+        other.connections = [Connection(c.src, c.dst, c.lo, c.hi) for c in self.connections]
+        for block in new:
+            if not isinstance(block, Block):
+                raise DiagramError(self._where(f"not a Block: {block!r}"))
+            other._put(block)
+        return other
+
+    def _put(self, block: Block) -> Block:
         old = self[block.name]
         for conn in self.connections:
             for attr in ("src", "dst"):
@@ -593,10 +616,6 @@ class Diagram:
                 conn.dst = block.in_ports[conn.dst.name]
         self.blocks[block.name] = block
         self._plans.clear()
-        if old._opened:
-            _close_blocks([old])
-            if old in self._opened_blocks:
-                self._opened_blocks.remove(old)
         return old
 
     def __enter__(self) -> Diagram:
@@ -616,12 +635,10 @@ def _close_blocks(blocks: list[Block]) -> None:
     """Close every opened block; the first error is raised after all were closed."""
     first: BaseException | None = None
     for block in blocks:
-        if block._opened:
-            block._opened = False
-            try:
-                block.close()
-            except Exception as exc:
-                first = first or exc
+        try:
+            block.ensure_closed()
+        except Exception as exc:
+            first = first or exc
     if first is not None:
         raise first
 

@@ -70,7 +70,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Literal
@@ -80,6 +80,7 @@ from numpy.typing import NDArray
 
 from cosim.core import _tick
 from cosim.core.block import EXTRAPOLATIONS, Block, KernelBlock, Port
+from cosim.core.context import Context
 from cosim.core.diagram import LOOP_MODES, SCHEMES, Diagram, Endpoint, Plan
 from cosim.core.loopgen import (
     S_DETAIL,
@@ -93,6 +94,7 @@ from cosim.core.loopgen import (
     STATUS_NON_FINITE,
     LoopCode,
 )
+from cosim.core.observe import Chunk, Pacer, ProgressCallback
 from cosim.core.results import Results
 from cosim.errors import ConfigError, CosimError, DiagramError, InputError, SimulationError
 
@@ -191,6 +193,8 @@ def simulate(
     algebraic_loops: str | None = None,
     realtime: float | None = None,
     progress: Progress | None = None,
+    observers: Sequence[Any] = (),
+    chunk_seconds: float | None = None,
 ) -> Results:
     """Run ``diagram`` from ``t0`` to ``t_end`` with base step ``dt``.
 
@@ -222,6 +226,12 @@ def simulate(
         real time); overruns are reported in ``result.metadata["realtime"]``.
     progress
         Called as ``progress(k, n)`` every few thousand ticks.
+    observers
+        Observers of the run (:mod:`cosim.core.observe`): ``on_start``, ``on_chunk`` once
+        per chunk of ticks with a read-only view of the new records, ``on_failure``,
+        ``on_end``.
+    chunk_seconds
+        At most this much wall time between two chunks (a live view: 0.05).
 
     Returns
     -------
@@ -248,6 +258,8 @@ def simulate(
         algebraic_loops=algebraic_loops,
         realtime=realtime,
         progress=progress,
+        observers=observers,
+        chunk_seconds=chunk_seconds,
     )
     with run:
         run.step()
@@ -477,7 +489,13 @@ def _effective_extrapolation(block: Block, spec: RunSpec) -> bool:
 
 @dataclass
 class Snapshot:
-    """A checkpoint of a :class:`Run` (see :meth:`Run.save_state`)."""
+    """A checkpoint of a :class:`Run`: a copy of its context (see :meth:`Run.save_state`).
+
+    ``k`` is the next tick to compute, ``m`` the records written; ``buffers`` copies of
+    the master's buffers, ``states`` every stateful block's ``get_state()`` by name (a
+    kernel block's state vector, an FMU's FMU states). It restores only into the run that
+    saved it (``run.restore``); ``run.fork()`` branches a new run from the present.
+    """
 
     k: int  # the next tick to compute
     m: int  # samples recorded
@@ -486,20 +504,61 @@ class Snapshot:
     run: object = field(default=None, repr=False, compare=False)  # the token of its Run
 
 
-class Run:
-    """One run of a diagram that can be stepped, checkpointed and rolled back.
+def _context_property(name: str, doc: str) -> property:
+    def get(self: Run) -> Any:
+        return getattr(self.ctx, name)
 
-    Constructing it validates the settings, builds and opens the diagram, binds the
-    ports, picks the engine and initialises every block; ``step(ticks)`` runs ticks;
-    ``save_state()`` / ``restore(snapshot)`` checkpoint and roll back (a restored run
-    replays bit for bit); ``results()`` is what was recorded; ``close()`` terminates the
-    blocks (also the end of a ``with`` block). Arguments as for :func:`simulate`.
+    def set_(self: Run, value: Any) -> None:
+        setattr(self.ctx, name, value)
+
+    return property(get, set_, doc=doc)
+
+
+class Run:
+    """One run of a diagram that can be stepped, checkpointed, rolled back and forked.
+
+    Constructing it validates the settings, builds and opens the diagram, makes the run's
+    :class:`~cosim.core.context.Context` (everything the run changes: buffers, record,
+    kernel arguments; the diagram's blocks are only its description, so any number of
+    runs of one diagram can be alive and stepped interleaved), picks the engine and
+    initialises every block; ``step(ticks)`` runs ticks; ``save_state()`` /
+    ``restore(snapshot)`` checkpoint and roll back (a restored run replays bit for bit);
+    ``fork()`` branches a new run from the present; ``results()`` is what was recorded;
+    ``close()`` terminates the blocks (also the end of a ``with`` block). Arguments as for
+    :func:`simulate`, and:
+
+    replace
+        Blocks (a sequence, or a mapping of names to blocks) that take the place of the
+        diagram's blocks of their names in this run only (:meth:`Diagram.variant`: the
+        diagram is not changed).
+    observers
+        :mod:`cosim.core.observe` observers, called once per chunk of ticks
+        (:meth:`observe` attaches more).
+    chunk_seconds
+        At most this much wall time between two chunks (observers may ask for less, with
+        their ``chunk_seconds``); default: chunks of 4096 ticks.
 
     >>> run = Run(load_diagram("models/diagrams/servo_tf.toml"), engine="interpreted")
     >>> snap = run.step(500).save_state()
     >>> first = run.step().results()            # to the end
     >>> run.restore(snap); again = run.step().results()   # the same, bit for bit
     """
+
+    sig = _context_property("sig", "The signal buffer (every output's values).")
+    src = _context_property("src", "The buffer the inputs read (sig but under Jacobi).")
+    dsig = _context_property("dsig", "The derivative buffer of the outputs that write one.")
+    du = _context_property("du", "The input slope buffer.")
+    uprev = _context_property("uprev", "The inputs at their blocks' previous steps.")
+    tear = _context_property("tear", "The torn inputs of the algebraic loops.")
+    rec = _context_property("rec", "The record (rows x recorded columns).")
+    cols = _context_property("cols", "The signal column of every record column.")
+    all_columns = _context_property("all_columns", "Whether every signal column is recorded.")
+    grow = _context_property("grow", "The growth watch.")
+    st = _context_property("st", "Where the loop is (tick, records, node, phase, status).")
+    slopes = _context_property("slopes", "The slope table, or None.")
+    loops = _context_property("loops", "The loop solvers' workspaces.")
+    k = _context_property("k", "The next tick to compute.")
+    m = _context_property("m", "The records written.")
 
     def __init__(
         self,
@@ -516,9 +575,21 @@ class Run:
         algebraic_loops: str | None = None,
         realtime: float | None = None,
         progress: Progress | None = None,
+        replace: Mapping[str, Block] | Sequence[Block] | None = None,
+        observers: Sequence[Any] = (),
+        chunk_seconds: float | None = None,
     ):
         if engine not in ("auto", "interpreted", "compiled"):
             raise InputError(f"engine must be 'auto', 'interpreted' or 'compiled', got {engine!r}")
+        if chunk_seconds is not None and (
+            isinstance(chunk_seconds, bool)
+            or not isinstance(chunk_seconds, (int, float))
+            or not math.isfinite(chunk_seconds)
+            or chunk_seconds <= 0
+        ):
+            raise InputError(f"chunk_seconds must be a number > 0, got {chunk_seconds!r}")
+        if replace:
+            diagram = diagram.variant(replace)
         spec = _spec(
             diagram,
             t_end,
@@ -531,26 +602,41 @@ class Run:
             algebraic_loops=algebraic_loops,
             realtime=realtime,
         )
+        #: the settings as given, for fork()
+        self._options: dict[str, Any] = dict(
+            t_end=t_end, dt=dt, scheme=scheme, t0=t0, record=record, decimation=decimation,
+            extrapolation=extrapolation, algebraic_loops=algebraic_loops,
+        )  # fmt: skip
         plan = diagram.build(spec.scheme, spec.algebraic_loops)
         self.recording = _recording(diagram, plan, spec.record)
         _check_memory(diagram, spec, self.recording)
         self.warnings: list[str] = _check_blocks(plan, spec, diagram.file)
-        self.diagram, self.plan, self.spec, self.progress = diagram, plan, spec, progress
+        self.diagram, self.plan, self.spec = diagram, plan, spec
         self.jacobi = spec.scheme == "jacobi"
-        self.k = 0  # the next tick to compute
-        self.m = 0  # records written
         self.wall = 0.0
         self.failure: SimulationError | None = None
-        self.started: list[Block] = []
-        self._late = [0, 0.0]  # realtime: late ticks, worst lateness [s]
+        self.chunk_seconds = None if chunk_seconds is None else float(chunk_seconds)
+        self.observers: list[Any] = []
+        self.pacer = None if spec.realtime is None else Pacer(spec.realtime, spec.dt, PACE)
+        self._names = {name: (off, w) for name, off, w in self.recording.names}
+        self._tick_wall = 0.0  # the latest chunk's wall time per tick [s] (0: unknown)
         self._closed = False
-        self._lent = False  # results() handed out views of the recording
+        self._ended = False  # on_end was called
         self._token = object()  # what its snapshots carry
         setup = time.perf_counter()
-        self._allocate()
+        self.ctx = Context(
+            plan, spec.n // spec.decimation + 1, self.recording.cols, spec.growth_limit
+        )
         diagram.open()
         try:
-            self._bind()
+            self.ctx.bind(
+                self.jacobi,
+                lambda b: _effective_extrapolation(b, spec),
+                spec.dt,
+                spec.loop_tolerance,
+                spec.loop_max_iterations,
+                self._guard,
+            )
             self.engine = self._choose_engine(engine)
             self._make_loop()
             self._start()
@@ -559,84 +645,19 @@ class Run:
             raise
         #: the set-up's wall time: binding, discretising, and compiling (or loading) kernels
         self.setup_time = time.perf_counter() - setup
+        if self.pacer is not None:
+            self.observe(self.pacer)
+        if progress is not None:
+            self.observe(ProgressCallback(progress, CHUNK))
+        for obs in observers:
+            self.observe(obs)
+
+    @property
+    def started(self) -> list[Block]:
+        """The blocks initialised in this run (terminated at its end)."""
+        return self.ctx.started
 
     # ------------------------------------------------------------------ set-up
-
-    def _allocate(self) -> None:
-        plan, spec = self.plan, self.spec
-        self.sig = np.zeros(plan.width)
-        self.src = np.zeros(plan.width) if self.jacobi else self.sig
-        self.dsig = np.zeros(plan.width)
-        self.du = np.zeros(plan.in_width)
-        self.uprev = np.zeros(plan.in_width)
-        self.tear = np.zeros(plan.tear_width)
-        self.cols = self.recording.cols
-        self.all_columns = bool(np.array_equal(self.cols, np.arange(plan.width)))
-        n_rec = spec.n // spec.decimation + 1
-        self.rec = np.empty((n_rec, self.cols.size))
-        self.grow = np.array([spec.growth_limit, 0.0, -1.0, -1.0, -1.0])
-        self.st = np.zeros(6, dtype=np.int64)
-
-    def _bind(self) -> None:
-        """Every port's views, the slope table, the loop workspaces, the kernels' P and x."""
-        plan, spec = self.plan, self.spec
-        rows: list[list[int]] = []
-        steps: list[float] = []
-        for block in plan.order:
-            for port in block.out_ports.values():
-                o = plan.out_offset[port]
-                assert port.width is not None
-                port.value = self.sig[o : o + port.width]
-                port.dvalue = self.dsig[o : o + port.width] if port.derivative else self.dsig[:0]
-            slopes = _effective_extrapolation(block, spec)
-            h = block.rate * spec.dt
-            for port in block.in_ports.values():
-                col, width = plan.source[port]
-                tear = plan.tear_offset.get(port)
-                if tear is not None:
-                    port.value = self.tear[tear : tear + width]
-                else:
-                    port.value = self.src[col : col + width]
-                off = plan.in_offset[port]
-                port.slope = self.du[off : off + width]
-                if slopes:
-                    src_port, _ = plan.port_at(col)
-                    exact = src_port.derivative and block.rate % src_port.block.rate == 0
-                    rows.append([col, width, off, block.rate, int(exact), col])
-                    steps.append(h)
-            if isinstance(block, KernelBlock):
-                block.extrapolating = slopes
-        self.slopes = (
-            _tick.Slopes(
-                np.array(rows, dtype=np.int64).reshape(-1, 6),
-                np.array(steps),
-                self.du,
-                self.uprev,
-                np.zeros(len(rows), dtype=np.int64),
-            )
-            if rows
-            else None
-        )
-        self.loops = []
-        for loop in plan.loops:
-            start = plan.tear_offset[loop.tears[0]]
-            cols = np.concatenate(
-                [
-                    np.arange(plan.source[p][0], plan.source[p][0] + plan.source[p][1])
-                    for p in loop.tears
-                ]
-            )
-            self.loops.append(
-                _tick.loop_work(
-                    self.tear[start : start + loop.width],
-                    cols,
-                    spec.loop_tolerance,
-                    spec.loop_max_iterations,
-                )
-            )
-        for block in plan.order:
-            if isinstance(block, KernelBlock):
-                self._guard(block, "setup", lambda b=block: b.bind_kernel(b.rate * spec.dt))
 
     def _guard(self, block: Block, phase: str, fn: Callable[[], Any]) -> Any:
         try:
@@ -671,6 +692,7 @@ class Run:
 
         python = self._python_blocks()
         slopes = self.slopes is not None
+        ctx = self.ctx
         if self.engine == "compiled":
             fn, code = compiled.compiled_loop(self.plan, self.jacobi, slopes, python)
             self._bind_sites(code)
@@ -678,12 +700,13 @@ class Run:
             _, code = compiled.interpreted_code(self.plan, self.jacobi, slopes, python)
             self._bind_sites(code)
             # the record goes through check_record_packed and the master's pack
-            helper_args: dict[str, tuple[Any, ...]] = {"copy_into": (self.src, self.sig)}
-            if self.slopes is not None:
-                helper_args["fill_slopes"] = (0, self.src, self.dsig, self.slopes)
-            if self.loops:
-                helper_args["loop_start"] = (self.loops[0],)
-                helper_args["loop_next"] = (self.loops[0], self.sig)
+            helper_args: dict[str, tuple[Any, ...]] = {"copy_into": (ctx.src, ctx.sig)}
+            if ctx.slopes is not None:
+                helper_args["fill_slopes"] = (0, ctx.src, ctx.dsig, ctx.slopes)
+            if ctx.loops:
+                helper_args["loop_start"] = (ctx.loops[0],)
+                helper_args["loop_next"] = (ctx.loops[0], ctx.sig)
+            # this context is active: the packs are made of its kernel arguments
             fn, code = compiled.interpreted_loop(
                 self.plan,
                 self.jacobi,
@@ -697,28 +720,33 @@ class Run:
         self.loop_fn = fn
         args: list[Any] = []
         for block in code.kernel_blocks:
-            args.extend(block.kernel_arguments())
+            a = ctx.kernel[block]
+            args.extend((a.P, a.x, a.u, a.du, a.y, a.dy))
         self.loop_args = tuple(args)
 
     def _master_pack(self) -> Any:
         """The interpreted loop's pack of the record's buffers (argpack.MasterArgs)."""
         from cosim.core.argpack import MasterArgs
 
-        return MasterArgs(self.sig, self.rec, self.cols, self.all_columns, self.grow)
+        ctx = self.ctx
+        return MasterArgs(ctx.sig, ctx.rec, ctx.cols, ctx.all_columns, ctx.grow)
 
     def _bind_sites(self, code: LoopCode) -> None:
         """The callable of every call site, and for the compiled loop's yields the list
         ``(callable, h)`` it indexes (h = 0: an outputs call)."""
         self._calls: list[tuple[Callable[..., None], float]] = []
+        self._site_fns: list[Callable[..., None]] = []
         for site in code.sites:
             block = site.block
             if site.phase == "advance":
-                site.fn = block.advance
-                self._calls.append((site.fn, block.rate * self.spec.dt))
+                fn: Callable[..., None] = block.advance
+                self._calls.append((fn, block.rate * self.spec.dt))
             else:
                 group = self.plan.nodes[site.node].group
-                site.fn = block.group_function(group)
-                self._calls.append((site.fn, 0.0))
+                fn = block.group_function(group)
+                self._calls.append((fn, 0.0))
+            site.fn = fn  # the same bound callables in every run of the plan
+            self._site_fns.append(fn)
 
     def _start(self) -> None:
         """Reset blocks that ran before and initialise every block; errors are typed."""
@@ -726,10 +754,8 @@ class Run:
         for block in self.plan.order:
             phase = "reset"
             try:
-                if block._has_run:
-                    block.reset()
-                block._has_run = True
-                self.started.append(block)
+                block.prepare_run()
+                self.ctx.started.append(block)
                 phase = "initialize"
                 block.initialize(t0)
             except CosimError:
@@ -740,6 +766,54 @@ class Run:
                         0, f"block '{block.name}' raised {type(exc).__name__} in {phase}: {exc}"
                     )
                 ) from exc
+
+    # ------------------------------------------------------------------ observers
+
+    def observe(self, observer: Any) -> Run:
+        """Attach an observer (:mod:`cosim.core.observe`): its ``on_start(run)`` now, then
+        ``on_chunk`` after every chunk, ``on_restore``, ``on_failure``, ``on_end``."""
+        self.observers.append(observer)
+        self._notify(observer, "on_start")
+        return self
+
+    def _notify(self, observer: Any, method: str, *args: Any) -> None:
+        fn = getattr(observer, method, None)
+        if fn is None:
+            return
+        phase = getattr(observer, "phase", method)
+        try:
+            fn(self, *args)
+        except KeyboardInterrupt:
+            raise self._interrupted(phase) from None
+        except Exception as exc:
+            who = getattr(observer, "who", f"observer {type(observer).__name__}")
+            raise SimulationError(
+                self._at(
+                    min(self.k, self.spec.n),
+                    f"{who} raised {type(exc).__name__} in {phase}: {exc}",
+                )
+            ) from exc
+
+    def _chunk_length(self) -> int:
+        """Ticks in the next chunk: CHUNK, or fewer as the observers and chunk_seconds
+        ask (a wall-time bound is turned into ticks by the latest chunk's pace, growing
+        at most fourfold a chunk)."""
+        n = CHUNK
+        seconds = self.chunk_seconds
+        for obs in self.observers:
+            ticks = getattr(obs, "chunk_ticks", None)
+            if ticks is not None:
+                n = min(n, int(ticks))
+            s = getattr(obs, "chunk_seconds", None)
+            if s is not None:
+                seconds = s if seconds is None else min(seconds, s)
+        if seconds is not None:
+            last = self._last_chunk
+            if self._tick_wall <= 0.0:
+                n = min(n, 64)
+            else:
+                n = min(n, 4 * max(last, 1), int(seconds / self._tick_wall))
+        return max(1, n)
 
     # ------------------------------------------------------------------ stepping
 
@@ -771,10 +845,11 @@ class Run:
         wall = time.perf_counter()
         try:
             try:
+                for obs in self.observers:
+                    self._notify(obs, "on_resume")
                 self._run_to(stop)
-            except KeyboardInterrupt:  # between chunks: a paced run sleeps there
-                where = "between ticks" if self.spec.realtime is None else "realtime pacing"
-                raise self._interrupted(where) from None
+            except KeyboardInterrupt:  # between chunks
+                raise self._interrupted("between ticks") from None
         except SimulationError as exc:
             self.failure = exc
             self.wall += time.perf_counter() - wall
@@ -783,40 +858,55 @@ class Run:
                 exc = SimulationError(f"{exc}; then {late}", interrupted=exc.interrupted)
                 self.failure = exc
             exc.result = self.results()
+            for obs in self.observers:
+                try:
+                    self._notify(obs, "on_failure", exc)
+                except SimulationError as again:  # the failure stays the news
+                    exc.add_note(f"then {again}")
+            self._end(exc.result)
             raise exc from None
         self.wall += time.perf_counter() - wall
+        if self.done and not self._ended:
+            self._end(self.results())
         return self
 
+    def _end(self, results: Results) -> None:
+        """Every observer's on_end, once (a raising observer does not stop the others)."""
+        if self._ended:
+            return
+        self._ended = True
+        first: SimulationError | None = None
+        for obs in self.observers:
+            try:
+                self._notify(obs, "on_end", results)
+            except SimulationError as exc:
+                first = first or exc
+        if first is not None and self.failure is None:
+            raise first
+
+    _last_chunk = 0
+
     def _run_to(self, stop: int) -> None:
-        spec = self.spec
-        pace = spec.realtime
-        chunk = CHUNK if pace is None else max(1, round(PACE * pace / spec.dt))
-        wall0, k_start = time.perf_counter(), self.k
-        reported = self.k
-        while self.k < stop:
-            k0 = self.k
-            self._chunk(k0, min(k0 + chunk, stop))
-            if pace is not None:
-                due = wall0 + (self.k - k_start) * spec.dt / pace
-                now = time.perf_counter()
-                if now < due:
-                    time.sleep(due - now)
-                elif now - due > spec.dt / pace:  # later than one tick: these ticks overran
-                    self._late[0] += self.k - k0
-                    self._late[1] = max(self._late[1], now - due)
-            if self.progress is not None and (self.k - reported >= CHUNK or self.done):
-                reported = self.k
-                try:
-                    self.progress(min(self.k, spec.n), spec.n)
-                except KeyboardInterrupt:
-                    raise self._interrupted("progress") from None
-                except Exception as exc:
-                    raise SimulationError(
-                        self._at(
-                            min(self.k, spec.n),
-                            f"the progress callback raised {type(exc).__name__} in progress: {exc}",
-                        )
-                    ) from exc
+        ctx = self.ctx
+        while ctx.k < stop:
+            ctx.activate()  # an observer may have stepped another run of the diagram
+            k0, m0 = ctx.k, ctx.m
+            length = self._chunk_length()
+            wall = time.perf_counter()
+            self._chunk(k0, min(k0 + length, stop))
+            ticks = ctx.k - k0
+            if ticks > 0:
+                self._tick_wall = (time.perf_counter() - wall) / ticks
+                self._last_chunk = ticks
+            if self.observers:
+                rows = ctx.rec[m0 : ctx.m]
+                rows.flags.writeable = False
+                spec = self.spec
+                times = spec.t0 + (np.arange(m0, ctx.m) * spec.decimation) * spec.dt
+                times.flags.writeable = False
+                view = Chunk(m0, ctx.m, times, rows, self._names)
+                for obs in self.observers:
+                    self._notify(obs, "on_chunk", k0, ctx.k, view)
 
     def _chunk(self, k0: int, k1: int) -> None:
         spec, st = self.spec, self.st
@@ -928,25 +1018,17 @@ class Run:
 
     # ------------------------------------------------------------------ checkpoints
 
-    def save_state(self) -> Snapshot:
-        """A checkpoint: the master's buffers and every stateful block's state.
+    def _activate(self) -> None:
+        self.ctx.activate()
 
-        Raises InputError when a block with state cannot report it (no ``get_state``).
+    def save_state(self) -> Snapshot:
+        """A checkpoint: a copy of the run's context (the master's buffers and every
+        stateful block's state; an FMU's through its FMU state).
+
+        Raises InputError when a block with state cannot report it (no ``get_state``, an
+        FMU whose canGetAndSetFMUstate is false).
         """
-        buffers = {
-            "sig": self.sig.copy(),
-            "src": self.src.copy(),
-            "dsig": self.dsig.copy(),
-            "du": self.du.copy(),
-            "uprev": self.uprev.copy(),
-            "tear": self.tear.copy(),
-            "grow": self.grow.copy(),
-        }
-        if self.slopes is not None:
-            buffers["primed"] = self.slopes.primed.copy()
-        for i, w in enumerate(self.loops):
-            buffers[f"loop{i}.guess"] = w.guess.copy()
-            buffers[f"loop{i}.ist"] = w.ist.copy()
+        self._activate()
         states = {}
         for block in self.plan.order:
             if block.has_state:
@@ -954,7 +1036,7 @@ class Run:
                     states[block.name] = block.get_state()
                 except NotImplementedError as exc:
                     raise InputError(str(exc)) from None
-        return Snapshot(self.k, self.m, buffers, states, self._token)
+        return Snapshot(self.k, self.m, self.ctx.buffers(), states, self._token)
 
     def restore(self, snapshot: Snapshot) -> Run:
         """Roll back to ``snapshot`` (of this run); the records after it are discarded."""
@@ -964,41 +1046,119 @@ class Run:
             raise InputError(
                 "the snapshot was saved by another run: restore it in the run that saved it"
             )
-        b = snapshot.buffers
-        for name in ("sig", "src", "dsig", "du", "uprev", "tear", "grow"):
-            getattr(self, name)[:] = b[name]
-        if self.slopes is not None:
-            self.slopes.primed[:] = b["primed"]
-        for i, w in enumerate(self.loops):
-            w.guess[:] = b[f"loop{i}.guess"]
-            w.ist[:] = b[f"loop{i}.ist"]
+        self._activate()
+        self._put(snapshot)
+        for obs in self.observers:
+            self._notify(obs, "on_restore", snapshot)
+        return self
+
+    def _put(self, snapshot: Snapshot) -> None:
+        ctx = self.ctx
+        ctx.set_buffers(snapshot.buffers)
         for block in self.plan.order:
             if block.name in snapshot.states:
                 block.set_state(snapshot.states[block.name])
-        self.k, self.m = snapshot.k, snapshot.m
-        if self._lent:  # the replay rewrites rows that Results handed out before show
-            self.rec = self.rec.copy()
-            self._lent = False
+        ctx.k, ctx.m = snapshot.k, snapshot.m
+        if ctx.lent:  # the replay rewrites rows that Results handed out before show
+            ctx.rec = ctx.rec.copy()
+            ctx.lent = False
             if self.engine != "compiled":  # its loop records through a pack of the buffers
                 self.loop_fn.__globals__["MA"] = self._master_pack()
-        return self
+
+    def fork(
+        self,
+        replace: Mapping[str, Block] | Sequence[Block] | None = None,
+        *,
+        observers: Sequence[Any] = (),
+        chunk_seconds: float | None = None,
+    ) -> Run:
+        """A new live run that starts from this run's present: the same settings and
+        engine, its context a copy of this one's (records so far included), stepped on
+        its own from here; this run is not changed.
+
+        ``replace``: blocks that take the place of blocks of the same names in the fork
+        only (other gains for a PID: the same type and structure, so that the state
+        carries over; a replacement that changes the layout of the signals or the size
+        of a state is an InputError naming it).
+        """
+        if self._closed or self.failure is not None:
+            raise InputError("the run is closed (terminated): it cannot be forked")
+        snapshot = self.save_state()
+        child = Run(
+            self.diagram,
+            **self._options,
+            engine=self.engine,
+            replace=replace,
+            chunk_seconds=self.chunk_seconds if chunk_seconds is None else chunk_seconds,
+        )
+        try:
+            child._adopt(self, snapshot, replace)
+        except BaseException:
+            child._terminate()
+            raise
+        for obs in observers:
+            child.observe(obs)
+        return child
+
+    def _adopt(self, parent: Run, snapshot: Snapshot, replace: Any) -> None:
+        """Take ``parent``'s present (``snapshot``, its records so far) as this run's."""
+        mine, theirs = self.plan, parent.plan
+        names = sorted(replace.keys() if hasattr(replace, "keys") else
+                       (b.name for b in replace or ()))  # fmt: skip
+        same = (
+            mine.width == theirs.width
+            and mine.in_width == theirs.in_width
+            and mine.tear_width == theirs.tear_width
+            and sorted((p.path, o) for p, o in mine.out_offset.items())
+            == sorted((p.path, o) for p, o in theirs.out_offset.items())
+            and np.array_equal(self.cols, parent.cols)
+            and (self.slopes is None) == (parent.slopes is None)
+            and (self.slopes is None or np.array_equal(self.slopes.spec, parent.slopes.spec))
+        )
+        if not same:
+            raise InputError(
+                f"fork: replacing {', '.join(repr(n) for n in names)} changes the layout of "
+                "the diagram's signals: a fork replaces blocks by blocks of the same structure"
+            )
+        self._activate()
+        try:
+            self._put(Snapshot(snapshot.k, snapshot.m, snapshot.buffers, snapshot.states))
+        except InputError as exc:
+            raise InputError(f"fork: {exc}") from None
+        self.ctx.rec[: snapshot.m] = parent.ctx.rec[: snapshot.m]
+        self.wall = parent.wall
 
     # ------------------------------------------------------------------ the end
 
     def close(self) -> None:
-        """Terminate every started block (once); the first failure, if any, is raised."""
+        """Terminate every started block (once); the first failure, if any, is raised.
+        Observers get their on_end (incomplete results when the run is not at its end)."""
         failure = self._terminate()
         if failure is not None and self.failure is None:
             self.failure = failure
             failure.result = self.results()
+            self._end(failure.result)
             raise failure
+        if not self._ended:
+            self._end(self.results())
 
     def _terminate(self) -> SimulationError | None:
         if self._closed:
             return None
         self._closed = True
+        ctx = getattr(self, "ctx", None)
+        if ctx is None:
+            return None
+        lost = set(ctx.lost)
+        ctx.lost.clear()  # terminate what this run still holds
         first: SimulationError | None = None
-        for block in self.started:
+        try:
+            ctx.activate()
+        except CosimError as exc:  # a block's state could not come back: still terminate
+            first = SimulationError(f"{exc}; {self.m} samples kept")
+        for block in ctx.started:
+            if block in lost:
+                continue
             try:
                 block.terminate()
             except Exception as exc:  # every block must get its terminate
@@ -1007,6 +1167,7 @@ class Run:
                         f"block '{block.name}' raised {type(exc).__name__} in terminate: {exc}; "
                         f"{self.m} samples kept"
                     )
+        ctx.release()
         return first
 
     def __enter__(self) -> Run:
@@ -1117,12 +1278,9 @@ class Run:
                 for loop, w in zip(self.plan.loops, self.loops, strict=True)
             ]
         if spec.realtime is not None:
-            meta["realtime"] = {
-                "factor": spec.realtime,
-                "late_ticks": int(self._late[0]),
-                "worst_lateness_s": float(self._late[1]),
-            }
-        self._lent = True
+            assert self.pacer is not None
+            meta["realtime"] = self.pacer.report()
+        self.ctx.lent = True
         error = None if self.failure is None else str(self.failure)
         if error is None and not self.done:  # stepped part of the way: say where it is
             error = (
@@ -1138,6 +1296,8 @@ class Run:
             complete=error is None and self.done,
             error=error,
         )
+
+
 
 
 def _short(x: float) -> str:

@@ -1,0 +1,248 @@
+"""A run's context: everything one run of a diagram changes (Drake's Context/System split).
+
+The :class:`~cosim.core.diagram.Diagram` and its blocks are the *description* of a
+system; a :class:`Context` is the state of one run of it: the master's signal, source,
+derivative, slope and loop buffers, the record, where the run is (tick and records), the
+loop solvers' work, each kernel block's run arguments ``(P, x, x0, u, du, y, dy)``, and
+— while another run is computing — the saved state of every block that keeps its state
+in its own attributes (a Python block) or outside the master's arrays (an FMU instance).
+Any number of contexts of one diagram can be alive at once: every
+:class:`~cosim.core.master.Run` owns one.
+
+**Activation.** Blocks are shared by the contexts of their diagram, and user blocks read
+``port.value`` and keep their state in attributes (``docs/writing-blocks.md``). Before
+the master calls into any block it *activates* the run's context
+(:meth:`Context.activate`): every port's ``value``, ``slope`` and ``dvalue`` views are
+bound to this context's buffers, every kernel block's arguments are this context's, and
+every block that keeps its state outside the context (:attr:`Block.state_outside_context`)
+is moved over: if another live context was the last one it computed in, that context
+receives the block's ``get_state()``, and this context's saved state goes back in with
+``set_state()``. A block without ``get_state`` is moved only between runs that no longer
+need it; a live run that lost a block's state so refuses to continue, naming the block.
+Activation is a few attribute assignments per port and block, once per chunk of ticks
+(and nothing at all when the context is already the active one): it costs no time per
+tick, and the compiled loop takes this context's arrays as its arguments.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cosim.core import _tick
+from cosim.core.block import Block, KernelBlock, Port
+from cosim.errors import InputError
+
+if TYPE_CHECKING:
+    from cosim.core.diagram import Plan
+
+Array = NDArray[np.float64]
+
+
+class KernelArguments(NamedTuple):
+    """A kernel block's run arguments in one context (its ``x0`` kept for initialize)."""
+
+    P: Any
+    x: Array
+    x0: Array
+    u: Any
+    du: Any
+    y: Any
+    dy: Any
+
+
+class Context:
+    """The state of one run of a plan (see the module docstring).
+
+    Parameters
+    ----------
+    plan
+        The diagram's execution plan: the buffers' layout.
+    n_records
+        Rows of the record.
+    cols
+        The signal column of every record column.
+    growth_limit
+        The growth watch's threshold.
+    """
+
+    def __init__(self, plan: Plan, n_records: int, cols: NDArray[np.intp], growth_limit: float):
+        self.plan = plan
+        self.order: list[Block] = list(plan.order)
+        self.sig = np.zeros(plan.width)
+        self.src = self.sig  # the Jacobi scheme gives its inputs a buffer of their own
+        self.dsig = np.zeros(plan.width)
+        self.du = np.zeros(plan.in_width)
+        self.uprev = np.zeros(plan.in_width)
+        self.tear = np.zeros(plan.tear_width)
+        self.cols = cols
+        self.all_columns = bool(np.array_equal(cols, np.arange(plan.width)))
+        self.rec = np.empty((n_records, cols.size))
+        self.grow = np.array([growth_limit, 0.0, -1.0, -1.0, -1.0])
+        self.st = np.zeros(6, dtype=np.int64)
+        self.slopes: _tick.Slopes | None = None
+        self.loops: list[_tick.LoopWork] = []
+        self.k = 0  # the next tick to compute
+        self.m = 0  # records written
+        self.lent = False  # Results hold views of rec
+        #: port -> (value, slope, dvalue) views of this context's buffers
+        self.views: list[tuple[Port, Array, Array, Array]] = []
+        self.kernel: dict[Block, KernelArguments] = {}
+        #: states of blocks that keep them outside the context, while another computes
+        self.saved: dict[Block, Any] = {}
+        #: blocks whose state this context lost (no get_state) -> why
+        self.lost: dict[Block, str] = {}
+        self.started: list[Block] = []  # blocks initialised in this context
+        self.live = True  # False once terminated: its blocks' states are not kept
+        self.ref = weakref.ref(self)
+
+    # ------------------------------------------------------------------ binding
+
+    def bind(
+        self,
+        jacobi: bool,
+        extrapolating: Callable[[Block], bool],
+        dt: float,
+        loop_tolerance: float,
+        loop_max_iterations: int,
+        guard: Callable[[Block, str, Callable[[], Any]], Any],
+    ) -> None:
+        """Lay out every port's views, the slope table and loop workspaces, then every
+        kernel block's arguments (built with this context active: ``P`` may hold the
+        addresses of its views)."""
+        plan = self.plan
+        if jacobi:
+            self.src = np.zeros(plan.width)
+        rows: list[list[int]] = []
+        steps: list[float] = []
+        views: list[tuple[Port, Array, Array, Array]] = []
+        empty = self.dsig[:0]
+        for block in self.order:
+            for port in block.out_ports.values():
+                o = plan.out_offset[port]
+                assert port.width is not None
+                dvalue = self.dsig[o : o + port.width] if port.derivative else empty
+                views.append((port, self.sig[o : o + port.width], empty, dvalue))
+            slopes = extrapolating(block)
+            for port in block.in_ports.values():
+                col, width = plan.source[port]
+                tear = plan.tear_offset.get(port)
+                if tear is not None:
+                    value = self.tear[tear : tear + width]
+                else:
+                    value = self.src[col : col + width]
+                off = plan.in_offset[port]
+                views.append((port, value, self.du[off : off + width], empty))
+                if slopes:
+                    src_port, _ = plan.port_at(col)
+                    exact = src_port.derivative and block.rate % src_port.block.rate == 0
+                    rows.append([col, width, off, block.rate, int(exact), col])
+                    steps.append(block.rate * dt)
+            if isinstance(block, KernelBlock):
+                block.extrapolating = slopes
+        self.views = views
+        if rows:
+            self.slopes = _tick.Slopes(
+                np.array(rows, dtype=np.int64).reshape(-1, 6),
+                np.array(steps),
+                self.du,
+                self.uprev,
+                np.zeros(len(rows), dtype=np.int64),
+            )
+        for loop in plan.loops:
+            start = plan.tear_offset[loop.tears[0]]
+            cols = np.concatenate(
+                [
+                    np.arange(plan.source[p][0], plan.source[p][0] + plan.source[p][1])
+                    for p in loop.tears
+                ]
+            )
+            self.loops.append(
+                _tick.loop_work(
+                    self.tear[start : start + loop.width],
+                    cols,
+                    loop_tolerance,
+                    loop_max_iterations,
+                )
+            )
+        self.activate()
+        for block in self.order:
+            if isinstance(block, KernelBlock):
+                h = block.rate * dt
+                self.kernel[block] = guard(
+                    block, "setup", lambda b=block, h=h: b.make_kernel_arguments(h)
+                )
+                block.use_kernel_arguments(self.kernel[block])
+
+    # ------------------------------------------------------------------ activation
+
+    def is_active(self) -> bool:
+        """Whether every block of the plan computes in this context now."""
+        ref = self.ref
+        return all(b.bound_context is ref for b in self.order)
+
+    def activate(self) -> None:
+        """Bind the ports and blocks to this context (see the module docstring).
+
+        Raises InputError when this context lost a block's state to another run.
+        """
+        if self.lost:
+            block, why = next(iter(self.lost.items()))
+            raise InputError(
+                f"block '{block.name}' ({type(block).__name__}) cannot move between runs of "
+                f"its diagram ({why}): another run computed with it since; run them one "
+                "after another, or give the block get_state/set_state"
+            )
+        if self.is_active():
+            return
+        for port, value, slope, dvalue in self.views:
+            port.value = value
+            port.slope = slope
+            port.dvalue = dvalue
+        for block in self.order:
+            block.enter_context(self)
+        for block, args in self.kernel.items():
+            block.use_kernel_arguments(args)
+
+    def holds(self, block: Block) -> bool:
+        """Whether this context needs ``block``'s state kept when another takes it."""
+        return self.live and block in self.started
+
+    def release(self) -> None:
+        """The run ended: its blocks' states need not be kept any more."""
+        self.live = False
+        self.saved.clear()
+
+    # ------------------------------------------------------------------ copies
+
+    def buffers(self) -> dict[str, Array]:
+        """Copies of every buffer a checkpoint needs (the record is append-only)."""
+        out = {
+            "sig": self.sig.copy(),
+            "src": self.src.copy(),
+            "dsig": self.dsig.copy(),
+            "du": self.du.copy(),
+            "uprev": self.uprev.copy(),
+            "tear": self.tear.copy(),
+            "grow": self.grow.copy(),
+        }
+        if self.slopes is not None:
+            out["primed"] = self.slopes.primed.copy()
+        for i, w in enumerate(self.loops):
+            out[f"loop{i}.guess"] = w.guess.copy()
+            out[f"loop{i}.ist"] = w.ist.copy()
+        return out
+
+    def set_buffers(self, buffers: dict[str, Array]) -> None:
+        """Copy ``buffers`` (from :meth:`buffers` of this or a like context) in place."""
+        for name in ("sig", "src", "dsig", "du", "uprev", "tear", "grow"):
+            getattr(self, name)[:] = buffers[name]
+        if self.slopes is not None:
+            self.slopes.primed[:] = buffers["primed"]
+        for i, w in enumerate(self.loops):
+            w.guess[:] = buffers[f"loop{i}.guess"]
+            w.ist[:] = buffers[f"loop{i}.ist"]
