@@ -858,6 +858,16 @@ class FMU(KernelBlock):
         self._status[:] = 0
         self._valid[:] = 0  # the restored state has the inputs of its time
 
+    def context_state(self) -> Any:
+        """The FMU states and the block's view of its instances' lifecycle, kept by a
+        run's context while another run of the diagram uses the instances."""
+        return self.get_state(), list(self._initialized), list(self._broken)
+
+    def set_context_state(self, state: Any) -> None:
+        fmu_states, initialized, broken = state
+        self.set_state(fmu_states)
+        self._initialized[:], self._broken[:] = initialized, broken
+
     def _get_fmu_state(self, i: int, state: int) -> int:
         slot = ctypes.c_void_p(state or None)
         self._call(i, "get_state", self._inst[i], ctypes.addressof(slot))

@@ -438,12 +438,22 @@ class Block:
             return
         if self.state_outside_context and current is not None and current.holds(self):
             try:
-                current.saved[self] = self.get_state()
-            except NotImplementedError:
-                current.lost[self] = "it has no get_state"
+                current.saved[self] = self.context_state()
+            except NotImplementedError as exc:
+                current.lost[self] = str(exc)
         self._context = context.ref
         if self in context.saved:
-            self.set_state(context.saved.pop(self))
+            self.set_context_state(context.saved.pop(self))
+
+    def context_state(self) -> Any:
+        """What a run's context keeps of the block while another run computes with it
+        (:meth:`enter_context`): :meth:`get_state`, and whatever else of its lifecycle a
+        block keeps in attributes (an FMU block: which instances are initialised)."""
+        return self.get_state()
+
+    def set_context_state(self, state: Any) -> None:
+        """Take back what :meth:`context_state` returned."""
+        self.set_state(state)
 
     # ------------------------------------------------------------------ lifecycle
 

@@ -193,9 +193,8 @@ class Context:
         if self.lost:
             block, why = next(iter(self.lost.items()))
             raise InputError(
-                f"block '{block.name}' ({type(block).__name__}) cannot move between runs of "
-                f"its diagram ({why}): another run computed with it since; run them one "
-                "after another, or give the block get_state/set_state"
+                f"block '{block.name}' cannot come back to this run: another run of its "
+                f"diagram computed with it since, and its state cannot be kept ({why})"
             )
         if self.is_active():
             return

@@ -487,6 +487,41 @@ def _effective_extrapolation(block: Block, spec: RunSpec) -> bool:
 # ---------------------------------------------------------------------------- the run
 
 
+def _build_variant(base: Diagram, variant: Diagram, spec: RunSpec) -> Plan:
+    """Build a variant of ``base`` (a run's replaced blocks): the blocks it shares with
+    ``base`` must keep their ports' widths and units (the runs of ``base`` use them);
+    otherwise, or when it does not build, they are put back and the error raised."""
+    shared = [
+        p
+        for name, b in variant.blocks.items()
+        if base.blocks.get(name) is b
+        for p in (*b.in_ports.values(), *b.out_ports.values())
+    ]
+    before = [(p.width, p.unit) for p in shared]
+
+    def put_back() -> None:
+        for p, (width, unit) in zip(shared, before, strict=True):
+            p.width, p.unit = width, unit
+
+    try:
+        plan = variant.build(spec.scheme, spec.algebraic_loops)
+    except BaseException:
+        put_back()
+        raise
+    for p, (width, unit) in zip(shared, before, strict=True):
+        if width is not None and (p.width, p.unit) != (width, unit):
+            now = (p.width, p.unit)
+            put_back()
+            replaced = sorted(n for n, b in variant.blocks.items() if base.blocks.get(n) is not b)
+            raise InputError(
+                f"replacing {', '.join(repr(n) for n in replaced)} would change '{p.path}' "
+                f"from (width {width}, unit {unit!r}) to (width {now[0]}, unit {now[1]!r}), "
+                "a port of a block the run shares with its diagram: load a diagram of its "
+                "own for it"
+            )
+    return plan
+
+
 @dataclass
 class Snapshot:
     """A checkpoint of a :class:`Run`: a copy of its context (see :meth:`Run.save_state`).
@@ -588,8 +623,9 @@ class Run:
             or chunk_seconds <= 0
         ):
             raise InputError(f"chunk_seconds must be a number > 0, got {chunk_seconds!r}")
+        base = None
         if replace:
-            diagram = diagram.variant(replace)
+            base, diagram = diagram, diagram.variant(replace)
         spec = _spec(
             diagram,
             t_end,
@@ -607,7 +643,10 @@ class Run:
             t_end=t_end, dt=dt, scheme=scheme, t0=t0, record=record, decimation=decimation,
             extrapolation=extrapolation, algebraic_loops=algebraic_loops,
         )  # fmt: skip
-        plan = diagram.build(spec.scheme, spec.algebraic_loops)
+        if base is None:
+            plan = diagram.build(spec.scheme, spec.algebraic_loops)
+        else:
+            plan = _build_variant(base, diagram, spec)
         self.recording = _recording(diagram, plan, spec.record)
         _check_memory(diagram, spec, self.recording)
         self.warnings: list[str] = _check_blocks(plan, spec, diagram.file)
@@ -617,6 +656,7 @@ class Run:
         self.failure: SimulationError | None = None
         self.chunk_seconds = None if chunk_seconds is None else float(chunk_seconds)
         self.observers: list[Any] = []
+        self._delivered = (0, 0)  # (tick, records) the observers have seen up to
         self.pacer = None if spec.realtime is None else Pacer(spec.realtime, spec.dt, PACE)
         self._names = {name: (off, w) for name, off, w in self.recording.names}
         self._tick_wall = 0.0  # the latest chunk's wall time per tick [s] (0: unknown)
@@ -645,12 +685,16 @@ class Run:
             raise
         #: the set-up's wall time: binding, discretising, and compiling (or loading) kernels
         self.setup_time = time.perf_counter() - setup
-        if self.pacer is not None:
-            self.observe(self.pacer)
-        if progress is not None:
-            self.observe(ProgressCallback(progress, CHUNK))
-        for obs in observers:
-            self.observe(obs)
+        try:
+            if self.pacer is not None:
+                self.observe(self.pacer)
+            if progress is not None:
+                self.observe(ProgressCallback(progress, CHUNK))
+            for obs in observers:
+                self.observe(obs)
+        except BaseException:
+            self._terminate()
+            raise
 
     @property
     def started(self) -> list[Block]:
@@ -853,6 +897,10 @@ class Run:
         except SimulationError as exc:
             self.failure = exc
             self.wall += time.perf_counter() - wall
+            try:  # the records up to the failure, to the observers first
+                self._deliver()
+            except SimulationError as again:
+                exc.add_note(f"then {again}")
             late = self._terminate()
             if late is not None:
                 exc = SimulationError(f"{exc}; then {late}", interrupted=exc.interrupted)
@@ -890,7 +938,7 @@ class Run:
         ctx = self.ctx
         while ctx.k < stop:
             ctx.activate()  # an observer may have stepped another run of the diagram
-            k0, m0 = ctx.k, ctx.m
+            k0 = ctx.k
             length = self._chunk_length()
             wall = time.perf_counter()
             self._chunk(k0, min(k0 + length, stop))
@@ -898,15 +946,23 @@ class Run:
             if ticks > 0:
                 self._tick_wall = (time.perf_counter() - wall) / ticks
                 self._last_chunk = ticks
-            if self.observers:
-                rows = ctx.rec[m0 : ctx.m]
-                rows.flags.writeable = False
-                spec = self.spec
-                times = spec.t0 + (np.arange(m0, ctx.m) * spec.decimation) * spec.dt
-                times.flags.writeable = False
-                view = Chunk(m0, ctx.m, times, rows, self._names)
-                for obs in self.observers:
-                    self._notify(obs, "on_chunk", k0, ctx.k, view)
+            self._deliver()
+
+    def _deliver(self) -> None:
+        """Every observer's on_chunk with the ticks and records since the last one."""
+        ctx = self.ctx
+        k0, m0 = self._delivered
+        self._delivered = (ctx.k, ctx.m)
+        if not self.observers or ctx.k <= k0:
+            return
+        rows = ctx.rec[m0 : ctx.m]
+        rows.flags.writeable = False
+        spec = self.spec
+        times = spec.t0 + (np.arange(m0, ctx.m) * spec.decimation) * spec.dt
+        times.flags.writeable = False
+        view = Chunk(m0, ctx.m, times, rows, self._names)
+        for obs in self.observers:
+            self._notify(obs, "on_chunk", k0, ctx.k, view)
 
     def _chunk(self, k0: int, k1: int) -> None:
         spec, st = self.spec, self.st
@@ -1059,6 +1115,7 @@ class Run:
             if block.name in snapshot.states:
                 block.set_state(snapshot.states[block.name])
         ctx.k, ctx.m = snapshot.k, snapshot.m
+        self._delivered = (ctx.k, ctx.m)
         if ctx.lent:  # the replay rewrites rows that Results handed out before show
             ctx.rec = ctx.rec.copy()
             ctx.lent = False
@@ -1296,8 +1353,6 @@ class Run:
             complete=error is None and self.done,
             error=error,
         )
-
-
 
 
 def _short(x: float) -> str:
