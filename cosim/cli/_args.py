@@ -7,7 +7,7 @@ import argparse
 import math
 import sys
 import time
-from typing import TextIO
+from typing import Any, TextIO
 
 
 def _at_least_one(text: str, wording: str) -> int:
@@ -36,6 +36,8 @@ class ProgressBar:
     seconds; one line per 10 % when stderr is not a terminal (a log file)."""
 
     unit = "tick"
+    #: how a run names it in an error (it is an observer of the run, cosim.core.observe)
+    who, phase = "the progress bar", "progress"
 
     def __init__(self, stream: TextIO = sys.stderr, delay: float = 2.0):
         self.stream, self.delay = stream, delay
@@ -64,7 +66,15 @@ class ProgressBar:
         self.stream.flush()
         self.shown = True
 
+    # as an observer of a run: once per chunk of ticks, closed at its end
+    def on_chunk(self, run: Any, k0: int, k1: int, view: Any) -> None:
+        self(min(k1, run.spec.n), run.spec.n)
+
+    def on_end(self, run: Any, results: Any) -> None:
+        self.close()
+
     def close(self) -> None:
         if self.shown and self.stream.isatty():
             self.stream.write("\n")
             self.stream.flush()
+        self.shown = False

@@ -172,7 +172,7 @@ def main(args: argparse.Namespace) -> int:
             decimation=args.decimation,
             engine=args.engine,
             realtime=args.realtime,
-            progress=bar,
+            observers=[bar],
         )
     except SimulationError as exc:
         failure, result = exc, exc.result

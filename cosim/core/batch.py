@@ -124,8 +124,11 @@ def _check_extrapolation(template: Block, block: Block, spec: RunSpec) -> None:
         )
 
 
-def _prepare_member(template: KernelBlock, block: KernelBlock, h: float) -> tuple[Any, Any]:
-    """Set up a member's replacement block like the template and return its ``(P, x0)``."""
+def _prepare_member(
+    template: KernelBlock, block: KernelBlock, h: float, args: Any
+) -> tuple[Any, Any]:
+    """Set up a member's replacement block like the template (whose arguments in the
+    template run's context are ``args``) and return its ``(P, x0)``."""
     for a, b in ((template.in_ports, block.in_ports), (template.out_ports, block.out_ports)):
         for key, p in a.items():
             b[key].width, b[key].unit = p.width, p.unit
@@ -133,12 +136,12 @@ def _prepare_member(template: KernelBlock, block: KernelBlock, h: float) -> tupl
     block.extrapolating = template.extrapolating
     P = block.kernel_params(h)
     x0 = np.ascontiguousarray(block.initial_state(), dtype=np.float64)
-    if _layout(P) != _layout(template._P):
+    if _layout(P) != _layout(args.P):
         raise InputError(
             f"block '{template.name}': a member's parameters change the types or dimensions "
             "of its kernel parameters"
         )
-    if x0.shape != template._x0.shape:
+    if x0.shape != args.x0.shape:
         raise InputError(f"block '{template.name}': a member changes the size of its state")
     return P, x0
 
@@ -252,16 +255,17 @@ class _Batch:
             members_P, members_x = [], []
             for i, v in enumerate(variants):
                 other = v.get(block.name)
+                args = run.ctx.kernel[block]
                 if other is None or other is block:
                     # the template's own P: stacking copies it, so every member still has
                     # its own scratch (no kernel_params per member)
-                    P = block._P
-                    x0 = block._x0
+                    P = args.P
+                    x0 = args.x0
                 else:
                     _check_variant(block, other)
                     _check_extrapolation(block, other, spec)
                     assert isinstance(other, KernelBlock)
-                    P, x0 = _prepare_member(block, other, h)
+                    P, x0 = _prepare_member(block, other, h, args)
                     try:
                         self.warnings[i][block.name] = other.check_run(spec.dt)
                     except CosimError as exc:  # its single run would refuse it
@@ -344,14 +348,14 @@ class _Batch:
         template = self.blocks[index]
         block = self.variants[b].get(template.name) or template
         assert isinstance(block, KernelBlock)
-        saved = block._P
-        block._P = _member(self.P[index], b)
+        saved = block.current_kernel_arguments()
+        block.use_kernel_arguments(saved._replace(P=_member(self.P[index], b)))
         try:
             detail = block.failure_message()
         except Exception as exc:  # the message must not hide the failure
             detail = f"(its failure message raised {type(exc).__name__}: {exc})"
         finally:
-            block._P = saved
+            block.use_kernel_arguments(saved)
         return (
             f"block '{template.name}' failed in {'outputs' if phase == 0 else 'advance'}: {detail}"
         )

@@ -665,6 +665,12 @@ class KernelBlock(Block):
         x0 = np.ascontiguousarray(self.initial_state(), dtype=np.float64)
         return KernelArguments(P, x0.copy(), x0, u, du, y, dy)
 
+    def current_kernel_arguments(self) -> Any:
+        """The arguments the block computes with now (a ``KernelArguments``)."""
+        from cosim.core.context import KernelArguments
+
+        return KernelArguments(self._P, self._x, self._x0, self._u, self._du, self._y, self._dy)
+
     def use_kernel_arguments(self, args: Any) -> None:
         """Compute with the arguments of a run context (its activation calls this)."""
         self._P, self._x, self._x0, self._u, self._du, self._y, self._dy = args

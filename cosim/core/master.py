@@ -48,8 +48,12 @@ the run is long enough to repay the compilation, or its loop is already cached
 (:func:`compile_pays`).
 
 A :class:`Run` is one run that can be stepped (``run.step(n)``), checkpointed
-(``run.save_state()``) and rolled back (``run.restore(snapshot)``): a restored run replays
-bit for bit. :func:`simulate` is a Run from start to finish.
+(``run.save_state()``), rolled back (``run.restore(snapshot)``: a restored run replays
+bit for bit) and forked (``run.fork()``). Everything a run changes lives in its
+:class:`~cosim.core.context.Context`, so runs of one diagram can be alive at once and
+stepped interleaved, each equal to itself alone. Observers
+(:mod:`cosim.core.observe`) are called once per chunk of ticks with a read-only view of
+the new records. :func:`simulate` is a Run from start to finish.
 
 A block that raises (in ``initialize``, ``outputs``, ``advance`` or ``terminate``), a
 kernel block whose kernel reports a failure (``reports_failures``: an FMU's C call that
@@ -68,6 +72,7 @@ signals, memory) without running.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -624,8 +629,13 @@ class Run:
         ):
             raise InputError(f"chunk_seconds must be a number > 0, got {chunk_seconds!r}")
         base = None
+        #: the blocks this run replaced (``replace``; a fork's included)
+        self.replaced: list[str] = []
         if replace:
             base, diagram = diagram, diagram.variant(replace)
+            self.replaced = sorted(
+                n for n, b in diagram.blocks.items() if base.blocks.get(n) is not b
+            )
         spec = _spec(
             diagram,
             t_end,
@@ -660,6 +670,7 @@ class Run:
         self.pacer = None if spec.realtime is None else Pacer(spec.realtime, spec.dt, PACE)
         self._names = {name: (off, w) for name, off, w in self.recording.names}
         self._tick_wall = 0.0  # the latest chunk's wall time per tick [s] (0: unknown)
+        self._last_chunk = 0  # the latest chunk's ticks
         self._closed = False
         self._ended = False  # on_end was called
         self._token = object()  # what its snapshots carry
@@ -932,8 +943,6 @@ class Run:
         if first is not None and self.failure is None:
             raise first
 
-    _last_chunk = 0
-
     def _run_to(self, stop: int) -> None:
         ctx = self.ctx
         while ctx.k < stop:
@@ -1148,6 +1157,7 @@ class Run:
             replace=replace,
             chunk_seconds=self.chunk_seconds if chunk_seconds is None else chunk_seconds,
         )
+        child.replaced = sorted({*self.replaced, *child.replaced})
         try:
             child._adopt(self, snapshot, replace)
         except BaseException:
@@ -1240,6 +1250,9 @@ class Run:
             self.close()
         else:
             self._terminate()
+            if not self._ended:  # the exception that ends the block stays the news
+                with contextlib.suppress(SimulationError):
+                    self._end(self.results())
 
     # ------------------------------------------------------------------ failures, results
 
@@ -1320,6 +1333,7 @@ class Run:
             "wall_time_s": self.wall,
             "setup_time_s": getattr(self, "setup_time", 0.0),
             "rates": {b.name: b.rate for b in self.plan.order},
+            "replaced": list(self.replaced),
             "warnings": warnings,
         }
         if self.loops:
