@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.blocks import Gain, Ramp
+from cosim.blocks import Gain, Integrator, Ramp, Sum
 from cosim.config import load_diagram
 from cosim.core.block import Block
 from cosim.core.diagram import Diagram, Settings
@@ -297,3 +297,37 @@ def test_an_fmu_that_cannot_get_its_state_refuses_with_a_clear_error(
     a.close()
     b.close()
     d.close()
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
+def test_loops_slopes_and_jacobi_buffers_are_per_run(engine: str, scheme: str) -> None:
+    """The loop solvers' guesses, the slope history and the Jacobi input buffer are the
+    run's: two interleaved runs (another loop gain in the second) of a diagram with an
+    algebraic loop (gauss-seidel, solved) and a linearly extrapolating integrator each
+    equal their runs alone; the loop really converges to y = r / (1 + g)."""
+
+    def diagram(g: float) -> Diagram:
+        d = Diagram(settings=Settings(t_end=0.5, dt=1.0 / 256))
+        d.add(Ramp("r"), Sum("e", signs="+-"), Gain("g", k=g))
+        d.add(Integrator("i", extrapolation="linear"))
+        for c in ("r.y -> e.u1", "g.y -> e.u2", "e.y -> g.u", "e.y -> i.u"):
+            d.connect(c)
+        return d
+
+    loops = "solve" if scheme == "gauss-seidel" else "error"
+    options = {"engine": engine, "scheme": scheme, "algebraic_loops": loops}
+    d = diagram(0.5)
+    a = Run(d, **options)  # type: ignore[arg-type]
+    b = Run(d, **options, replace=[Gain("g", k=0.25)])  # type: ignore[arg-type]
+    while not (a.done and b.done):
+        a.step(7)
+        b.step(11)
+    for run, g in ((a, 0.5), (b, 0.25)):
+        alone = simulate(diagram(g), **options)  # type: ignore[arg-type]
+        assert np.array_equal(run.results().data, alone.data)
+        if scheme == "gauss-seidel":
+            r, e = alone["r.y"][:, 0], alone["e.y"][:, 0]
+            # to the loop tolerance: |residual| <= 1e-12 (1 + |v|)
+            np.testing.assert_allclose(e, r / (1 + g), rtol=0, atol=1e-11)
+        run.close()
