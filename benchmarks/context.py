@@ -15,7 +15,7 @@ the compiled engine (warm: the loop compiled or loaded first):
 * two live runs of one diagram stepped interleaved (100 ticks each in turn) against the
   same two runs one after the other: what moving between contexts costs.
 
-Machines are noisy (±30 % on 2 shared cores): compare the numbers of one run.
+Times are CPU times (the machine is shared); still compare the numbers of one run.
 """
 
 from __future__ import annotations
@@ -34,16 +34,19 @@ DIAGRAMS = {"servo_step": "servo_step.toml", "arm_quintic": "arm_quintic.toml"}
 
 
 def _per_tick(path: Path, repeats: int) -> float:
-    """Best loop wall time per tick of a warm compiled run."""
+    """Best CPU time per tick of a warm compiled run's stepping (set-up excluded)."""
     from cosim.config import load_diagram
-    from cosim.core.master import simulate
+    from cosim.core.master import Run
 
     d = load_diagram(path)
-    simulate(d, engine="compiled")  # compile or load
+    Run(d, engine="compiled").step().close()  # compile or load
     best = float("inf")
     for _ in range(repeats):
-        r = simulate(d, engine="compiled")
-        best = min(best, r.metadata["wall_time_s"] / (r.metadata["ticks"] + 1))
+        run = Run(d, engine="compiled")
+        t = time.process_time()
+        run.step()
+        best = min(best, (time.process_time() - t) / (run.spec.n + 1))
+        run.close()
     return best
 
 
@@ -75,15 +78,30 @@ def _observer_cost(repeats: int) -> tuple[float, float, int]:
         for observed in (False, True):
             obs = Stream()
             run = Run(d, engine="compiled", observers=[obs] if observed else [])
-            t = time.perf_counter()
+            t = time.process_time()
             run.step()
-            wall = time.perf_counter() - t
+            wall = time.process_time() - t
             run.close()
             if observed:
                 streamed, chunks = min(streamed, wall), obs.chunks
             else:
                 bare = min(bare, wall)
     return bare, streamed, chunks
+
+
+def _chunk_overhead(repeats: int) -> float:
+    """CPU time of one chunk beyond its ticks on arm_quintic: step(1) against a tick."""
+    from cosim.config import load_diagram
+    from cosim.core.master import Run
+
+    d = load_diagram(ROOT / "models" / "diagrams" / "arm_quintic.toml")
+    per_tick = _per_tick(ROOT / "models" / "diagrams" / "arm_quintic.toml", repeats)
+    run = Run(d, engine="compiled")
+    t = time.process_time()
+    for _ in range(500):
+        run.step(1)
+    run.close()
+    return (time.process_time() - t) / 500 - per_tick
 
 
 def _two_runs(repeats: int) -> tuple[float, float]:
@@ -94,18 +112,18 @@ def _two_runs(repeats: int) -> tuple[float, float]:
     Run(d, engine="compiled").step().close()
     after, interleaved = float("inf"), float("inf")
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.process_time()
         for _ in range(2):
             Run(d, engine="compiled").step().close()
-        after = min(after, time.perf_counter() - t)
-        t = time.perf_counter()
+        after = min(after, time.process_time() - t)
+        t = time.process_time()
         a, b = Run(d, engine="compiled"), Run(d, engine="compiled")
         while not (a.done and b.done):
             a.step(100)
             b.step(100)
         a.close()
         b.close()
-        interleaved = min(interleaved, time.perf_counter() - t)
+        interleaved = min(interleaved, time.process_time() - t)
     return after, interleaved
 
 
@@ -137,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             check=True,
         )
         before = json.loads(out.stdout.strip().splitlines()[-1])
-    print("compiled loop, wall time per tick (best of repeats)")
+    print("compiled loop, CPU time per tick (best of repeats)")
     for name, t in now.items():
         line = f"  {name:12s} {1e6 * t:8.3f} us/tick"
         if name in before:
@@ -145,8 +163,14 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     bare, streamed, chunks = _observer_cost(args.repeats)
     print(
-        f"arm_quintic 10 s: no observer {bare:.4f} s, a streaming observer "
+        f"arm_quintic 10 s (CPU): no observer {bare:.4f} s, a streaming observer "
         f"({chunks} chunks) {streamed:.4f} s: ratio {streamed / bare:.4f}"
+    )
+    overhead = _chunk_overhead(args.repeats)
+    print(
+        f"  a chunk costs {1e6 * overhead:.0f} us beyond its ticks: {chunks} chunks are "
+        f"{100 * chunks * overhead / bare:.2f} % of the run (4096-tick chunks: "
+        f"{100 * 3 * overhead / bare:.2f} %)"
     )
     after, interleaved = _two_runs(args.repeats)
     print(

@@ -84,7 +84,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.core import _tick
-from cosim.core.block import EXTRAPOLATIONS, Block, KernelBlock, Port
+from cosim.core.block import EXTRAPOLATIONS, Block, KernelBlock, Port, entry_point
 from cosim.core.context import Context
 from cosim.core.diagram import LOOP_MODES, SCHEMES, Diagram, Endpoint, Plan
 from cosim.core.loopgen import (
@@ -773,11 +773,27 @@ class Run:
             )
         self.code: LoopCode = code
         self.loop_fn = fn
+        #: the compiled loop is called through numba's dispatcher until its first call
+        #: compiled it, then through its entry point (no type dispatch: ~70 us a chunk of
+        #: the arm's loop, which takes a hundred arrays)
+        self._dispatching = self.engine == "compiled" and not code.yields
+        if self._dispatching:
+            known = self.plan.memo.get(("entry point", id(fn)))
+            if known is not None and known[0] is fn:  # every run of the plan has its types
+                self.loop_fn, self._dispatching = known[1], False
         args: list[Any] = []
         for block in code.kernel_blocks:
             a = ctx.kernel[block]
             args.extend((a.P, a.x, a.u, a.du, a.y, a.dy))
         self.loop_args = tuple(args)
+
+    def _entry_point(self, call: tuple[Any, ...]) -> Any:
+        """The compiled loop's entry point for the types of ``call`` (found once per plan:
+        typing a hundred arguments costs milliseconds)."""
+        fn = self.loop_fn
+        ep = entry_point(getattr(fn, "fn", fn), call)
+        self.plan.memo[("entry point", id(fn))] = (fn, ep)
+        return ep
 
     def _master_pack(self) -> Any:
         """The interpreted loop's pack of the record's buffers (argpack.MasterArgs)."""
@@ -922,18 +938,23 @@ class Run:
                     self._notify(obs, "on_failure", exc)
                 except SimulationError as again:  # the failure stays the news
                     exc.add_note(f"then {again}")
-            self._end(exc.result)
+            partial = exc.result
+            self._end(lambda: partial)
             raise exc from None
         self.wall += time.perf_counter() - wall
         if self.done and not self._ended:
-            self._end(self.results())
+            self._end(self.results)
         return self
 
-    def _end(self, results: Results) -> None:
-        """Every observer's on_end, once (a raising observer does not stop the others)."""
+    def _end(self, make_results: Callable[[], Results]) -> None:
+        """Every observer's on_end, once (a raising observer does not stop the others);
+        the results are made only when an observer is there to take them."""
         if self._ended:
             return
         self._ended = True
+        if not self.observers:
+            return
+        results = make_results()
         first: SimulationError | None = None
         for obs in self.observers:
             try:
@@ -998,6 +1019,9 @@ class Run:
                         code = -1
                 else:
                     self.loop_fn(*call)
+                    if self._dispatching:  # compiled now: its entry point from here on
+                        self._dispatching = False
+                        self.loop_fn = self._entry_point(call)
         except KeyboardInterrupt as exc:
             self._locate(exc)
             self._sync()
@@ -1204,10 +1228,11 @@ class Run:
         if failure is not None and self.failure is None:
             self.failure = failure
             failure.result = self.results()
-            self._end(failure.result)
+            partial = failure.result
+            self._end(lambda: partial)
             raise failure
         if not self._ended:
-            self._end(self.results())
+            self._end(self.results)
 
     def _terminate(self) -> SimulationError | None:
         if self._closed:
@@ -1252,7 +1277,7 @@ class Run:
             self._terminate()
             if not self._ended:  # the exception that ends the block stays the news
                 with contextlib.suppress(SimulationError):
-                    self._end(self.results())
+                    self._end(self.results)
 
     # ------------------------------------------------------------------ failures, results
 
