@@ -746,9 +746,14 @@ def entry_point(kernel: Any, args: tuple[Any, ...]) -> Any:
     Python). The types are those of the very arrays bound for the run, so the entry point
     is the one dispatch would pick; anything unexpected falls back to the dispatcher.
     """
+    from cosim.core.cache import repairing
+
     try:
         import numba
 
-        return kernel.compile(tuple(numba.typeof(a) for a in args))
+        signature = tuple(numba.typeof(a) for a in args)
+        fn = getattr(kernel, "py_func", kernel)
+        name = f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', 'kernel')}"
+        return repairing(lambda: kernel.compile(signature), f"the kernel {name}")
     except Exception:
         return kernel

@@ -14,16 +14,26 @@ only unused. When a new entry is written and the cache exceeds its size cap
 never one this process loaded nor one used within the last minute (another process may
 be about to import it).
 
+**Repairs.** An entry that fails to load (a truncated or corrupt numba cache file: a
+process killed while writing it, a full disk) is discarded and compiled again, once, with
+a :class:`CacheWarning` (:func:`repairing`); a cache folder that cannot be written (a
+read-only home, a shared folder) gives way to a temporary one for the process, with a
+warning that names ``COSIM_CACHE_DIR`` (:func:`writable_loops_dir`).
+
 Only the standard library is imported here: ``cosim cache info`` answers at once.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 import time
-from collections.abc import Iterable
+import warnings
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 from cosim.errors import ConfigError
 
@@ -58,6 +68,97 @@ def cache_root() -> Path:
 def loops_dir() -> Path:
     """Where generated loops and wrappers (and numba's cache of them) are kept."""
     return cache_root() / "loops"
+
+
+class CacheWarning(UserWarning):
+    """The compile cache was repaired or replaced: the run goes on, slower this once."""
+
+
+#: the loops folder each configured one resolved to in this process (itself, or a
+#: temporary folder when it cannot be written): decided once, so every loop agrees
+_RESOLVED: dict[str, Path] = {}
+
+
+def writable_loops_dir() -> Path:
+    """:func:`loops_dir` if this process can write there, else a temporary folder (removed
+    at exit), with a :class:`CacheWarning` naming ``COSIM_CACHE_DIR``."""
+    wanted = loops_dir()
+    key = str(wanted)
+    if key in _RESOLVED:
+        return _RESOLVED[key]
+    try:
+        wanted.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=wanted, prefix=".probe-"):
+            pass
+        _RESOLVED[key] = wanted
+        return wanted
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+    tmp = Path(tempfile.mkdtemp(prefix="cosim-cache-")) / "loops"
+    tmp.mkdir()
+    owner = os.getpid()
+    atexit.register(lambda: os.getpid() == owner and shutil.rmtree(tmp.parent, True))
+    warnings.warn(
+        f"the compile cache {wanted.parent} cannot be written ({reason}): this run compiles "
+        f"into a temporary folder, which is removed at exit; set COSIM_CACHE_DIR to a "
+        "writable folder to keep compiled loops between runs",
+        CacheWarning,
+        stacklevel=2,
+    )
+    _RESOLVED[key] = tmp
+    return tmp
+
+
+T = TypeVar("T")
+
+
+def _failed_cache(exc: BaseException) -> Any:
+    """The numba cache (``Cache`` or its index file) whose loading raised ``exc``, if it
+    was loading that raised it, else None."""
+    tb = exc.__traceback__
+    found = None
+    while tb is not None:
+        frame = tb.tb_frame
+        filename = frame.f_code.co_filename.replace("\\", "/")
+        if filename.endswith("numba/core/caching.py") and frame.f_code.co_name in (
+            "load_overload",
+            "_load_overload",
+            "load",
+            "_load_index",
+            "_load_data",
+        ):
+            this = frame.f_locals.get("self")
+            if this is not None and callable(getattr(this, "flush", None)):
+                found = this  # the innermost: the very file that failed
+        tb = tb.tb_next
+    return found
+
+
+def repairing(call: Callable[[], T], what: str) -> T:
+    """``call()``; when numba fails to load one of its cache entries on the way (the
+    exception comes from its cache loading), that entry is discarded, a
+    :class:`CacheWarning` says so, and ``call()`` runs again, compiling afresh: once per
+    broken entry (an entry that fails again after its repair is not a cache problem, and
+    its error propagates)."""
+    repaired: set[int] = set()
+    while True:
+        try:
+            return call()
+        except Exception as exc:
+            broken = _failed_cache(exc)
+            if broken is None or id(broken) in repaired:
+                raise
+            repaired.add(id(broken))
+            where = getattr(broken, "_index_path", None) or getattr(
+                getattr(broken, "_cache_file", None), "_index_path", "its cache"
+            )
+            warnings.warn(
+                f"{what}: a compile cache entry could not be loaded ({type(exc).__name__}: "
+                f"{' '.join(str(exc).split())}; {where}): it is discarded and compiled again",
+                CacheWarning,
+                stacklevel=2,
+            )
+            broken.flush()
 
 
 def max_bytes() -> int:

@@ -47,7 +47,7 @@ _HELPERS = ("check_record", "copy_into", "fill_slopes", "loop_start", "loop_next
 def cache_dir() -> Path:
     """Where generated loops (and numba's cache of them) are kept
     (:func:`cosim.core.cache.loops_dir`)."""
-    return cache.loops_dir()
+    return cache.writable_loops_dir()
 
 
 # ---------------------------------------------------------------------------- fingerprints
@@ -232,7 +232,13 @@ class _Loop:
         return tuple(out)
 
     def __call__(self, *args: Any) -> Any:
-        out = self.fn(*args[:_MASTER_ARGS], *self.arguments(args[_MASTER_ARGS:]))
+        def call() -> Any:
+            return self.fn(*args[:_MASTER_ARGS], *self.arguments(args[_MASTER_ARGS:]))
+
+        if self.marked:  # compiled before: the first call loads it, which may need a repair
+            out = cache.repairing(call, f"the compiled loop {self.path.stem}")
+        else:
+            out = call()
         if not self.marked:
             _marker(self.path).touch()
             self.marked = True
@@ -350,6 +356,23 @@ def compile_kernel(kernel: Any, args: tuple[Any, ...]) -> None:
 
 
 def interpreted_loop(
+    plan: Plan,
+    jacobi: bool,
+    slopes: bool,
+    python_blocks: set[int],
+    helper_args: dict[str, tuple[Any, ...]],
+    sites: list[Callable[..., None]],
+    master: Any,
+) -> tuple[Callable[..., Any], LoopCode]:
+    """:func:`_interpreted_loop`, repairing a kernel wrapper's broken cache entry on the
+    way (:func:`cosim.core.cache.repairing`)."""
+    return cache.repairing(
+        lambda: _interpreted_loop(plan, jacobi, slopes, python_blocks, helper_args, sites, master),
+        "the interpreted engine's kernel wrappers",
+    )
+
+
+def _interpreted_loop(
     plan: Plan,
     jacobi: bool,
     slopes: bool,
