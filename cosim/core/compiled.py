@@ -22,6 +22,7 @@ cached like the loops, keyed by the same fingerprint of its kernel).
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import importlib.util
 import os
@@ -230,6 +231,17 @@ class _Loop:
         if code.runs:
             out.append(self.bases)
         return tuple(out)
+
+    def through(self, entry: Any) -> _Loop:
+        """This loop called through ``entry`` (numba's entry point of its dispatcher for
+        the run's types: no type dispatch per call) instead of the dispatcher."""
+        other = copy.copy(self)
+        other.fn, other.marked = entry, True
+        return other
+
+    def loop_arguments(self, call: tuple[Any, ...]) -> tuple[Any, ...]:
+        """What the loop itself is called with, for the master's arguments ``call``."""
+        return (*call[:_MASTER_ARGS], *self.arguments(call[_MASTER_ARGS:]))
 
     def __call__(self, *args: Any) -> Any:
         def call() -> Any:

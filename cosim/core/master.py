@@ -780,9 +780,10 @@ class Run:
         #: the arm's loop, which takes a hundred arrays)
         self._dispatching = self.engine == "compiled" and not code.yields
         if self._dispatching:
-            known = self.plan.memo.get(("entry point", id(fn)))
-            if known is not None and known[0] is fn:  # every run of the plan has its types
-                self.loop_fn, self._dispatching = known[1], False
+            dispatcher = getattr(fn, "fn", fn)
+            known = self.plan.memo.get(("entry point", id(dispatcher)))
+            if known is not None and known[0] is dispatcher:  # the plan's runs share types
+                self.loop_fn, self._dispatching = self._through(known[1]), False
         args: list[Any] = []
         for block in code.kernel_blocks:
             a = ctx.kernel[block]
@@ -791,11 +792,18 @@ class Run:
 
     def _entry_point(self, call: tuple[Any, ...]) -> Any:
         """The compiled loop's entry point for the types of ``call`` (found once per plan:
-        typing a hundred arguments costs milliseconds)."""
+        typing a hundred arguments costs milliseconds), as the loop to call."""
         fn = self.loop_fn
-        ep = entry_point(getattr(fn, "fn", fn), call)
-        self.plan.memo[("entry point", id(fn))] = (fn, ep)
-        return ep
+        dispatcher = getattr(fn, "fn", fn)
+        inner = fn.loop_arguments(call) if hasattr(fn, "loop_arguments") else call
+        ep = entry_point(dispatcher, inner)
+        self.plan.memo[("entry point", id(dispatcher))] = (dispatcher, ep)
+        return self._through(ep)
+
+    def _through(self, ep: Any) -> Any:
+        """The run's loop called through the entry point ``ep``."""
+        fn = self.loop_fn
+        return fn.through(ep) if hasattr(fn, "through") else ep
 
     def _master_pack(self) -> Any:
         """The interpreted loop's pack of the record's buffers (argpack.MasterArgs)."""
