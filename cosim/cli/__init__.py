@@ -18,7 +18,9 @@ from cosim import __version__
 from cosim.errors import CosimError, SimulationError
 
 #: The command modules, in the order ``cosim --help`` lists them.
-COMMANDS = ("run", "check", "tune", "sweep", "verify", "figures", "diagram", "animate", "fmu")
+COMMANDS = (
+    "run", "check", "tune", "sweep", "verify", "figures", "diagram", "animate", "fmu", "serve",
+)  # fmt: skip
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 

@@ -1,0 +1,333 @@
+"""The workbench in a real browser: Playwright driving Debian's Chromium, headless.
+
+Skipped only when /usr/bin/chromium is absent (``.ci/run`` installs it). One server
+(127.0.0.1, a free port) and one browser for the module, a fresh context per test. The
+references are independent of the page: ``cosim.simulate`` of the diagram loaded with
+the value the page shows, python-control's ``stability_margins`` of a plant built here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="needs /usr/bin/chromium")
+pytest.importorskip("starlette")
+playwright_sync = pytest.importorskip("playwright.sync_api")
+
+from cosim.config.loader import load_diagram  # noqa: E402
+from cosim.core.master import simulate  # noqa: E402
+from cosim.figures.response import step_metrics_of  # noqa: E402
+from cosim.serve.app import ServeConfig, Server, free_port  # noqa: E402
+from cosim.serve.page import step_text  # noqa: E402
+
+FIGURES = Path(__file__).resolve().parents[2] / "docs" / "figures"
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def server(served: Path) -> Iterator[Server]:
+    srv = Server(ServeConfig(port=free_port(), root=served)).start()
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    with playwright_sync.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def open_page(server: Server, browser: object) -> Iterator[object]:
+    contexts = []
+
+    def opener(name: str = "servo_step.toml", width: int = 1500, height: int = 1000) -> object:
+        ctx = browser.new_context(viewport={"width": width, "height": height})  # type: ignore[attr-defined]
+        contexts.append(ctx)
+        page = ctx.new_page()
+        page.errors = []
+        page.on("pageerror", lambda e: page.errors.append(str(e)))
+        page.goto(f"http://127.0.0.1:{server.config.port}/?diagram={name}")
+        wait(page, "cosim.drawnGen >= 1 && cosim.progress && !cosim.progress.playing")
+        return page
+
+    yield opener
+    for ctx in contexts:
+        ctx.close()
+
+
+def wait(page: object, js: str, timeout: float = 60.0) -> object:
+    """Poll ``js`` in the page (no eval-based waits: the page's CSP forbids them)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = page.evaluate(f"() => {{ try {{ return {js}; }} catch (e) {{ return null; }} }}")  # type: ignore[attr-defined]
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {js}")
+        time.sleep(0.03)
+
+
+def settled(page: object, gen: int | None = None) -> int:
+    """Wait until the run of generation ``gen`` (default: the page's current) is drawn
+    and stopped; returns the generation."""
+    if gen is None:
+        gen = page.evaluate("cosim.gen")  # type: ignore[attr-defined]
+    wait(page, f"cosim.gen === {gen} && cosim.drawnGen === {gen} && cosim.progress.gen === {gen}"
+               " && !cosim.progress.playing && cosim.drawnK === cosim.progress.k")  # fmt: skip
+    return gen
+
+
+def live_trace(page: object, plot: str, name: str) -> np.ndarray:
+    y = page.evaluate(  # type: ignore[attr-defined]
+        f"Array.from(document.getElementById('{plot}').data.find(t => t.name === '{name}').y)"
+    )
+    return np.asarray(y, dtype=np.float64)
+
+
+def move_slider(page: object, slider_id: str, position: int) -> int:
+    """Move a slider; returns the generation whose run it starts."""
+    gen = page.evaluate("cosim.gen")  # type: ignore[attr-defined]
+    page.locator(f"[id='{slider_id}']").fill(str(position))  # type: ignore[attr-defined]
+    wait(page, f"cosim.gen > {gen}")
+    return settled(page)
+
+
+# ----------------------------------------------------------------------------- the page
+
+
+def test_page_loads_with_the_diagram(open_page) -> None:
+    page = open_page()
+    blocks = page.eval_on_selector_all("#diagram .block", "els => els.map(e => e.dataset.block)")
+    assert sorted(blocks) == ["load", "pid", "ref", "servo"]
+    assert page.locator("#diagram path.wire").count() == 4
+    assert page.locator("#diagram path.wire.feedback").count() >= 1
+    assert page.evaluate("document.getElementById('plot-step').data.length") >= 2
+    assert page.errors == []
+
+
+def test_every_block_opens_its_parameters_with_units(open_page) -> None:
+    page = open_page()
+    for name, key in (("ref", "time"), ("servo", "gear_ratio"), ("pid", "tf")):
+        page.locator(f"#block-{name}").click()
+        assert page.locator("#params h3").inner_text().startswith(f"{name}:")
+        assert page.locator(f"[data-key='{name}.{key}'] .unit").count() == 1
+    assert page.locator("[data-key='pid.tf'] .unit").inner_text() == "[s]"
+    assert page.locator("[id='slider-pid.kp']").get_attribute("class") == "log"
+    assert page.locator("#tuning").is_visible()
+    page.locator("#block-servo").click()
+    assert not page.locator("#tuning").is_visible()
+
+
+def test_vector_parameters_have_a_field_and_slider_per_joint(open_page) -> None:
+    page = open_page("arm_quintic.toml")
+    page.locator("#block-pid").click()
+    for j in range(6):
+        assert page.locator(f"[id='field-pid.kp-{j}']").is_visible()
+        assert page.locator(f"[id='slider-pid.kp-{j}']").is_visible()
+    plots = page.eval_on_selector_all("#plots > .plot", "els => els.map(e => e.id)")
+    assert plots == ["plot-tracking", "plot-error", "plot-torques"]
+    assert page.locator("#arm-view").is_visible()
+
+
+def test_moving_a_gain_slider_updates_the_step_plot_and_overshoot(open_page, served) -> None:
+    page = open_page()
+    before = page.locator("#step-metrics").inner_text()
+    gen = move_slider(page, "slider-pid.kp", 380)
+    kp = page.locator("[id='field-pid.kp']").input_value()
+    ref = simulate(load_diagram(served / "servo_step.toml", {"pid.kp": float(kp)}))
+    wait(page, f"cosim.metrics && cosim.metrics.gen === {gen}")
+    text = page.locator("#step-metrics").inner_text()
+    assert text == step_text(step_metrics_of(ref, "ref.y", "servo.theta")) != before
+    theta = live_trace(page, "plot-step", "servo.theta[0]")
+    np.testing.assert_allclose(theta, ref["servo.theta"][:, 0].astype(np.float32), rtol=1e-6)
+
+
+def test_a_bad_value_shows_its_message_and_keeps_the_last_results(open_page, served) -> None:
+    from cosim.errors import ConfigError
+
+    page = open_page()
+    gen = settled(page)
+    kept = live_trace(page, "plot-step", "servo.theta[0]")
+    field = page.locator("[id='field-pid.kp']")
+    field.fill("-5")
+    field.dispatch_event("change")
+    wait(page, "document.getElementById('msg-pid.kp').textContent.length > 0")
+    with pytest.raises(ConfigError) as loader:
+        load_diagram(served / "servo_step.toml", {"pid.kp": -5.0})
+    assert page.locator("[id='msg-pid.kp']").inner_text() == loader.value.reason
+    assert "bad" in (field.get_attribute("class") or "")
+    field.fill("1e")
+    field.dispatch_event("change")
+    wait(page, "document.getElementById('msg-pid.kp').textContent.includes('not a number')")
+    assert page.evaluate("cosim.gen") == gen
+    np.testing.assert_array_equal(live_trace(page, "plot-step", "servo.theta[0]"), kept)
+
+
+def test_the_tuning_panels_margins_equal_stability_margins(open_page) -> None:
+    import control
+
+    from cosim.servo import continuous_pid, tune
+
+    page = open_page()
+    page.locator("#tune-pm").fill("50")
+    wait(page, "cosim.tuning && cosim.tuning.margins && !cosim.tuneInflight && "
+               "Math.abs(cosim.tuning.margins.phase_margin - 50) < 1")  # fmt: skip
+    J = B = 101.0**2 * 1e-4
+    plant = control.tf([1.0], [J, B, 0.0])
+    hz = page.evaluate("cosim.tuning && Number(document.getElementById('tune-crossover-text')"
+                       ".textContent.split(' ')[0])")  # fmt: skip
+    sent = page.evaluate("0.5 * Math.pow(100, Number(document.getElementById('tune-crossover')"
+                         ".value) / 1000)")  # fmt: skip
+    assert sent == pytest.approx(hz, rel=1e-2)
+    gains = tune(plant, 2 * math.pi * float(f"{sent:.6g}"), 50.0, "pid")
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(continuous_pid(gains) * plant)
+    box = page.locator("#tune-margins")
+    assert float(box.get_attribute("data-pm")) == pytest.approx(pm, abs=1e-6)
+    assert float(box.get_attribute("data-wc")) == pytest.approx(wgc, abs=1e-6)
+    assert float(box.get_attribute("data-gm")) == pytest.approx(gm, abs=1e-6)
+    assert page.evaluate("document.getElementById('tune-bode').data.length") == 2
+    assert page.evaluate("document.getElementById('tune-step').data[1].y.length") > 10
+
+
+def test_apply_puts_the_tuned_gains_into_the_live_diagram(open_page, served) -> None:
+    page = open_page()
+    wait(page, "cosim.tuning && !cosim.tuneInflight")
+    gains = page.evaluate("cosim.tuning.gains")
+    gen = page.evaluate("cosim.gen")
+    page.locator("#tune-apply").click()
+    wait(page, f"cosim.gen > {gen}")
+    gen = settled(page)
+    wait(page, f"cosim.metrics && cosim.metrics.gen === {gen}")
+    ref = simulate(load_diagram(served / "servo_step.toml",
+                                {f"pid.{k}": v for k, v in gains.items()}))  # fmt: skip
+    assert page.locator("#step-metrics").inner_text() == step_text(
+        step_metrics_of(ref, "ref.y", "servo.theta")
+    )
+
+
+def test_rollback_restores_the_plotted_trajectory_exactly(open_page) -> None:
+    page = open_page()
+    gen = settled(page)
+    page.locator("#btn-reset").click()  # the same values, paused at tick 0
+    wait(page, f"cosim.gen > {gen} && cosim.progress.gen === cosim.gen")
+    page.locator("#step-ticks").fill("150")
+    page.locator("#btn-step").click()
+    wait(page, "cosim.drawnK === 150 && !cosim.progress.playing")
+    page.locator("#btn-checkpoint").click()
+    wait(page, "cosim.checkpoints.length === 1")
+    k0 = page.evaluate("cosim.checkpoints[0].k")
+    at_checkpoint = live_trace(page, "plot-step", "servo.theta[0]")
+    page.locator("#step-ticks").fill("300")
+    page.locator("#btn-step").click()
+    wait(page, f"cosim.drawnK === {k0 + 300} && !cosim.progress.playing")
+    first = live_trace(page, "plot-step", "servo.theta[0]")
+    page.locator("#btn-rollback").click()
+    wait(page, f"cosim.drawnK === {k0}")
+    np.testing.assert_array_equal(live_trace(page, "plot-step", "servo.theta[0]"), at_checkpoint)
+    page.locator("#btn-step").click()
+    wait(page, f"cosim.drawnK === {k0 + 300} && !cosim.progress.playing")
+    np.testing.assert_array_equal(live_trace(page, "plot-step", "servo.theta[0]"), first)
+
+
+def test_the_previous_run_is_overlaid_faded_and_pins_are_kept(open_page) -> None:
+    page = open_page()
+    move_slider(page, "slider-pid.kd", 700)
+    traces = page.evaluate("document.getElementById('plot-step').data.map(t => [t.name, t.opacity])")
+    assert ["previous servo.theta[0]", 0.3] in traces
+    page.locator("#btn-pin").click()
+    wait(page, "cosim.frames.pins.length === 1")
+    move_slider(page, "slider-pid.kd", 300)
+    names = page.evaluate("document.getElementById('plot-step').data.map(t => t.name)")
+    assert "pin 1 servo.theta[0]" in names and "servo.theta[0]" in names
+
+
+def test_an_arm_run_streams_with_a_progress_bar(open_page) -> None:
+    page = open_page("arm_quintic.toml")
+    page.evaluate("cosim.seen = []; const on = cosim.ws.onmessage; cosim.ws.onmessage = (ev) => {"
+                  " if (typeof ev.data === 'string') { const m = JSON.parse(ev.data);"
+                  " if (m.type === 'progress') cosim.seen.push([m.gen, m.k]); } on(ev); }")  # fmt: skip
+    gen = move_slider(page, "slider-pid.kp-1", 450)
+    seen = [k for g, k in page.evaluate("cosim.seen") if g == gen]
+    assert len(seen) >= 2 and seen == sorted(seen) and seen[-1] == 8000
+    assert page.evaluate("document.getElementById('progress-bar').style.width") == "100%"
+    # decimated for the screen: at most two points per pixel column, the peaks kept
+    n = page.evaluate("cosim.frames.live.length")
+    assert n <= 1600
+
+
+def test_the_3d_scrubber_moves_the_cursor_on_every_plot(open_page) -> None:
+    page = open_page("arm_quintic.toml")
+    wait(page, "cosim.armFrame !== null")
+    before = page.locator("#arm-links").get_attribute("points")
+    page.locator("#scrubber").fill("120")
+    t = page.evaluate("cosim.armFrame.t[120]")
+    assert page.evaluate("cosim.cursorT") == pytest.approx(t)
+    for plot in ("plot-tracking", "plot-error", "plot-torques"):
+        x0 = page.evaluate(
+            f"document.getElementById('{plot}').layout.shapes.find(s => s.name === 'cursor').x0"
+        )
+        assert x0 == pytest.approx(t)
+    assert page.locator("#arm-links").get_attribute("points") != before
+    assert page.locator("#scrub-time").inner_text() == f"t = {t:.3f} s"
+
+
+def test_every_request_the_page_makes_goes_to_the_loopback_address(server, browser) -> None:
+    ctx = browser.new_context()
+    page = ctx.new_page()
+    urls: list[str] = []
+    page.on("request", lambda r: urls.append(r.url))
+    page.on("websocket", lambda ws: urls.append(ws.url))
+    port = server.config.port
+    page.goto(f"http://127.0.0.1:{port}/?diagram=arm_quintic.toml")
+    wait(page, "cosim.armFrame !== null")
+    page.locator("#block-pid").click()
+    page.locator("#tune-pm").fill("55")
+    wait(page, "cosim.tuning && !cosim.tuneInflight")
+    page.locator("#plots details summary").first.click()
+    with page.expect_download() as dl:
+        page.locator("#dl-csv").click()
+    assert dl.value.suggested_filename == "arm_quintic.csv"
+    ctx.close()
+    assert len(urls) >= 5
+    for url in urls:
+        u = urlparse(url)
+        assert (u.hostname, u.port) == ("127.0.0.1", port), url
+    assert any(url.startswith("ws://") for url in urls)
+    assert any(url.endswith("/plotly.min.js") for url in urls)
+
+
+def test_screenshots_of_each_view(open_page) -> None:
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    page = open_page()
+    wait(page, "cosim.tuning && !cosim.tuneInflight")
+    page.screenshot(path=str(FIGURES / "serve_servo_step.png"))
+    page.locator("#tuning").screenshot(path=str(FIGURES / "serve_tuning.png"))
+    field = page.locator("[id='field-pid.kp']")
+    field.fill("-5")
+    field.dispatch_event("change")
+    wait(page, "document.getElementById('msg-pid.kp').textContent.length > 0")
+    page.locator("#left").screenshot(path=str(FIGURES / "serve_bad_value.png"))
+    arm = open_page("arm_quintic.toml")
+    wait(arm, "cosim.armFrame !== null")
+    arm.locator("#scrubber").fill("60")
+    arm.screenshot(path=str(FIGURES / "serve_arm_quintic.png"), full_page=True)
+    arm.locator("#arm-view").screenshot(path=str(FIGURES / "serve_arm3d.png"))
+    for name in ("servo_step", "tuning", "bad_value", "arm_quintic", "arm3d"):
+        data = (FIGURES / f"serve_{name}.png").read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+
+
+del json
