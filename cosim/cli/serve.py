@@ -6,6 +6,7 @@ Starlette and uvicorn are imported only when this command runs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import secrets
 import sys
 import threading
@@ -68,10 +69,8 @@ def main(args: argparse.Namespace) -> int:
         import webbrowser
 
         threading.Timer(0.8, webbrowser.open, (config.url,)).start()
-    try:
+    with contextlib.suppress(KeyboardInterrupt):
         uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
                     ws_max_size=MAX_MESSAGE, lifespan="off")  # fmt: skip
-    except KeyboardInterrupt:
-        pass
     print("cosim serve: stopped", file=sys.stderr)
     return 0

@@ -34,7 +34,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from cosim.errors import CosimError
-from cosim.serve.page import PageSession, Update, ValueRefused
+from cosim.serve.page import PageSession, RefusedError, Update
 
 STATIC = Path(__file__).parent / "static"
 STATIC_FILES = {
@@ -127,21 +127,21 @@ class Catalogue:
         return out
 
     def resolve(self, name: str) -> Path:
-        """The file of ``name``; raises ValueRefused for anything outside the rules."""
+        """The file of ``name``; raises RefusedError for anything outside the rules."""
         if not isinstance(name, str) or not name or len(name) > 300 or "\x00" in name:
-            raise ValueRefused("diagram", "bad diagram name")
+            raise RefusedError("diagram", "bad diagram name")
         if name in self.given:
             return self.given[name]
         pure = PurePosixPath(name)
         if self.root is None or pure.is_absolute() or "\\" in name or ".." in pure.parts:
-            raise ValueRefused("diagram", f"{name!r} is not one of the diagrams served")
+            raise RefusedError("diagram", f"{name!r} is not one of the diagrams served")
         path = (self.root / pure).resolve()
         try:
             path.relative_to(self.root)
         except ValueError:
-            raise ValueRefused("diagram", f"{name!r} leaves the root") from None
+            raise RefusedError("diagram", f"{name!r} leaves the root") from None
         if path.suffix != ".toml" or not path.is_file():
-            raise ValueRefused("diagram", f"{name!r} is not a diagram file under the root")
+            raise RefusedError("diagram", f"{name!r} is not a diagram file under the root")
         return path
 
 
@@ -206,11 +206,12 @@ def create_app(config: ServeConfig) -> Any:
             status = 413 if why == "request too large" else 403
             await PlainTextResponse(why, status_code=status)(scope, receive, send)
 
-    def secured(resp: Response) -> Response:
+    def secured(resp: Response, *, cache: bool = False) -> Response:
         resp.headers["Content-Security-Policy"] = csp
         resp.headers["X-Content-Type-Options"] = "nosniff"
         resp.headers["Referrer-Policy"] = "no-referrer"
-        resp.headers["Cache-Control"] = "no-store"
+        # the page's code may be cached (plotly.min.js is 4.8 MB); data never
+        resp.headers["Cache-Control"] = "private, max-age=600" if cache else "no-store"
         return resp
 
     async def index(request: Request) -> Response:
@@ -220,10 +221,10 @@ def create_app(config: ServeConfig) -> Any:
         name = request.path_params["name"]
         if name not in STATIC_FILES:
             return PlainTextResponse("not found", status_code=404)
-        return secured(FileResponse(STATIC / name, media_type=STATIC_FILES[name]))
+        return secured(FileResponse(STATIC / name, media_type=STATIC_FILES[name]), cache=True)
 
     async def plotly(request: Request) -> Response:
-        return secured(FileResponse(plotly_js(), media_type="text/javascript"))
+        return secured(FileResponse(plotly_js(), media_type="text/javascript"), cache=True)
 
     async def favicon(request: Request) -> Response:
         return Response(status_code=204)
@@ -234,7 +235,7 @@ def create_app(config: ServeConfig) -> Any:
     def page_of(request: Request) -> PageSession:
         page = pages.get(request.path_params["sid"])
         if page is None:
-            raise ValueRefused("session", "no such page session")
+            raise RefusedError("session", "no such page session")
         return page
 
     async def download(request: Request) -> Response:
@@ -242,7 +243,7 @@ def create_app(config: ServeConfig) -> Any:
             data, name = await run_in_threadpool(
                 page_of(request).download, request.query_params.get("format", "npz")
             )
-        except ValueRefused as exc:
+        except RefusedError as exc:
             return JSONResponse({"key": exc.key, "message": str(exc)}, status_code=400)
         headers = {"Content-Disposition": f'attachment; filename="{name}"'}
         return secured(Response(data, media_type="application/octet-stream", headers=headers))
@@ -253,7 +254,7 @@ def create_app(config: ServeConfig) -> Any:
             data, name = await run_in_threadpool(
                 page_of(request).figure, request.query_params.get("name", ""), fmt
             )
-        except ValueRefused as exc:
+        except RefusedError as exc:
             return JSONResponse({"key": exc.key, "message": str(exc)}, status_code=400)
         media = "image/png" if fmt == "png" else "image/svg+xml"
         headers = {"Content-Disposition": f'attachment; filename="{name}"'}
@@ -269,12 +270,13 @@ def create_app(config: ServeConfig) -> Any:
         try:
             path = catalogue.resolve(name)
             page = await run_in_threadpool(PageSession, path, engine=config.engine)
-        except (ValueRefused, CosimError, OSError) as exc:
+        except (RefusedError, CosimError, OSError) as exc:
             await ws.send_json({"type": "fatal", "message": str(exc)})
             await ws.close(1008)
             return
         sid = secrets.token_urlsafe(12)
         pages[sid] = page
+        has_arm = page.describe()["arm"]
         send_lock = asyncio.Lock()
         wake = asyncio.Event()
 
@@ -291,6 +293,10 @@ def create_app(config: ServeConfig) -> Any:
                 await send(update.frame)
             if update.metrics is not None:
                 await send({"type": "metrics", "gen": update.gen, **update.metrics})
+            if update.final and has_arm and update.frame is not None:
+                frame = await run_in_threadpool(page.arm_frames)
+                if frame is not None:
+                    await send(frame)
             if update.final and update.info.get("error"):
                 await send({"type": "run_error", "gen": update.gen,
                             "message": update.info["error"]})  # fmt: skip
@@ -318,7 +324,7 @@ def create_app(config: ServeConfig) -> Any:
                 if op == "edit":
                     changes = msg.get("changes")
                     if not isinstance(changes, dict) or not 1 <= len(changes) <= 16:
-                        raise ValueRefused("changes", "expected {'block.param': value}")
+                        raise RefusedError("changes", "expected {'block.param': value}")
                     await new_generation(await run_in_threadpool(page.edit, changes))
                 elif op == "run":
                     again = await run_in_threadpool(page.play)
@@ -345,7 +351,7 @@ def create_app(config: ServeConfig) -> Any:
                 elif op == "fork":
                     changes = msg.get("changes") or {}
                     if not isinstance(changes, dict) or len(changes) > 16:
-                        raise ValueRefused("changes", "expected {'block.param': value}")
+                        raise RefusedError("changes", "expected {'block.param': value}")
                     gen = await run_in_threadpool(page.fork, msg.get("id"), changes)
                     await send({"type": "accepted", "gen": gen, "fork": True})
                     wake.set()
@@ -361,7 +367,9 @@ def create_app(config: ServeConfig) -> Any:
                     )  # fmt: skip
                     await send({"type": "tuned", "req": req, **out})
                 elif op == "apply":
-                    await new_generation(await run_in_threadpool(page.apply_tuned, msg.get("block")))
+                    await new_generation(
+                        await run_in_threadpool(page.apply_tuned, msg.get("block"))
+                    )
                 elif op == "save":
                     text = await run_in_threadpool(page.save_gains, msg.get("block"))
                     await send({"type": "saved", "req": req, "message": text})
@@ -370,8 +378,8 @@ def create_app(config: ServeConfig) -> Any:
                     if frame is not None:
                         await send(frame)
                 else:
-                    raise ValueRefused("op", f"unknown operation {op!r}")
-            except ValueRefused as exc:
+                    raise RefusedError("op", f"unknown operation {op!r}")
+            except RefusedError as exc:
                 await send({"type": "invalid", "req": req, "op": op, "key": exc.key,
                             "message": str(exc)})  # fmt: skip
             except CosimError as exc:
@@ -424,7 +432,7 @@ def create_app(config: ServeConfig) -> Any:
 
 def _int(x: Any) -> int:
     if isinstance(x, bool) or not isinstance(x, int):
-        raise ValueRefused("joint", f"must be an integer, got {x!r}")
+        raise RefusedError("joint", f"must be an integer, got {x!r}")
     return x
 
 

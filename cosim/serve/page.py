@@ -50,7 +50,7 @@ _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 NOMINAL_Q = (0.0, -1.2, 1.4, -1.6, -1.57, 0.0)
 
 
-class ValueRefused(CosimError):
+class RefusedError(CosimError):
     """A value from the page the diagram cannot take; ``key`` names the field."""
 
     def __init__(self, key: str, message: str):
@@ -63,43 +63,42 @@ def parse_value(key: str, raw: Any, current: Any) -> Any:
     text), a list of numbers, a bool or a string. Nothing is evaluated."""
     if isinstance(raw, list):
         if len(raw) > MAX_ELEMENTS:
-            raise ValueRefused(key, f"at most {MAX_ELEMENTS} values, got {len(raw)}")
+            raise RefusedError(key, f"at most {MAX_ELEMENTS} values, got {len(raw)}")
         cur = current if isinstance(current, list) else [None] * len(raw)
         cur = cur + [None] * (len(raw) - len(cur))
         out = []
         for i, (r, c) in enumerate(zip(raw, cur, strict=False)):
             if isinstance(r, list):
-                raise ValueRefused(f"{key}[{i}]", "nested lists are edited in the file")
+                raise RefusedError(f"{key}[{i}]", "nested lists are edited in the file")
             out.append(parse_value(f"{key}[{i}]", r, c))
         return out
     if isinstance(raw, bool) or raw is None:
         if raw is None:
-            raise ValueRefused(key, "empty value")
+            raise RefusedError(key, "empty value")
         return raw
     if isinstance(raw, int | float):
         value: Any = raw
     elif isinstance(raw, str):
         text = raw.strip()
         if not text:
-            raise ValueRefused(key, "empty value")
+            raise RefusedError(key, "empty value")
         if isinstance(current, bool):
             if text not in ("true", "false"):
-                raise ValueRefused(key, f"must be true or false, got {text!r}")
+                raise RefusedError(key, f"must be true or false, got {text!r}")
             return text == "true"
-        if not isinstance(current, int | float) or isinstance(current, bool):
-            if isinstance(current, str):
-                if len(text) > 200:
-                    raise ValueRefused(key, "too long")
-                return text
+        if isinstance(current, str):  # a word parameter (mode, method): the loader checks it
+            if len(text) > 200:
+                raise RefusedError(key, "too long")
+            return text
         if not _NUMBER.match(text):
-            raise ValueRefused(key, f"not a number: {text!r}")
+            raise RefusedError(key, f"not a number: {text!r}")
         value = float(text)
         if isinstance(current, int) and not isinstance(current, bool) and value.is_integer():
             value = int(value)
     else:
-        raise ValueRefused(key, f"unsupported value {raw!r}")
+        raise RefusedError(key, f"unsupported value {raw!r}")
     if isinstance(value, float) and not math.isfinite(value):
-        raise ValueRefused(key, f"must be a finite number, got {value!r}")
+        raise RefusedError(key, f"must be a finite number, got {value!r}")
     return value
 
 
@@ -155,9 +154,7 @@ class PageSession:
     def __init__(self, path: Path, *, engine: str = "auto", columns: int = COLUMNS):
         self.path = path
         self.text = path.read_text(encoding="utf-8")
-        self.spec: DiagramSpec = parse_diagram(
-            self.text, file=path, base_dir=path.resolve().parent
-        )
+        self.spec: DiagramSpec = parse_diagram(self.text, file=path, base_dir=path.resolve().parent)
         self.engine, self.columns = engine, columns
         self.overrides: dict[str, Any] = {}
         self.lock = threading.RLock()
@@ -268,8 +265,9 @@ class PageSession:
                               "series": [[f"{tau}[{j}]", j, "act"] for j in range(n)]})  # fmt: skip
         step = self._step_signals(names)
         if step is not None:
+            ref_out = [[f"{step[0]}[0]", -1, "ref"], [f"{step[1]}[0]", 0, "act"]]
             plots.append({"id": "step", "title": f"step response {step[1]}", "unit": "",
-                          "series": [[f"{step[0]}[0]", -1, "ref"], [f"{step[1]}[0]", 0, "act"]]})  # fmt: skip
+                          "series": ref_out})  # fmt: skip
         by_block: dict[str, list[list[Any]]] = {}
         for name, width in names.items():
             blk = name.split(".", 1)[0]
@@ -306,7 +304,7 @@ class PageSession:
 
     def check(self, overrides: dict[str, Any]) -> Any:
         """The diagram with ``overrides`` on top of the file, built (its blocks check every
-        value as the TOML loader does); raises :class:`ValueRefused` naming the field."""
+        value as the TOML loader does); raises :class:`RefusedError` naming the field."""
         try:
             spec = apply_overrides(self.spec, overrides)
             diagram = build_diagram(spec)
@@ -314,27 +312,27 @@ class PageSession:
         except CosimError as exc:
             key = getattr(exc, "key", None) or next(iter(overrides), "")
             key = key.removeprefix("blocks.")
-            raise ValueRefused(key, getattr(exc, "reason", None) or str(exc)) from None
+            raise RefusedError(key, getattr(exc, "reason", None) or str(exc)) from None
         return diagram
 
     def edit(self, changes: dict[str, Any]) -> int:
         """Apply the page's ``{"block.param": value}`` edits and start a new live run.
 
         Returns the new generation. A refused value changes nothing (the last good
-        results stay) and raises :class:`ValueRefused`.
+        results stay) and raises :class:`RefusedError`.
         """
         parsed = {}
         for key, raw in changes.items():
             head, dot, param = key.partition(".")
-            if not dot or head == "simulation" and param not in ("t_end", "dt"):
-                raise ValueRefused(key, "not an editable parameter")
+            if not dot or (head == "simulation" and param not in ("t_end", "dt")):
+                raise RefusedError(key, "not an editable parameter")
             block = next((b for b in self.spec.blocks if b.name == head), None)
             if head != "simulation":
                 if block is None:
-                    raise ValueRefused(key, f"no block '{head}'")
+                    raise RefusedError(key, f"no block '{head}'")
                 cls = type(self.diagram.blocks[head])
                 if param in getattr(cls, "PATH_PARAMETERS", ()):
-                    raise ValueRefused(key, "file paths are edited in the file, not the page")
+                    raise RefusedError(key, "file paths are edited in the file, not the page")
                 current = self._params(head).get(param)
             else:
                 current = getattr(self.spec.settings, param)
@@ -355,7 +353,7 @@ class PageSession:
                 self.live = LiveRun(diagram, engine=self.engine)
             except CosimError as exc:
                 self.live = None
-                raise ValueRefused(next(iter(self.overrides), ""), str(exc)) from None
+                raise RefusedError(next(iter(self.overrides), ""), str(exc)) from None
             self.checkpoints.clear()
             self.playing, self.step_target = play, None
             return self.gen
@@ -415,16 +413,16 @@ class PageSession:
     def step(self, ticks: int) -> None:
         """Run ``ticks`` more ticks, then pause."""
         if isinstance(ticks, bool) or not isinstance(ticks, int) or not 1 <= ticks <= 10**7:
-            raise ValueRefused("ticks", f"must be an integer in 1 .. 10000000, got {ticks!r}")
+            raise RefusedError("ticks", f"must be an integer in 1 .. 10000000, got {ticks!r}")
         with self.lock:
             if self.live is None or self.live.done:
-                raise ValueRefused("ticks", "the run is at its end: run it again first")
+                raise RefusedError("ticks", "the run is at its end: run it again first")
             self.playing, self.step_target = True, self.live.k + ticks
 
     def checkpoint(self) -> dict[str, Any]:
         with self.lock:
             if self.live is None or self.live.failure is not None:
-                raise ValueRefused("checkpoint", "no live run to checkpoint")
+                raise RefusedError("checkpoint", "no live run to checkpoint")
             if len(self.checkpoints) >= MAX_CHECKPOINTS:
                 del self.checkpoints[min(self.checkpoints)]
             cid = self._next_checkpoint
@@ -436,7 +434,7 @@ class PageSession:
         with self.lock:
             cp = self.checkpoints.get(cid)
             if cp is None or self.live is None:
-                raise ValueRefused("checkpoint", f"no checkpoint {cid}")
+                raise RefusedError("checkpoint", f"no checkpoint {cid}")
             self.playing, self.step_target = False, None
             self.live.rollback(cp)
 
@@ -446,7 +444,7 @@ class PageSession:
         with self.lock:
             cp = self.checkpoints.get(cid)
             if cp is None or self.live is None:
-                raise ValueRefused("checkpoint", f"no checkpoint {cid}")
+                raise RefusedError("checkpoint", f"no checkpoint {cid}")
             parsed = {k: parse_value(k, v, self._current(k)) for k, v in changes.items()}
             merged = {**self.overrides, **parsed}
             diagram = self.check(merged)
@@ -464,14 +462,14 @@ class PageSession:
     def _current(self, key: str) -> Any:
         head, _, param = key.partition(".")
         if not any(b.name == head for b in self.spec.blocks):
-            raise ValueRefused(key, f"no block '{head}'")
+            raise RefusedError(key, f"no block '{head}'")
         return self._params(head).get(param)
 
     def pin(self) -> int:
         """Keep the last complete run's traces beside the live one."""
         with self.lock:
             if self.live is None or not self.live.done or self.live.failure is not None:
-                raise ValueRefused("pin", "pin a complete run")
+                raise RefusedError("pin", "pin a complete run")
             if len(self.pinned) >= MAX_PINNED:
                 self.pinned.pop(0)
             label = ", ".join(f"{k}={_short(v)}" for k, v in self.overrides.items()) or "file"
@@ -581,7 +579,7 @@ class PageSession:
 
         with self.lock:
             if block not in [b.name for b in self.spec.blocks if b.type == "PID"]:
-                raise ValueRefused("tune", f"no PID block '{block}'")
+                raise RefusedError("tune", f"no PID block '{block}'")
             diagram = self.check(self.overrides)
             params = self._params(block)
         out = design(diagram, self.spec, block, params, joint, crossover_hz, phase_margin,
@@ -595,7 +593,7 @@ class PageSession:
         with self.lock:
             tuned = self.tuned.get(block)
             if tuned is None:
-                raise ValueRefused("apply", f"tune '{block}' first")
+                raise RefusedError("apply", f"tune '{block}' first")
             return self.edit(self._gain_changes(tuned))
 
     def _gain_changes(self, tuned: _Tuned) -> dict[str, Any]:
@@ -634,7 +632,7 @@ class PageSession:
             try:
                 out = edit_block(text, block, new, n=n, where=f"save {self.path.name}")
             except CosimError as exc:
-                raise ValueRefused("save", str(exc)) from None
+                raise RefusedError("save", str(exc)) from None
             _replace_file(self.path, out)
             self.text = out
             return f"wrote {', '.join(new)} of [blocks.{block}] in {self.path.name}"
@@ -644,10 +642,10 @@ class PageSession:
     def download(self, fmt: str) -> tuple[bytes, str]:
         """The live run's results as npz, csv or mat (Results' own writers)."""
         if fmt not in ("npz", "csv", "mat"):
-            raise ValueRefused("format", f"must be npz, csv or mat, got {fmt!r}")
+            raise RefusedError("format", f"must be npz, csv or mat, got {fmt!r}")
         with self.lock:
             if self.live is None or self.live.k == 0:
-                raise ValueRefused("download", "nothing recorded yet")
+                raise RefusedError("download", "nothing recorded yet")
             res = self.live.results()
         with tempfile.TemporaryDirectory(prefix="cosim-serve-") as tmp:
             path = res.save(Path(tmp) / f"{self.spec.name}.{fmt}", fmt)  # type: ignore[arg-type]
@@ -656,10 +654,10 @@ class PageSession:
     def figure(self, name: str, fmt: str) -> tuple[bytes, str]:
         """A figure of the live run drawn by cosim.figures (PNG or SVG)."""
         if fmt not in ("png", "svg"):
-            raise ValueRefused("format", f"must be png or svg, got {fmt!r}")
+            raise RefusedError("format", f"must be png or svg, got {fmt!r}")
         with self.lock:
             if self.live is None or self.live.k == 0:
-                raise ValueRefused("figure", "nothing recorded yet")
+                raise RefusedError("figure", "nothing recorded yet")
             res = self.live.results()
             diagram = self.check(self.overrides)
         from cosim.figures import style
@@ -673,7 +671,7 @@ class PageSession:
 
             step = find_step_signals(res)
             if step is None:
-                raise ValueRefused("figure", "no step response in this diagram")
+                raise RefusedError("figure", "no step response in this diagram")
             fig = step_response(res, *step)
         elif name in ("joint_tracking", "tracking_error", "joint_torques", "tcp_path"):
             from cosim.figures import tracking
@@ -684,7 +682,7 @@ class PageSession:
 
             fig = plot_signals(res)
         else:
-            raise ValueRefused("figure", f"unknown figure {name!r}")
+            raise RefusedError("figure", f"unknown figure {name!r}")
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt)
         del style
@@ -711,4 +709,4 @@ def _short(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-__all__ = ["PageSession", "Update", "ValueRefused", "parse_value", "step_text"]
+__all__ = ["PageSession", "RefusedError", "Update", "parse_value", "step_text"]

@@ -22,31 +22,30 @@ from cosim.errors import CosimError
 
 def _plant(diagram: Any, joint: int, q: list[float] | None) -> tuple[Any, str, int | None]:
     """(plant, description, joint index or None for a single servo)."""
+    from cosim.serve.page import RefusedError
     from cosim.servo import ServoParams, joint_plant, servo_tf
-
-    from cosim.serve.page import ValueRefused
 
     arm = next((b for b in diagram.blocks.values() if type(b).__name__ == "ArmDynamics"), None)
     servo = next((b for b in diagram.blocks.values() if type(b).__name__ == "ServoPlant"), None)
     if arm is not None:
         n = arm.model.n
         if not 0 <= joint < n:
-            raise ValueRefused("joint", f"the arm has {n} joints (1..{n}), got {joint + 1}")
+            raise RefusedError("joint", f"the arm has {n} joints (1..{n}), got {joint + 1}")
         pose = list(q) if q is not None else [float(x) for x in arm.q0]
         if len(pose) != n or not all(math.isfinite(float(x)) for x in pose):
-            raise ValueRefused("q", f"expected {n} finite angles [rad], got {len(pose)}")
+            raise RefusedError("q", f"expected {n} finite angles [rad], got {len(pose)}")
         torque = servo is not None and servo.mode == "rigid"
         try:
             plant = joint_plant(arm.model, joint, pose, torque_loop=torque)
         except CosimError as exc:
-            raise ValueRefused("q", str(exc)) from None
+            raise RefusedError("q", str(exc)) from None
         return plant, f"joint {joint + 1} at q = {[round(x, 4) for x in pose]}", joint
     if servo is not None and servo.mode == "bench":
         names = {f.name for f in fields(ServoParams)}
         given = {k: servo.parameters[k] for k in servo.parameters if k in names}
         params = ServoParams.from_dict(given)
         return servo_tf(params), "bench servo 1 / (J s^2 + B s)", None
-    raise ValueRefused("tune", "no arm or bench servo to take the plant from")
+    raise RefusedError("tune", "no arm or bench servo to take the plant from")
 
 
 def design(diagram: Any, spec: Any, block: str, params: dict[str, Any], joint: int,
@@ -55,19 +54,19 @@ def design(diagram: Any, spec: Any, block: str, params: dict[str, Any], joint: i
     """Gains, margins, Bode and step responses of one joint (module docstring)."""
     import control
 
-    from cosim.serve.page import ValueRefused
+    from cosim.serve.page import RefusedError
     from cosim.servo import continuous_pid, evaluate, tune
 
     for key, v in (("crossover", crossover_hz), ("phase_margin", phase_margin)):
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-            raise ValueRefused(key, f"must be a number > 0, got {v!r}")
+            raise RefusedError(key, f"must be a number > 0, got {v!r}")
     if form not in ("p", "pi", "pd", "pid", "pidf"):
-        raise ValueRefused("form", f"must be p, pi, pd, pid or pidf, got {form!r}")
+        raise RefusedError("form", f"must be p, pi, pd, pid or pidf, got {form!r}")
     plant, what, j = _plant(diagram, joint, q)
     try:
         gains = tune(plant, 2.0 * math.pi * crossover_hz, phase_margin, form)
     except CosimError as exc:
-        raise ValueRefused("tune", str(exc)) from None
+        raise RefusedError("tune", str(exc)) from None
     dt = float(spec.settings.dt or 0.001) * int(params.get("rate", 1))
     methods = {k: params[k] for k in ("integrator", "derivative") if isinstance(params.get(k), str)}
     d = evaluate(plant, gains, dt, **methods)

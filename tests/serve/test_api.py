@@ -28,12 +28,12 @@ with warnings.catch_warnings():  # starlette's own notice about httpx
     warnings.simplefilter("ignore", DeprecationWarning)
     from starlette.testclient import TestClient
 
-from cosim.config.loader import load_diagram  # noqa: E402
-from cosim.core.master import simulate  # noqa: E402
-from cosim.errors import ConfigError  # noqa: E402
-from cosim.figures.response import step_metrics_of  # noqa: E402
-from cosim.serve.app import ServeConfig, ServeError, create_app  # noqa: E402
-from cosim.serve.page import step_text  # noqa: E402
+from cosim.config.loader import load_diagram
+from cosim.core.master import simulate
+from cosim.errors import ConfigError, SimulationError
+from cosim.figures.response import step_metrics_of
+from cosim.serve.app import ServeConfig, ServeError, create_app
+from cosim.serve.page import step_text
 
 HOST = "127.0.0.1:8765"
 ORIGIN = f"http://{HOST}"
@@ -124,7 +124,8 @@ def test_open_sends_the_layout_and_the_first_run_equals_simulate(root: Path) -> 
         assert len(d["layout"]["connections"]) == 4
         assert any(c["feedback"] for c in d["layout"]["connections"])  # servo.theta -> pid
         kp = next(p for p in d["blocks"]["pid"]["params"] if p["key"] == "kp")
-        assert kp["slider"]["log"] and kp["value"] == pytest.approx(1691.24)
+        assert kp["slider"]["log"]
+        assert kp["value"] == pytest.approx(1691.24)
         gen = page.json("accepted")["gen"]
         progress, frame, metrics = page.settle(gen)
         assert progress["k"] == progress["n"] == 1000
@@ -167,10 +168,12 @@ def test_a_bad_value_is_refused_at_its_field_with_the_loaders_message(root: Path
         assert bad["message"] == loader.value.reason
         page.send(op="edit", changes={"pid.kp": "__import__('os')"})
         bad = page.json("invalid")
-        assert bad["key"] == "pid.kp" and "not a number" in bad["message"]
+        assert bad["key"] == "pid.kp"
+        assert "not a number" in bad["message"]
         page.send(op="edit", changes={"servo.mode": "warp"})
         bad = page.json("invalid")
-        assert bad["key"] == "servo.mode" and "warp" in bad["message"]
+        assert bad["key"] == "servo.mode"
+        assert "warp" in bad["message"]
         page.send(op="edit", changes={"nosuch.kp": "1"})
         assert "no block" in page.json("invalid")["message"]
         # the last good run is still the page's: a later edit starts generation 2
@@ -183,7 +186,8 @@ def test_path_parameters_cannot_be_edited_from_the_page(root: Path) -> None:
         page = Page(ws)
         page.send(op="edit", changes={"arm.model": "/etc/passwd"})
         bad = page.json("invalid")
-        assert bad["key"] == "arm.model" and "file" in bad["message"]
+        assert bad["key"] == "arm.model"
+        assert "file" in bad["message"]
 
 
 def test_a_failing_run_reports_one_line_and_the_server_keeps_serving(root: Path) -> None:
@@ -193,13 +197,15 @@ def test_a_failing_run_reports_one_line_and_the_server_keeps_serving(root: Path)
         page.send(op="edit", changes={"pid.kp": "1e300"})
         gen = page.json("accepted")["gen"]
         err = page.json("run_error")
-        assert err["gen"] == gen and "\n" not in err["message"]
-        with pytest.raises(Exception) as direct:
+        assert err["gen"] == gen
+        assert "\n" not in err["message"]
+        with pytest.raises(SimulationError) as direct:
             simulate(load_diagram(root / "servo_step.toml", {"pid.kp": 1e300}))
         assert err["message"] == str(direct.value)
         page.send(op="edit", changes={"pid.kp": "1691.24"})
-        _, frame, metrics = page.settle(page.json("accepted")["gen"])
-        assert metrics is not None and math.isfinite(metrics["overshoot"])
+        _, _frame, metrics = page.settle(page.json("accepted")["gen"])
+        assert metrics is not None
+        assert math.isfinite(metrics["overshoot"])
         assert client.get("/api/diagrams").status_code == 200
 
 
@@ -220,11 +226,12 @@ def test_tune_gives_the_tuners_gains_and_python_controls_margins(root: Path) -> 
     gains = tune(plant, 2 * math.pi * 5.0, 55.0, "pid")
     for k in ("kp", "ki", "kd", "tf"):
         assert out["gains"][k] == pytest.approx(getattr(gains, k), rel=1e-12)
-    gm, pm, _, wpc, wgc, _ = control.stability_margins(continuous_pid(gains) * plant)
+    gm, pm, _, _wpc, wgc, _ = control.stability_margins(continuous_pid(gains) * plant)
     assert out["margins"]["phase_margin"] == pytest.approx(pm, abs=1e-6)
     assert out["margins"]["crossover"] == pytest.approx(wgc, abs=1e-6)
     assert out["margins"]["gain_margin"] == pytest.approx(gm, abs=1e-6)
-    assert out["step"]["ys"] and out["step"]["y"]
+    assert out["step"]["ys"]
+    assert out["step"]["y"]
 
 
 def test_apply_then_save_writes_the_gains_with_the_comments_kept(root: Path) -> None:
@@ -245,7 +252,8 @@ def test_apply_then_save_writes_the_gains_with_the_comments_kept(root: Path) -> 
     for k in ("kp", "ki", "kd", "tf"):
         assert pid[k] == pytest.approx(out["gains"][k], rel=1e-5)
     comments = [line for line in before.splitlines() if line.startswith("#")]
-    assert comments and comments == [line for line in after.splitlines() if line.startswith("#")]
+    assert comments
+    assert comments == [line for line in after.splitlines() if line.startswith("#")]
 
 
 # ----------------------------------------------------------------------------- run controls
@@ -296,7 +304,8 @@ def test_fork_continues_from_the_checkpoint_with_other_gains(root: Path) -> None
     k = cp["k"]
     base = simulate(load_diagram(path))
     theta = series(frame, "servo.theta[0]")
-    assert len(theta) == 1001 and k == 120
+    assert len(theta) == 1001
+    assert k == 120
     # before the checkpoint: the parent's run; after it: kp = 800 from the parent's state
     np.testing.assert_allclose(theta[:k], base["servo.theta"][:k, 0].astype(np.float32), rtol=1e-6)
     assert not np.allclose(theta[k + 50 :], base["servo.theta"][k + 50 :, 0], rtol=1e-4)
@@ -319,9 +328,11 @@ def test_downloads_are_the_results_writers_files(root: Path) -> None:
             ref = simulate(load_diagram(root / "servo_step.toml"))
             np.testing.assert_allclose(got["servo.theta"], ref["servo.theta"], rtol=1e-12)
         png = client.get(f"/api/s/{sid}/figure?name=step_response&format=png")
-        assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+        assert png.status_code == 200
+        assert png.content[:8] == b"\x89PNG\r\n\x1a\n"
         svg = client.get(f"/api/s/{sid}/figure?name=diagram&format=svg")
-        assert svg.status_code == 200 and b"<svg" in svg.content
+        assert svg.status_code == 200
+        assert b"<svg" in svg.content
         assert client.get(f"/api/s/{sid}/download?format=pickle").status_code == 400
 
 
@@ -332,7 +343,8 @@ def test_a_wrong_host_header_is_refused(root: Path) -> None:
     with client_of(root) as client:
         assert client.get("/").status_code == 200
         r = client.get("/", headers={"host": "evil.example:8765"})
-        assert r.status_code == 403 and "Host" in r.text
+        assert r.status_code == 403
+        assert "Host" in r.text
         r = client.get("/api/diagrams", headers={"host": "127.0.0.1:9999"})
         assert r.status_code == 403
 
@@ -342,9 +354,12 @@ def test_a_wrong_websocket_origin_is_refused(root: Path) -> None:
 
     with client_of(root) as client:
         for headers in ({"host": HOST, "origin": "http://evil.example"}, {"host": HOST}):
-            with pytest.raises(WebSocketDisconnect) as exc:
-                with client.websocket_connect("/ws?diagram=servo_step.toml", headers=headers) as ws:
-                    ws.receive_text()
+            url = "/ws?diagram=servo_step.toml"
+            with (
+                pytest.raises(WebSocketDisconnect) as exc,
+                client.websocket_connect(url, headers=headers),
+            ):
+                pass
             assert exc.value.code == 1008
         r = client.get("/api/diagrams", headers={"origin": "http://evil.example"})
         assert r.status_code == 403
@@ -357,8 +372,10 @@ def test_diagrams_outside_the_root_are_refused(root: Path, name: str) -> None:
     with client_of(root) as client, open_page(client, name) as ws:
         m = json.loads(ws.receive_text())
         assert m["type"] == "fatal"
-        assert "not one of" in m["message"] or "leaves the root" in m["message"] or (
-            "not a diagram" in m["message"]
+        assert (
+            "not one of" in m["message"]
+            or "leaves the root" in m["message"]
+            or ("not a diagram" in m["message"])
         )
 
 
@@ -370,7 +387,8 @@ def test_a_symlink_out_of_the_root_is_refused(root: Path, tmp_path: Path) -> Non
         assert "link.toml" not in client.get("/api/diagrams").json()["diagrams"]
         with open_page(client, "link.toml") as ws:
             m = json.loads(ws.receive_text())
-    assert m["type"] == "fatal" and "leaves the root" in m["message"]
+    assert m["type"] == "fatal"
+    assert "leaves the root" in m["message"]
 
 
 def test_another_host_needs_a_token_and_the_cli_exits_2(root: Path, capsys) -> None:
@@ -380,7 +398,8 @@ def test_another_host_needs_a_token_and_the_cli_exits_2(root: Path, capsys) -> N
         ServeConfig(host="0.0.0.0", port=8765, root=root)
     assert main(["serve", "--host", "0.0.0.0", "--root", str(root)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--token" in err
+    assert err.count("\n") == 1
+    assert "--token" in err
 
 
 def test_with_a_token_every_request_must_carry_it(root: Path) -> None:
@@ -416,7 +435,8 @@ def test_decimation_keeps_every_columns_peaks() -> None:
     y = rng.normal(size=(8001, 3))
     y[4321, 1] = 50.0
     td, yd = decimate(t, y, 400)
-    assert len(td) <= 800 and yd.shape[1] == 3
+    assert len(td) <= 800
+    assert yd.shape[1] == 3
     assert yd.max(axis=0) == pytest.approx(y.max(axis=0))
     assert yd.min(axis=0) == pytest.approx(y.min(axis=0))
     assert np.all(np.diff(td) >= 0)

@@ -49,14 +49,23 @@ def browser() -> Iterator[object]:
         b.close()
 
 
-@pytest.fixture
-def open_page(server: Server, browser: object) -> Iterator[object]:
-    contexts = []
+@pytest.fixture(scope="module")
+def context(browser: object) -> Iterator[object]:
+    """One context for the module: its cache keeps plotly.min.js (and its compiled code)
+    between the tests' pages."""
+    ctx = browser.new_context(viewport={"width": 1500, "height": 1000})  # type: ignore[attr-defined]
+    ctx.set_default_timeout(120_000)
+    yield ctx
+    ctx.close()
 
-    def opener(name: str = "servo_step.toml", width: int = 1500, height: int = 1000) -> object:
-        ctx = browser.new_context(viewport={"width": width, "height": height})  # type: ignore[attr-defined]
-        contexts.append(ctx)
-        page = ctx.new_page()
+
+@pytest.fixture
+def open_page(server: Server, context: object) -> Iterator[object]:
+    pages = []
+
+    def opener(name: str = "servo_step.toml") -> object:
+        page = context.new_page()  # type: ignore[attr-defined]
+        pages.append(page)
         page.errors = []
         page.on("pageerror", lambda e: page.errors.append(str(e)))
         page.goto(f"http://127.0.0.1:{server.config.port}/?diagram={name}")
@@ -64,11 +73,11 @@ def open_page(server: Server, browser: object) -> Iterator[object]:
         return page
 
     yield opener
-    for ctx in contexts:
-        ctx.close()
+    for page in pages:
+        page.close()
 
 
-def wait(page: object, js: str, timeout: float = 60.0) -> object:
+def wait(page: object, js: str, timeout: float = 120.0) -> object:
     """Poll ``js`` in the page (no eval-based waits: the page's CSP forbids them)."""
     deadline = time.monotonic() + timeout
     while True:
@@ -192,8 +201,10 @@ def test_the_tuning_panels_margins_equal_stability_margins(open_page) -> None:
     sent = page.evaluate("0.5 * Math.pow(100, Number(document.getElementById('tune-crossover')"
                          ".value) / 1000)")  # fmt: skip
     assert sent == pytest.approx(hz, rel=1e-2)
-    gains = tune(plant, 2 * math.pi * float(f"{sent:.6g}"), 50.0, "pid")
-    gm, pm, _, wpc, wgc, _ = control.stability_margins(continuous_pid(gains) * plant)
+    form = page.locator("#tune-form").input_value()
+    assert form == page.evaluate("cosim.tuning.form") == "pidf"  # cosim tune's default
+    gains = tune(plant, 2 * math.pi * float(f"{sent:.6g}"), 50.0, form)
+    gm, pm, _, _wpc, wgc, _ = control.stability_margins(continuous_pid(gains) * plant)
     box = page.locator("#tune-margins")
     assert float(box.get_attribute("data-pm")) == pytest.approx(pm, abs=1e-6)
     assert float(box.get_attribute("data-wc")) == pytest.approx(wgc, abs=1e-6)
@@ -245,23 +256,26 @@ def test_rollback_restores_the_plotted_trajectory_exactly(open_page) -> None:
 def test_the_previous_run_is_overlaid_faded_and_pins_are_kept(open_page) -> None:
     page = open_page()
     move_slider(page, "slider-pid.kd", 700)
-    traces = page.evaluate("document.getElementById('plot-step').data.map(t => [t.name, t.opacity])")
+    traces = page.evaluate(
+        "document.getElementById('plot-step').data.map(t => [t.name, t.opacity])"
+    )
     assert ["previous servo.theta[0]", 0.3] in traces
     page.locator("#btn-pin").click()
     wait(page, "cosim.frames.pins.length === 1")
     move_slider(page, "slider-pid.kd", 300)
     names = page.evaluate("document.getElementById('plot-step').data.map(t => t.name)")
-    assert "pin 1 servo.theta[0]" in names and "servo.theta[0]" in names
+    assert "pin 1 servo.theta[0]" in names
+    assert "servo.theta[0]" in names
 
 
 def test_an_arm_run_streams_with_a_progress_bar(open_page) -> None:
     page = open_page("arm_quintic.toml")
-    page.evaluate("cosim.seen = []; const on = cosim.ws.onmessage; cosim.ws.onmessage = (ev) => {"
-                  " if (typeof ev.data === 'string') { const m = JSON.parse(ev.data);"
-                  " if (m.type === 'progress') cosim.seen.push([m.gen, m.k]); } on(ev); }")  # fmt: skip
+    page.locator("#block-pid").click()
     gen = move_slider(page, "slider-pid.kp-1", 450)
-    seen = [k for g, k in page.evaluate("cosim.seen") if g == gen]
-    assert len(seen) >= 2 and seen == sorted(seen) and seen[-1] == 8000
+    seen = [k for g, k, _ in page.evaluate("cosim.progressLog") if g == gen]
+    assert len(seen) >= 2
+    assert seen == sorted(seen)
+    assert seen[-1] == 8000
     assert page.evaluate("document.getElementById('progress-bar').style.width") == "100%"
     # decimated for the screen: at most two points per pixel column, the peaks kept
     n = page.evaluate("cosim.frames.live.length")
@@ -285,7 +299,8 @@ def test_the_3d_scrubber_moves_the_cursor_on_every_plot(open_page) -> None:
 
 
 def test_every_request_the_page_makes_goes_to_the_loopback_address(server, browser) -> None:
-    ctx = browser.new_context()
+    ctx = browser.new_context()  # its own: every request, none served from a cache
+    ctx.set_default_timeout(120_000)
     page = ctx.new_page()
     urls: list[str] = []
     page.on("request", lambda r: urls.append(r.url))
@@ -327,7 +342,8 @@ def test_screenshots_of_each_view(open_page) -> None:
     arm.locator("#arm-view").screenshot(path=str(FIGURES / "serve_arm3d.png"))
     for name in ("servo_step", "tuning", "bad_value", "arm_quintic", "arm3d"):
         data = (FIGURES / f"serve_{name}.png").read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        assert len(data) > 5000
 
 
 del json

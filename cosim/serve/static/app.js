@@ -13,7 +13,7 @@ const state = {
   frames: { live: null, previous: null, pins: [] }, metrics: null,
   drawnGen: -1, draws: 0, lastDraw: null, bytes: 0, progress: null, cursorT: null,
   pending: null, inflight: false, tuning: null, tunePending: null, tuneInflight: false,
-  checkpoints: [], armFrame: null, messages: [], errors: [],
+  checkpoints: [], armFrame: null, messages: [], errors: [], progressLog: [],
 };
 window.cosim = state;
 const arm = new ArmView($("arm3d"));
@@ -75,6 +75,7 @@ function onMessage(m) {
   } else if (m.type === "progress") {
     if (m.gen !== state.gen) return;
     state.progress = m;
+    state.progressLog.push([m.gen, m.k, performance.now()]);
     const frac = m.n ? m.k / m.n : 1;
     $("progress-bar").style.width = `${100 * frac}%`;
     $("progress-text").textContent =
@@ -84,7 +85,6 @@ function onMessage(m) {
     if (m.gen !== state.gen) return;
     state.metrics = m;
     $("step-metrics").textContent = m.text;
-    if (state.diagram.arm) send({ op: "arm" });
   } else if (m.type === "run_error") {
     if (m.gen === state.gen) showError(m.message);
   } else if (m.type === "invalid") {
@@ -319,7 +319,7 @@ function setupTuning(block) {
   let joints = "";
   for (let j = 0; j < d.n_joints; j++) joints += `<option value="${j}">joint ${j + 1}</option>`;
   row(`<label>joint <select id="tune-joint">${joints}</select></label>
-       <label>form <select id="tune-form"><option>pid</option><option>pidf</option><option>pi</option><option>pd</option><option>p</option></select></label>`);
+       <label>form <select id="tune-form"><option>pidf</option><option>pid</option><option>pi</option><option>pd</option><option>p</option></select></label>`);
   row(`<label>crossover <input id="tune-crossover" type="range" min="0" max="1000" value="500"></label> <span id="tune-crossover-text"></span>`);
   row(`<label>phase margin <input id="tune-pm" type="range" min="20" max="85" value="60"></label> <span id="tune-pm-text"></span>`);
   if (d.arm) row(`<label>pose q [rad] <input id="tune-q" type="text" size="40" value="${d.nominal_q.map(fmt).join(", ")}"></label>`);
