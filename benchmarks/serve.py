@@ -54,7 +54,7 @@ MOVE = """async ([id, pos]) => {
     poll();
   });
   return [cosim.lastDraw - t0, cosim.progress.compute_s, cosim.progress.setup_s,
-          cosim.frames.live.bytes];
+          cosim.frames.live.bytes, cosim.drawMs];
 }"""
 
 
@@ -88,9 +88,10 @@ def slider_moves(browser, root: Path, moves: int) -> list[tuple]:
             run = [s[1] for s in samples]
             setup = [s[2] for s in samples]
             size = [s[3] for s in samples]
+            draw = [s[4] / 1e3 for s in samples]
             rows.append((name, statistics.median(lat), p95(lat), target,
                          statistics.median(run), statistics.median(setup),
-                         statistics.median(size)))  # fmt: skip
+                         statistics.median(size), statistics.median(draw)))  # fmt: skip
             page.close()
         ctx.close()
     finally:
@@ -149,11 +150,13 @@ def main() -> None:
             browser.close()
     print(f"slider move to updated plots, {args.moves} moves (ms; run = server-side stepping)")
     print(f"{'diagram':12} {'median':>8} {'p95':>8} {'target':>7} {'run':>7} {'setup':>7} "
-          f"{'frame':>9}")  # fmt: skip
-    for name, med, q95, target, run, setup, size in rows:
+          f"{'draw':>7} {'frame':>9}")  # fmt: skip
+    for name, med, q95, target, run, setup, size, draw in rows:
         ok = "ok" if q95 <= target else "MISSED"
         print(f"{name:12} {1e3 * med:8.1f} {1e3 * q95:8.1f} {1e3 * target:7.0f} "
-              f"{1e3 * run:7.1f} {1e3 * setup:7.1f} {size / 1024:7.1f} kB  {ok}")  # fmt: skip
+              f"{1e3 * run:7.1f} {1e3 * setup:7.1f} {1e3 * draw:7.1f} {size / 1024:7.1f} kB"
+              f"  {ok}")  # fmt: skip
+    print(f"load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(
         f"cosim serve to first plot painted: first {starts[0]:.2f} s, warm "
         f"{statistics.median(starts[1:]):.2f} s (target <= 3 s)"

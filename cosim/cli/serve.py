@@ -52,7 +52,7 @@ def main(args: argparse.Namespace) -> int:
     token = args.token
     if token == "":
         token = secrets.token_urlsafe(24)
-    from cosim.serve.app import ServeConfig, ServeError, create_app, plotly_js
+    from cosim.serve.app import ServeConfig, ServeError, create_app, plotly_js, warm_up
 
     try:
         config = ServeConfig(args.host, args.port, token, list(args.diagrams), args.root)
@@ -64,6 +64,7 @@ def main(args: argparse.Namespace) -> int:
 
     from cosim.serve.app import MAX_MESSAGE
 
+    threading.Thread(target=warm_up, args=(config,), daemon=True).start()
     print(f"cosim serve: {config.url}", flush=True)
     if args.open:
         import webbrowser

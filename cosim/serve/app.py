@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import hmac
 import importlib.util
 import json
 import secrets
 import socket
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -46,6 +48,8 @@ STATIC_FILES = {
 }
 #: Bounds: bytes of a request body or websocket message, open pages, update budget [s].
 MAX_MESSAGE, MAX_PAGES, BUDGET_S = 64 * 1024, 8, 0.05
+#: The streaming period of the traces [s] (progress goes every step: 20 a second).
+FRAME_S = 0.09
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
@@ -302,14 +306,20 @@ def create_app(config: ServeConfig) -> Any:
                             "message": update.info["error"]})  # fmt: skip
 
         async def drive() -> None:
+            last = 0.0
             while True:
                 await wake.wait()
                 wake.clear()
                 while page.playing:
                     gen = page.gen
-                    update = await run_in_threadpool(page.advance, gen, BUDGET_S)
+                    due = time.monotonic() - last >= FRAME_S  # traces at most every FRAME_S
+                    update = await run_in_threadpool(
+                        functools.partial(page.advance, gen, BUDGET_S, frame=due)
+                    )
                     if update is None or update.gen != page.gen:
                         continue  # computed for a stale value: dropped (latest wins)
+                    if update.frame is not None:
+                        last = time.monotonic()
                     await push(update)
 
         async def new_generation(gen: int) -> None:
@@ -428,6 +438,21 @@ def create_app(config: ServeConfig) -> Any:
     app = Starlette(routes=routes)
     app.state.pages = pages
     return Guard(app)
+
+
+def warm_up(config: ServeConfig) -> None:
+    """Run the first diagram once (numba's kernels and the compiled loop loaded from their
+    caches) while the browser loads the page; errors are the page's to report."""
+    with contextlib.suppress(Exception):
+        catalogue = Catalogue(config.diagrams, config.root)
+        names = catalogue.names()
+        if not names:
+            return
+        page = PageSession(catalogue.resolve(names[0]), engine=config.engine)
+        gen = page.restart()
+        while page.playing:
+            page.advance(gen, 1.0, frame=False)
+        page.close()
 
 
 def _int(x: Any) -> int:

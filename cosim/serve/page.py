@@ -370,8 +370,10 @@ class PageSession:
             self.live.close()
             self.live = None
 
-    def advance(self, gen: int, budget_s: float = 0.05) -> Update | None:
-        """Step the live run for ``budget_s``; None when ``gen`` is stale or nothing runs."""
+    def advance(self, gen: int, budget_s: float = 0.05, *, frame: bool = True) -> Update | None:
+        """Step the live run for ``budget_s``; None when ``gen`` is stale or nothing runs.
+        ``frame=False``: the traces only when the run stopped (streaming sends them at
+        its own pace)."""
         with self.lock:
             live = self.live
             if gen != self.gen or live is None:
@@ -381,22 +383,22 @@ class PageSession:
             if ended:
                 self.playing = False
                 self.step_target = None
-            return self.update(final=live.done)
+            return self.update(final=live.done, frame=frame or ended)
 
-    def update(self, *, final: bool = False) -> Update:
+    def update(self, *, final: bool = False, frame: bool = True) -> Update:
         """The page's view of the live run now: progress, traces, step metrics."""
         with self.lock:
             live = self.live
             assert live is not None
             info = live.info()
             info["playing"] = self.playing
-            frame = self._frame(live, slot="live") if live.k > 0 else None
+            traces = self._frame(live, slot="live") if live.k > 0 and frame else None
             metrics = None
             if live.done and live.failure is None:
                 res = live.results()
                 self.last_good = res
                 metrics = self._metrics(res)
-            return Update(self.gen, info, frame, metrics, final)
+            return Update(self.gen, info, traces, metrics, final)
 
     def pause(self) -> None:
         with self.lock:

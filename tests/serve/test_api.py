@@ -25,7 +25,7 @@ from cosim.serve.traces import decimate, decode_frame
 pytest.importorskip("starlette")
 
 with warnings.catch_warnings():  # starlette's own notice about httpx
-    warnings.simplefilter("ignore", DeprecationWarning)
+    warnings.simplefilter("ignore")
     from starlette.testclient import TestClient
 
 from cosim.config.loader import load_diagram

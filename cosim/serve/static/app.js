@@ -13,7 +13,7 @@ const state = {
   frames: { live: null, previous: null, pins: [] }, metrics: null,
   drawnGen: -1, draws: 0, lastDraw: null, bytes: 0, progress: null, cursorT: null,
   pending: null, inflight: false, tuning: null, tunePending: null, tuneInflight: false,
-  checkpoints: [], armFrame: null, messages: [], errors: [], progressLog: [],
+  checkpoints: [], armFrame: null, drawScheduled: false, drawMs: 0, messages: [], errors: [], progressLog: [],
 };
 window.cosim = state;
 const arm = new ArmView($("arm3d"));
@@ -119,11 +119,24 @@ function onFrame(f) {
   }
   if (f.gen !== state.gen) return;  // a stale run: dropped
   state.frames.live = f;
+  // one draw per animation frame, of the newest traces: a slow draw skips frames, never queues
+  if (!state.drawScheduled) {
+    state.drawScheduled = true;
+    requestAnimationFrame(drawLive);
+  }
+}
+
+function drawLive() {
+  state.drawScheduled = false;
+  const f = state.frames.live;
+  if (!f || f.gen !== state.gen) return;
+  const t0 = performance.now();
   drawAll();
   state.drawnGen = f.gen;
   state.drawnK = f.k;
   state.draws += 1;
   state.lastDraw = performance.now();
+  state.drawMs = state.lastDraw - t0;
 }
 
 // ------------------------------------------------------------------ diagram, parameters

@@ -53,6 +53,18 @@ export function drawPlot(div, spec, frames, cursorT) {
       if (tr) traces.push(tr);
     }
   }
+  if (frames.live && spec.limits && spec.limits.length) {  // saturation: at 99.9 % of the limit
+    const xs = [], ys = [];
+    for (const [name, joint] of spec.series) {
+      const y = frames.live.series[name], lim = spec.limits[joint];
+      if (!y || !(lim > 0)) continue;
+      for (let i = 0; i < y.length; i++) {
+        if (Math.abs(y[i]) >= 0.999 * lim) { xs.push(frames.live.t[i]); ys.push(y[i]); }
+      }
+    }
+    traces.push({ x: xs, y: ys, type: "scatter", mode: "markers", name: "saturated",
+      marker: { color: "#a40000", symbol: "x", size: 6 } });
+  }
   const shapes = [];
   for (const lim of new Set(spec.limits || [])) {
     for (const sign of [1, -1]) {
