@@ -618,7 +618,7 @@ class PageSession:
     def save_gains(self, block: str) -> str:
         """Write ``block``'s current kp, ki, kd, tf into the diagram file with the writer of
         ``cosim tune --write`` (text edited in place, comments kept, atomic)."""
-        from cosim.cli.tune import _replace_file, _toml_float, edit_block
+        from cosim.config.tomledit import edit_block, replace_file, toml_float
 
         with self.lock:
             params = self._params(block)
@@ -628,14 +628,14 @@ class PageSession:
                 if k not in params:
                     continue
                 v = params[k]
-                new[k] = [_toml_float(float(x)) for x in v] if isinstance(v, list) else (
-                    _toml_float(float(v)))  # fmt: skip
+                new[k] = [toml_float(float(x)) for x in v] if isinstance(v, list) else (
+                    toml_float(float(v)))  # fmt: skip
             text = self.path.read_text(encoding="utf-8")
             try:
                 out = edit_block(text, block, new, n=n, where=f"save {self.path.name}")
             except CosimError as exc:
                 raise RefusedError("save", str(exc)) from None
-            _replace_file(self.path, out)
+            replace_file(self.path, out)
             self.text = out
             return f"wrote {', '.join(new)} of [blocks.{block}] in {self.path.name}"
 
