@@ -48,8 +48,9 @@ STATIC_FILES = {
 }
 #: Bounds: bytes of a request body or websocket message, open pages, update budget [s].
 MAX_MESSAGE, MAX_PAGES, BUDGET_S = 64 * 1024, 8, 0.05
-#: The streaming period of the traces [s] (progress goes every step: 20 a second).
-FRAME_S = 0.09
+#: The streaming period of the traces and the delay of a run's first traces [s] (progress
+#: goes after every step: 20 a second).
+FRAME_S, FIRST_FRAME_S = 0.09, 0.3
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
@@ -306,13 +307,18 @@ def create_app(config: ServeConfig) -> Any:
                             "message": update.info["error"]})  # fmt: skip
 
         async def drive() -> None:
-            last = 0.0
+            last, started, run_gen = 0.0, 0.0, -1
             while True:
                 await wake.wait()
                 wake.clear()
                 while page.playing:
                     gen = page.gen
-                    due = time.monotonic() - last >= FRAME_S  # traces at most every FRAME_S
+                    now = time.monotonic()
+                    if gen != run_gen:
+                        run_gen, started = gen, now
+                    # traces at most every FRAME_S, and none before FIRST_FRAME_S: a short
+                    # run (a slider move) is drawn once, when it ends
+                    due = now - last >= FRAME_S and now - started >= FIRST_FRAME_S
                     update = await run_in_threadpool(
                         functools.partial(page.advance, gen, BUDGET_S, frame=due)
                     )
