@@ -22,7 +22,7 @@ from cosim.errors import CosimError, SimulationError, printable
 #: The command modules, in the order ``cosim --help`` lists them.
 COMMANDS = (
     "run", "check", "tune", "sweep", "verify", "figures", "diagram", "animate", "fmu", "blocks",
-    "cache",
+    "cache", "serve",
 )  # fmt: skip
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
