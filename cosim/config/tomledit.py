@@ -31,6 +31,9 @@ def toml_float(x: float) -> str:
 
 
 def replace_file(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a temporary file beside it, then a rename),
+    keeping its mode; a symlink is followed: its target is edited, the link kept."""
+    path = Path(os.path.realpath(path))
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:

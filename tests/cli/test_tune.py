@@ -243,6 +243,26 @@ def test_write_a_scalar_plant_design(tmp_path, capsys) -> None:
     assert lines[6:] == [f"ki = {g.ki:.6g}", f"kd = {g.kd:.6g}", f"tf = {g.tf:.6g}"]
 
 
+def test_write_through_a_symlink_edits_its_target_and_keeps_the_link(tmp_path, capsys) -> None:
+    """--write on a link (a diagram kept in another folder) edits the file it points to;
+    the link stays a link (issue 21: the atomic rename used to replace the link)."""
+    real = tmp_path / "real" / "servo.toml"
+    real.parent.mkdir()
+    real.write_text('[simulation]\ndt = 0.001\n\n[blocks.ctl]\ntype = "PID"\nkp = 1.0\n')
+    link = tmp_path / "link.toml"
+    link.symlink_to(real)
+    code, _, err = _run(
+        f"tune --plant '[1] / [1.5, 5, 0]' --crossover 5 --no-plot --write {link} --block ctl",
+        capsys,
+    )
+    assert code == 0, err
+    assert link.is_symlink()
+    assert link.resolve() == real.resolve()
+    g = tune(control.tf([1], [1.5, 5, 0]), 2 * math.pi * 5, 60, "pidf")
+    assert tomllib.loads(real.read_text())["blocks"]["ctl"]["kp"] == pytest.approx(g.kp, 1e-5)
+    assert sorted(p.name for p in real.parent.iterdir()) == ["servo.toml"]  # no temporary left
+
+
 def test_an_unstable_sampled_loop_exits_1_and_writes_nothing(tmp_path, capsys) -> None:
     path = tmp_path / "arm_pid.toml"
     path.write_text(DIAGRAM)
