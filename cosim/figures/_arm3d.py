@@ -87,10 +87,15 @@ def set_equal_3d(ax: Axes3D, points: ArrayLike, margin: float = 0.05, *, ticks: 
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
-    ax.set_box_aspect((1.0, 1.0, 1.0))
+    # a little smaller than the axes' box, so that the axis labels stay on the page (a
+    # layout engine places the 3D axes' box, not the labels drawn around its cube)
+    ax.set_box_aspect((1.0, 1.0, 1.0), zoom=0.9)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
+    # upright and read bottom to top ("z [m]"): matplotlib would turn it with the view,
+    # which reads "[m] z" from most angles
+    ax.zaxis.set_rotate_label(False)
+    ax.set_zlabel("z [m]", rotation=90)
     from matplotlib.ticker import MaxNLocator
 
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):

@@ -88,7 +88,6 @@ RC: dict[str, Any] = {
     "axes.axisbelow": True,
     "axes.formatter.use_mathtext": True,
     "mathtext.default": "regular",
-    "savefig.bbox": "tight",
     "savefig.pad_inches": 0.03,
     "svg.fonttype": "none",
     "pdf.fonttype": 42,
@@ -200,6 +199,10 @@ def save(
     check_int("dpi", dpi)
     import matplotlib as mpl
 
+    # A figure with a layout engine (constrained) already fits its page: one draw. A
+    # "tight" bounding box on top would draw it twice (once to measure, once to write).
+    # A figure placed by hand (no engine) is cropped to what it draws.
+    bbox = None if fig.get_layout_engine() is not None else "tight"
     with mpl.rc_context(rc()):
-        fig.savefig(p, format=fmt, dpi=dpi)
+        fig.savefig(p, format=fmt, dpi=dpi, bbox_inches=bbox)
     return p

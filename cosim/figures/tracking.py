@@ -9,10 +9,12 @@ of DESIGN.md). From it:
   ``e = q_ref − q`` and the torque peaks against the limits (what the CLI prints);
 * :func:`joint_tracking` -- one axes per joint, ``q_ref`` (black dashed) against ``q``
   (the joint's colour);
-* :func:`tracking_error` -- ``q_ref − q`` of every joint on one axes;
-* :func:`joint_torques` -- one axes per joint, the torque against its limits ``±τ_max``
-  (dashed);
-* :func:`tcp_path` -- the flange path in 3D against the reference path (equal axes): the
+* :func:`tracking_error` -- ``q_ref − q`` in mrad, one axes per joint on its own scale,
+  the waypoint times (:func:`waypoint_times`) marked;
+* :func:`joint_torques` -- one axes per joint on the torque's own scale, its limits
+  ``±τ_max`` dashed (named "off scale" when the torque stays far below them);
+* :func:`tcp_path` -- the flange path in 3D against the reference path (equal axes, start
+  and end marked) and the distance between them against time: the reference is the
   planned pose when the run records one (``line.pose``), else the FK of the reference
   joints;
 * :func:`save_tracking_figures` -- the four as files, for what a run recorded.
@@ -282,27 +284,70 @@ def joint_tracking(results: Results, reference: str | None = None, actual: str =
     return fig
 
 
+def waypoint_times(results: Results) -> Array:
+    """The times [s] the run's reference passes its waypoints, from the diagram's text:
+    a QuinticPlanner's ``start`` plus the running sum of its ``durations`` (every row,
+    the first and last included), a CartesianLine's ``start`` and ``start + duration``.
+    Empty when the run does not say (no diagram text, ``limits = true`` timing)."""
+    text = results.metadata.get("diagram_text")
+    if not isinstance(text, str):
+        return np.zeros(0)
+    try:
+        blocks = tomllib.loads(text).get("blocks", {})
+    except tomllib.TOMLDecodeError:
+        return np.zeros(0)
+    for spec in blocks.values() if isinstance(blocks, dict) else ():
+        if not isinstance(spec, dict):
+            continue
+        try:
+            start = float(spec.get("start", 0.0))
+            if spec.get("type") == "QuinticPlanner" and spec.get("durations") is not None:
+                segments = len(spec["waypoints"]) - 1
+                d = np.broadcast_to(np.asarray(spec["durations"], dtype=float), (segments,))
+                return start + np.concatenate([[0.0], np.cumsum(d)])
+            if spec.get("type") == "CartesianLine" and "duration" in spec:
+                return np.array([start, start + float(spec["duration"])])
+        except (TypeError, ValueError, KeyError):
+            return np.zeros(0)
+    return np.zeros(0)
+
+
+def _mark_times(ax: object, times: Array, t_end: float, *, label: bool) -> None:
+    """Dotted vertical lines at the waypoint times inside the run (one legend entry)."""
+    shown = [t for t in times if t <= t_end]
+    for i, t in enumerate(shown):
+        ax.axvline(t, color="0.45", linestyle=":", linewidth=0.9,  # type: ignore[attr-defined]
+                   label="waypoint" if label and i == 0 else "_nolegend_")  # fmt: skip
+
+
 @styled
 def tracking_error(results: Results, reference: str | None = None, actual: str = "arm.q") -> Figure:
-    """The tracking error ``q_ref − q`` of every joint against time, on one axes.
+    """The tracking error ``q_ref − q`` in mrad, one axes per joint (each on its own
+    scale, so a wrist's small error is as readable as a shoulder's), the waypoint times
+    marked.
 
     Returns
     -------
     Figure
-        One axes, one line per joint labelled ``joint 1`` ... in the joint colours; y label
-        ``q_ref - q [rad]``, x ``t [s]``; the title gives the RMS over all joints.
+        ``n`` axes titled ``joint 1 (RMS … mrad)`` ..., each with the error line
+        ``q_ref - q`` [mrad] in the joint's colour and dotted vertical lines at the
+        waypoint times (:func:`waypoint_times`); the title gives the RMS over all joints.
     """
     _, _, e = _errors(results, reference, actual)
     rms = float(np.sqrt(np.mean(e**2)))
-    fig = style.figure(style.TEXT_WIDTH, style.HEIGHT)
-    ax = fig.subplots()
-    for j in range(e.shape[1]):
-        ax.plot(results.time, e[:, j], color=style.joint_color(j), label=style.joint_label(j))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("q_ref - q [rad]")
-    ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
-    ax.legend(loc="best", ncols=min(3, e.shape[1]))
-    fig.suptitle(_title(results, f"tracking error, RMS {rms:.3g} rad"))
+    e_mrad = 1e3 * e
+    times = waypoint_times(results)
+    t_end = float(results.time[-1])
+    fig, axes = _joint_grid(e.shape[1], height_per_row=1.3)
+    for j, ax in enumerate(axes):
+        ax.plot(results.time, e_mrad[:, j], color=style.joint_color(j), label="q_ref - q")
+        _mark_times(ax, times, t_end, label=j == 0)
+        rms_j = float(np.sqrt(np.mean(e_mrad[:, j] ** 2)))
+        ax.set_title(f"{style.joint_label(j)} (RMS {rms_j:.3g} mrad)")
+        ax.set_ylabel("e [mrad]")
+    if times.size:
+        axes[0].legend(loc="best")
+    fig.suptitle(_title(results, f"tracking error q_ref - q, RMS {1e3 * rms:.3g} mrad"))
     return fig
 
 
@@ -310,7 +355,7 @@ def tracking_error(results: Results, reference: str | None = None, actual: str =
 def joint_torques(
     results: Results, torque: str | None = None, *, tau_max: ArrayLike | None = None
 ) -> Figure:
-    """Joint torques against their limits, one axes per joint.
+    """Joint torques against their limits, one axes per joint, each on its own scale.
 
     Parameters
     ----------
@@ -322,9 +367,12 @@ def joint_torques(
     Returns
     -------
     Figure
-        ``n`` axes titled ``joint 1`` ..., each with the torque line ``tau`` (the joint's
-        colour) and two dashed horizontal lines at ``+tau_max`` and ``−tau_max`` (one
-        legend entry, ``limit ±τ_max``); y label ``tau [N m]``.
+        ``n`` axes titled ``joint 1: peak … N·m (… % of limit)`` ..., each with the
+        torque line ``tau`` (the joint's colour) and two dashed horizontal lines at
+        ``+tau_max`` and ``−tau_max`` (one legend entry, ``limit ±τ_max``). The y range
+        is the torque's own (so a wrist torque of 1 N·m under a 28 N·m limit is
+        readable), widened to the limits when the peak comes within half of them; a
+        limit outside the range is named in the legend entry (``off scale``).
     """
     name = _signal(results, torque, TORQUES, "torque")
     tau = results[name]
@@ -332,13 +380,23 @@ def joint_torques(
     fig, axes = _joint_grid(tau.shape[1])
     for j, ax in enumerate(axes):
         ax.plot(results.time, tau[:, j], color=style.joint_color(j), label="tau")
+        lo, hi = float(np.min(tau[:, j])), float(np.max(tau[:, j]))
+        peak = max(abs(lo), abs(hi))
+        if peak >= 0.5 * limit[j]:
+            lo, hi = -limit[j], limit[j]
+        pad = 0.08 * max(hi - lo, 1e-9 + 0.02 * limit[j])
+        lo, hi = lo - pad, hi + pad
+        off = "" if lo <= -limit[j] and limit[j] <= hi else " (off scale)"
+        name_j = f"limit ±{limit[j]:g} N m{off}"
         for k, sign in enumerate((1.0, -1.0)):
             ax.axhline(sign * limit[j], color="0.3", linestyle="--", linewidth=1.0,
-                       label=f"limit ±{limit[j]:g} N m" if k == 0 else "_nolegend_")  # fmt: skip
-        ax.set_title(style.joint_label(j))
+                       label=name_j if k == 0 else "_nolegend_")  # fmt: skip
+        ax.set_ylim(lo, hi)
+        ax.set_title(
+            f"{style.joint_label(j)}: peak {peak:.3g} N·m ({100 * peak / limit[j]:.0f} % of limit)"
+        )
         ax.set_ylabel("tau [N m]")
-        ax.set_ylim(-1.08 * limit[j], 1.08 * limit[j])
-        ax.legend(loc="lower right")
+        ax.legend(loc="best")
     peak = np.max(np.abs(tau) / limit)
     fig.suptitle(_title(results, f"{name} against the limits (peak {100 * peak:.0f} %)"))
     return fig
@@ -362,7 +420,8 @@ def _reference_positions(results: Results, reference: str | None) -> tuple[str, 
 
 @styled
 def tcp_path(results: Results, reference: str | None = None, pose: str = "arm.pose") -> Figure:
-    """The flange (TCP) path in 3D against its reference, equal axis scaling.
+    """The flange (TCP) path in 3D against its reference, and the distance between the
+    two against time (a path error of a few mm does not show at the scale of the path).
 
     Parameters
     ----------
@@ -375,24 +434,35 @@ def tcp_path(results: Results, reference: str | None = None, pose: str = "arm.po
     Returns
     -------
     Figure
-        One 3D axes with two lines: ``reference`` (black dashed) and ``TCP`` (the
-        actual path), the start marked; x, y, z in metres with one common scale; the title
-        gives the largest distance between the two.
+        Two axes. A 3D axes with ``TCP`` (the actual path), ``reference`` (black dashed),
+        ``start`` and ``end`` markers; x, y, z in metres on one common scale. Below, the
+        deviation ``|p - p_ref|`` [mm] against time, the waypoint times marked; the title
+        gives its largest value.
     """
     act = _signal(results, pose, (), "pose")
     p = pose_positions(results[act])
     ref_name, pr = _reference_positions(results, reference)
-    fig = style.figure(style.TEXT_WIDTH, 4.8)
-    ax = fig.add_subplot(projection="3d")
+    fig = style.figure(style.TEXT_WIDTH, 6.4)
+    grid = fig.add_gridspec(2, 1, height_ratios=[3.0, 1.0])
+    ax = fig.add_subplot(grid[0], projection="3d")
+    ax_d = fig.add_subplot(grid[1])
     ax.plot(p[:, 0], p[:, 1], p[:, 2], color=_ACTUAL, label="TCP")
     ax.plot(pr[:, 0], pr[:, 1], pr[:, 2], color=style.REFERENCE_COLOR,
             linestyle=style.REFERENCE_STYLE, label="reference")  # fmt: skip
-    ax.scatter(*p[0], color=_ACTUAL, marker="o", label="start")
+    ax.scatter(*p[0], color=_ACTUAL, marker="o", s=30, label="start", depthshade=False)
+    ax.scatter(*p[-1], color=_ACTUAL, marker="s", s=30, label="end", depthshade=False)
     ax.view_init(elev=25.0, azim=_broadside(pr))
     set_equal_3d(ax, np.vstack([p, pr]), margin=0.02)
-    ax.legend(loc="upper left")
-    dist = float(np.max(np.linalg.norm(p - pr, axis=1)))
-    fig.suptitle(_title(results, f"TCP path ({act}) against {ref_name}, max {dist * 1e3:.3g} mm"))
+    ax.legend(loc="upper left", bbox_to_anchor=(-0.25, 1.0))
+    d_mm = 1e3 * np.linalg.norm(p - pr, axis=1)
+    ax_d.plot(results.time, d_mm, color=_ACTUAL, label="|p - p_ref|")
+    _mark_times(ax_d, waypoint_times(results), float(results.time[-1]), label=True)
+    ax_d.set_xlabel("t [s]")
+    ax_d.set_ylabel("deviation [mm]")
+    ax_d.set_ylim(bottom=0.0)
+    ax_d.legend(loc="upper right")
+    dist = float(np.max(d_mm))
+    fig.suptitle(_title(results, f"TCP path ({act}) against {ref_name}, max {dist:.3g} mm"))
     return fig
 
 

@@ -27,6 +27,9 @@ def assert_equal_3d(ax: object) -> None:
     box = ax.get_box_aspect()  # type: ignore[attr-defined]
     np.testing.assert_allclose(box, box[0], rtol=1e-12)
     assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()) == ("x [m]", "y [m]", "z [m]")  # type: ignore[attr-defined]
+    # upright, read bottom to top from every view ("z [m]", never "[m] z")
+    assert ax.zaxis.get_rotate_label("z [m]") is False  # type: ignore[attr-defined]
+    assert ax.zaxis.label.get_rotation() == 90.0  # type: ignore[attr-defined]
 
 
 def line_xyz(line: object) -> NDArray[np.float64]:

@@ -127,21 +127,46 @@ def test_joint_tracking_has_reference_and_actual_per_joint() -> None:
     assert fig._suptitle.get_text() == "made_up: planner.q (q_ref) and arm.q (q)"
 
 
-def test_tracking_error_is_one_line_per_joint() -> None:
-    r = _results()
-    (ax,) = tracking_error(r).axes
-    lines = ax.get_lines()
-    assert [line.get_label() for line in lines] == [f"joint {j}" for j in range(1, 7)]
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == [f"joint {j}" for j in
-                                                                   range(1, 7)]  # fmt: skip
+def test_tracking_error_is_one_axes_per_joint_in_mrad_with_the_waypoints() -> None:
+    text = (
+        '[blocks.planner]\ntype = "QuinticPlanner"\nstart = 0.2\n'
+        "waypoints = [[0, 0, 0, 0, 0, 0], [1, 1, 1, 1, 1, 1], [0, 0, 0, 0, 0, 0]]\n"
+        "durations = 0.7\n"
+    )
+    r = _results(metadata={"diagram_text": text})
+    fig = tracking_error(r)
+    assert len(fig.axes) == 6
     e = r["planner.q"] - r["arm.q"]
-    for j, line in enumerate(lines):
-        np.testing.assert_array_equal(line.get_ydata(), e[:, j])
+    for j, ax in enumerate(fig.axes):
+        (line,) = [ln for ln in ax.get_lines() if ln.get_label() == "q_ref - q"]
+        np.testing.assert_allclose(line.get_ydata(), 1e3 * e[:, j], rtol=1e-15)
         assert line.get_color() == style.JOINT_COLORS[j]
-    assert (ax.get_xlabel(), ax.get_ylabel()) == ("t [s]", "q_ref - q [rad]")
+        # each joint on its own scale: the error fills its axes (a shared scale would
+        # flatten joint 1, whose error is 1/6 of joint 6's)
+        lo, hi = ax.get_ylim()
+        assert hi - lo < 1.5 * np.ptp(1e3 * e[:, j])
+        # waypoints at start + cumsum(durations), the first and the last row included
+        marks = [ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_linestyle() == ":"]
+        np.testing.assert_allclose(marks, [0.2, 0.9, 1.6], rtol=1e-15)
+        rms = np.sqrt(np.mean((1e3 * e[:, j]) ** 2))
+        assert ax.get_title() == f"joint {j + 1} (RMS {rms:.3g} mrad)"
+        assert ax.get_ylabel() == "e [mrad]"
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == [
+        "q_ref - q", "waypoint"]  # fmt: skip
 
 
-def test_torques_are_drawn_against_the_ur5e_limits() -> None:
+def test_waypoint_times_of_a_cartesian_line_and_of_a_run_that_does_not_say() -> None:
+    from cosim.figures.tracking import waypoint_times
+
+    line = '[blocks.line]\ntype = "CartesianLine"\nstart = 0.5\nduration = 2.5\n'
+    np.testing.assert_array_equal(waypoint_times(_results(metadata={"diagram_text": line})),
+                                  [0.5, 3.0])  # fmt: skip
+    assert waypoint_times(_results()).size == 0
+    timed = '[blocks.p]\ntype = "QuinticPlanner"\nwaypoints = [[0], [1]]\nlimits = true\n'
+    assert waypoint_times(_results(metadata={"diagram_text": timed})).size == 0
+
+
+def test_torques_are_drawn_against_the_ur5e_limits_each_on_its_own_scale() -> None:
     r = _results()
     fig = joint_torques(r)
     assert len(fig.axes) == 6
@@ -149,13 +174,29 @@ def test_torques_are_drawn_against_the_ur5e_limits() -> None:
         solid = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
         dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
         assert len(solid) == 1
-        np.testing.assert_array_equal(solid[0].get_ydata(), r["servo.tau"][:, j])
+        tau = r["servo.tau"][:, j]
+        np.testing.assert_array_equal(solid[0].get_ydata(), tau)
         assert sorted(float(ln.get_ydata()[0]) for ln in dashed) == [-limit, limit]
         assert all(np.ptp(ln.get_ydata()) == 0 for ln in dashed)  # horizontal
-        assert [t.get_text() for t in ax.get_legend().get_texts()] == [
-            "tau", f"limit ±{limit:g} N m"]  # fmt: skip
+        peak = np.max(np.abs(tau))
+        lo, hi = ax.get_ylim()
+        assert lo <= tau.min()  # the whole torque is on the axes
+        assert tau.max() <= hi
+        if peak < 0.5 * limit:  # a small torque: its own scale, the limit off it, said so
+            assert hi - lo < 1.3 * np.ptp(tau)
+            shown = f"limit ±{limit:g} N m (off scale)"
+        else:  # near the limit: the limits are on the axes
+            assert lo < -limit
+            assert limit < hi
+            shown = f"limit ±{limit:g} N m"
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["tau", shown]
         assert ax.get_ylabel() == "tau [N m]"
-        assert ax.get_title() == f"joint {j + 1}"
+        assert ax.get_title() == (
+            f"joint {j + 1}: peak {peak:.3g} N·m ({100 * peak / limit:.0f} % of limit)"
+        )
+    # joint 6: a 5 N m torque under the 28 N m limit fills its axes
+    lo, hi = fig.axes[5].get_ylim()
+    assert hi - lo < 12.0
     assert [float(v) for v in UR5E.tau_max] == [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
 
 
@@ -178,17 +219,17 @@ def test_torque_limits_come_from_the_runs_arm_file(tmp_path: Path) -> None:
     assert sorted(float(ln.get_ydata()[0]) for ln in dashed) == [-200.0, 200.0]
 
 
-def test_tcp_path_in_3d_with_equal_axes() -> None:
+def test_tcp_path_in_3d_with_equal_axes_and_its_deviation_against_time() -> None:
     for line in (False, True):
         r = _results(line=line)
         fig = tcp_path(r)
-        (ax,) = fig.axes
+        ax, ax_d = fig.axes
         assert ax.name == "3d"
         by = {ln.get_label(): ln for ln in ax.get_lines()}
         assert set(by) == {"TCP", "reference"}
         x, y, z = by["TCP"].get_data_3d()
-        np.testing.assert_allclose(np.column_stack([x, y, z]), pose_positions(r["arm.pose"]),
-                                   atol=0)  # fmt: skip
+        p = pose_positions(r["arm.pose"])
+        np.testing.assert_allclose(np.column_stack([x, y, z]), p, atol=0)
         ref = fk(UR5E, r["line.q" if line else "planner.q"])[:, :3, 3]
         np.testing.assert_allclose(np.column_stack(by["reference"].get_data_3d()), ref,
                                    atol=1e-12)  # fmt: skip
@@ -196,8 +237,20 @@ def test_tcp_path_in_3d_with_equal_axes() -> None:
         assert spans[0] == pytest.approx(spans[1]) == pytest.approx(spans[2])
         assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()) == ("x [m]", "y [m]",
                                                                        "z [m]")  # fmt: skip
+        # the z label reads bottom to top, whatever the view ("z [m]", not "[m] z")
+        assert ax.zaxis.get_rotate_label("z [m]") is False
+        assert ax.zaxis.label.get_rotation() == 90.0
         texts = [t.get_text() for t in ax.get_legend().get_texts()]
-        assert texts == ["TCP", "reference", "start"]
+        assert texts == ["TCP", "reference", "start", "end"]
+        start, end = ax.collections[:2]
+        np.testing.assert_allclose(np.ravel(start._offsets3d), p[0], atol=0)
+        np.testing.assert_allclose(np.ravel(end._offsets3d), p[-1], atol=0)
+        (dev,) = [ln for ln in ax_d.get_lines() if ln.get_label() == "|p - p_ref|"]
+        np.testing.assert_allclose(dev.get_ydata(), 1e3 * np.linalg.norm(p - ref, axis=1),
+                                   rtol=1e-9, atol=1e-9)  # fmt: skip
+        np.testing.assert_array_equal(dev.get_xdata(), r.time)
+        assert (ax_d.get_xlabel(), ax_d.get_ylabel()) == ("t [s]", "deviation [mm]")
+        assert ax_d.get_ylim()[0] == 0.0
 
 
 def test_save_writes_the_figures_the_run_allows(tmp_path: Path) -> None:
