@@ -8,9 +8,12 @@ of it, next to the file) into ``$COSIM_CACHE_DIR/loops`` (default
 80 structures, so it must not write them into the user's cache: at import of this file
 -- before any test module is collected, so before anything can compile a loop --
 ``COSIM_CACHE_DIR`` is pointed at a fresh temporary directory for the session, removed
-at its end (:func:`loop_cache`). Being in ``os.environ``, it is inherited by every
-subprocess a test starts. numba's cache of the package's own kernels
-(``cosim/**/__pycache__``) is not redirected: it stays warm between runs.
+at its end (:func:`pytest_unconfigure`). Being in ``os.environ``, it is inherited by every
+subprocess a test starts, and by pytest-xdist's workers, which share it: the controller
+made it and removes it after the last worker has finished (two workers compiling the same
+loop is safe: the loop's file and numba's cache files are written atomically). numba's
+cache of the package's own kernels (``cosim/**/__pycache__``) is not redirected: it stays
+warm between runs.
 
 A fresh directory means every run compiles its loops again (about 30 s of a full run on
 two cores). ``COSIM_TEST_CACHE_DIR=DIR`` keeps them in ``DIR`` instead, between runs
@@ -23,7 +26,6 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -33,26 +35,54 @@ ARMS = ROOT / "models" / "arms"
 GOLDEN = Path(__file__).resolve().parent / "golden"
 
 
+#: Set by the session that made the loop cache, for its pytest-xdist workers: they inherit
+#: the environment, and must share that one directory, not make one each.
+_SHARED = "_COSIM_TEST_SESSION_CACHE"
+
+
 def _session_cache() -> tuple[Path, bool]:
-    """The loop cache of this test session and whether the session owns (removes) it."""
+    """The loop cache of this test session and whether this process owns (removes) it:
+    the kept ``COSIM_TEST_CACHE_DIR``; an xdist worker's controller's directory; else a
+    fresh one, owned."""
     kept = os.environ.get("COSIM_TEST_CACHE_DIR")
     if kept:
         return Path(kept).resolve(), False
-    return Path(tempfile.mkdtemp(prefix="cosim-test-cache-")), True
+    shared = os.environ.get(_SHARED)
+    if shared and os.environ.get("PYTEST_XDIST_WORKER"):
+        return Path(shared), False
+    path = Path(tempfile.mkdtemp(prefix="cosim-test-cache-"))
+    os.environ[_SHARED] = str(path)
+    return path, True
 
 
 LOOP_CACHE, _OWNED = _session_cache()
 os.environ["COSIM_CACHE_DIR"] = str(LOOP_CACHE)
 
 
-@pytest.fixture(scope="session", autouse=True)
-def loop_cache() -> Iterator[Path]:
-    """``COSIM_CACHE_DIR`` of the session (set at import of this file); removed after the
-    last test unless it is the kept ``COSIM_TEST_CACHE_DIR``."""
-    assert os.environ["COSIM_CACHE_DIR"] == str(LOOP_CACHE)
-    yield LOOP_CACHE
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
+    """``-n auto`` (the suite's default, pyproject's addopts) on one test file or test
+    runs in this process: workers would only add their start-up. Otherwise xdist's own
+    choice (one worker per CPU; ``PYTEST_XDIST_AUTO_NUM_WORKERS`` overrides it)."""
+    args = [str(a).split("::")[0] for a in config.args]
+    if len(args) == 1 and args[0].endswith(".py"):
+        return 0
+    return None
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """Remove the session's loop cache once, at the very end, in the process that made
+    it (the xdist controller, after every worker has finished; or the only process)."""
     if _OWNED:
         shutil.rmtree(LOOP_CACHE, ignore_errors=True)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def loop_cache() -> Path:
+    """``COSIM_CACHE_DIR`` of the session (set at import of this file, shared by the
+    xdist workers); removed by :func:`pytest_unconfigure` unless it is the kept
+    ``COSIM_TEST_CACHE_DIR``."""
+    assert os.environ["COSIM_CACHE_DIR"] == str(LOOP_CACHE)
+    return LOOP_CACHE
 
 
 @pytest.fixture(scope="session")

@@ -16,11 +16,13 @@ from pathlib import Path
 
 import fmpy
 import numpy as np
-import psutil
 import pytest
 from fmpy.fmi2 import FMU2Slave
 
 from cosim.fmu.capi import Fmi2Library
+
+# the test extra declares psutil; without it (a bare pytest) this file is skipped
+psutil = pytest.importorskip("psutil")
 
 FMPY_BOUND = 4 * 2**20
 CAPI_BOUND = 256 * 2**10
