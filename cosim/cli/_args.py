@@ -42,13 +42,23 @@ class ProgressBar:
         self.start = time.perf_counter()
         self.shown = False
         self.last = -1
+        self.anchor: tuple[int, float] | None = None  # (k, elapsed) of the first report
 
     def eta(self, k: int, n: int, elapsed: float) -> float:
-        """Seconds left after ``k`` of ``n`` in ``elapsed`` seconds (inf: unknown)."""
-        return elapsed * (n - k) / max(k, 1)
+        """Seconds left after ``k`` of ``n`` in ``elapsed`` seconds (inf: unknown), from
+        the rate since the first report: the time before it (set-up, compiling the loop)
+        is not the rate of the ticks."""
+        if k >= n:
+            return 0.0
+        k0, e0 = self.anchor or (0, 0.0)
+        if k <= k0 or elapsed <= e0:
+            return math.inf
+        return (elapsed - e0) * (n - k) / (k - k0)
 
     def __call__(self, k: int, n: int) -> None:
         elapsed = time.perf_counter() - self.start
+        if self.anchor is None:
+            self.anchor = (k, elapsed)
         if elapsed < self.delay or n == 0:
             return
         pct = int(100 * k / n)

@@ -255,10 +255,16 @@ def loop_report(result: Any) -> str:
     )
 
 
-def _setup_note(setup: float) -> str:
-    if setup < 1.0:
+def _setup_line(setup: float, compiling: float) -> str:
+    """The set-up's own line when it is worth a word: binding and discretising the blocks
+    and loading their kernels, and compiling the loop (the first run on a machine pays
+    it; numba's cache makes the next ones load it)."""
+    if setup + compiling < 0.5:
         return ""
-    return f"; set-up {setup:.1f} s (compiling or loading the kernels: the first run pays it)"
+    text = f"set-up    {setup:.2f} s (binding the blocks, loading their kernels)"
+    if compiling > 0.0:
+        text += f", compiling the loop {compiling:.2f} s (cached for the next run)"
+    return text
 
 
 def summary(result: Any, path: Path, figures: list[Path]) -> str:
@@ -275,8 +281,8 @@ def summary(result: Any, path: Path, figures: list[Path]) -> str:
         f"diagram   {m['diagram']}  ({m['file']})",
         f"blocks    {len(m['rates'])}: {blocks}",
         f"scheme    {m['scheme']}, dt = {m['dt']:g} s, {m['ticks']} ticks, {m['engine']} engine",
-        f"run       {wall:.3f} s wall for {sim_time:g} s simulated (real-time factor {rtf:.3g})"
-        + _setup_note(m.get("setup_time_s", 0.0)),
+        f"run       {wall:.3f} s wall for {sim_time:g} s simulated (real-time factor {rtf:.3g})",
+        _setup_line(m.get("setup_time_s", 0.0), m.get("compile_time_s", 0.0)),
         f"results   {path}  ({len(result)} samples x {result.data.shape[1]} columns)"
         + ("" if result.complete else "  INCOMPLETE"),
     ]
@@ -296,4 +302,4 @@ def summary(result: Any, path: Path, figures: list[Path]) -> str:
         lines.append(f"warning   {warning}")
     if figures:
         lines.append(f"figures   {', '.join(str(f) for f in figures)}")
-    return "\n".join(lines)
+    return "\n".join(line for line in lines if line)

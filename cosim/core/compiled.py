@@ -20,10 +20,12 @@ compiled entry point for the very arrays of the run.
 from __future__ import annotations
 
 import ast
+import contextlib
 import hashlib
 import importlib.util
 import os
 import sys
+import time
 import types
 from collections.abc import Callable
 from pathlib import Path
@@ -246,8 +248,18 @@ class _Compiling:
     def __init__(self, fn: Callable[..., Any], path: Path, cached: bool = True):
         # a loop numba does not cache leaves no marker: it is compiled again next time
         self.fn, self.path, self.marked = fn, path, not cached or _marker(path).exists()
+        #: seconds the calls so far spent compiling (or loading from numba's cache) the
+        #: loop, before running it: the master reports them apart from the run
+        self.compile_seconds = 0.0
 
     def __call__(self, *args: Any) -> Any:
+        if not self.fn.signatures:  # the first call in this process: compile, then run
+            start = time.perf_counter()
+            # the types numba's own dispatch infers from these arguments; a failure is
+            # left to the call below, which reports it as before
+            with contextlib.suppress(Exception):
+                self.fn.compile(tuple(self.fn.typeof_pyval(a) for a in args))
+            self.compile_seconds += time.perf_counter() - start
         out = self.fn(*args)
         if not self.marked:
             _marker(self.path).touch()

@@ -539,7 +539,8 @@ class Run:
         self.jacobi = spec.scheme == "jacobi"
         self.k = 0  # the next tick to compute
         self.m = 0  # records written
-        self.wall = 0.0
+        self.wall = 0.0  # the ticks' wall time, without compiling the loop (compile_time)
+        self.compile_time = 0.0
         self.failure: SimulationError | None = None
         self.started: list[Block] = []
         self._late = [0, 0.0]  # realtime: late ticks, worst lateness [s]
@@ -768,7 +769,7 @@ class Run:
         ):
             raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
         stop = self.spec.n + 1 if ticks is None else min(self.k + int(ticks), self.spec.n + 1)
-        wall = time.perf_counter()
+        wall, compiled0 = time.perf_counter(), self._compiling()
         try:
             try:
                 self._run_to(stop)
@@ -777,15 +778,25 @@ class Run:
                 raise self._interrupted(where) from None
         except SimulationError as exc:
             self.failure = exc
-            self.wall += time.perf_counter() - wall
+            self._add_wall(wall, compiled0)
             late = self._terminate()
             if late is not None:
                 exc = SimulationError(f"{exc}; then {late}", interrupted=exc.interrupted)
                 self.failure = exc
             exc.result = self.results()
             raise exc from None
-        self.wall += time.perf_counter() - wall
+        self._add_wall(wall, compiled0)
         return self
+
+    def _compiling(self) -> float:
+        """Seconds the compiled loop has spent compiling in this process so far."""
+        return float(getattr(getattr(self, "loop_fn", None), "compile_seconds", 0.0))
+
+    def _add_wall(self, wall: float, compiled0: float) -> None:
+        """Book the time since ``wall``: the loop's first-call compile apart from the run."""
+        compiling = self._compiling() - compiled0
+        self.compile_time += compiling
+        self.wall += time.perf_counter() - wall - compiling
 
     def _run_to(self, stop: int) -> None:
         spec = self.spec
@@ -1101,6 +1112,7 @@ class Run:
             "extrapolation": spec.extrapolation,
             "wall_time_s": self.wall,
             "setup_time_s": getattr(self, "setup_time", 0.0),
+            "compile_time_s": getattr(self, "compile_time", 0.0),
             "rates": {b.name: b.rate for b in self.plan.order},
             "warnings": warnings,
         }
