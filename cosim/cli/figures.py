@@ -41,6 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="seed of every random draw (default: %(default)s)")  # fmt: skip
     p.add_argument("--dpi", type=count, default=DPI,
                    help="resolution of png files (default: %(default)s)")  # fmt: skip
+    p.add_argument("--jobs", type=count, default=None, metavar="N",
+                   help="draw on N processes (default: one per core)")  # fmt: skip
     p.add_argument("--quick", action="store_true",
                    help="a tenth of the samples (a fast draft of the set)")  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the figures and exit")
@@ -56,6 +58,7 @@ def main(args: argparse.Namespace) -> int:
         return 0
     makers = select(args.only)  # an unknown name costs one line, before any work
     from cosim.robot.arm import Arm
+    from cosim.sweep.engines import cores
 
     arm = Arm.load(args.arm)
     out = output_dir(args.out)
@@ -65,7 +68,8 @@ def main(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     drawn = draw_figures(FigureContext(arm, seed=args.seed, quick=args.quick), out, args.format,
-                         [m.name for m in makers], dpi=args.dpi, progress=report)  # fmt: skip
+                         [m.name for m in makers], dpi=args.dpi, progress=report,
+                         jobs=args.jobs or cores())  # fmt: skip
     print(f"{len(drawn)} figure{'s' if len(drawn) != 1 else ''} in "
           f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
     return 0

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from cosim.errors import InputError, did_you_mean
 from cosim.figures import style
@@ -302,6 +302,21 @@ def select(only: Sequence[str] | None) -> list[FigureMaker]:
     return [m for m in FIGURES.values() if m.name in wanted]
 
 
+def _draw_one(
+    name: str, context: FigureContext, out_dir: Path, format: str, dpi: int
+) -> DrawnFigure:
+    """Draw and write one figure of the set (in this process or a pool's worker)."""
+    t0 = time.perf_counter()
+    fig = FIGURES[name].make(context)
+    path = style.save(fig, out_dir / f"{name}.{format}", format, dpi=dpi)
+    return DrawnFigure(name, path, time.perf_counter() - t0)
+
+
+#: Figures that take far longer than the rest (a sweep of 200 runs), started first when
+#: the set is drawn on several processes, so that the others fill the other workers.
+_LONGEST_FIRST: tuple[str, ...] = ("monte_carlo", "anti_windup", "sweep_kp")
+
+
 def draw_figures(
     context: FigureContext,
     out: str | Path,
@@ -310,27 +325,56 @@ def draw_figures(
     *,
     dpi: int = style.DPI,
     progress: Callable[[DrawnFigure], None] | None = None,
+    jobs: int = 1,
 ) -> list[DrawnFigure]:
     """Draw the figures (all, or those named in ``only``) and write ``out/<name>.<format>``.
 
-    ``progress`` is called with each figure as soon as it is written. Returns them in
-    registry order, each with its drawing + writing time.
+    ``progress`` is called with each figure as soon as it is written. ``jobs > 1`` draws
+    them on that many worker processes (each figure is seeded, so the files are the same
+    as drawn one after the other), the longest first. Returns them in registry order,
+    each with its drawing + writing time.
     """
     if format not in style.FORMATS:
         raise InputError(f"format {format!r}: expected one of {', '.join(style.FORMATS)}")
+    style.check_int("jobs", jobs)
     makers = select(only)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    drawn = []
-    for m in makers:
-        t0 = time.perf_counter()
-        fig = m.make(context)
-        path = style.save(fig, out_dir / f"{m.name}.{format}", format, dpi=dpi)
-        item = DrawnFigure(m.name, path, time.perf_counter() - t0)
-        drawn.append(item)
-        if progress is not None:
-            progress(item)
-    return drawn
+    names = [m.name for m in makers]
+    drawn: dict[str, DrawnFigure] = {}
+    if jobs == 1 or len(names) == 1:
+        for name in names:
+            drawn[name] = item = _draw_one(name, context, out_dir, format, dpi)
+            if progress is not None:
+                progress(item)
+        return [drawn[name] for name in names]
+    import concurrent.futures as cf
+
+    order = sorted(names, key=lambda n: _LONGEST_FIRST.index(n) if n in _LONGEST_FIRST
+                   else len(_LONGEST_FIRST))  # fmt: skip
+    with cf.ProcessPoolExecutor(min(jobs, len(names)), mp_context=_pool_context()) as pool:
+        futures = [pool.submit(_draw_one, n, context, out_dir, format, dpi) for n in order]
+        try:
+            for future in cf.as_completed(futures):
+                item = future.result()
+                drawn[item.name] = item
+                if progress is not None:
+                    progress(item)
+        except BaseException:  # a figure failed, or Ctrl-C: do not draw the rest
+            for future in futures:
+                future.cancel()
+            raise
+    return [drawn[name] for name in names]
+
+
+def _pool_context() -> Any:
+    """fork when this process runs no other thread (the workers start at once, with
+    what is imported), else spawn (fork would copy a lock some thread holds)."""
+    import multiprocessing as mp
+    import threading
+
+    fork = threading.active_count() == 1 and "fork" in mp.get_all_start_methods()
+    return mp.get_context("fork" if fork else "spawn")
 
 
 __all__ = ["FIGURES", "DrawnFigure", "FigureContext", "FigureMaker", "draw_figures", "select"]

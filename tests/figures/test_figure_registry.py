@@ -28,6 +28,23 @@ def test_selected_figures_are_written_in_registry_order(arm: Arm, tmp_path: Path
     ]  # fmt: skip
 
 
+def test_two_processes_write_the_files_one_writes(arm: Arm, tmp_path: Path) -> None:
+    names = ["joint_trajectories", "arm_poses", "ik_verification"]
+    ctx = FigureContext(arm, quick=True)
+    one = draw_figures(ctx, tmp_path / "one", "png", names, dpi=40)
+    seen: list = []
+    two = draw_figures(ctx, tmp_path / "two", "png", names, dpi=40, jobs=2,
+                       progress=seen.append)  # fmt: skip
+    assert [d.name for d in two] == [d.name for d in one] == [
+        "arm_poses", "joint_trajectories", "ik_verification"]  # fmt: skip
+    assert sorted(d.name for d in seen) == sorted(names)  # each reported as it is written
+    for a, b in zip(one, two, strict=True):
+        assert b.path == tmp_path / "two" / f"{b.name}.png"
+        assert a.path.read_bytes() == b.path.read_bytes()
+    with pytest.raises(InputError, match=r"^jobs: expected an integer >= 1, got 0$"):
+        draw_figures(ctx, tmp_path, "png", names, jobs=0)
+
+
 def test_registry_entries() -> None:
     numbers = [m.number for m in FIGURES.values()]
     assert numbers == sorted(numbers)  # in thesis order; a number may hold several figures
