@@ -280,7 +280,8 @@ def summary(result: Any, path: Path, figures: list[Path]) -> str:
     lines = [
         f"diagram   {m['diagram']}  ({m['file']})",
         f"blocks    {len(m['rates'])}: {blocks}",
-        f"scheme    {m['scheme']}, dt = {m['dt']:g} s, {m['ticks']} ticks, {m['engine']} engine",
+        f"scheme    {m['scheme']}, dt = {m['dt']:g} s, {m['ticks']} ticks, {m['engine']} engine"
+        + (f" ({m['engine_reason']})" if m.get("engine_reason") else ""),
         f"run       {wall:.3f} s wall for {sim_time:g} s simulated (real-time factor {rtf:.3g})",
         _setup_line(m.get("setup_time_s", 0.0), m.get("compile_time_s", 0.0)),
         f"results   {path}  ({len(result)} samples x {result.data.shape[1]} columns)"

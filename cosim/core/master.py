@@ -650,6 +650,7 @@ class Run:
             ) from exc
 
     def _choose_engine(self, engine: Engine) -> Literal["interpreted", "compiled"]:
+        self.engine_reason = "asked for" if engine != "auto" else "auto: no kernel blocks"
         if engine != "auto":
             return engine
         kernels = [b for b in self.plan.order if isinstance(b, KernelBlock)]
@@ -660,9 +661,14 @@ class Run:
         cached = compiled.is_cached(
             self.plan, self.jacobi, self.slopes is not None, self._python_blocks()
         )
-        if compile_pays(len(kernels), self.spec.n + 1, cached):
-            return "compiled"
-        return "interpreted"
+        chosen = compile_pays(len(kernels), self.spec.n + 1, cached)
+        self.engine_reason = (
+            ("auto: its loop is compiled" if chosen else "auto: a run too short to use it")
+            if cached
+            else ("auto: long enough to pay the compile" if chosen
+                  else "auto: too short to pay compiling its loop")
+        )  # fmt: skip
+        return "compiled" if chosen else "interpreted"
 
     def _python_blocks(self) -> set[int]:
         return {id(b) for b in self.plan.order if not isinstance(b, KernelBlock)}
@@ -1109,6 +1115,7 @@ class Run:
             "scheme": spec.scheme,
             "decimation": spec.decimation,
             "engine": getattr(self, "engine", "interpreted"),
+            "engine_reason": getattr(self, "engine_reason", ""),
             "extrapolation": spec.extrapolation,
             "wall_time_s": self.wall,
             "setup_time_s": getattr(self, "setup_time", 0.0),

@@ -53,6 +53,25 @@ def test_the_compile_is_booked_apart_from_the_run(tmp_path: Path, monkeypatch) -
     assert again.metadata["compile_time_s"] == 0.0
     interpreted = simulate(diagram, engine="interpreted")
     assert interpreted.metadata["compile_time_s"] == 0.0
+    assert interpreted.metadata["engine_reason"] == "asked for"
+    # auto: the loop is cached now, so a run long enough to use it runs compiled
+    long = simulate(diagram, engine="auto", t_end=7.0)  # 3 blocks x 7001 ticks
+    assert (long.metadata["engine"], long.metadata["engine_reason"]) == (
+        "compiled", "auto: its loop is compiled")  # fmt: skip
+    short = simulate(diagram, engine="auto", t_end=0.1)
+    assert (short.metadata["engine"], short.metadata["engine_reason"]) == (
+        "interpreted", "auto: a run too short to use it")  # fmt: skip
+
+
+def test_auto_says_why_it_does_not_compile(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))  # nothing compiled
+    # another structure than the other tests' (whose loop this process has loaded)
+    text = _DIAGRAM.replace('"g.y -> i.u"]', '"g.y -> i.u", "i.y -> j.u"]')
+    r = simulate(loads_diagram(text + '[blocks.j]\ntype = "Integrator"\n'), engine="auto")
+    assert (r.metadata["engine"], r.metadata["engine_reason"]) == (
+        "interpreted", "auto: too short to pay compiling its loop")  # fmt: skip
+    line = summary(r, Path("d.npz"), []).splitlines()[2]
+    assert line.endswith("interpreted engine (auto: too short to pay compiling its loop)")
 
 
 def _result(**meta: float) -> Results:
