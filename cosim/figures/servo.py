@@ -18,10 +18,12 @@ find them.
 Bode plot (:func:`plot_bode`): ``|L| [dB]`` and ``arg L [deg]`` against ``ω [rad/s]``
 (log), the sampled loop up to its Nyquist frequency π/dt (a dotted vertical line). The
 gain crossover (a vertical line on both axes) and the phase margin (a vertical segment
-from −180° to the phase at crossover) are marked per loop with ``PM 60.0° at 62.8 rad/s``,
-and the gain margins (a segment from ``|L|`` to 0 dB at each phase crossover: the
-increase margin, and the decrease margin of a conditionally stable loop) with ``GM +29.1
-dB at 570 rad/s`` / ``GM -32.4 dB at 5.14 rad/s``. The phase is unwrapped and shifted by
+from −180° to the phase at crossover) are marked per loop, and the gain margins (a
+segment from ``|L|`` to 0 dB at each phase crossover: the increase margin, and the
+decrease margin of a conditionally stable loop). Their values (``PM 60.0° at 62.8
+rad/s``, ``GM +29.1 dB at 570 rad/s`` / ``GM -32.4 dB at 5.14 rad/s``) are listed right of
+each axes, clear of the curves, with a note of what a negative gain margin means
+(:data:`NEGATIVE_GM`) when there is one. The phase is unwrapped and shifted by
 whole turns so that it reads ``−180° + PM`` at crossover.
 
 matplotlib is imported inside the functions; figures are plain
@@ -207,9 +209,13 @@ def plot_bode(design: ServoDesign, *, title: str | None = None) -> Figure:
     from cosim.servo.analysis import _Freq
 
     d = _check(design)
-    fig = style.figure(9.0, 7.0, layout=None)
+    fig = style.figure(9.0, 7.0)
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)
     loops = _loops(d)
+    # the margins' values, listed beside the axes (on the curves they would hide them)
+    notes_m: list[tuple[str, str, str]] = []
+    notes_p: list[tuple[str, str, str]] = []
+    negative = False
     freqs = [_Freq(lp.factors) for lp in loops]
     lo = min(f.lo for f in freqs)
     hi = max(f.hi for f in freqs if not f.dt) if any(not f.dt for f in freqs) else freqs[0].hi
@@ -219,6 +225,8 @@ def plot_bode(design: ServoDesign, *, title: str | None = None) -> Figure:
         hi = min(hi, max(wc_all) * 1e3)
     for lp, fr in zip(loops, freqs, strict=True):
         kind, colour = lp.kind, _COLOURS[lp.kind]
+        for notes in (notes_m, notes_p):
+            notes.append((_label(lp) + ":", colour, f"heading:{kind}"))
         top = min(hi, fr.nyquist * (1.0 - 1e-3))  # the phase of a zero near z = -1 jumps
         w = np.logspace(math.log10(lo), math.log10(top), 1500)
         resp = fr(w)
@@ -237,12 +245,13 @@ def plot_bode(design: ServoDesign, *, title: str | None = None) -> Figure:
                 ax.axvline(fr.nyquist, color=colour, linestyle=":", linewidth=0.9, gid="nyquist")
             ax_p.annotate(
                 "Nyquist",
-                (fr.nyquist, 0.02),
+                (fr.nyquist, 0.98),
                 xycoords=("data", "axes fraction"),
                 rotation=90,
                 fontsize=7,
                 color=colour,
                 ha="right",
+                va="top",
             )
         if anchor is not None:
             wc, pm = anchor
@@ -250,15 +259,7 @@ def plot_bode(design: ServoDesign, *, title: str | None = None) -> Figure:
                 ax.axvline(wc, color=colour, linestyle=":", linewidth=0.8, gid=f"crossover:{kind}")
             (seg,) = ax_p.plot([wc, wc], [-180.0, -180.0 + pm], color=colour, linewidth=2.5)
             seg.set_gid(f"pm:{kind}")
-            ax_p.annotate(
-                f"PM {pm:.1f}° at {wc:.3g} rad/s",
-                (wc, -180.0 + pm / 2),
-                xytext=(6, -10 if lp.dt else 4),
-                textcoords="offset points",
-                color=colour,
-                fontsize=8,
-                gid=f"pm-text:{kind}",
-            )
+            notes_p.append((f"PM {pm:.1f}° at {wc:.3g} rad/s", colour, f"pm-text:{kind}"))
         for which, wp, gm in (
             ("increase", mg.gain_increase_frequency, mg.gain_increase_margin),
             ("decrease", mg.gain_decrease_frequency, mg.gain_decrease_margin),
@@ -268,15 +269,9 @@ def plot_bode(design: ServoDesign, *, title: str | None = None) -> Figure:
             gm_db = 20.0 * math.log10(gm)
             (seg,) = ax_m.plot([wp, wp], [-gm_db, 0.0], color=colour, linewidth=2.5)
             seg.set_gid(f"gm-{which}:{kind}")
-            ax_m.annotate(
-                f"GM {gm_db:+.1f} dB at {wp:.3g} rad/s",
-                (wp, -gm_db / 2),
-                xytext=(6, -10 if lp.dt else 4),
-                textcoords="offset points",
-                color=colour,
-                fontsize=8,
-                gid=f"gm-{which}-text:{kind}",
-            )
+            notes_m.append((f"GM {gm_db:+.1f} dB at {wp:.3g} rad/s", colour,
+                            f"gm-{which}-text:{kind}"))  # fmt: skip
+            negative = negative or gm_db < 0.0
     ax_m.axhline(0.0, color="0.5", linewidth=0.8)
     ax_p.axhline(-180.0, color="0.5", linewidth=0.8)
     ax_m.set_xscale("log")
@@ -287,8 +282,34 @@ def plot_bode(design: ServoDesign, *, title: str | None = None) -> Figure:
         ax.grid(True, which="both", alpha=0.3)
     ax_m.legend(loc="upper right", fontsize=8)
     ax_m.set_title(_title(d, "loop L = C·P", title))
-    fig.tight_layout()
+    if negative:
+        notes_m.append((NEGATIVE_GM, "0.2", "gm-negative-note"))
+    for ax, notes in ((ax_m, notes_m), (ax_p, notes_p)):
+        _side_notes(ax, notes)
     return fig
+
+
+#: What a negative gain margin means, beside a Bode plot that has one.
+NEGATIVE_GM = (
+    "GM < 0 dB: a gain decrease margin.\n"
+    "The phase crosses -180° below the\n"
+    "crossover (conditionally stable):\n"
+    "the loop turns unstable if its gain\n"
+    "falls by that much. GM > 0 dB: if it\n"
+    "rises by that much."
+)
+
+
+def _side_notes(ax: object, notes: list[tuple[str, str, str]]) -> None:
+    """``(text, colour, gid)`` lines in a column right of the axes, clear of the curves
+    (the layout engine makes room for them)."""
+    y = 1.0
+    for text, colour, gid in notes:
+        heading = gid.startswith("heading:")
+        ax.text(1.02, y, text, transform=ax.transAxes, ha="left", va="top",  # type: ignore[attr-defined]
+                fontsize=8, color=colour, gid=gid,
+                fontweight="bold" if heading else "normal")  # fmt: skip
+        y -= 0.065 * (text.count("\n") + 1) + (0.0 if heading else 0.015)
 
 
 def save_design_figures(

@@ -12,6 +12,7 @@ import pytest
 
 from cosim.errors import InputError
 from cosim.figures.servo import (
+    NEGATIVE_GM,
     format_duration,
     metrics_text,
     plot_bode,
@@ -132,9 +133,27 @@ def test_bode_figure_marks_the_margins(design) -> None:
             assert _by_gid(ax_m, f"gm-{which}-text:{kind}").get_text() == (
                 f"GM {gm_db:+.1f} dB at {wp:.3g} rad/s"
             )
+        # the values are listed right of the axes, clear of every curve
+        fig.canvas.draw()
+        for ax in (ax_m, ax_p):
+            right = ax.get_window_extent().x1
+            texts = [a for a in ax.texts if (a.get_gid() or "").endswith(f":{kind}")]
+            assert texts
+            for t in texts:
+                assert t.get_window_extent().x0 > right, t.get_text()
         if lp.dt:  # the sampled loop stops at its Nyquist frequency
             assert w[-1] < np.pi / lp.dt
             assert w[-1] > 0.99 * np.pi / lp.dt
+
+
+def test_a_negative_gain_margin_is_explained(design) -> None:
+    mg = design.continuous.margins
+    assert np.isfinite(mg.gain_decrease_frequency)  # this design is conditionally stable
+    ax_m = plot_bode(design).axes[0]
+    (note,) = [t for t in ax_m.texts if t.get_gid() == "gm-negative-note"]
+    assert note.get_text() == NEGATIVE_GM
+    assert "gain decrease margin" in NEGATIVE_GM
+    assert "unstable if its gain\nfalls by that much" in NEGATIVE_GM
 
 
 def test_an_unstable_sampled_loop_is_labelled(design) -> None:
