@@ -37,8 +37,10 @@ class ProgressBar:
 
     unit = "tick"
 
-    def __init__(self, stream: TextIO = sys.stderr, delay: float = 2.0):
-        self.stream, self.delay = stream, delay
+    def __init__(self, stream: TextIO | None = None, delay: float = 2.0):
+        # sys.stderr now, not at import: a caller may have replaced it since
+        self.stream = stream if stream is not None else sys.stderr
+        self.delay = delay
         self.start = time.perf_counter()
         self.shown = False
         self.last = -1

@@ -263,7 +263,7 @@ def _setup_line(setup: float, compiling: float) -> str:
         return ""
     text = f"set-up    {setup:.2f} s (binding the blocks, loading their kernels)"
     if compiling > 0.0:
-        text += f", compiling the loop {compiling:.2f} s (cached for the next run)"
+        text += f", compiling (or loading) the loop {compiling:.2f} s (cached for the next run)"
     return text
 
 

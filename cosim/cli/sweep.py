@@ -179,7 +179,7 @@ class RunProgress(ProgressBar):
 
     unit = "run"
 
-    def __init__(self, stream: TextIO = sys.stderr, delay: float = 1.0):
+    def __init__(self, stream: TextIO | None = None, delay: float = 1.0):
         super().__init__(stream, delay)
         self.first: int | None = None
 

@@ -1,21 +1,24 @@
-"""Figures of recorded signals: one axes per block, every channel a line (used by ``cosim run``).
+"""Figures of recorded signals: one axes per kind of signal, every channel a line (``cosim run``).
 
 Layout
 ------
-* One axes per block, stacked, sharing the time axis (labelled ``t [s]`` on the bottom
-  axes). The blocks appear in data order (or in the order ``names`` selects them).
-* Every recorded port of the block is drawn on its axes, one line per channel, labelled
-  ``port[i]`` in the legend (right of the axes). Channel ``i`` has the colour of joint
-  ``i`` (:func:`cosim.figures.style.joint_color`, the same in every cosim figure) and
-  each port of the block its own line style, so joint 2 has the same colour on every port.
-* The y label is the block name followed by the distinct units of its ports
-  (``servo [N m, rad/s]``); ports without a unit add none.
+* One axes per kind of signal -- its unit: angles, speeds, torques, currents, ... (a
+  signal without a unit: one axes per block) -- stacked, sharing the time axis (labelled
+  ``t [s]`` on the bottom axes), in data order (or in the order ``names`` selects them).
+* Every selected signal of that kind is drawn on its axes, one line per channel, named in
+  the legend (right of the axes) by the signal, ``servo.theta``, with the channel when
+  the port has several, ``arm.q[2]``. One-channel signals take a colour each; in ports of
+  several channels channel ``i`` has the colour of joint ``i``
+  (:func:`cosim.figures.style.joint_color`, the same in every cosim figure) and each
+  port its own line style, so joint 2 has the same colour on every port.
+* The y label is the kind and its unit (``torque [N m]``, :data:`KINDS`; the unit alone
+  for a unit it does not know), or the block's name for signals without a unit.
 * The title is the run's name: ``metadata["name"]``, else ``metadata["diagram"]`` (the
   diagram's name, as the master records it), else the stem of ``metadata["file"]`` (or
   ``metadata["diagram_file"]``), else ``"cosim results"``. An incomplete run gets a red
   ``INCOMPLETE: <error>`` line under the title.
 
-:func:`save_signal_figures` writes one PNG per page of at most ``per_figure`` (6) blocks:
+:func:`save_signal_figures` writes one PNG per page of at most ``per_figure`` (6) axes:
 ``signals.png`` when one page suffices, else ``signals_1.png``, ``signals_2.png``, ...
 
 matplotlib is imported inside the functions; figures are plain
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import os
 import textwrap
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -37,7 +41,7 @@ from cosim.figures.style import joint_color
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-#: The most blocks :func:`save_signal_figures` puts on one figure.
+#: The most axes (kinds of signal) :func:`save_signal_figures` puts on one figure.
 BLOCKS_PER_FIGURE = 6
 
 _LINESTYLES = ("-", "--", ":", "-.")
@@ -70,7 +74,7 @@ def plot_signals(
     Returns
     -------
     matplotlib.figure.Figure
-        ``len(blocks)`` axes (one, holding a note, when nothing is selected).
+        One axes per kind of signal (one, holding a note, when nothing is selected).
 
     Raises
     ------
@@ -91,7 +95,7 @@ def save_signal_figures(
 ) -> list[Path]:
     """Write PNG figures of the recorded signals to ``out_dir`` (created if missing).
 
-    Pages hold at most ``per_figure`` blocks each; see the module docstring for the file
+    Pages hold at most ``per_figure`` axes each; see the module docstring for the file
     names. ``names`` selects as in :func:`plot_signals`.
 
     Returns
@@ -141,28 +145,43 @@ def _select(results: Results, names: Sequence[str] | str | None) -> list[_Group]
             else:
                 wanted += results.column_range(entry)  # raises UnknownSignalError
     owner = {j: name for name in results.names for j in results.column_range(name)}
+    # one axes per kind of signal (its unit: angle, speed, torque, current, ...); signals
+    # without a unit, one axes per block
     groups: dict[str, dict[str, list[tuple[int, int]]]] = {}
-    units: dict[str, list[str]] = {}
+    ylabels: dict[str, str] = {}
     seen: set[str] = set()
     for j in wanted:
         if labels[j] in seen:  # a channel recorded twice, or selected twice, is drawn once
             continue
         seen.add(labels[j])
-        block, rest = labels[j].split(".", 1)
-        port, _, channel = rest.rpartition("[")
-        groups.setdefault(block, {}).setdefault(port, []).append((int(channel[:-1]), j))
+        signal, _, channel = labels[j].rpartition("[")
         unit = results.units.get(owner[j], "")
-        have = units.setdefault(block, [])
-        if unit and unit not in have:
-            have.append(unit)
-    return [
-        (
-            block,
-            list(ports.items()),
-            f"{block} [{', '.join(units[block])}]" if units[block] else block,
-        )
-        for block, ports in groups.items()
-    ]
+        key = f"unit:{unit}" if unit else f"block:{signal.split('.', 1)[0]}"
+        if key not in ylabels:
+            kind = KINDS.get(unit, "")
+            ylabels[key] = (
+                (f"{kind} [{unit}]" if kind else f"[{unit}]") if unit else signal.split(".", 1)[0]
+            )
+        groups.setdefault(key, {}).setdefault(signal, []).append((int(channel[:-1]), j))
+    return [(key, list(signals.items()), ylabels[key]) for key, signals in groups.items()]
+
+
+#: The kind of signal a unit names, for the y labels (``angle [rad]``).
+KINDS: dict[str, str] = {
+    "rad": "angle",
+    "deg": "angle",
+    "rad/s": "speed",
+    "rad/s^2": "acceleration",
+    "m": "position",
+    "m/s": "velocity",
+    "m/s^2": "acceleration",
+    "N m": "torque",
+    "N": "force",
+    "A": "current",
+    "V": "voltage",
+    "W": "power",
+    "K": "temperature",
+}
 
 
 def _title(results: Results) -> str:
@@ -188,17 +207,22 @@ def _draw(results: Results, groups: list[_Group], title: str) -> Figure:
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     t = results.time
     data = results.data
-    for ax, (_, ports, ylabel) in zip(axes, groups, strict=False):
+    recorded = Counter(label.rpartition("[")[0] for label in results.columns())
+    for ax, (_, signals, ylabel) in zip(axes, groups, strict=False):
         count = 0
-        for p, (port, channels) in enumerate(ports):
+        # one-channel signals: a colour each; ports of several channels: channel i in
+        # joint i's colour, each port its own line style
+        single = all(len(channels) == 1 for _, channels in signals)
+        for p, (signal, channels) in enumerate(signals):
+            wide = recorded[signal] > 1 or channels[0][0] > 0
             for channel, column in channels:
                 ax.plot(
                     t,
                     data[:, column],
-                    color=joint_color(channel),
-                    linestyle=_LINESTYLES[p % len(_LINESTYLES)],
+                    color=joint_color(p if single else channel),
+                    linestyle="-" if single else _LINESTYLES[p % len(_LINESTYLES)],
                     linewidth=1.2,
-                    label=f"{port}[{channel}]",
+                    label=f"{signal}[{channel}]" if wide else signal,
                 )
                 count += 1
         ax.set_ylabel(ylabel)

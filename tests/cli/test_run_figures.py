@@ -33,8 +33,9 @@ def test_an_arm_run_draws_the_tracking_set_and_prints_the_errors(tmp_path, capsy
 
 def test_a_servo_step_draws_its_response_and_prints_its_metrics(tmp_path, capsys) -> None:
     code = main(["run", str(DIAGRAMS / "servo_step.toml"), "--out", str(tmp_path)])
-    out = capsys.readouterr().out
-    assert code == 0
+    cap = capsys.readouterr()
+    out = cap.out
+    assert code == 0, cap.err
     assert (tmp_path / "servo_step" / "step_response.png").exists()
     line = next(ln for ln in out.splitlines() if ln.startswith("step "))
     assert line.startswith("step      servo.theta following ref.y: rise ")

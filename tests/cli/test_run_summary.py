@@ -87,7 +87,7 @@ def test_the_summary_says_the_run_and_the_compile_apart() -> None:
     assert lines[3] == "run       0.125 s wall for 8 s simulated (real-time factor 64)"
     assert lines[4] == (
         "set-up    0.20 s (binding the blocks, loading their kernels), "
-        "compiling the loop 2.50 s (cached for the next run)"
+        "compiling (or loading) the loop 2.50 s (cached for the next run)"
     )
     quick = summary(_result(setup_time_s=0.2, compile_time_s=0.0), Path("d.npz"), [])
     assert not any(line.startswith("set-up") for line in quick.splitlines())
@@ -113,3 +113,14 @@ def test_time_left_is_unknown_until_ticks_run(k: int) -> None:
     bar.anchor = (k, 3.0)
     assert bar.eta(k, 10, 4.0) == float("inf")
     assert bar.eta(10, 10, 4.0) == 0.0
+
+
+def test_the_bar_writes_to_the_stderr_of_when_it_is_made(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Not to the one of when cosim was imported (closed since, in a test or a notebook)."""
+    import sys
+
+    now = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", now)
+    bar = ProgressBar(delay=0.0)
+    bar(10, 10)
+    assert now.getvalue().startswith("[#########################] 100%  tick 10/10")

@@ -1,4 +1,4 @@
-"""The recorded-signal figure: axes per block, lines per channel, labels, PNG files."""
+"""The recorded-signal figure: axes per kind of signal, lines per channel, labels, PNGs."""
 
 from __future__ import annotations
 
@@ -44,37 +44,59 @@ def _texts(fig) -> list[str]:
     return [t.get_text() for t in fig.findobj(Text) if t.get_text()]
 
 
-def test_one_axes_per_block_and_one_line_per_channel():
+def test_one_axes_per_kind_of_signal_and_one_line_per_channel():
     r = _results()
     fig = plot_signals(r)
     axes = fig.axes
-    assert len(axes) == 3  # step, arm, pid
-    assert [len(ax.lines) for ax in axes] == [1, 12, 2]
-    assert [ax.get_ylabel() for ax in axes] == ["step", "arm [rad, rad/s]", "pid [N m]"]
+    assert len(axes) == 4  # step (no unit: its block), angles, speeds, torques
+    assert [len(ax.lines) for ax in axes] == [1, 6, 6, 2]
+    assert [ax.get_ylabel() for ax in axes] == ["step", "angle [rad]", "speed [rad/s]",
+                                                "torque [N m]"]  # fmt: skip
     labels = [t.get_text() for t in axes[1].get_legend().get_texts()]
-    assert labels == [f"q[{i}]" for i in range(6)] + [f"qd[{i}]" for i in range(6)]
-    assert [t.get_text() for t in axes[0].get_legend().get_texts()] == ["y[0]"]
+    assert labels == [f"arm.q[{i}]" for i in range(6)]
+    assert [t.get_text() for t in axes[0].get_legend().get_texts()] == ["step.y"]
     assert axes[-1].get_xlabel() == "t [s]"
     assert all(ax.get_xlabel() == "" for ax in axes[:-1])
     assert all(ax.get_shared_x_axes().joined(axes[0], ax) for ax in axes)
     assert fig.get_suptitle() == "loop"
     # the lines carry the recorded data, not a resampling of it
-    x, y = axes[1].lines[8].get_data()
+    x, y = axes[2].lines[2].get_data()
     np.testing.assert_array_equal(x, r.time)
     np.testing.assert_array_equal(y, np.cos(3 * r.time))
-    assert axes[1].lines[8].get_linestyle() != axes[1].lines[2].get_linestyle()
-    assert axes[1].lines[8].get_color() == axes[1].lines[2].get_color()  # same channel
+    assert axes[2].lines[2].get_color() == axes[1].lines[2].get_color()  # same channel
     assert axes[1].xaxis.get_gridlines()[0].get_visible()
     assert not any("INCOMPLETE" in s for s in _texts(fig))
+
+
+def test_one_channel_signals_of_a_kind_share_an_axes_each_in_its_colour():
+    """servo_step's signals: angle (reference and output), speed, torques, current."""
+    t = np.arange(N) / 100.0
+    names = ["ref.y", "servo.theta", "servo.omega", "servo.tau", "servo.current", "pid.u"]
+    units = ["rad", "rad", "rad/s", "N m", "A", "N m"]
+    r = Results(t, np.column_stack([t * k for k in range(6)]),
+                {n: (k, 1) for k, n in enumerate(names)},
+                units=dict(zip(names, units, strict=True)))  # fmt: skip
+    fig = plot_signals(r)
+    assert [ax.get_ylabel() for ax in fig.axes] == ["angle [rad]", "speed [rad/s]",
+                                                    "torque [N m]", "current [A]"]  # fmt: skip
+    legends = [[t.get_text() for t in ax.get_legend().get_texts()] for ax in fig.axes]
+    assert legends == [["ref.y", "servo.theta"], ["servo.omega"], ["servo.tau", "pid.u"],
+                       ["servo.current"]]  # fmt: skip
+    angle = fig.axes[0].lines
+    assert angle[0].get_color() != angle[1].get_color()
+    np.testing.assert_array_equal(fig.axes[2].lines[1].get_ydata(), 5 * t)  # pid.u
+    other = Results(t, np.zeros((N, 1)), {"x.y": (0, 1)}, units={"x.y": "furlong"})
+    assert plot_signals(other).axes[0].get_ylabel() == "[furlong]"  # a unit it does not know
 
 
 def test_selection_by_block_signal_and_channel():
     r = _results()
     fig = plot_signals(r, ["pid", "arm.qd", "arm.q[4]", "arm.q[1]"])
-    assert [ax.get_ylabel() for ax in fig.axes] == ["pid [N m]", "arm [rad/s, rad]"]
-    labels = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
-    assert labels == [f"qd[{i}]" for i in range(6)] + ["q[4]", "q[1]"]
-    np.testing.assert_array_equal(fig.axes[1].lines[6].get_ydata(), np.sin(5 * r.time))
+    assert [ax.get_ylabel() for ax in fig.axes] == ["torque [N m]", "speed [rad/s]",
+                                                    "angle [rad]"]  # fmt: skip
+    labels = [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
+    assert labels == ["arm.q[4]", "arm.q[1]"]
+    np.testing.assert_array_equal(fig.axes[2].lines[0].get_ydata(), np.sin(5 * r.time))
     single = plot_signals(r, "step.y")
     assert len(single.axes) == 1
     assert len(single.axes[0].lines) == 1
@@ -91,17 +113,18 @@ def test_recorded_channel_selections_keep_their_channel_numbers():
         units={"arm.q[3:5]": "rad", "arm.qd": "rad/s", "arm.qd[4]": "rad/s"},
     )
     fig = plot_signals(r)
-    (ax,) = fig.axes
-    labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert labels == ["q[3]", "q[4]"] + [f"qd[{i}]" for i in range(6)]  # qd[4] drawn once
-    assert ax.get_ylabel() == "arm [rad, rad/s]"
-    assert ax.lines[1].get_color() == ax.lines[2 + 4].get_color()  # channel 4 of q and qd
-    np.testing.assert_array_equal(ax.lines[1].get_ydata(), data[:, 1])
+    ax_q, ax_qd = fig.axes
+    labels = [t.get_text() for t in ax_q.get_legend().get_texts()]
+    assert labels == ["arm.q[3]", "arm.q[4]"]
+    assert [t.get_text() for t in ax_qd.get_legend().get_texts()] == [
+        f"arm.qd[{i}]" for i in range(6)]  # qd[4] drawn once  # fmt: skip
+    assert (ax_q.get_ylabel(), ax_qd.get_ylabel()) == ("angle [rad]", "speed [rad/s]")
+    assert ax_q.lines[1].get_color() == ax_qd.lines[4].get_color()  # channel 4 of q and qd
+    np.testing.assert_array_equal(ax_q.lines[1].get_ydata(), data[:, 1])
     sub = plot_signals(r, ["arm.qd[1:3]", "arm.q[4]"])
     assert [t.get_text() for t in sub.axes[0].get_legend().get_texts()] == [
-        "qd[1]",
-        "qd[2]",
-        "q[4]",
+        "arm.qd[1]",
+        "arm.qd[2]",
     ]
     np.testing.assert_array_equal(sub.axes[0].lines[1].get_ydata(), data[:, 4])
 
@@ -155,14 +178,14 @@ def _png_size(path) -> tuple[int, int]:
     return struct.unpack(">II", head[16:24])
 
 
-def test_pngs_are_written_one_page_per_six_blocks(tmp_path):
+def test_pngs_are_written_one_page_per_six_axes(tmp_path):
     t = np.arange(5) * 0.25
     names = {f"b{k}.y": (k, 1) for k in range(8)}
     r = Results(t, np.ones((5, 8)) * np.arange(8), names)
     paths = save_signal_figures(r, tmp_path / "figs", dpi=50)
     assert [p.name for p in paths] == ["signals_1.png", "signals_2.png"]
     assert all(p.parent == tmp_path / "figs" for p in paths)
-    # 10 in wide; 1.4 in + 2.2 in per block high: pages of 6 and 2 blocks
+    # 10 in wide; 1.4 in + 2.2 in per axes high: pages of 6 and 2 (blocks without units)
     assert _png_size(paths[0]) == (500, round(50 * (1.4 + 2.2 * 6)))
     assert _png_size(paths[1]) == (500, round(50 * (1.4 + 2.2 * 2)))
 
@@ -170,7 +193,8 @@ def test_pngs_are_written_one_page_per_six_blocks(tmp_path):
 def test_one_page_is_signals_png(tmp_path):
     paths = save_signal_figures(_results(complete=False, error="stop"), tmp_path, names=["arm"])
     assert paths == [tmp_path / "signals.png"]
-    assert _png_size(paths[0]) == (1500, round(150 * (1.4 + 2.2)))
+    # arm: its angles and its speeds, two axes
+    assert _png_size(paths[0]) == (1500, round(150 * (1.4 + 2.2 * 2)))
 
 
 @pytest.mark.parametrize(
