@@ -45,7 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    f"{DEFAULT_REFERENCE} when recorded)")  # fmt: skip
     p.add_argument("--fps", type=_fps, default=20.0,
                    help="frames per second of simulated time (default: %(default)g)")  # fmt: skip
-    p.add_argument("--dpi", type=int, default=80, help="resolution (default: %(default)s)")
+    p.add_argument("--dpi", type=int, default=100,
+                   help="resolution (default: %(default)s: 800 px wide)")  # fmt: skip
     p.set_defaults(func=main)
 
 

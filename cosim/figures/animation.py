@@ -35,6 +35,7 @@ from cosim.figures.style import styled
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+    from matplotlib.artist import Artist
     from matplotlib.figure import Figure
 
     from cosim.core.results import Results
@@ -46,6 +47,10 @@ Array = NDArray[np.float64]
 MAX_FRAMES = 600
 #: File suffixes and the matplotlib writer of each.
 WRITERS = {".gif": "pillow", ".mp4": "ffmpeg"}
+#: Figure size [in]: 800 x 640 px at :func:`save_animation`'s default 100 dpi.
+WIDTH, HEIGHT = 8.0, 6.4
+#: The 3D axes' place in the figure; the legend sits in the band below it.
+AXES_RECT = (0.0, 0.1, 1.0, 0.86)
 
 
 @dataclass(frozen=True)
@@ -88,6 +93,8 @@ class ArmAnimation:
     motion: ArmMotion
     draw: Callable[[int], None]
     fps: float
+    #: the artists ``draw`` changes (the rest is the same in every frame: drawn once)
+    moving: tuple[Artist, ...] = ()
 
     @property
     def frames(self) -> int:
@@ -197,11 +204,12 @@ def arm_animation(
 
     motion = arm_motion(arm, results, signal, reference, fps=fps, max_frames=max_frames)
     frames = chain_points(arm, motion.q)  # (F, n + 1, 3)
-    # no layout engine: it would run again on every frame (printing draws twice then)
-    fig = style.figure(5.0, 4.6, layout=None)
+    # no layout engine: it would run again on every frame (printing draws twice then).
+    # 8 in wide: 800 px at the default 100 dpi; the legend in the band below the axes
+    fig = style.figure(WIDTH, HEIGHT, layout=None)
     # tick labels as mathtext cost ~1 ms each on every frame; plain text looks the same
     with mpl.rc_context({"axes.formatter.use_mathtext": False}):
-        ax = fig.add_axes((0.0, 0.1, 0.95, 0.84), projection="3d")
+        ax = fig.add_axes(AXES_RECT, projection="3d")
     pts = [frames.reshape(-1, 3), motion.tcp]
     if motion.reference is not None:
         pts.append(motion.reference)
@@ -217,7 +225,8 @@ def arm_animation(
     lapse = f", time-lapse x{motion.time_lapse:.2g}" if motion.time_lapse > 1 else ""
     incomplete = "" if results.complete else " (incomplete run)"
     ax.set_title(f"{name}: {arm.model.name}{lapse}{incomplete}")
-    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncols=2, fontsize=7)
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncols=3, fontsize=8,
+               bbox_to_anchor=(0.5, 0.005))  # fmt: skip
     ax.view_init(elev=22, azim=-60)
 
     def draw(f: int) -> None:
@@ -228,7 +237,7 @@ def arm_animation(
         clock.set_text(f"t = {motion.t[f]:.2f} s")
 
     draw(0)
-    return ArmAnimation(fig, motion, draw, float(fps))
+    return ArmAnimation(fig, motion, draw, float(fps), (link, trace, clock))
 
 
 def writer_for(path: str | os.PathLike[str]) -> str:
@@ -251,13 +260,23 @@ def writer_for(path: str | os.PathLike[str]) -> str:
     return writer
 
 
-def save_animation(anim: ArmAnimation, path: str | os.PathLike[str], dpi: int = 80) -> Path:
+def save_animation(anim: ArmAnimation, path: str | os.PathLike[str], dpi: int = 100) -> Path:
     """Write every frame of ``anim`` to ``path`` (.gif by pillow, .mp4 by ffmpeg) at its
-    fps, drawing each frame once; returns the path."""
+    fps; returns the path.
+
+    A .gif is blitted: the still part (axes, panes, ticks, the reference path, the
+    legend) is drawn once, and each frame only redraws the moving artists onto a copy
+    of it, so a frame costs a few milliseconds instead of a whole 3D figure.
+    """
     import matplotlib as mpl
     from matplotlib import animation
 
-    writer = animation.writers[writer_for(path)](fps=anim.fps)
+    writer_name = writer_for(path)
+    if writer_name == "pillow" and anim.moving:
+        with mpl.rc_context(style.rc()):
+            _write_gif(anim, Path(path), dpi)
+        return Path(path)
+    writer = animation.writers[writer_name](fps=anim.fps)
     # no tight bounding box: it would draw every frame twice and could vary its size
     with (
         mpl.rc_context({**style.rc(), "savefig.bbox": None}),
@@ -267,6 +286,38 @@ def save_animation(anim: ArmAnimation, path: str | os.PathLike[str], dpi: int = 
             anim.draw(f)
             writer.grab_frame()
     return Path(path)
+
+
+def _write_gif(anim: ArmAnimation, path: Path, dpi: int) -> None:
+    from PIL import Image
+
+    fig, canvas = anim.figure, anim.figure.canvas
+    old_dpi = fig.dpi
+    fig.set_dpi(dpi)
+    for a in anim.moving:
+        a.set_animated(True)  # left out of the full draw
+    images = []
+    try:
+        canvas.draw()
+        still = canvas.copy_from_bbox(fig.bbox)
+        for f in range(anim.frames):
+            canvas.restore_region(still)
+            anim.draw(f)
+            for a in anim.moving:
+                fig.draw_artist(a)
+            w, h = canvas.get_width_height()
+            images.append(Image.frombuffer("RGBA", (w, h), bytes(canvas.buffer_rgba()),
+                                           "raw", "RGBA", 0, 1).convert("RGB"))  # fmt: skip
+    finally:
+        for a in anim.moving:
+            a.set_animated(False)
+        fig.set_dpi(old_dpi)
+    # one palette for every frame, from the last (the whole TCP path and the arm drawn):
+    # an adaptive palette per frame cost ~0.15 s a frame, and would make colours flicker
+    palette = images[-1].quantize(256)
+    frames = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
+    frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:],
+                   duration=round(1000 / anim.fps), loop=0)  # fmt: skip
 
 
 __all__ = [

@@ -123,7 +123,26 @@ def test_gif_has_the_expected_frame_count(arm: Arm, tmp_path: Path) -> None:
     with Image.open(path) as im:
         assert im.format == "GIF"
         assert im.n_frames == 9  # floor(1.0 * 8) + 1
-        assert im.size == (200, 184)  # 5 x 4.6 in at 40 dpi
+        assert im.size == (320, 256)  # 8 x 6.4 in at 40 dpi
+        first = np.asarray(im.convert("RGB"))
+        im.seek(8)
+        last = np.asarray(im.convert("RGB"))
+    assert np.any(first != last)  # each frame drew the moving arm onto the still part
+    # the artists are back to normal (a later full draw shows them)
+    assert not any(a.get_animated() for a in anim.moving)
+
+
+def test_the_default_is_800_px_wide_and_the_legend_clear_of_the_axes(arm: Arm) -> None:
+    anim = arm_animation(arm, run(1.0), reference="planner.q", fps=4)
+    fig = anim.figure
+    assert fig.get_figwidth() * 100 >= 800  # save_animation's default dpi is 100
+    fig.canvas.draw()
+    (ax,) = fig.axes
+    (legend,) = fig.legends
+    assert legend.get_window_extent().y1 <= ax.get_window_extent().y0
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels == ["reference TCP path (FK of planner.q)", "TCP path (FK of arm.q)",
+                      "arm (arm.q)"]  # fmt: skip
 
 
 def test_writers_by_suffix(tmp_path: Path) -> None:
