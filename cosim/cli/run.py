@@ -207,8 +207,9 @@ def draw_run_figures(result: Any, directory: Path) -> list[Path]:
 
     if "arm.q" in result.names and any(r in result.names for r in REFERENCES):
         from cosim.figures.tracking import save_tracking_figures
+        from cosim.sweep.engines import cores
 
-        return save_tracking_figures(result, directory)
+        return save_tracking_figures(result, directory, jobs=cores())
     step = find_step_signals(result)
     figures: list[Path] = []
     if step is not None:

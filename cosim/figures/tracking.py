@@ -479,26 +479,90 @@ def _broadside(points: Array) -> float:
 
 
 def save_tracking_figures(
-    results: Results, out: str | os.PathLike[str], *, format: str = "png"
+    results: Results, out: str | os.PathLike[str], *, format: str = "png", jobs: int = 1
 ) -> list[Path]:
     """Draw and write the tracking figures the run's signals allow: ``joint_tracking``,
     ``tracking_error`` (with a reference and ``arm.q``), ``joint_torques`` (with a torque
-    signal), ``tcp_path`` (with ``arm.pose``); returns the files written (in ``out``)."""
+    signal), ``tcp_path`` (with ``arm.pose``); returns the files written (in ``out``).
+
+    ``jobs > 1`` draws them on that many forked processes (the same files; drawn one
+    after the other when this process runs threads, which forking would not copy)."""
+    style.check_int("jobs", jobs)
     directory = Path(out)
     directory.mkdir(parents=True, exist_ok=True)
     have_ref = any(r in results for r in REFERENCES) and "arm.q" in results
-    makers = {
-        "joint_tracking": (joint_tracking, have_ref),
-        "tracking_error": (tracking_error, have_ref),
-        "joint_torques": (joint_torques, any(t in results for t in TORQUES)),
-        "tcp_path": (tcp_path, "arm.pose" in results and (have_ref or any(
-            r in results for r in REFERENCE_POSES))),
+    wanted = {
+        "joint_tracking": have_ref,
+        "tracking_error": have_ref,
+        "joint_torques": any(t in results for t in TORQUES),
+        "tcp_path": "arm.pose" in results and (have_ref or any(
+            r in results for r in REFERENCE_POSES)),
     }  # fmt: skip
-    written = []
-    for name, (make, ok) in makers.items():
-        if ok:
-            written.append(style.save(make(results), directory / f"{name}.{format}"))
-    return written
+    names = [name for name, ok in wanted.items() if ok]
+    if jobs > 1 and len(names) > 1 and _can_fork():
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        # the two slowest first, so that the workers finish together
+        order = sorted(names, key=("tcp_path", "joint_tracking").__contains__, reverse=True)
+        fork = mp.get_context("fork")
+        _warm_matplotlib()  # imported once here, not once in every worker
+        # the forked workers inherit the results (Results does not pickle, and need not)
+        _FORKED[:] = [results]
+        try:
+            with cf.ProcessPoolExecutor(min(jobs, len(names)), mp_context=fork) as pool:
+                done = {n: pool.submit(_save_forked, n, directory, format) for n in order}
+                return [done[n].result() for n in names]
+        finally:
+            _FORKED.clear()
+    return [_save_one(name, results, directory, format) for name in names]
+
+
+def _warm_matplotlib() -> None:
+    """Import what every tracking figure uses and load the style's font."""
+    import matplotlib as mpl
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure
+    import mpl_toolkits.mplot3d  # noqa: F401
+    from matplotlib.font_manager import FontProperties, findfont, get_font
+
+    with mpl.rc_context(style.rc()):
+        get_font(findfont(FontProperties()))
+
+
+#: The results a forked worker of :func:`save_tracking_figures` draws (set only while
+#: its pool runs).
+_FORKED: list[Results] = []
+
+
+def _save_forked(name: str, directory: Path, format: str) -> Path:
+    return _save_one(name, _FORKED[0], directory, format)
+
+
+def _save_one(name: str, results: Results, directory: Path, format: str) -> Path:
+    make = {"joint_tracking": joint_tracking, "tracking_error": tracking_error,
+            "joint_torques": joint_torques, "tcp_path": tcp_path}[name]  # fmt: skip
+    return style.save(make(results), directory / f"{name}.{format}")
+
+
+def _can_fork() -> bool:
+    """Whether forking copies this process whole: no other thread runs (numba's
+    parallel threads included), and the platform forks."""
+    import multiprocessing as mp
+    import sys
+    import threading
+
+    if threading.active_count() != 1 or "fork" not in mp.get_all_start_methods():
+        return False
+    if "numba" in sys.modules:
+        import numba
+
+        try:
+            numba.threading_layer()
+        except ValueError:  # not initialised: no threads
+            return True
+        return False
+    return True
 
 
 @styled

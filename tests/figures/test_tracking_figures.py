@@ -263,6 +263,16 @@ def test_save_writes_the_figures_the_run_allows(tmp_path: Path) -> None:
     assert names == ["joint_tracking.png", "tracking_error.png"]
 
 
+def test_two_processes_write_the_files_one_writes(tmp_path: Path) -> None:
+    r = _results()
+    one = save_tracking_figures(r, tmp_path / "one")
+    two = save_tracking_figures(r, tmp_path / "two", jobs=2)
+    assert [p.name for p in two] == [p.name for p in one]
+    assert all(p.parent == tmp_path / "two" for p in two)
+    for a, b in zip(one, two, strict=True):
+        assert a.read_bytes() == b.read_bytes()
+
+
 def test_no_pyplot_and_lazy_matplotlib() -> None:
     code = (
         "import sys, numpy as np\n"
