@@ -11,7 +11,14 @@ the same run (``python -c pass``, ``python -c "import numpy"``):
 * ``cosim check models/diagrams/servo_tf.toml`` (<= 1 s),
 * ``cosim run models/diagrams/servo_tf.toml --no-plot`` with its loop cached (<= 1.5 s),
 * the first compile of the single-joint loop in a fresh ``COSIM_CACHE_DIR`` (<= 3 s;
-  the block kernels are in numba's cache), and the same loop once more (cached).
+  the block kernels are in numba's cache), and the same loop once more (cached);
+* the main job, ``models/diagrams/arm_quintic.toml``: ``cosim check`` (<= 1 s), and its
+  second run (the first one in the same cache before: the ``auto`` engine's choice) with
+  ``--no-plot`` (<= 1.5 s) and with its four figures (<= 3 s).
+
+Next to each median wall time is the median CPU time of the same processes (user +
+system, children included): on a shared machine the wall time includes waiting for a
+core, the CPU time does not.
 
 It also prints which heavy modules each command imported (scipy.signal, control,
 matplotlib, fmpy should not appear) and the top of ``python -X importtime`` for
@@ -22,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -33,6 +41,7 @@ from _common import fmt_time, table
 
 ROOT = Path(__file__).resolve().parents[1]
 SERVO = ROOT / "models" / "diagrams" / "servo_tf.toml"
+MAIN = ROOT / "models" / "diagrams" / "arm_quintic.toml"
 HEAVY = ("scipy.signal", "control", "matplotlib", "fmpy", "numba")
 COMMAND = "python benchmarks/startup.py"
 
@@ -48,15 +57,30 @@ print(time.perf_counter() - t)
 """
 
 
+#: CPU times of the processes _median timed last (user + system, children included)
+_CPU: list[float] = []
+
+
 def _time(argv: list[str], env: dict[str, str] | None = None) -> float:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run(argv, check=True, capture_output=True, env=env, cwd=ROOT)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    _CPU.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return wall
 
 
 def _median(argv: list[str], repeats: int, env: dict[str, str] | None = None) -> float:
     _time(argv, env)  # warm the OS file cache and numba's
+    _CPU.clear()
     return statistics.median(_time(argv, env) for _ in range(repeats))
+
+
+def _row(what: str, argv: list[str], repeats: int, target: str,
+         env: dict[str, str] | None = None) -> tuple[str, float, float, str]:  # fmt: skip
+    wall = _median(argv, repeats, env)
+    return what, wall, statistics.median(_CPU), target
 
 
 def _loaded(code: str) -> list[str]:
@@ -86,17 +110,20 @@ def main(argv: list[str] | None = None) -> int:
             cwd=ROOT,
         )  # the loop in the cache
         rows = [
-            ("python -c pass", _median([py, "-c", "pass"], n), ""),
-            ('python -c "import numpy"', _median([py, "-c", "import numpy"], n), ""),
-            ('python -c "import cosim"', _median([py, "-c", "import cosim"], n), "<= 0.3 s"),
-            ("cosim --help", _median([*cli, "--help"], n), "<= 0.5 s"),
-            ("cosim check servo_tf.toml", _median([*cli, "check", str(SERVO)], n), "<= 1 s"),
-            (
-                "cosim run servo_tf.toml --no-plot (loop cached)",
-                _median([*cli, "run", str(SERVO), "--no-plot", "--out", tmp], n, env),
-                "<= 1.5 s",
-            ),
-        ]
+            _row("python -c pass", [py, "-c", "pass"], n, ""),
+            _row('python -c "import numpy"', [py, "-c", "import numpy"], n, ""),
+            _row('python -c "import cosim"', [py, "-c", "import cosim"], n, "<= 0.3 s"),
+            _row("cosim --help", [*cli, "--help"], n, "<= 0.5 s"),
+            _row("cosim check servo_tf.toml", [*cli, "check", str(SERVO)], n, "<= 1 s"),
+            _row("cosim run servo_tf.toml --no-plot (loop cached)",
+                 [*cli, "run", str(SERVO), "--no-plot", "--out", tmp], n, "<= 1.5 s", env),
+            _row("cosim check arm_quintic.toml", [*cli, "check", str(MAIN)], n, "<= 1 s"),
+            # _median's first (untimed) run is the main job's first run in this cache
+            _row("cosim run arm_quintic.toml --no-plot, second run",
+                 [*cli, "run", str(MAIN), "--no-plot", "--out", tmp], n, "<= 1.5 s", env),
+            _row("cosim run arm_quintic.toml (4 figures), second run",
+                 [*cli, "run", str(MAIN), "--out", tmp], n, "<= 3 s", env),
+        ]  # fmt: skip
         firsts, cached = [], []
         for i in range(min(n, 3)):
             fresh = {**os.environ, "COSIM_CACHE_DIR": os.path.join(tmp, f"fresh{i}")}
@@ -107,19 +134,20 @@ def main(argv: list[str] | None = None) -> int:
             out = subprocess.run([py, "-c", code], check=True, capture_output=True, text=True,
                                  env=fresh, cwd=ROOT)  # fmt: skip
             cached.append(float(out.stdout.strip().splitlines()[-1]))
-    body = [[what, fmt_time(t), target, _verdict(t, target)] for what, t, target in rows]
+    body = [[what, fmt_time(t), fmt_time(cpu), target, _verdict(t, target)]
+            for what, t, cpu, target in rows]  # fmt: skip
     body.append(
         [
             "first compile of the single-joint loop, fresh cache (in-process simulate())",
             fmt_time(statistics.median(firsts)),
+            "",
             "<= 3 s",
             _verdict(statistics.median(firsts), "<= 3 s"),
         ]
     )
-    body.append(
-        ["the same loop in a new process, cached", fmt_time(statistics.median(cached)), "", ""]
-    )
-    print(table(["what (median of fresh processes)", "wall", "target", ""], body))
+    again = fmt_time(statistics.median(cached))
+    body.append(["the same loop in a new process, cached", again, "", "", ""])
+    print(table(["what (median of fresh processes)", "wall", "CPU", "target", ""], body))
     print()
     for what, code in (
         ("import cosim", "import cosim"),
