@@ -108,28 +108,40 @@ def arm_poses(
     Returns
     -------
     Figure
-        One 3D axes: per pose a polyline through the base and the link-frame origins
-        (labelled with the pose's name), the joints as dots and the triads; the base frame
-        at the origin; x, y, z ranges equal and a cubic box. The legend names the poses
-        and the three axis colours.
+        One 3D axes per pose, titled with its name: a polyline through the base and the
+        link-frame origins (labelled with the pose's name), the joints as dots, the
+        triads and the base frame at the origin. Every panel has the same equal x, y, z
+        ranges (one cube around every pose, so the panels compare) and a cubic box. The
+        legend (below the panels) says which colour is which axis.
     """
+    import textwrap
+
     poses = dict(TYPICAL_POSES if configurations is None else configurations)
-    fig = style.figure(style.TEXT_WIDTH, 5.4)
-    ax = fig.add_subplot(projection="3d")
+    n = max(len(poses), 1)
+    cols = min(3, n)
+    rows = -(-n // cols)
+    # placed by hand: a layout engine does not see the z labels, drawn outside the 3D
+    # axes' boxes (style.save crops a figure without an engine to what it draws)
+    fig = style.figure(style.TEXT_WIDTH, 0.6 + 2.75 * rows, layout=None)
+    fig.subplots_adjust(left=0.0, right=0.94, bottom=0.1, top=0.9, wspace=0.3, hspace=0.25)
     points = [np.zeros((1, 3))]
-    for i, (label, q) in enumerate(poses.items()):
-        qa = np.asarray(q, dtype=np.float64)
-        draw_arm(ax, arm, qa, color=style.series_color(i), label=label)
-        F = arm.frames(qa)
+    frames = {label: arm.frames(np.asarray(q, dtype=np.float64)) for label, q in poses.items()}
+    for F in frames.values():
+        points.append(F[:, :3, 3])
+    every = np.vstack(points)
+    for i, (label, F) in enumerate(frames.items()):
+        ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
+        draw_arm(ax, arm, np.asarray(poses[label], dtype=np.float64), color=style.series_color(i),
+                 label=label)  # fmt: skip
         for T in F[1:] if frame_axes else F[-1:]:
             draw_triad(ax, T, triad)
-        points.append(F[:, :3, 3])
-    draw_triad(ax, np.eye(4), 1.5 * triad, linewidth=1.0)
-    set_equal_3d(ax, np.vstack(points))
-    handles, _ = ax.get_legend_handles_labels()
-    fig.legend(handles=[*handles, *axis_legend_handles()], loc="outside lower center", ncols=3)
-    ax.view_init(elev=22, azim=-62)
-    ax.set_title(title or f"{arm.model.name}: typical poses (drawn from arm.frames)")
+        draw_triad(ax, np.eye(4), 1.5 * triad, linewidth=1.0)
+        set_equal_3d(ax, every, ticks=4)
+        ax.view_init(elev=22, azim=-62)
+        ax.set_facecolor("none")  # a neighbour's background would hide this z label
+        ax.set_title(textwrap.fill(label, 24), fontsize=8.5)
+    fig.legend(handles=axis_legend_handles(), loc="lower center", ncols=3)
+    fig.suptitle(title or f"{arm.model.name}: typical poses (drawn from arm.frames)")
     return fig
 
 

@@ -36,54 +36,58 @@ from cosim.robot.kinematics import pose_error
 # ------------------------------------------------------------------------------ poses
 
 
-def test_arm_poses_are_drawn_from_the_frames(arm: Arm) -> None:
+def test_arm_poses_are_drawn_one_pose_per_panel_from_the_frames(arm: Arm) -> None:
     poses = {"upright": TYPICAL_POSES["stretched upright"], "zero": np.zeros(6)}
     fig = arm_poses(arm, poses)
-    (ax,) = fig.axes
-    lines = ax.get_lines()
-    # per pose: the chain polyline + the flange triad (3); then the base triad (3)
-    assert len(lines) == 2 * 4 + 3
-    chains = [ln for ln in lines if ln.get_label() in poses]
-    assert [ln.get_label() for ln in chains] == ["upright", "zero"]
-    for ln, q in zip(chains, poses.values(), strict=True):
-        np.testing.assert_allclose(line_xyz(ln), arm.frames(q)[:, :3, 3])
-        assert ln.get_marker() == "o"  # the joints
+    assert len(fig.axes) == 2  # one panel per pose
+    limits = set()
+    for ax, (label, q) in zip(fig.axes, poses.items(), strict=True):
+        assert ax.get_title() == label
+        lines = ax.get_lines()
+        # the chain polyline + the flange triad (3) + the base triad (3)
+        assert len(lines) == 1 + 3 + 3
+        (chain,) = [ln for ln in lines if ln.get_label() == label]
+        np.testing.assert_allclose(line_xyz(chain), arm.frames(q)[:, :3, 3])
+        assert chain.get_marker() == "o"  # the joints
+        assert_equal_3d(ax)
+        limits.add((ax.get_xlim(), ax.get_ylim(), ax.get_zlim()))
+    assert len(limits) == 1  # every panel on the same scale: the poses compare
     # the flange triad of "zero" points along the flange frame's axes
     F = arm.fk(np.zeros(6))
-    triad = lines[5:8]
+    triad = fig.axes[1].get_lines()[1:4]
     for k, ln in enumerate(triad):
         p = line_xyz(ln)
         np.testing.assert_allclose(p[0], F[:3, 3])
         np.testing.assert_allclose((p[1] - p[0]) / 0.08, F[:3, k], atol=1e-12)
         assert ln.get_color() == AXIS_COLORS[k]
-    assert_equal_3d(ax)
-    # the legend names the poses and says which colour is which axis
+    # the legend says which colour is which axis
     (legend,) = fig.legends
-    assert legend_texts(legend) == ["upright", "zero", "x axis", "y axis", "z axis"]
-    assert [h.get_color() for h in legend.legend_handles[2:]] == list(AXIS_COLORS)
+    assert legend_texts(legend) == ["x axis", "y axis", "z axis"]
+    assert [h.get_color() for h in legend.legend_handles] == list(AXIS_COLORS)
 
 
 def test_arm_poses_every_frame_axes_and_the_named_typical_poses(arm: Arm) -> None:
     fig = arm_poses(arm, frame_axes=True)
-    (ax,) = fig.axes
-    chains = [ln for ln in ax.get_lines() if ln.get_label() in TYPICAL_POSES]
-    assert [ln.get_label() for ln in chains] == list(TYPICAL_POSES)
+    assert len(fig.axes) == len(TYPICAL_POSES)
+    chains = []
+    for ax, label in zip(fig.axes, TYPICAL_POSES, strict=True):
+        assert ax.get_title().replace("\n", " ") == label  # long names wrapped
+        (chain,) = [ln for ln in ax.get_lines() if ln.get_label() == label]
+        chains.append(chain)
+        # a triad per link frame, plus the base triad
+        assert len(ax.get_lines()) == 1 + 6 * 3 + 3
+        assert_equal_3d(ax)
     names = " ".join(TYPICAL_POSES)
     for word in ("zero", "home", "stretched", "folded", "workspace edge"):
         assert word in names
-    # a triad per link frame per pose, plus the base triad
-    assert len(ax.get_lines()) == len(TYPICAL_POSES) * (1 + 6 * 3) + 3
     for ln in chains:  # the typical poses stay above the base plane
         assert line_xyz(ln)[:, 2].min() >= -1e-12
-    # the data fit in the (equal) axis ranges
+    # the data fit in the (equal, common) axis ranges
+    ax = fig.axes[0]
     allp = np.vstack([line_xyz(ln) for ln in chains])
     for k, lim in enumerate((ax.get_xlim(), ax.get_ylim(), ax.get_zlim())):
         assert lim[0] < allp[:, k].min()
         assert allp[:, k].max() < lim[1]
-    assert_equal_3d(ax)
-
-
-# ------------------------------------------------------------------------------ workspace
 
 
 def test_workspace_points_are_fk_of_the_seeded_draw(arm: Arm) -> None:
