@@ -133,7 +133,7 @@ def optimal_ik(
         ax.set_ylabel(label)
         ax.grid(False, axis="x")
         bar_axes.append(ax)
-    bar_axes[0].set_title("cost of the quintic move from q_now")
+    bar_axes[0].set_title("cost of the quintic move\nfrom q_now")  # two lines: on the page
     bar_axes[1].set_xlabel("candidate")
     handles, _ = ax3.get_legend_handles_labels()
     fig.legend(handles=handles, loc="outside lower center", ncols=3)

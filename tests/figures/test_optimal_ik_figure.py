@@ -65,3 +65,16 @@ def test_optimal_ik_accepts_a_pose_and_rejects_other_shapes(arm: Arm) -> None:
     assert len(fig.axes[1].patches) == 8
     with pytest.raises(InputError, match=r"^target: expected a \(4, 4\) pose or \(6,\) joint"):
         optimal_ik(arm, np.zeros(3))
+
+
+def test_every_title_is_on_the_page(arm: Arm) -> None:
+    fig = optimal_ik(arm)
+    fig.canvas.draw()
+    page = fig.bbox
+    titles = [ax.title for ax in fig.axes if ax.get_title()]
+    assert titles
+    for t in titles:
+        box = t.get_window_extent()
+        assert page.x0 <= box.x0
+        assert box.x1 <= page.x1, t.get_text()
+        assert box.y1 <= page.y1
