@@ -109,6 +109,20 @@ def check_int(name: str, value: object, minimum: int = 1) -> None:
         raise InputError(f"{name}: expected an integer >= {minimum}, got {value!r}")
 
 
+_SUPERSCRIPTS = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+
+
+def unit_text(unit: str) -> str:
+    """A unit as a page prints it: ``"rad s^2"`` -> ``"rad·s²"``, ``"N^2 m^2 s"`` ->
+    ``"N²·m²·s"``, ``"m s^-1"`` -> ``"m·s⁻¹"`` (products with a middle dot, powers as
+    superscripts); ``"%"`` and ``"rad/s"`` stay as they are."""
+    words = []
+    for word in unit.split():
+        base, _, power = word.partition("^")
+        words.append(base + power.translate(_SUPERSCRIPTS))
+    return "·".join(words)
+
+
 def joint_color(j: int) -> str:
     """The colour of 0-based joint ``j`` (cycles after ten)."""
     return JOINT_COLORS[j % len(JOINT_COLORS)]

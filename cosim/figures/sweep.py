@@ -51,7 +51,7 @@ def _label(metric: str) -> str:
     from cosim.sweep.metrics import UNITS
 
     unit = UNITS.get(metric)
-    return f"{metric} [{unit}]" if unit else metric
+    return f"{metric} [{style.unit_text(unit)}]" if unit else metric
 
 
 def _numbers(values: Sequence[Any], key: str) -> np.ndarray:
@@ -93,7 +93,8 @@ def plot_metric_vs_parameter(
     if ok.any():
         i = int(np.flatnonzero(ok)[np.argmin(m[ok])])
         ax.plot([xs[i]], [m[i]], marker="*", markersize=12, linestyle="none", color="#d62728",
-                gid="best", label=f"best: {key} = {xs[i]:.4g}, {metric} = {m[i]:.4g}")  # fmt: skip
+                gid="best", label=f"least {metric}: {key} = {xs[i]:.4g}, "
+                f"{metric} = {m[i]:.4g}")  # fmt: skip
     if (~ok).any():
         ax.plot(xs[~ok], np.zeros(int((~ok).sum())), marker="x", linestyle="none",
                 color="#7f7f7f", gid="failed", transform=ax.get_xaxis_transform(),
@@ -137,7 +138,7 @@ def plot_metric_heatmap(
     fig.colorbar(mesh, ax=ax, label=_label(metric))
     if np.isfinite(g).any():
         r, c = np.unravel_index(int(np.nanargmin(g)), g.shape)
-        label = f"best: {key_x} = {xs[c]:.4g}, {key_y} = {ys[r]:.4g}"
+        label = f"least {metric}: {key_x} = {xs[c]:.4g}, {key_y} = {ys[r]:.4g}"
         ax.plot([xs[c]], [ys[r]], marker="*", markersize=12, color="#d62728", linestyle="none",
                 gid="best", label=label)  # fmt: skip
         ax.legend(loc="upper right")
@@ -151,15 +152,43 @@ def plot_metric_heatmap(
 
 def _scales(ax: Any, x: np.ndarray, y: np.ndarray | None) -> None:
     """Log axes where :func:`_log_axis` says so, labelled with plain numbers."""
-    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+    from matplotlib.ticker import (
+        FixedLocator,
+        FuncFormatter,
+        LogLocator,
+        NullFormatter,
+        ScalarFormatter,
+    )
 
     for values, axis, set_scale in ((x, ax.xaxis, ax.set_xscale), (y, ax.yaxis, ax.set_yscale)):
         if values is None or not _log_axis(values):
             continue
         set_scale("log")
-        axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-        axis.set_major_formatter(ScalarFormatter())
+        ticks = _log_ticks(values)
+        if ticks is not None:  # under two decades: 1-2-5 ticks and the grid's two ends
+            axis.set_major_locator(FixedLocator(ticks))
+            axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        else:
+            axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(ScalarFormatter())
         axis.set_minor_formatter(NullFormatter())
+
+
+def _log_ticks(values: np.ndarray) -> list[float] | None:
+    """Ticks of a log axis over less than two decades: the 1-2-5 values inside the
+    range and both ends of the grid (an end closer than x1.25 to such a value replaces
+    it); None over more (matplotlib's decades read well)."""
+    ok = values[np.isfinite(values) & (values > 0)]
+    lo, hi = float(ok.min()), float(ok.max())
+    if hi / lo > 100.0:
+        return None
+    decades = range(int(np.floor(np.log10(lo))) - 1, int(np.ceil(np.log10(hi))) + 1)
+    nice = [m * 10.0**k for k in decades for m in (1.0, 2.0, 5.0)]
+    ticks = [lo, hi]
+    for v in nice:
+        if lo < v < hi and all(max(v, t) / min(v, t) > 1.25 for t in ticks):
+            ticks.append(v)
+    return sorted(ticks)
 
 
 def _edges(v: np.ndarray) -> np.ndarray:

@@ -84,3 +84,13 @@ def test_save_rejects_unknown_and_contradicting_formats(tmp_path: Path) -> None:
         style.save(fig, tmp_path / "a.png", "pdf")
     with pytest.raises(InputError, match=r"^dpi: expected an integer >= 1, got 0$"):
         style.save(fig, tmp_path / "a.png", dpi=0)
+
+
+def test_units_print_with_middle_dots_and_superscripts() -> None:
+    from cosim.figures.style import unit_text
+
+    assert unit_text("rad s^2") == "rad·s²"
+    assert unit_text("N^2 m^2 s") == "N²·m²·s"
+    assert unit_text("m s^-1") == "m·s⁻¹"
+    assert unit_text("%") == "%"
+    assert unit_text("rad/s") == "rad/s"

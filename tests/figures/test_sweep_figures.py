@@ -40,17 +40,26 @@ def test_metric_vs_parameter() -> None:
     np.testing.assert_array_equal(line.get_ydata(), [5.0, 3.0, 1.5, 2.0])
     best = _by_gid(ax, "best")
     assert (best.get_xdata()[0], best.get_ydata()[0]) == (40.0, 1.5)
-    assert best.get_label() == "best: pid.kp = 40, ise = 1.5"
+    assert best.get_label() == "least ise: pid.kp = 40, ise = 1.5"  # by the metric drawn
     failed = _by_gid(ax, "failed")
     np.testing.assert_array_equal(failed.get_xdata(), [20.0])
     assert failed.get_label() == "failed (1)"
     assert ax.get_xlabel() == "pid.kp"
-    assert ax.get_ylabel() == "ise [rad^2 s]"
+    assert ax.get_ylabel() == "ise [rad²·s]"
     assert ax.get_xscale() == "linear"
     wide = plot_metric_vs_parameter(
         np.geomspace(1e-3, 10, 9), np.arange(9.0), key="k", metric="iae"
     )
     assert wide.axes[0].get_xscale() == "log"
+    # a log grid under two decades (factors 1/4 .. 4): ticks at both ends and at 1-2-5
+    # values between, as plain numbers
+    narrow = plot_metric_vs_parameter(np.geomspace(0.25, 4, 9), np.arange(9.0), key="k",
+                                      metric="iae")  # fmt: skip
+    ax = narrow.axes[0]
+    assert ax.get_xscale() == "log"
+    np.testing.assert_allclose(ax.get_xticks(), [0.25, 0.5, 1.0, 2.0, 4.0])
+    narrow.canvas.draw()
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["0.25", "0.5", "1", "2", "4"]
 
 
 def test_heatmap() -> None:
@@ -66,7 +75,8 @@ def test_heatmap() -> None:
     best = _by_gid(ax, "best")
     assert (best.get_xdata()[0], best.get_ydata()[0]) == (2.0, 20.0)
     np.testing.assert_allclose(mesh.get_coordinates()[0, :, 0], [0.5, 1.5, 2.5, 3.5])  # cell edges
-    assert fig.axes[1].get_ylabel() == "itae [rad s^2]"  # the colour bar
+    assert fig.axes[1].get_ylabel() == "itae [rad·s²]"  # the colour bar
+    assert best.get_label() == "least itae: pid.kp = 2, pid.kd = 20"
     with pytest.raises(InputError, match=r"^grid: expected shape \(2, 3\), got \(3, 2\)$"):
         plot_metric_heatmap(x, y, grid.T, key_x="a", key_y="b", metric="ise")
 
