@@ -218,10 +218,13 @@ def plot_metric_histogram(
     if ok.size:
         ax.hist(ok, bins=bins, histtype="stepfilled", alpha=0.6, color=style.series_color(0),
                 edgecolor=style.series_color(0), gid="histogram")  # fmt: skip
-        for q, gid, ls in ((0.5, "median", "-"), (0.05, "q05", ":"), (0.95, "q95", ":")):
+        # three distinct lines: the quantiles must not be told apart by position alone
+        for q, gid, ls, colour in ((0.5, "median", "-", "#000000"),
+                                   (0.05, "q05", "--", "#1f5fa8"),
+                                   (0.95, "q95", "-.", "#b2182b")):  # fmt: skip
             v = float(np.quantile(ok, q))
             name = "median" if q == 0.5 else f"{q:.0%} quantile"
-            ax.axvline(v, color="#000000", linestyle=ls, linewidth=1.0, gid=gid,
+            ax.axvline(v, color=colour, linestyle=ls, linewidth=1.2, gid=gid,
                        label=f"{name} {v:.4g}")  # fmt: skip
         ax.legend(loc="best")
     ax.set_xlabel(_label(metric))

@@ -93,6 +93,9 @@ def test_histogram() -> None:
     tops = xy[1 : 2 * len(counts) + 1 : 2, 1]
     np.testing.assert_array_equal(tops, counts)
     np.testing.assert_allclose(xy[1 : 2 * len(counts) + 1 : 2, 0], edges[:-1], rtol=1e-12)
+    styles = {(_by_gid(ax, g).get_color(), _by_gid(ax, g).get_linestyle())
+              for g in ("median", "q05", "q95")}  # fmt: skip
+    assert len(styles) == 3  # the median and the two quantiles each look different
     for gid, q in (("median", 0.5), ("q05", 0.05), ("q95", 0.95)):
         assert _by_gid(ax, gid).get_xdata()[0] == pytest.approx(np.quantile(m[:-2], q), rel=1e-12)
     assert ax.get_title() == "ise over 500 runs, 2 failed"
