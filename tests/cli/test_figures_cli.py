@@ -37,8 +37,14 @@ def test_figures_writes_every_registered_figure(
     assert main(["figures", "--out", str(out), "--dpi", "40", "--quick"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == len(FIGURES) + 1
-    for line, name in zip(lines, FIGURES, strict=False):
-        assert re.fullmatch(rf"wrote {re.escape(str(out / name))}\.png  \(\d+\.\d\d s\)", line)
+    # one line per figure as it is written (on several processes: in the order they end)
+    written = []
+    for line in lines[:-1]:
+        found = re.fullmatch(rf"wrote {re.escape(str(out))}/(\w+)\.png  \(\d+\.\d\d s\)", line)
+        assert found, line
+        written.append(found.group(1))
+    assert sorted(written) == sorted(FIGURES)
+    for name in FIGURES:
         assert (out / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     assert re.fullmatch(rf"{len(FIGURES)} figures in \d+\.\d s", lines[-1])
 
