@@ -22,11 +22,14 @@ cached like the loops, keyed by the same fingerprint of its kernel).
 
 from __future__ import annotations
 
+import ast
+import contextlib
 import copy
 import hashlib
 import importlib.util
 import os
 import sys
+import time
 import types
 from collections.abc import Callable
 from pathlib import Path
@@ -211,6 +214,9 @@ class _Loop:
         # a loop numba does not cache leaves no marker: it is compiled again next time
         self.fn, self.path, self.code = fn, path, code
         self.marked = not cached or _marker(path).exists()
+        #: seconds the calls so far spent compiling (or loading from numba's cache) the
+        #: loop, before running it: the master reports them apart from the run
+        self.compile_seconds = 0.0
         self.bases = np.array([r.base for r in code.runs], dtype=np.int64)
         self._flat: tuple[Any, ...] = ()
         self._runs: dict[str, Any] = {}
@@ -244,8 +250,18 @@ class _Loop:
         return (*call[:_MASTER_ARGS], *self.arguments(call[_MASTER_ARGS:]))
 
     def __call__(self, *args: Any) -> Any:
+        inner = self.loop_arguments(args)
+
         def call() -> Any:
-            return self.fn(*args[:_MASTER_ARGS], *self.arguments(args[_MASTER_ARGS:]))
+            return self.fn(*inner)
+
+        if not getattr(self.fn, "signatures", True):  # first call in this process: compile
+            start = time.perf_counter()
+            # the types numba's own dispatch infers from these arguments; a failure is
+            # left to the call below, which reports it (or repairs a broken cache entry)
+            with contextlib.suppress(Exception):
+                self.fn.compile(tuple(self.fn.typeof_pyval(a) for a in inner))
+            self.compile_seconds += time.perf_counter() - start
 
         if self.marked:  # compiled before: the first call loads it, which may need a repair
             out = cache.repairing(call, f"the compiled loop {self.path.stem}")

@@ -662,7 +662,8 @@ class Run:
         self.warnings: list[str] = _check_blocks(plan, spec, diagram.file)
         self.diagram, self.plan, self.spec = diagram, plan, spec
         self.jacobi = spec.scheme == "jacobi"
-        self.wall = 0.0
+        self.wall = 0.0  # the ticks' wall time, without compiling the loop (compile_time)
+        self.compile_time = 0.0
         self.failure: SimulationError | None = None
         #: a block that ended the run normally before its end (Block.stop_request)
         self.stopped: dict[str, Any] | None = None
@@ -727,6 +728,7 @@ class Run:
             ) from exc
 
     def _choose_engine(self, engine: Engine) -> Literal["interpreted", "compiled"]:
+        self.engine_reason = "asked for" if engine != "auto" else "auto: no kernel blocks"
         if engine != "auto":
             return engine
         kernels = [b for b in self.plan.order if isinstance(b, KernelBlock)]
@@ -737,9 +739,14 @@ class Run:
         cached = compiled.is_cached(
             self.plan, self.jacobi, self.slopes is not None, self._python_blocks()
         )
-        if compile_pays(len(kernels), self.spec.n + 1, cached):
-            return "compiled"
-        return "interpreted"
+        chosen = compile_pays(len(kernels), self.spec.n + 1, cached)
+        self.engine_reason = (
+            ("auto: its loop is compiled" if chosen else "auto: a run too short to use it")
+            if cached
+            else ("auto: long enough to pay the compile" if chosen
+                  else "auto: too short to pay compiling its loop")
+        )  # fmt: skip
+        return "compiled" if chosen else "interpreted"
 
     def _python_blocks(self) -> set[int]:
         return {id(b) for b in self.plan.order if not isinstance(b, KernelBlock)}
@@ -923,7 +930,7 @@ class Run:
         ):
             raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
         stop = self.spec.n + 1 if ticks is None else min(self.k + int(ticks), self.spec.n + 1)
-        wall = time.perf_counter()
+        wall, compiled0 = time.perf_counter(), self._compiling()
         try:
             try:
                 for obs in self.observers:
@@ -933,7 +940,7 @@ class Run:
                 raise self._interrupted("between ticks") from None
         except SimulationError as exc:
             self.failure = exc
-            self.wall += time.perf_counter() - wall
+            self._add_wall(wall, compiled0)
             try:  # the records up to the failure, to the observers first
                 self._deliver()
             except SimulationError as again:
@@ -951,7 +958,7 @@ class Run:
             partial = exc.result
             self._end(lambda: partial)
             raise exc from None
-        self.wall += time.perf_counter() - wall
+        self._add_wall(wall, compiled0)
         if self.done and not self._ended:
             self._end(self.results)
         return self
@@ -973,6 +980,16 @@ class Run:
                 first = first or exc
         if first is not None and self.failure is None:
             raise first
+
+    def _compiling(self) -> float:
+        """Seconds the compiled loop has spent compiling in this process so far."""
+        return float(getattr(getattr(self, "loop_fn", None), "compile_seconds", 0.0))
+
+    def _add_wall(self, wall: float, compiled0: float) -> None:
+        """Book the time since ``wall``: the loop's first-call compile apart from the run."""
+        compiling = self._compiling() - compiled0
+        self.compile_time += compiling
+        self.wall += time.perf_counter() - wall - compiling
 
     def _run_to(self, stop: int) -> None:
         ctx = self.ctx
@@ -1379,9 +1396,11 @@ class Run:
             "scheme": spec.scheme,
             "decimation": spec.decimation,
             "engine": getattr(self, "engine", "interpreted"),
+            "engine_reason": getattr(self, "engine_reason", ""),
             "extrapolation": spec.extrapolation,
             "wall_time_s": self.wall,
             "setup_time_s": getattr(self, "setup_time", 0.0),
+            "compile_time_s": getattr(self, "compile_time", 0.0),
             "rates": {b.name: b.rate for b in self.plan.order},
             "replaced": list(self.replaced),
             "warnings": warnings,

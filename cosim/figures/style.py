@@ -88,7 +88,6 @@ RC: dict[str, Any] = {
     "axes.axisbelow": True,
     "axes.formatter.use_mathtext": True,
     "mathtext.default": "regular",
-    "savefig.bbox": "tight",
     "savefig.pad_inches": 0.03,
     "svg.fonttype": "none",
     "pdf.fonttype": 42,
@@ -108,6 +107,20 @@ def check_int(name: str, value: object, minimum: int = 1) -> None:
     """
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise InputError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+
+
+_SUPERSCRIPTS = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+
+
+def unit_text(unit: str) -> str:
+    """A unit as a page prints it: ``"rad s^2"`` -> ``"rad·s²"``, ``"N^2 m^2 s"`` ->
+    ``"N²·m²·s"``, ``"m s^-1"`` -> ``"m·s⁻¹"`` (products with a middle dot, powers as
+    superscripts); ``"%"`` and ``"rad/s"`` stay as they are."""
+    words = []
+    for word in unit.split():
+        base, _, power = word.partition("^")
+        words.append(base + power.translate(_SUPERSCRIPTS))
+    return "·".join(words)
 
 
 def joint_color(j: int) -> str:
@@ -200,6 +213,10 @@ def save(
     check_int("dpi", dpi)
     import matplotlib as mpl
 
+    # A figure with a layout engine (constrained) already fits its page: one draw. A
+    # "tight" bounding box on top would draw it twice (once to measure, once to write).
+    # A figure placed by hand (no engine) is cropped to what it draws.
+    bbox = None if fig.get_layout_engine() is not None else "tight"
     with mpl.rc_context(rc()):
-        fig.savefig(p, format=fmt, dpi=dpi)
+        fig.savefig(p, format=fmt, dpi=dpi, bbox_inches=bbox)
     return p
