@@ -22,7 +22,6 @@ cached like the loops, keyed by the same fingerprint of its kernel).
 
 from __future__ import annotations
 
-import ast
 import contextlib
 import copy
 import hashlib
