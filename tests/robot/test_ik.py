@@ -374,6 +374,7 @@ def test_non_six_joint_arm_raises_config_error() -> None:
     for table, keys in tables.items():
         for key in keys:
             raw[table][key] = raw[table][key][:5]
+    raw["joints"] = raw["joints"][:5]  # the joints' names, one per D-H row
     with pytest.raises(ConfigError, match="it has 5 joints, not 6"):
         Arm(_model(raw)).ik_all(np.eye(4))
 
