@@ -56,9 +56,11 @@ def planner_params(traj: Any, start: float) -> PlannerParams:
     started at ``start``."""
     n = traj.n
     return PlannerParams(
-        np.array(traj.breaks),  # writable copies: one numba type for every planner
-        np.array(traj.coefs),
-        derivative_coefs(np.array(traj.coefs)),
+        # writable C-contiguous copies: one numba type for every planner (np.array keeps
+        # the layout of a transposed view, and pp_eval_one would compile for both)
+        np.array(traj.breaks, order="C"),
+        np.array(traj.coefs, order="C"),
+        derivative_coefs(np.array(traj.coefs, order="C")),
         float(start),
         np.zeros(n),
         np.zeros(n),

@@ -102,7 +102,7 @@ class ServoPlantParams(NamedTuple):
     zeros: Array  # stands for the inputs a mode does not have
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clamp_current(u: float, NKt: float, i_max: float) -> float:
     """``i = clamp(u/(N·Kt), −i_max, i_max)``."""
     cur = u / NKt
@@ -118,7 +118,7 @@ def _current(P: Params, u: float, i: int) -> float:
     return _clamp_current(u, P.NKt[i], P.i_max[i])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _accel(mode: int, a: float, b: float, tau_m: float, load: float, q: float, qd: float,
            J: float, B: float, tc: float, w: float, k: float, c: float, wc: float,
            zeta: float) -> float:  # fmt: skip
@@ -173,7 +173,7 @@ def _rk4(P: Params, h: float, x: Array, uc: Array, duc: Array, q: Array, dq: Arr
         x[n + i] = b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _stage(mode: int, a: float, b: float, s: float, u: float, du: float, q: float, dq: float,
            qd: float, dqd: float, load: float, dload: float, NKt: float, i_max: float,
            J: float, B: float, tc: float, w: float, k: float, c: float, wc: float,

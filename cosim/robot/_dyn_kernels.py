@@ -78,7 +78,11 @@ PACK_WIDTH = 50
 # --------------------------------------------------------------------------- helpers
 
 
-@njit(cache=True, inline="always")
+# The scalar helpers are plain calls, not inline="always": LLVM inlines them anyway (same
+# operations in the same order, so the same bits, and the same speed), while numba's own
+# inlining deep-copies their IR into every call site (measured: forward dynamics compiled in
+# 5.2 s instead of 7.8 s CPU without it).
+@njit(cache=True)
 def _cross(ax: float, ay: float, az: float, bx: float, by: float, bz: float):  # type: ignore[no-untyped-def]
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
@@ -91,7 +95,7 @@ def _all_finite(x: Array) -> bool:
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _friction(viscous: float, coulomb: float, cvel: float, qd: float) -> float:
     """Joint friction ``b q̇ + τc tanh(q̇ / w)``: viscous plus smooth (regularised) Coulomb."""
     if coulomb == 0.0:

@@ -68,7 +68,7 @@ import math
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import types as _nt
@@ -230,7 +230,6 @@ def _entry(model: ArmModel) -> tuple[Array, Array, int]:
         if m is not model:  # an Arm: the entry of its model
             return _entry(m)
         e = (_build(model, True), _build(model, False), model.n)
-        _prepare_fast_path()
         _ENTRIES[id(model)] = e
         weakref.finalize(model, _ENTRIES.pop, id(model), None)
     return e
@@ -330,18 +329,24 @@ _ND = np.ndarray
 _RO1 = _nt.Array(_nt.float64, 1, "A", readonly=True)
 _C1 = _nt.Array(_nt.float64, 1, "C")
 _C2 = _nt.Array(_nt.float64, 2, "C")
-_FAST_SIGNATURES = (
-    (_k.rnea_packed, _nt.int64(_C1, _RO1, _RO1, _RO1, _RO1, _C1)),
-    (_k.forward_dynamics_packed, _nt.int64(_C1, _RO1, _RO1, _RO1, _RO1, _C1)),
-    (_k.mass_matrix_packed, _nt.int64(_C1, _RO1, _C2)),
-)
+_FAST_SIGNATURES = {
+    _k.rnea_packed: _nt.int64(_C1, _RO1, _RO1, _RO1, _RO1, _C1),
+    _k.forward_dynamics_packed: _nt.int64(_C1, _RO1, _RO1, _RO1, _RO1, _C1),
+    _k.mass_matrix_packed: _nt.int64(_C1, _RO1, _C2),
+}
 
 
-def _prepare_fast_path() -> None:
-    for dispatcher, sig in _FAST_SIGNATURES:
-        if not dispatcher.signatures:
-            dispatcher.compile(sig)
-            dispatcher.disable_compile()
+def _fast(dispatcher: Any) -> Any:
+    """``dispatcher`` with its one fast-path signature, compiled (or loaded from numba's
+    cache) on its first use in the process, then closed to further compilation.
+
+    Per kernel, not all three at once: a program that only asks for ``M(q)`` (the
+    ArmDynamics block's set-up check) does not compile RNEA and forward dynamics (measured:
+    17.5 s of the 72 s CPU of a first run of arm_quintic on a loaded 2-core machine)."""
+    if dispatcher._can_compile:
+        dispatcher.compile(_FAST_SIGNATURES[dispatcher])
+        dispatcher.disable_compile()
+    return dispatcher
 
 
 _ID_NAMES = ("q", "qd", "qdd")
@@ -381,7 +386,8 @@ def inverse_dynamics(
     if type(q) is _ND and q.ndim == 1:  # fast path (see _FAST_SIGNATURES)
         out = np.empty(e[2])
         try:
-            if _k.rnea_packed(e[0] if motors else e[1], q, qd, qdd, g, out) == 0:
+            kernel = _fast(_k.rnea_packed)
+            if kernel(e[0] if motors else e[1], q, qd, qdd, g, out) == 0:
                 return out
         except TypeError:
             pass
@@ -432,7 +438,8 @@ def mass_matrix(model: ArmModel, q: ArrayLike, *, motors: bool = True) -> Array:
     if type(q) is _ND and q.ndim == 1:
         out = np.empty((n, n))
         try:
-            if _k.mass_matrix_packed(e[0] if motors else e[1], q, out) == 0:
+            kernel = _fast(_k.mass_matrix_packed)
+            if kernel(e[0] if motors else e[1], q, out) == 0:
                 return out
         except TypeError:
             pass
@@ -470,7 +477,8 @@ def forward_dynamics(
     if type(q) is _ND and q.ndim == 1:
         out = np.empty(e[2])
         try:
-            if _k.forward_dynamics_packed(e[0] if motors else e[1], q, qd, tau, g, out) == 0:
+            kernel = _fast(_k.forward_dynamics_packed)
+            if kernel(e[0] if motors else e[1], q, qd, tau, g, out) == 0:
                 return out
         except TypeError:
             pass
