@@ -95,9 +95,8 @@ def accel_into(W: DynamicsWork, q: Array, qd: Array, tau: Array, out: Array) -> 
     return cholesky_solve(W.M, W.h, out)
 
 
-# The same function inlined into the RK4 kernel, which calls it four times a step: a call
-# passes the workspace's 22 arrays (and counts their references), about 0.2 µs of a 1.5 µs
-# evaluation (measured: 6.3 -> 5.6 µs per step; it costs ~6 s more of one-off compile).
+# accel_into inlined at its one call site, in _arm_eval (the ArmDynamics kernels call
+# nothing else that evaluates the forward dynamics, so it is compiled once).
 _accel_inline = njit(cache=True, inline="always")(accel_into.py_func)
 
 
@@ -155,25 +154,6 @@ def _arm_state_out(t: float, P: Params, x: Array, u: Ports, y: Ports, dy: Ports)
 
 
 @njit(cache=True)
-def _arm_accel_out(t: float, P: Params, x: Array, u: Ports, y: Ports, dy: Ports) -> None:
-    n = P.q.shape[0]
-    for i in range(n):
-        P.q[i] = x[i]
-        P.qd[i] = x[n + i]
-        P.tau[i] = u.tau[i]
-    ok = accel_into(P.W, P.q, P.qd, P.tau, y.qdd)
-    if not ok:
-        _nan_fill(y.qdd)
-    m = P.memo
-    m[0] = 1.0 if ok else 0.0
-    for i in range(n):
-        m[1 + i] = P.q[i]
-        m[1 + n + i] = P.qd[i]
-        m[1 + 2 * n + i] = P.tau[i]
-        m[1 + 3 * n + i] = y.qdd[i]
-
-
-@njit(cache=True)
 def _memo_hit(m: Array, q: Array, qd: Array, tau: Array) -> bool:
     """Whether the memo holds the forward dynamics of exactly these arguments."""
     n = q.shape[0]
@@ -186,20 +166,32 @@ def _memo_hit(m: Array, q: Array, qd: Array, tau: Array) -> bool:
 
 
 @njit(cache=True)
-def _arm_advance(t: float, h: float, P: Params, x: Array, u: Ports, du: Ports) -> None:
-    """Classical RK4 in ``substeps`` steps of ``h / substeps``; the torque at stage time
-    ``s`` (from ``t``) is ``u + s du`` (``du`` is zero when the run holds inputs).
+def _arm_eval(h: float, P: Params, x: Array, tau: Array, dtau: Array, qdd: Array) -> None:
+    """The one body of both ArmDynamics kernels, so that the forward dynamics is compiled
+    once, inlined at its one call site (a call passes the workspace's 22 arrays and counts
+    their references, about 0.2 µs of a 1.5 µs evaluation, made three times a step).
 
-    The first stage is the forward dynamics at ``(x_k, u_k)``, which the ``qdd`` output of
-    the tick has usually just computed: it is taken from the memo when its arguments are
-    bit for bit the same (a pure function of them, so the result is identical), which
-    saves one of five forward-dynamics evaluations per tick. Under "jacobi" the output
-    saw the previous input and the memo misses."""
+    ``h = 0`` (the ``qdd`` output): ``qdd`` = the forward dynamics at ``(x, tau)``, NaN
+    where ``M`` is not positive definite; the memo keeps it (``x`` is left as it is, the
+    step of zero length). ``h > 0`` (the advance): classical RK4 of ``x`` in ``substeps``
+    steps of ``h / substeps``, the torque at stage time ``s`` (from ``t``) ``tau + s dtau``
+    (``dtau`` is zero when the run holds inputs); ``x`` is NaN where ``M`` is not positive
+    definite.
+
+    The first stage of a step is the forward dynamics at ``(x_k, u_k)``, which the ``qdd``
+    output of the tick has usually just computed: it is taken from the memo when its
+    arguments are bit for bit the same (a pure function of them, so the result is
+    identical), which saves one of five forward-dynamics evaluations per tick. Under
+    "jacobi" the output saw the previous input and the memo misses.
+
+    (The mode is the value of ``h``, not a flag argument: numba would compile the function
+    once for each literal value of a constant flag.)"""
     n = P.q.shape[0]
+    step = h != 0.0
     dt = h / P.substeps
-    for j in range(P.substeps):
+    for j in range(P.substeps if step else 1):
         s0 = j * dt
-        for stage in range(4):
+        for stage in range(4 if step else 1):
             if stage == 0:
                 w, s = 0.0, s0
             elif stage == 3:
@@ -214,19 +206,40 @@ def _arm_advance(t: float, h: float, P: Params, x: Array, u: Ports, du: Ports) -
                     P.q[i] = x[i] + w * P.kq[stage - 1, i]
                     P.qd[i] = x[n + i] + w * P.kv[stage - 1, i]
                 P.kq[stage, i] = P.qd[i]
-                P.tau[i] = u.tau[i] + s * du.tau[i]
-            if j == 0 and stage == 0 and _memo_hit(P.memo, P.q, P.qd, P.tau):
-                m = P.memo
+                P.tau[i] = tau[i] + s * dtau[i] if step else tau[i]
+            m = P.memo
+            if step and j == 0 and stage == 0 and _memo_hit(m, P.q, P.qd, P.tau):
                 for i in range(n):
                     P.kv[0, i] = m[1 + 3 * n + i]
                 continue
-            if not _accel_inline(P.W, P.q, P.qd, P.tau, P.kv[stage]):
+            ok = _accel_inline(P.W, P.q, P.qd, P.tau, P.kv[stage])
+            if not step:
+                m[0] = 1.0 if ok else 0.0
+                for i in range(n):
+                    qdd[i] = P.kv[0, i] if ok else math.nan
+                    m[1 + i] = P.q[i]
+                    m[1 + n + i] = P.qd[i]
+                    m[1 + 2 * n + i] = P.tau[i]
+                    m[1 + 3 * n + i] = qdd[i]
+                return
+            if not ok:
                 _nan_fill(x)  # M not positive definite: the master reports the block
                 return
         c = dt / 6.0
         for i in range(n):
             x[i] += c * (P.kq[0, i] + 2.0 * P.kq[1, i] + 2.0 * P.kq[2, i] + P.kq[3, i])
             x[n + i] += c * (P.kv[0, i] + 2.0 * P.kv[1, i] + 2.0 * P.kv[2, i] + P.kv[3, i])
+
+
+@njit(cache=True)
+def _arm_accel_out(t: float, P: Params, x: Array, u: Ports, y: Ports, dy: Ports) -> None:
+    _arm_eval(0.0, P, x, u.tau, u.tau, y.qdd)
+
+
+@njit(cache=True)
+def _arm_advance(t: float, h: float, P: Params, x: Array, u: Ports, du: Ports) -> None:
+    """Classical RK4 in ``substeps`` steps of ``h / substeps`` (see :func:`_arm_eval`)."""
+    _arm_eval(h, P, x, u.tau, du.tau, P.kv[3])  # (qdd is not written when h > 0)
 
 
 # --------------------------------------------------------------------- InverseDynamics
