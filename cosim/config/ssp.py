@@ -53,7 +53,7 @@ from typing import Any
 from cosim.blocks.fmu import describe_cached, fmi_unit, port_name
 from cosim.config.loader import BlockSpec, DiagramSpec, apply_overrides, build_diagram
 from cosim.core.diagram import Diagram, Settings
-from cosim.errors import ConfigError
+from cosim.errors import ConfigError, printable
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -322,7 +322,7 @@ class _Reader:
     def ssv(self, source: str, where: str) -> Any:
         from lxml import etree
 
-        path = self.root_dir / source
+        path = self.contained(source, where, "parameter file")
         try:
             tree = etree.parse(str(path))
         except OSError:
@@ -360,9 +360,24 @@ class _Reader:
                 where, "implementation 'ModelExchange': cosim co-simulates Co-Simulation FMUs"
             )
         source = element.get("source")
-        path = (self.root_dir / source).resolve()
+        path = self.contained(source, where, "FMU")
         if not path.is_file():
             raise self.refuse(where, f"no FMU '{source}'")
+        return path
+
+    def contained(self, source: str | None, where: str, what: str) -> Path:
+        """``source`` resolved inside the archive (or the ``.ssd`` file's folder), or refused.
+
+        A relative path climbing out (``../../x.fmu``), an absolute path or a symbolic link
+        pointing elsewhere would load a file the SSP does not ship: refused, naming ``where``
+        (the component or binding) and the source as written.
+        """
+        if not source:
+            raise self.refuse(where, f"no {what} source given")
+        root = self.root_dir.resolve()
+        path = (root / source).resolve()
+        if Path(source).is_absolute() or not path.is_relative_to(root):
+            raise self.refuse(where, f"{what} source '{printable(source)}' is outside the archive")
         return path
 
     def default_step(self, path: Path) -> list[float]:

@@ -5,6 +5,7 @@ and what the importer cannot express is one error naming the element."""
 
 from __future__ import annotations
 
+import shutil
 import textwrap
 import zipfile
 from pathlib import Path
@@ -223,8 +224,13 @@ def test_cosim_run_takes_an_ssp(ssp: Path, tmp_path: Path) -> None:
 
 
 def _write(tmp_path: Path, fmus: dict[str, Path], text: str) -> Path:
-    (tmp_path / "resources").mkdir(exist_ok=True)
+    """``text`` as system.ssd with its FMUs copied beside it (a source must stay in the
+    .ssd file's folder): the FMUs' absolute paths in ``text`` become relative ones."""
+    (tmp_path / "resources").mkdir(parents=True, exist_ok=True)
     (tmp_path / "resources" / "motor.ssv").write_text(SSV)
+    for name, fmu in fmus.items():
+        shutil.copyfile(fmu, tmp_path / "resources" / f"{name}.fmu")
+        text = text.replace(str(fmu), f"resources/{name}.fmu")
     path = tmp_path / "system.ssd"
     path.write_text(text)
     return path
@@ -372,9 +378,46 @@ def test_a_nested_systems_missing_fmu_is_one_error_naming_the_nested_element(
     fmus: dict[str, Path], tmp_path: Path
 ) -> None:
     path = nested_ssd(tmp_path, fmus)
-    path.write_text(path.read_text().replace(str(fmus["feedthrough"]), "resources/none.fmu"))
+    path.write_text(path.read_text().replace("resources/feedthrough.fmu", "resources/none.fmu"))
     with pytest.raises(ConfigError) as info:
         load_diagram(path)
     assert str(info.value) == (
         f"{path}: system 'bench': system 'load': component 'spring': no FMU 'resources/none.fmu'"
     )
+
+
+@pytest.mark.parametrize("where", ["ssd", "ssp"])
+def test_a_source_outside_the_archive_or_folder_is_refused_naming_the_component(
+    fmus: dict[str, Path], tmp_path: Path, where: str
+) -> None:
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    shutil.copyfile(fmus["servo"], outside / "x.fmu")
+    (outside / "secret.ssv").write_text(SSV)
+    inside = tmp_path / "a" / "b"
+    inside.mkdir(parents=True)
+    ssv_binding = '<ssd:ParameterBinding source="../../outside/secret.ssv"/>'
+    cases = [
+        (ssd("../../outside/x.fmu"), "component 'servo': FMU source '../../outside/x.fmu'"),
+        (ssd(str(outside / "x.fmu")), f"component 'servo': FMU source '{outside / 'x.fmu'}'"),
+        (
+            ssd().replace('<ssd:ParameterBinding source="resources/motor.ssv"/>', ssv_binding),
+            "component 'servo': parameter binding '../../outside/secret.ssv': "
+            "parameter file source '../../outside/secret.ssv'",
+        ),
+    ]
+    for text, expected in cases:
+        assert "outside" in text
+        if where == "ssd":
+            path = _write(inside, fmus, text)
+        else:
+            path = inside / "bench.ssp"
+            with zipfile.ZipFile(path, "w") as zf:
+                zf.writestr("SystemStructure.ssd", text)
+                zf.writestr("resources/motor.ssv", SSV)
+                zf.write(fmus["servo"], "resources/servo.fmu")
+                zf.write(fmus["feedthrough"], "resources/feedthrough.fmu")
+        with pytest.raises(ConfigError) as err:
+            load_diagram(path)
+        assert str(err.value) == f"{path}: {expected} is outside the archive"
+        assert cli(["check", str(path)]) == 2
