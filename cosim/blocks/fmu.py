@@ -153,6 +153,35 @@ def describe_cached(path: Path) -> Any:
 _LOADED: dict[str, Any] = {}
 
 
+#: an unpacked FMU's folder is ``<tmp>/cosim-fmu-pid<owner pid>-<random>``
+_FOLDER_PREFIX = "cosim-fmu-pid"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # another user's process (or not a pid at all): leave its folder be
+    return True
+
+
+def remove_stale_folders(tmp: str | None = None) -> list[Path]:
+    """Remove the unpacked-FMU folders whose owner process is gone, and return them.
+
+    A process that crashes (or is killed) never runs its ``atexit`` clean-up; its folder
+    names its pid, so the next process unpacking an FMU removes it.
+    """
+    removed = []
+    for folder in Path(tmp or tempfile.gettempdir()).glob(f"{_FOLDER_PREFIX}*-*"):
+        pid = folder.name[len(_FOLDER_PREFIX) :].split("-", 1)[0]
+        if pid.isdigit() and folder.is_dir() and not _alive(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
 def _load(path: Path, desc: Any, model_exchange: bool = False) -> Any:
     """The FMU's binary, unpacked and loaded once per process and file content (the
     library stays loaded: compiled loops may hold its function addresses)."""
@@ -163,9 +192,13 @@ def _load(path: Path, desc: Any, model_exchange: bool = False) -> Any:
     loaded = _LOADED.get(digest)
     if loaded is not None:
         return loaded
-    folder = tempfile.mkdtemp(prefix="cosim-fmu-")
-    atexit.register(shutil.rmtree, folder, True)
+    from cosim.fmu.describe import check_unpacked_size
+
+    remove_stale_folders()
     with zipfile.ZipFile(path) as zf:
+        check_unpacked_size(zf, path)
+        folder = tempfile.mkdtemp(prefix=f"{_FOLDER_PREFIX}{os.getpid()}-")
+        atexit.register(shutil.rmtree, folder, True)
         zf.extractall(folder)
     cap = desc.capabilities
     ident = cap.me_model_identifier if model_exchange else cap.model_identifier

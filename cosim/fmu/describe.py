@@ -35,7 +35,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from cosim.errors import ConfigError, InputError, did_you_mean
+from cosim.errors import ConfigError, InputError, did_you_mean, printable
 
 Start = float | int | bool | str | None
 
@@ -273,7 +273,7 @@ def describe(
     identifier = interface.modelIdentifier if interface is not None else ""
     if require_cs or require_run:
         _check_binary(p, names, md.fmiVersion, identifier, platforms)
-    variables = tuple(_variable(v) for v in md.modelVariables)
+    variables = tuple(_variable(v, p) for v in md.modelVariables)
     dependencies: dict[str, tuple[str, ...] | None] = {}
     for unknown in md.outputs:
         deps = unknown.dependencies
@@ -348,6 +348,7 @@ def _check_archive(p: Path) -> list[str]:
         raise ConfigError("not an FMU (not a zip archive)", file=p)
     try:
         with zipfile.ZipFile(p) as zf:
+            check_unpacked_size(zf, p)  # before testzip, which inflates every member
             bad = zf.testzip()  # reads every member: CRC and inflate errors
             names = zf.namelist()
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as exc:
@@ -357,6 +358,58 @@ def _check_archive(p: Path) -> list[str]:
     if "modelDescription.xml" not in names:
         raise ConfigError("no modelDescription.xml in the archive", file=p)
     return names
+
+
+#: the unpacked size an FMU archive may have (bytes; ``COSIM_FMU_MAX_BYTES`` overrides)
+MAX_UNPACKED_BYTES = 1 << 30
+#: the compression ratio a big member may have (``COSIM_FMU_MAX_RATIO`` overrides)
+MAX_RATIO = 100.0
+#: members smaller than this unpack whatever their ratio (a zero-filled table compresses well)
+_RATIO_FLOOR = 1 << 20
+
+
+def _limit(name: str, default: float) -> float:
+    text = os.environ.get(name)
+    if not text:
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"not a number: {printable(text)!r}", key=name) from None
+    if not value > 0:
+        raise ConfigError(f"must be > 0, not {printable(text)!r}", key=name)
+    return value
+
+
+def check_unpacked_size(zf: zipfile.ZipFile, p: Path) -> None:
+    """Refuse an archive whose members would unpack too big, before anything is inflated.
+
+    The sizes are the ones the zip's central directory declares; :mod:`zipfile` never
+    inflates a member past its declared size (a member that lies fails its CRC check), so a
+    check of the declared sizes bounds what extraction writes. The limits are
+    :data:`MAX_UNPACKED_BYTES` in all and :data:`MAX_RATIO` for each member of 1 MiB or more,
+    overridden by the environment variables ``COSIM_FMU_MAX_BYTES`` and
+    ``COSIM_FMU_MAX_RATIO``.
+    """
+    max_bytes = _limit("COSIM_FMU_MAX_BYTES", MAX_UNPACKED_BYTES)
+    max_ratio = _limit("COSIM_FMU_MAX_RATIO", MAX_RATIO)
+    total = 0
+    for info in zf.infolist():
+        total += info.file_size
+        ratio = info.file_size / max(info.compress_size, 1)
+        if info.file_size >= _RATIO_FLOOR and ratio > max_ratio:
+            raise ConfigError(
+                f"member '{printable(info.filename)}' would unpack {info.compress_size} bytes "
+                f"to {info.file_size} (ratio {ratio:.0f} > {max_ratio:g}, "
+                "COSIM_FMU_MAX_RATIO): refused as a zip bomb",
+                file=p,
+            )
+        if total > max_bytes:
+            raise ConfigError(
+                f"the archive would unpack to more than {max_bytes:.0f} bytes "
+                "(COSIM_FMU_MAX_BYTES): refused",
+                file=p,
+            )
 
 
 def binary_member(fmi_major: int, identifier: str) -> str:
@@ -382,10 +435,17 @@ def _check_binary(
         )
 
 
-def _variable(v: Any) -> Variable:
+def _variable(v: Any, p: Path) -> Variable:
+    vr = v.valueReference
+    if not (isinstance(vr, int) and 0 <= vr < 1 << 32):  # fmi2ValueReference is a uint32
+        raise ConfigError(
+            f"modelDescription.xml: variable '{printable(v.name)}' has valueReference "
+            f"{printable(vr)}, not an unsigned 32-bit integer (0 .. 4294967295)",
+            file=p,
+        )
     return Variable(
         name=str(v.name),
-        value_reference=int(v.valueReference),
+        value_reference=vr,
         type=str(v.type),
         causality=str(v.causality),
         variability=str(v.variability),

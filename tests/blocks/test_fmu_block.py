@@ -6,6 +6,7 @@ bad FMUs and bad keys word for word."""
 from __future__ import annotations
 
 import gc
+import os
 import re
 import subprocess
 import sys
@@ -904,3 +905,26 @@ def test_a_cached_compiled_fmu_loop_runs_in_another_process(
     import hashlib
 
     assert hashlib.sha256(here.data.tobytes()).hexdigest() == runs[0][0]
+
+
+def test_the_folders_of_dead_processes_are_removed(tmp_path: Path) -> None:
+    from cosim.blocks.fmu import remove_stale_folders
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    pid = int(dead.stdout)
+    stale = tmp_path / f"cosim-fmu-pid{pid}-abc"
+    (stale / "binaries").mkdir(parents=True)
+    (stale / "binaries" / "x.so").write_bytes(b"x")
+    mine = tmp_path / f"cosim-fmu-pid{os.getpid()}-def"
+    mine.mkdir()
+    other = tmp_path / "cosim-fmu-servo-ghi"  # fmu.build's folders: no pid, left alone
+    other.mkdir()
+    assert remove_stale_folders(str(tmp_path)) == [stale]
+    assert not stale.exists()
+    assert mine.is_dir()
+    assert other.is_dir()

@@ -152,3 +152,61 @@ def test_validate_reports_fmpys_problems(fmus: dict[str, Path], tmp_path: Path) 
     text.write_text("x")
     with pytest.raises(ConfigError, match="not an FMU"):
         validate(text)
+
+
+def test_an_archive_that_would_unpack_too_big_is_refused_before_inflating(
+    fmus: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    bomb = _rezip(fmus["servo"], tmp_path / "bomb.fmu")
+    zeros = b"\0" * (1 << 24)  # 16 MiB of zeros deflate to ~16 kB: a ratio of ~1000
+    with zipfile.ZipFile(bomb, "a", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        zf.writestr("resources/table.bin", zeros)
+        info = zf.getinfo("resources/table.bin")
+    assert bomb.stat().st_size < 1 << 20
+    ratio = info.file_size / info.compress_size
+    assert ratio > 100
+    with pytest.raises(ConfigError) as err:
+        describe(bomb)
+    assert str(err.value) == (
+        f"{bomb}: member 'resources/table.bin' would unpack {info.compress_size} bytes to "
+        f"{1 << 24} (ratio {ratio:.0f} > 100, COSIM_FMU_MAX_RATIO): refused as a zip bomb"
+    )
+    monkeypatch.setenv("COSIM_FMU_MAX_RATIO", "2000")  # the limit is the user's to raise
+    assert describe(bomb).model_name
+    # the total: the plain servo FMU above a lowered limit
+    with zipfile.ZipFile(fmus["servo"]) as zf:
+        total = sum(i.file_size for i in zf.infolist())
+    monkeypatch.setenv("COSIM_FMU_MAX_BYTES", str(total - 1))
+    with pytest.raises(ConfigError) as err:
+        describe(fmus["servo"])
+    assert str(err.value) == (
+        f"{fmus['servo']}: the archive would unpack to more than {total - 1} bytes "
+        "(COSIM_FMU_MAX_BYTES): refused"
+    )
+    monkeypatch.setenv("COSIM_FMU_MAX_BYTES", "lots")
+    with pytest.raises(ConfigError, match=r"^COSIM_FMU_MAX_BYTES: not a number: 'lots'$"):
+        describe(fmus["servo"])
+
+
+@pytest.mark.parametrize("vr", ["-1", "4294967296", "99999999999999999999"])
+def test_a_value_reference_outside_uint32_is_one_line_naming_the_variable(
+    fmus: dict[str, Path], tmp_path: Path, vr: str
+) -> None:
+    bad = tmp_path / "bad_vr.fmu"
+    with zipfile.ZipFile(fmus["servo"]) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                name = describe(fmus["servo"]).outputs[0].name
+                start = text.index(f'name="{name}"')
+                at = text.index('valueReference="', start) + len('valueReference="')
+                end = text.index('"', at)
+                data = (text[:at] + vr + text[end:]).encode()
+            zout.writestr(item.filename, data)
+    with pytest.raises(ConfigError) as err:
+        describe(bad)
+    assert str(err.value) == (
+        f"{bad}: modelDescription.xml: variable '{name}' has valueReference {vr}, "
+        "not an unsigned 32-bit integer (0 .. 4294967295)"
+    )
