@@ -327,6 +327,10 @@ def _spec(
         raise InputError(f"{where}decimation must be an integer >= 1, got {decimation!r}")
     if decimation < 1:
         raise InputError(f"{where}decimation must be an integer >= 1, got {decimation!r}")
+    if decimation > max(n, 1):  # checked here: a huge one overflowed the loop after the run
+        raise InputError(
+            f"{where}decimation must be at most the number of ticks {max(n, 1)}, got {decimation}"
+        )
     if extrapolation not in EXTRAPOLATIONS:
         raise InputError(
             f"{where}extrapolation must be one of {', '.join(EXTRAPOLATIONS)}, "
@@ -355,9 +359,12 @@ def _spec(
     if (
         isinstance(iterations, bool)
         or not isinstance(iterations, (int, np.integer))
-        or iterations < 1
+        or not 1 <= iterations < 1 << 31
     ):
-        raise InputError(f"{where}loop_max_iterations must be an integer >= 1, got {iterations!r}")
+        raise InputError(
+            f"{where}loop_max_iterations must be an integer in 1 .. {(1 << 31) - 1}, "
+            f"got {iterations!r}"
+        )
     if realtime is not None and (
         isinstance(realtime, bool)
         or not isinstance(realtime, (int, float))

@@ -144,6 +144,10 @@ def _simple() -> Diagram:
         ({"t_end": 1.1}, "d.toml: t_end - t0 = 1.1 is not a whole number of steps dt = 0.25"),
         ({"scheme": "gs"}, "d.toml: scheme must be one of gauss-seidel, jacobi, got 'gs'"),
         ({"decimation": 0}, "d.toml: decimation must be an integer >= 1, got 0"),
+        (
+            {"decimation": 10**20},
+            "d.toml: decimation must be at most the number of ticks 4, got 100000000000000000000",
+        ),
     ],
 )
 def test_run_settings_are_validated(kwargs: dict[str, object], message: str) -> None:
@@ -420,7 +424,17 @@ def test_a_kernel_that_does_not_compile_is_blamed_on_its_block(engine: str) -> N
     [
         ("loop_tolerance", math.nan, "d.toml: loop_tolerance must be a finite number > 0, got nan"),
         ("loop_tolerance", -1e-9, "d.toml: loop_tolerance must be a finite number > 0, got -1e-09"),
-        ("loop_max_iterations", 0, "d.toml: loop_max_iterations must be an integer >= 1, got 0"),
+        (
+            "loop_max_iterations",
+            0,
+            "d.toml: loop_max_iterations must be an integer in 1 .. 2147483647, got 0",
+        ),
+        (
+            "loop_max_iterations",
+            2**63,
+            "d.toml: loop_max_iterations must be an integer in 1 .. 2147483647, "
+            "got 9223372036854775808",
+        ),
         ("growth_limit", math.nan, "d.toml: growth_limit must be a finite number > 0, got nan"),
         ("memory_limit", -1.0, "d.toml: memory_limit must be a finite number > 0, got -1.0"),
     ],
