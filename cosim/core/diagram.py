@@ -31,7 +31,8 @@ from __future__ import annotations
 
 import re
 import weakref
-from collections.abc import Mapping, Sequence
+from collections import deque
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -416,8 +417,10 @@ class Diagram:
         else:  # every link is delayed by a tick: no dependencies within a tick
             sched = Schedule(list(nodes))
         order: list[Block] = []
+        seen: set[int] = set()  # a set, not `in order`: that was quadratic in the blocks
         for node in sched.nodes:
-            if node.block not in order:
+            if id(node.block) not in seen:
+                seen.add(id(node.block))
                 order.append(node.block)
 
         out_offset: dict[Port, int] = {}
@@ -471,29 +474,73 @@ class Diagram:
         return incoming
 
     def _resolve_ports(self, attr: Literal["width", "unit"]) -> None:
+        """Give every port its width (or unit), from the ports that know theirs.
+
+        A worklist over the port graph: every connection and block is visited once, then
+        again only when one of the ports it touches has just been given its width, so the
+        work grows with the size of the diagram (repeated sweeps over all connections took
+        one sweep per link of a chain listed backwards: quadratic). A block's own
+        ``resolve_widths``/``resolve_units`` passes widths between its ports. When nothing
+        moves and widths are still open, the first block with a fallback applies it
+        (``default_widths``) and the propagation resumes from there.
+        """
+        touching: dict[Port, list[Connection]] = {}
+        for conn in self.connections:
+            touching.setdefault(conn.src, []).append(conn)
+            touching.setdefault(conn.dst, []).append(conn)
+        work: deque[Connection | Block] = deque((*self.connections, *self.blocks.values()))
+        queued = {id(item) for item in work}
+
+        def ports_of(block: Block) -> tuple[Port, ...]:
+            return (*block.in_ports.values(), *block.out_ports.values())
+
+        def changed(ports: Iterable[Port], before: list[Any]) -> None:
+            """Queue what touches each port of ``ports`` whose value is not ``before``'s."""
+            for port, old in zip(ports, before, strict=True):
+                if getattr(port, attr) != old:
+                    for item in (port.block, *touching.get(port, ())):
+                        if id(item) not in queued:
+                            queued.add(id(item))
+                            work.append(item)
+
         while True:
-            changed = True
-            while changed:
-                changed = False
-                for conn in self.connections:
-                    changed |= self._propagate(conn, attr)
-                for block in self.blocks.values():
-                    try:
-                        changed |= (
-                            block.resolve_widths() if attr == "width" else block.resolve_units()
-                        )
-                    except DiagramError as exc:
-                        raise DiagramError(self._where(str(exc))) from None
+            while work:
+                item = work.popleft()
+                queued.discard(id(item))
+                if isinstance(item, Connection):
+                    ports: tuple[Port, ...] = (item.src, item.dst)
+                    before = [getattr(p, attr) for p in ports]
+                    if self._propagate(item, attr):
+                        changed(ports, before)
+                    continue
+                ports = ports_of(item)
+                before = [getattr(p, attr) for p in ports]
+                try:
+                    moved = item.resolve_widths() if attr == "width" else item.resolve_units()
+                except DiagramError as exc:
+                    raise DiagramError(self._where(str(exc))) from None
+                if moved:
+                    changed(ports, before)
+                    if id(item) not in queued:  # its own ports may tell it more now
+                        queued.add(id(item))
+                        work.append(item)
             if attr == "unit":
                 return
             # stuck with open widths: the first block that has a fallback applies it
-            # (any() stops there), then propagation resumes
+            # (next() stops there), then propagation resumes from its ports
             stuck = (b for b in self.blocks.values() if _has_open_width(b))
             try:
-                if not any(b.default_widths() for b in stuck):
-                    break
+                fallback = next((b for b in stuck if b.default_widths()), None)
             except DiagramError as exc:
                 raise DiagramError(self._where(str(exc))) from None
+            if fallback is None:
+                break
+            for conn in (c for p in ports_of(fallback) for c in touching.get(p, ())):
+                if id(conn) not in queued:
+                    queued.add(id(conn))
+                    work.append(conn)
+            queued.add(id(fallback))
+            work.append(fallback)
         for block in self.blocks.values():
             for port in (*block.in_ports.values(), *block.out_ports.values()):
                 if port.width is None:
@@ -559,11 +606,15 @@ class Diagram:
         ]
         position = {id(n): i for i, n in enumerate(plan.nodes)}
         loop_of = {id(n): loop for loop in plan.loops for n in loop.nodes}
+        groups_of: dict[int, list[Any]] = {}  # block -> its nodes (one pass: linear)
+        for n in plan.nodes:
+            groups_of.setdefault(id(n.block), []).append(n)
+        feeding = {id(c.dst): c for c in self.connections}
         for i, block in enumerate(plan.order, 1):
             rate = f", every {block.rate} ticks" if block.rate > 1 else ""
             kind = "feedthrough" if block.feedthrough else "no feedthrough"
             lines.append(f"{i:3d}. {block.name} ({type(block).__name__}, {kind}{rate})")
-            groups = [n for n in plan.nodes if n.block is block]
+            groups = groups_of.get(id(block), [])
             if len(groups) > 1:
                 for n in groups:
                     ports = ", ".join(p.name for p in n.group.ports)
@@ -582,8 +633,8 @@ class Diagram:
                 arrow = "<-" if port.direction == "in" else "->"
                 src = ""
                 if port.direction == "in":
-                    conn = next(c for c in self.connections if c.dst is port)
-                    src = f" from {conn.src_text}"
+                    conn = feeding.get(id(port))
+                    src = f" from {conn.src_text}" if conn is not None else ""
                 lines.append(f"       {arrow} {port.name} ({port.width}){unit}{src}")
         return "\n".join(lines)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
 from cosim.blocks.continuous import Integrator, TransferFunction
@@ -169,3 +171,30 @@ def test_settings_are_plain_data() -> None:
     s = Settings(t_end=1.0, dt=0.5)
     assert s.scheme == "gauss-seidel"
     assert s.record is None
+
+
+@pytest.mark.parametrize("n", [50, 400])
+def test_width_resolution_visits_each_block_a_bounded_number_of_times(
+    n: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A chain c -> g1 -> ... -> gn listed backwards: sweeping the connections in list order
+    resolved one link per sweep (n sweeps of n blocks); the worklist visits each block a
+    few times whatever n, and the widths come out as the constant's."""
+    calls = 0
+    resolve = Block.resolve_widths
+
+    def counted(self: Block) -> bool:
+        nonlocal calls
+        calls += 1
+        return resolve(self)
+
+    monkeypatch.setattr(Block, "resolve_widths", counted)
+    d = Diagram().add(Constant("c", value=[1.0, 2.0, 3.0]))
+    d.add(*(Gain(f"g{i}", k=2.0) for i in range(1, n + 1)))
+    names = ["c", *(f"g{i}" for i in range(1, n + 1))]
+    for a, b in reversed(list(itertools.pairwise(names))):
+        d.connect(f"{a}.y", f"{b}.u")
+    plan = d.build()
+    assert plan.width == 3 * (n + 1)
+    assert all(d.blocks[f"g{i}"].out_ports["y"].width == 3 for i in range(1, n + 1))
+    assert calls <= 3 * (n + 1)
