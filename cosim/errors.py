@@ -9,7 +9,9 @@ failed, see :class:`SimulationError`).
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable
+import os
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 _CONTROL = {c: f"\\x{c:02x}" for c in (*range(0x00, 0x20), 0x7F)}
@@ -75,3 +77,32 @@ class SimulationError(CosimError):
         self.result = result
         self.interrupted = interrupted  # stopped by Ctrl-C
         super().__init__(message)
+
+
+class OutputError(CosimError, OSError):
+    """A results or figure file could not be written (a full disk, no permission, ...).
+
+    An :class:`OSError` too (``errno`` kept), so code that handles a failed write still
+    does; the message names the file, which a failing ``write`` does not ("[Errno 28] No
+    space left on device" alone).
+    """
+
+    def __init__(self, path: object, exc: OSError):
+        reason = exc.strerror or str(exc)
+        super().__init__(exc.errno, f"{path}: could not write: {reason}")
+        self.path = str(path)
+
+    def __str__(self) -> str:
+        return str(self.args[1])
+
+
+@contextmanager
+def writing(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Turn an :class:`OSError` raised while writing ``path`` into an :class:`OutputError`
+    naming it (one that already names a file is passed on)."""
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as exc:
+        raise OutputError(path, exc) from None

@@ -10,7 +10,7 @@ from typing import Any
 
 from cosim.cli._args import ProgressBar, add_plugin_argument, positive_int
 from cosim.cli._paths import output_dir
-from cosim.errors import InputError, SimulationError
+from cosim.errors import InputError, SimulationError, writing
 
 _EPILOG = """examples:
   cosim run models/diagrams/servo_tf.toml
@@ -180,7 +180,8 @@ def main(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     try:
-        path = result.save(out / f"{stem}.{args.format}")
+        with writing(out / f"{stem}.{args.format}"):  # a full disk names the file
+            path = result.save(out / f"{stem}.{args.format}")
         figures: list[Path] = []
         if not args.no_plot and len(result) > 0:
             figures = draw_run_figures(result, out / stem)

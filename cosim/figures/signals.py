@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cosim.core.results import Results
-from cosim.errors import InputError
+from cosim.errors import InputError, writing
 from cosim.figures.style import joint_color
 
 if TYPE_CHECKING:
@@ -117,7 +117,8 @@ def save_signal_figures(
         single = len(pages) == 1
         fig = _draw(results, page, base if single else f"{base} ({k}/{len(pages)})")
         path = out / ("signals.png" if single else f"signals_{k}.png")
-        fig.savefig(path, dpi=dpi)
+        with writing(path):  # a full disk names the file
+            fig.savefig(path, dpi=dpi)
         paths.append(path)
     return paths
 

@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
-from cosim.errors import InputError
+from cosim.errors import InputError, writing
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -199,6 +199,8 @@ def save(
     InputError
         An unknown format, a suffix that names none, or a format that contradicts the
         suffix.
+    OutputError
+        The file could not be written (a full disk, ...), naming it.
     """
     p = Path(path)
     suffix = p.suffix.lower().lstrip(".")
@@ -217,6 +219,6 @@ def save(
     # "tight" bounding box on top would draw it twice (once to measure, once to write).
     # A figure placed by hand (no engine) is cropped to what it draws.
     bbox = None if fig.get_layout_engine() is not None else "tight"
-    with mpl.rc_context(rc()):
+    with mpl.rc_context(rc()), writing(p):  # a full disk names the file
         fig.savefig(p, format=fmt, dpi=dpi, bbox_inches=bbox)
     return p

@@ -1,0 +1,79 @@
+"""A full disk: every results and figure write names its file (issue 21).
+
+The disk is a 64 kB tmpfs mounted by the test, filled up before the write; where mounting
+is not allowed (not root, no CAP_SYS_ADMIN) the tests are skipped.
+"""
+
+from __future__ import annotations
+
+import errno
+import subprocess
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import main as cli
+from cosim.errors import OutputError
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _fill(path: Path) -> int:
+    """Write zeros to ``path`` until the disk refuses; the refusal's errno."""
+    with path.open("wb", buffering=0) as f:
+        while True:
+            try:
+                f.write(b"\0" * 4096)
+            except OSError as exc:
+                return exc.errno or 0
+
+
+@pytest.fixture
+def full_disk(tmp_path: Path) -> Iterator[Path]:
+    """A mounted tmpfs of 64 kB with no space left on it."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)], capture_output=True
+    )
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    try:
+        assert _fill(mnt / "filler") == errno.ENOSPC
+        yield mnt
+    finally:
+        subprocess.run(["umount", str(mnt)], check=True)
+
+
+def test_results_that_do_not_fit_name_their_file(
+    full_disk: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(ROOT)
+    diagram = "models/diagrams/servo_step.toml"
+    code = cli(["run", diagram, "--out", str(full_disk), "--no-plot", "--engine", "interpreted"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.splitlines()[-1] == (  # after the progress bar
+        f"cosim: error: {full_disk / 'servo_step.npz'}: could not write: No space left on device"
+    )
+
+
+def test_a_figure_that_does_not_fit_names_its_file(full_disk: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from cosim.figures import style
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    target = full_disk / "line.png"
+    try:
+        with pytest.raises(OutputError) as info:
+            style.save(fig, target)
+    finally:
+        plt.close(fig)
+    assert str(info.value) == f"{target}: could not write: No space left on device"
+    assert info.value.errno == errno.ENOSPC
