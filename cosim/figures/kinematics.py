@@ -512,6 +512,18 @@ def verification_errors(arm: Arm, samples: int, seed: int) -> dict[str, Any]:
     return out
 
 
+def _zeros_note(series: list[tuple[str, Array, Array, Array]], zeros: dict[str, int]) -> str:
+    """The histogram's note in words: how many errors of each series are exactly zero
+    (drawn at :data:`ZERO_FLOOR` on the log axis), e.g. ``"96 of 14104 closed-form
+    solutions"``."""
+    what = {"closed form": "closed-form solutions", "numerical": "numerical solves"}
+    rows = []
+    for name, pos, _, _ in series:
+        kind = next((v for key, v in what.items() if name.startswith(key)), name)
+        rows.append(f"{zeros[name]} of {pos.size} {kind}")
+    return f"exactly 0 (drawn at {ZERO_FLOOR:g}):\n" + "\n".join(rows)
+
+
 @styled
 def ik_verification(arm: Arm, samples: int = 2000, seed: int = 0) -> Figure:
     """Random-configuration verification: FK -> IK -> FK pose errors.
@@ -552,11 +564,13 @@ def ik_verification(arm: Arm, samples: int = 2000, seed: int = 0) -> Figure:
     for k, label in enumerate(("position error [m]", "orientation error [rad]")):
         zeros = _histogram_axes(axes[0, k], {s[0]: s[1 + k] for s in series}, label, tols[k],
                                 normalise=True, colors=colors, legend=False)  # fmt: skip
-        note = ", ".join(f"{z}" for z in zeros.values())
-        axes[0, k].text(0.98, 0.97, f"exactly 0 (drawn at {ZERO_FLOOR:g}):\n{note}",
-                        transform=axes[0, k].transAxes, ha="right", va="top",
-                        fontsize=7)  # fmt: skip
-        axes[0, k].set_ylim(0.0, None)
+        axes[0, k].text(0.98, 0.97, _zeros_note(series, zeros), transform=axes[0, k].transAxes,
+                        ha="right", va="top", fontsize=7,
+                        bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9,
+                              "boxstyle": "round,pad=0.3"})  # fmt: skip
+        # headroom above the tallest bar: the note sits over empty space
+        tallest = max((float(np.max(p.get_xy()[:, 1])) for p in axes[0, k].patches), default=1.0)
+        axes[0, k].set_ylim(0.0, 1.45 * tallest)
         ax = axes[1, k]
         for (name, *errs, ws), color in zip(series, colors, strict=True):
             ax.scatter(np.maximum(ws, 1e-12), np.maximum(errs[k], ZERO_FLOOR), s=3, alpha=0.5,

@@ -155,13 +155,16 @@ def _anti_windup(ctx: FigureContext) -> Figure:
     from cosim.figures.response import compare_responses
 
     path = shipped_diagram("servo_step.toml")
-    runs = {}
+    runs, notes = {}, {}
     for label, mode in (("no anti-windup", "none"), ("clamping", "clamping"),
                         ("back-calculation", "back-calculation")):  # fmt: skip
         d = load_diagram(path, overrides={"pid.u_min": -20.0, "pid.u_max": 20.0,
                                           "pid.anti_windup": mode})  # fmt: skip
         runs[label] = simulate(d, engine="interpreted")
-    return compare_responses(runs, title="servo_step, command limited to ±20 N m")
+        kb = d["pid"].values.get("kb")  # the block's gain (Åström's default when unset)
+        if kb is not None:
+            notes[label] = f"kb = {float(kb[0]):.3g} 1/s"
+    return compare_responses(runs, title="servo_step, command limited to ±20 N m", notes=notes)
 
 
 @functools.lru_cache(maxsize=4)

@@ -121,14 +121,22 @@ def compare_responses(
     command: str | None = "pid.u",
     *,
     title: str = "",
+    notes: dict[str, str] | None = None,
 ) -> Figure:
     """Several runs of one loop overlaid (e.g. anti-windup off / clamping / back-calculation):
-    the output above, the command below, each run in its own colour, its overshoot in the
-    legend."""
+    the output above, the command below, each run in its own colour.
+
+    With a reference (``ref.y``) recorded, each run's legend entry gives its overshoot and
+    its settling time into the 2 % band (:func:`step_metrics_of`), and a dash-dotted
+    vertical line in the run's colour marks when it settles (``gid="settling"``).
+    ``notes`` adds a run's parameters to its label, e.g. ``{"back-calculation":
+    "kb = 42 1/s"}`` gives ``back-calculation (kb = 42 1/s): ...``.
+    """
     from cosim.figures.style import series_color
 
     if not runs:
         raise InputError("compare_responses needs at least one run")
+    notes = notes or {}
     rows = 2 if command is not None else 1
     fig = figure(height=2.2 * rows + 0.8, layout=None)
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
@@ -140,14 +148,19 @@ def compare_responses(
     for i, (label, r) in enumerate(runs.items()):
         colour = series_color(i)
         y = np.asarray(r[output])[:, 0]
-        text = label
+        name = f"{label} ({notes[label]})" if label in notes else label
+        text = name
         if ref is not None:
             m = step_metrics_of(r, ref, output)
-            text = f"{label}: overshoot {m.overshoot:.3g} %"
+            text = f"{name}: overshoot {m.overshoot:.3g} %, settling {_duration(m.settling_time)}"
+            if math.isfinite(m.settling_time):
+                for ax in axes:
+                    ax.axvline(m.t_step + m.settling_time, color=colour, linestyle="-.",
+                               linewidth=0.9, label="_nolegend_", gid="settling")  # fmt: skip
         axes[0].plot(r.time, y, color=colour, linewidth=1.4, label=text)
         if command is not None:
             axes[1].plot(r.time, np.asarray(r[command])[:, 0], color=colour, linewidth=1.2,
-                         label=label)  # fmt: skip
+                         label=name)  # fmt: skip
     unit = first.units.get(output, "")
     axes[0].set_ylabel(f"{output} [{unit}]" if unit else output)
     axes[0].legend(fontsize=7, loc="lower right")

@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.core.results import Results
-from cosim.errors import InputError
+from cosim.errors import CosimError, InputError
 from cosim.figures import style
 from cosim.figures._arm3d import set_equal_3d
 from cosim.figures.style import styled
@@ -129,6 +129,9 @@ class TrackingSummary:
         :data:`AT_LIMIT` ``τ_max``; each sample counts for the time to the next), None
         without a torque signal. A joint held there is saturated: the drive cannot give
         what the loop asks, and the arm lags the plan.
+    joint_labels
+        The rows' names, ``"joint 3 (elbow)"`` with the arm file's ``joints`` names
+        (:func:`joint_labels`); empty: ``"joint 3"``.
     """
 
     reference: str
@@ -142,6 +145,12 @@ class TrackingSummary:
     torque_peak: Array | None = None
     tau_max: Array | None = None
     time_at_limit: Array | None = None
+    joint_labels: tuple[str, ...] = ()
+
+    def joint_label(self, j: int) -> str:
+        """The row name of 0-based joint ``j``: ``"joint 3 (elbow)"`` as the arm file
+        names it (:attr:`joint_labels`), ``"joint 3"`` when it names none."""
+        return self.joint_labels[j] if j < len(self.joint_labels) else style.joint_label(j)
 
     @property
     def saturated(self) -> list[int]:
@@ -158,9 +167,11 @@ class TrackingSummary:
         return bool(np.all(self.torque_peak <= self.tau_max))
 
     def __str__(self) -> str:
+        names = [self.joint_label(j) for j in range(self.max_error.size)]
+        w = max([8, *map(len, names)])
         rows = [
             f"tracking {self.reference} - {self.actual}: RMS {self.rms:.3g} rad over all joints",
-            f"{'':8} {'max |e| [rad]':>14} {'at t [s]':>9} {'final e [rad]':>14} "
+            f"{'':{w}} {'max |e| [rad]':>14} {'at t [s]':>9} {'final e [rad]':>14} "
             f"{'RMS e [rad]':>12}"
             + (
                 f" {'max |tau| [N m]':>16} {'limit':>7} {'at limit [s]':>12}"
@@ -170,7 +181,7 @@ class TrackingSummary:
         ]
         for j in range(self.max_error.size):
             row = (
-                f"{style.joint_label(j):8} {self.max_error[j]:14.3e} {self.t_max_error[j]:9.3f} "
+                f"{names[j]:{w}} {self.max_error[j]:14.3e} {self.t_max_error[j]:9.3f} "
                 f"{self.final_error[j]:14.3e} {self.rms_error[j]:12.3e}"
             )
             if self.torque_peak is not None and self.tau_max is not None:
@@ -181,8 +192,7 @@ class TrackingSummary:
         if self.saturated and self.time_at_limit is not None and self.tau_max is not None:
             at, limit = self.time_at_limit, self.tau_max
             joints = ", ".join(
-                f"{style.joint_label(j)} {at[j]:.3g} s at ±{limit[j]:.4g} N m"
-                for j in self.saturated
+                f"{names[j]} {at[j]:.3g} s at ±{limit[j]:.4g} N m" for j in self.saturated
             )
             rows.append(
                 f"SATURATED {joints}: the drives could not give the torque the loop asked "
@@ -252,7 +262,22 @@ def tracking_summary(
         torque_peak=peak,
         tau_max=limit,
         time_at_limit=at_limit,
+        joint_labels=joint_labels(results, e.shape[1]),
     )
+
+
+def joint_labels(results: Results, n: int) -> tuple[str, ...]:
+    """``("joint 1 (shoulder_pan)", ...)``: the run's arm file's names for its ``n``
+    joints (:func:`run_arm`, :meth:`~cosim.robot.model.ArmModel.joint_label`), so tables
+    and panel titles name the joints as the arm file does; ``"joint 1"`` ... when the
+    file names none, cannot be read, or has another number of joints than the signal."""
+    try:
+        model = run_arm(results)
+    except (CosimError, OSError):
+        model = None
+    if model is None or model.n != n:
+        return tuple(style.joint_label(j) for j in range(n))
+    return tuple(model.joint_label(j) for j in range(n))
 
 
 def _errors(results: Results, reference: str | None, actual: str) -> tuple[str, str, Array]:
@@ -299,26 +324,34 @@ def _joint_grid(n: int, height_per_row: float = 1.45) -> tuple[Figure, list]:
 
 @styled
 def joint_tracking(results: Results, reference: str | None = None, actual: str = "arm.q") -> Figure:
-    """Reference against actual joint angles, one axes per joint.
+    """Reference against actual joint angles, one axes per joint (each on its own scale),
+    the waypoint times marked.
 
     Returns
     -------
     Figure
-        ``n`` axes titled ``joint 1`` ..., each with two lines: ``q_ref`` (the reference,
-        black dashed) and ``q`` (the joint's colour); y label ``q [rad]``, x ``t [s]``.
+        ``n`` axes titled as the arm file names the joints (``joint 3 (elbow)``,
+        :func:`joint_labels`), each with two lines: ``q_ref`` (the reference, black
+        dashed, drawn on top so the dashes show where they agree) and ``q`` (the joint's
+        colour), and dotted vertical lines at the waypoint times (:func:`waypoint_times`,
+        one ``waypoint`` legend entry in the first axes); y label ``q [rad]``, x ``t [s]``.
     """
     ref = _signal(results, reference, REFERENCES, "reference")
     act = _signal(results, actual, (), "actual")
     t, r, q = results.time, results[ref], results[act]
+    times = waypoint_times(results)
+    names = joint_labels(results, q.shape[1])
     fig, axes = _joint_grid(q.shape[1])
     for j, ax in enumerate(axes):
         ax.plot(t, q[:, j], color=style.joint_color(j), label="q")
         ax.plot(
             t, r[:, j], color=style.REFERENCE_COLOR, linestyle=style.REFERENCE_STYLE, label="q_ref"
         )  # fmt: skip  (on top: the dashes show where they agree)
-        ax.set_title(style.joint_label(j))
+        _mark_times(ax, times, float(t[-1]), label=j == 0)
+        ax.set_title(names[j])
         ax.set_ylabel("q [rad]")
-        ax.legend(loc="best")
+        if j == 0:
+            ax.legend(loc="best")
     fig.suptitle(_title(results, f"{ref} (q_ref) and {act} (q)"))
     return fig
 

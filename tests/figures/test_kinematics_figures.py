@@ -259,6 +259,22 @@ def test_ik_verification_histograms_and_error_vs_manipulability(arm: Arm) -> Non
         # every plotted error is below the verification thresholds (issue 2)
         assert np.all(numerical.get_offsets()[:, 1] <= tol)
         assert np.all(closed.get_offsets()[:, 1] <= 1e-10)
+    # the note of exact zeros in words, each count out of its series' size, and clear of
+    # the histogram outlines (its box holds no outline vertex)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in (hist_p, hist_o):
+        (note,) = ax.texts
+        head, closed_row, numerical_row = note.get_text().splitlines()
+        assert head == "exactly 0 (drawn at 1e-18):"
+        assert closed_row.endswith(f" of {solutions} closed-form solutions")
+        assert numerical_row.endswith(f" of {n} numerical solves")
+        box = note.get_bbox_patch().get_window_extent(renderer)
+        assert ax.get_window_extent(renderer).contains(box.x0, box.y0)
+        for patch in ax.patches:
+            xy = patch.get_transform().transform(patch.get_xy())
+            inside = (box.x0 < xy[:, 0]) & (xy[:, 0] < box.x1) & (box.y0 < xy[:, 1])
+            assert not np.any(inside & (xy[:, 1] < box.y1))
     (legend,) = fig.legends
     assert legend_texts(legend) == [
         f"closed form ik_all (every solution) (n={solutions})",

@@ -10,6 +10,7 @@ import pytest
 
 from cosim.config import load_diagram
 from cosim.core.master import simulate
+from cosim.core.results import Results
 from cosim.figures.response import find_step_signals, step_metrics_of, step_response
 from cosim.servo.analysis import response_metrics
 from tests.integration.test_servo_diagrams import _discrete_loop
@@ -59,3 +60,51 @@ def test_the_plot_writes_and_marks_its_metrics(result) -> None:  # type: ignore[
     assert ax.get_xlabel() == "t [s]"
     assert ax.get_ylabel() == "servo.theta [rad]"
     np.testing.assert_array_equal(ax.lines[1].get_ydata(), np.asarray(result["servo.theta"])[:, 0])
+
+
+def _first_order_run(tau: float) -> Results:
+    """A unit step at 0.1 s and the first-order answer ``1 - exp(-(t - 0.1)/tau)``: it
+    enters the 2 % band for good at ``tau·ln 50`` after the step (the closed form)."""
+    t = np.linspace(0.0, 1.0, 10001)
+    r = (t >= 0.1).astype(float)
+    y = np.where(t >= 0.1, 1.0 - np.exp(-(t - 0.1) / tau), 0.0)
+    u = np.where(t >= 0.1, np.exp(-(t - 0.1) / tau), 0.0)
+    return Results(t, np.column_stack([r, y, u]), {"ref.y": (0, 1), "servo.theta": (1, 1),
+                   "pid.u": (2, 1)}, units={"servo.theta": "rad", "pid.u": "N m"})  # fmt: skip
+
+
+def test_compared_runs_show_each_settling_time_and_the_notes() -> None:
+    from cosim.figures.response import compare_responses
+
+    runs = {"slow": _first_order_run(0.1), "fast": _first_order_run(0.05)}
+    fig = compare_responses(runs, notes={"fast": "kb = 10.4 1/s"})
+    top, bottom = fig.axes
+    settle = {"slow": 0.1 * np.log(50.0), "fast": 0.05 * np.log(50.0)}
+    labels = [t.get_text() for t in top.get_legend().get_texts()]
+    assert labels[0] == "reference (ref.y)"
+    assert labels[1].startswith("slow: overshoot 0 %, settling ")
+    assert labels[2].startswith("fast (kb = 10.4 1/s): overshoot 0 %, settling ")
+    for text, name in zip(labels[1:], ("slow", "fast"), strict=True):
+        ms = float(text.rsplit("settling ", 1)[1].removesuffix(" ms"))
+        assert ms == pytest.approx(1e3 * settle[name], abs=0.51)  # 3 digits: 391, 196 ms
+    # the settling instants marked in each run's colour on both axes
+    for ax in (top, bottom):
+        marks = [ln for ln in ax.get_lines() if ln.get_gid() == "settling"]
+        at = [0.1 + settle["slow"], 0.1 + settle["fast"]]
+        np.testing.assert_allclose([ln.get_xdata()[0] for ln in marks], at, atol=2e-4)
+        curves = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
+        assert [m.get_color() for m in marks] == [c.get_color() for c in curves[-2:]]
+
+
+def test_the_anti_windup_figure_names_the_back_calculation_gain() -> None:
+    """kb by Åström's rule, independently: 1/Tt with Tt = sqrt(Ti·Td) = sqrt(kd/ki) of
+    servo_step's PID (kp 1691.24, ki 6248.50, kd 57.2196)."""
+    from cosim.figures.registry import FIGURES, FigureContext
+    from cosim.robot.arm import Arm
+
+    fig = FIGURES["anti_windup"].make(FigureContext(Arm.load("ur5e"), quick=True))
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    kb = 1.0 / np.sqrt(57.2196 / 6248.50)
+    assert labels[3].startswith(f"back-calculation (kb = {kb:.3g} 1/s): overshoot ")
+    assert all(", settling " in text for text in labels[1:])
+    assert len([ln for ln in fig.axes[0].get_lines() if ln.get_gid() == "settling"]) == 3

@@ -67,7 +67,22 @@ def test_summary_matches_a_direct_computation() -> None:
     assert (s.reference, s.actual, s.torque) == ("planner.q", "arm.q", "servo.tau")
     text = str(s).splitlines()
     assert text[0] == f"tracking planner.q - arm.q: RMS {s.rms:.3g} rad over all joints"
-    assert [row.split()[:2] for row in text[2:]] == [["joint", str(j)] for j in range(1, 7)]
+    # rows named as the arm file names the joints (the shipped UR5e's `joints`)
+    names = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
+    assert [row.split()[:3] for row in text[2:]] == [
+        ["joint", str(j), f"({name})"] for j, name in enumerate(names, start=1)]  # fmt: skip
+    # the numbers' columns stay under their headings: every row as wide as the header's
+    assert {len(row) for row in text[1:]} == {len(text[1])}
+
+
+def test_joint_labels_fall_back_to_numbers_when_the_arm_does_not_fit() -> None:
+    from cosim.figures.tracking import joint_labels
+
+    r = _results()
+    assert joint_labels(r, 6)[2] == "joint 3 (elbow)"
+    assert joint_labels(r, 3) == ("joint 1", "joint 2", "joint 3")  # not the arm's joints
+    missing = '[blocks.arm]\ntype = "ArmDynamics"\nmodel = "no_such_arm.toml"\n'
+    assert joint_labels(_results(metadata={"diagram_text": missing}), 6)[0] == "joint 1"
 
 
 def test_summary_picks_the_line_reference_and_reports_torques_over_the_limit() -> None:
@@ -107,22 +122,33 @@ def test_summary_without_a_reference_lists_what_it_looked_for() -> None:
     )
 
 
-def test_joint_tracking_has_reference_and_actual_per_joint() -> None:
-    r = _results()
+def test_joint_tracking_has_reference_and_actual_per_joint_and_the_waypoints() -> None:
+    text = (
+        '[blocks.planner]\ntype = "QuinticPlanner"\nstart = 0.2\n'
+        "waypoints = [[0, 0, 0, 0, 0, 0], [1, 1, 1, 1, 1, 1], [0, 0, 0, 0, 0, 0]]\n"
+        "durations = 0.7\n"
+    )
+    r = _results(metadata={"diagram_text": text})
     fig = joint_tracking(r)
     axes = fig.axes
     assert len(axes) == 6
     for j, ax in enumerate(axes):
-        assert ax.get_title() == f"joint {j + 1}"
+        assert ax.get_title() == UR5E.joint_label(j)  # "joint 3 (elbow)"
         assert ax.get_ylabel() == "q [rad]"
-        labels = [line.get_label() for line in ax.get_lines()]
-        assert sorted(labels) == ["q", "q_ref"]
-        assert [t.get_text() for t in ax.get_legend().get_texts()] == labels
-        by = {line.get_label(): line for line in ax.get_lines()}
+        by = {line.get_label(): line for line in ax.get_lines() if line.get_linestyle() != ":"}
+        assert sorted(by) == ["q", "q_ref"]
         np.testing.assert_array_equal(by["q"].get_ydata(), r["arm.q"][:, j])
         np.testing.assert_array_equal(by["q_ref"].get_ydata(), r["planner.q"][:, j])
         assert by["q"].get_color() == style.JOINT_COLORS[j]
         assert by["q_ref"].get_linestyle() == "--"
+        # each joint on its own scale: its reference fills the axes
+        lo, hi = ax.get_ylim()
+        assert hi - lo < 1.3 * np.ptp(np.r_[r["arm.q"][:, j], r["planner.q"][:, j]])
+        marks = [ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_linestyle() == ":"]
+        np.testing.assert_allclose(marks, [0.2, 0.9, 1.6], rtol=1e-15)
+    assert [t.get_text() for t in axes[0].get_legend().get_texts()] == ["q", "q_ref", "waypoint"]
+    assert all(ax.get_legend() is None for ax in axes[1:])  # one legend, not six
+    assert axes[2].get_title() == "joint 3 (elbow)"
     assert [ax.get_xlabel() for ax in axes[-2:]] == ["t [s]", "t [s]"]
     assert fig._suptitle.get_text() == "made_up: planner.q (q_ref) and arm.q (q)"
 
@@ -312,6 +338,6 @@ def test_summary_flags_the_time_each_joint_is_at_its_torque_limit() -> None:
     assert (
         str(s)
         .splitlines()[-1]
-        .startswith(f"SATURATED joint 2 {s.time_at_limit[1]:.3g} s at ±100 N m: ")
+        .startswith(f"SATURATED joint 2 (shoulder_lift) {s.time_at_limit[1]:.3g} s at ±100 N m: ")
     )
     assert "SATURATED" not in str(tracking_summary(r))  # 120 N m peak, 150 N m limit
