@@ -14,8 +14,10 @@ Layout
 4. **Order.** Within a layer blocks start in declaration order, then a few sweeps sort
    them by the mean position of their neighbours in the previous layer (barycentre
    heuristic, fewer crossings).
-5. **Boxes.** One rounded box per block: its name and type inside, the input ports
-   evenly along the left side, the outputs along the right side, named.
+5. **Boxes.** One rounded box per block: its name and type in a band across its top
+   (:data:`HEADER` high, above every port, so the type never runs into a port's name),
+   the input ports evenly along the left side below it, the outputs along the right
+   side, named; a multi-rate block's ``every N ticks`` at the bottom.
 6. **Routes.** Orthogonal polylines (one line per connection) with one arrow head
    (:class:`~matplotlib.patches.FancyArrowPatch`) at the input port. A connection to
    the next layer turns once in the gap between the layers; a longer forward one runs
@@ -29,7 +31,8 @@ Layout
 
 Artists carry ``gid`` values so that they can be found again: ``"block:<name>"`` on the
 boxes, ``"connection:<src> -> <dst>"`` on the routes, ``"arrow:<src> -> <dst>"`` on their
-heads, ``"label:<src>"`` on the labels.
+heads, ``"label:<src>"`` on the labels, ``"name:<block>"``, ``"type:<block>"`` and
+``"port:<block>.<port>"`` on the texts in the boxes.
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ SCALE = 0.5
 BOX_W = 2.2
 PORT_PITCH = 0.5
 BOX_MIN_H = 1.1
+HEADER = 0.75  # the band at a box's top holding its name and type, above every port
 V_GAP = 0.8  # between boxes of one layer
 LABEL_ROOM = 1.7  # right of an output port, before the first lane
 LANE = 0.22  # spacing of vertical lanes in a gap
@@ -199,20 +203,22 @@ def diagram_figure(
                              edgecolor="#2f4b7c", linewidth=1.2, gid=f"block:{node.name}",
                              zorder=3)  # fmt: skip
         ax.add_patch(box)
-        cx, cy = node.x + BOX_W / 2, node.y - node.h / 2
-        ax.text(cx, cy + 0.12, node.name, ha="center", va="bottom", fontsize=8,
-                fontweight="bold", zorder=4)  # fmt: skip
-        ax.text(cx, cy - 0.04, type(node.block).__name__, ha="center", va="top", fontsize=6.5,
-                style="italic", color="0.3", zorder=4)  # fmt: skip
+        cx = node.x + BOX_W / 2
+        ax.text(cx, node.y - 0.1, node.name, ha="center", va="top", fontsize=8,
+                fontweight="bold", zorder=4, gid=f"name:{node.name}")  # fmt: skip
+        ax.text(cx, node.y - 0.42, type(node.block).__name__, ha="center", va="top",
+                fontsize=6.5, style="italic", color="0.3", zorder=4,
+                gid=f"type:{node.name}")  # fmt: skip
         if node.block.rate > 1:
-            ax.text(cx, cy - 0.3, f"every {node.block.rate} ticks", ha="center", va="top",
-                    fontsize=6, color="0.3", zorder=4)  # fmt: skip
+            ax.text(cx, node.y - node.h + 0.06, f"every {node.block.rate} ticks", ha="center",
+                    va="bottom", fontsize=6, color="0.3", zorder=4)  # fmt: skip
         for port in node.block.in_ports.values():
             ax.text(node.x + 0.07, node.port_y[port.path], port.name, ha="left", va="center",
-                    fontsize=6, color="0.35", zorder=4)  # fmt: skip
+                    fontsize=6, color="0.35", zorder=4, gid=f"port:{port.path}")  # fmt: skip
         for port in node.block.out_ports.values():
             ax.text(node.x + BOX_W - 0.07, node.port_y[port.path], port.name, ha="right",
-                    va="center", fontsize=6, color="0.35", zorder=4)  # fmt: skip
+                    va="center", fontsize=6, color="0.35", zorder=4,
+                    gid=f"port:{port.path}")  # fmt: skip
 
     xs = [p[0] for r in routes for p in r] + [n.x for n in nodes.values()]
     xs += [n.x + BOX_W + LABEL_ROOM for n in nodes.values()]
@@ -250,7 +256,7 @@ def _place_blocks(diagram: Diagram) -> tuple[dict[str, _Node], list[_Edge]]:
     for col in columns:
         for node in col:
             n_ports = max(len(node.block.in_ports), len(node.block.out_ports), 1)
-            node.h = max(BOX_MIN_H, PORT_PITCH * (n_ports + 1))
+            node.h = max(BOX_MIN_H, HEADER + PORT_PITCH * (n_ports + 1) - 0.25)
         top = (sum(n.h for n in col) + V_GAP * (len(col) - 1)) / 2
         for node in col:
             node.y = top
@@ -338,7 +344,7 @@ def _place_ports(node: _Node) -> None:
     for ports in (node.block.in_ports, node.block.out_ports):
         k = len(ports)
         for j, port in enumerate(ports.values()):
-            node.port_y[port.path] = node.y - node.h * (j + 1) / (k + 1)
+            node.port_y[port.path] = node.y - HEADER - (node.h - HEADER) * (j + 1) / (k + 1)
 
 
 def _order(columns: list[list[_Node]], edges: list[_Edge], nodes: dict[str, _Node]) -> None:

@@ -180,3 +180,31 @@ def test_wiring_errors_surface_before_drawing() -> None:
     d.add(_Mock("a", [("u", 1)], [("y", 1)]))
     with pytest.raises(DiagramError, match=r"a\.u"):
         diagram_figure(d)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_block_name_and_type_clear_of_the_port_names(path: Path) -> None:
+    """Issue 19: "ServoPlant" ran into "current", "ArmDynamics" into "pose". Measured on
+    the renderer: each block's name and type lie inside its box and overlap none of its
+    port names."""
+    diagram = load_diagram(path)
+    fig = diagram_figure(diagram)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    (ax,) = fig.axes
+    texts = {t.get_gid(): t.get_window_extent(renderer) for t in ax.texts if t.get_gid()}
+    boxes = {p.get_gid(): p.get_window_extent(renderer) for p in ax.patches if p.get_gid()}
+    for name, block in diagram.blocks.items():
+        heading = [texts[f"name:{name}"], texts[f"type:{name}"]]
+        ports = [texts[f"port:{p.path}"] for p in (*block.in_ports.values(),
+                                                    *block.out_ports.values())]  # fmt: skip
+        assert ports, name
+        box = boxes[f"block:{name}"]
+        for h in heading:
+            assert box.x0 <= h.x0, name
+            assert h.x1 <= box.x1, name
+            assert box.y0 <= h.y0, name
+            assert h.y1 <= box.y1, name
+            for p in ports:
+                assert not h.overlaps(p), (name, p)
+        assert not heading[0].overlaps(heading[1])
