@@ -209,7 +209,8 @@ def workspace(
     ax3.scatter(p[:k, 0], p[:k, 1], p[:k, 2], c=w[:k], cmap="viridis", norm=norm, s=1.5,
                 depthshade=False, linewidths=0, label=f"flange, {k} configurations")  # fmt: skip
     set_equal_3d(ax3, np.vstack([p[:k], np.zeros((1, 3))]), margin=0.02, ticks=4)
-    ax3.set_title(f"{arm.model.name}: reachable flange (TCP) positions")
+    ax3.set_title(f"3D, {k} of {samples} configurations")
+    fig.suptitle(f"{arm.model.name}: reachable flange (TCP) positions")
     ax3.view_init(elev=20, azim=-60)
 
     ax = fig.add_subplot(grid[0, 1])
@@ -222,7 +223,9 @@ def workspace(
     ax.set_xlabel("x [m]")
     ax.set_ylabel("z [m]")
     ax.set_title(f"x-z slice, |y| <= {slab:g} m")
-    ax.legend(loc="lower left", markerscale=3)
+    # below the axes, not over the points it describes
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=2,
+               markerscale=3)  # fmt: skip
     fig.colorbar(sc, ax=ax, label="manipulability |det J| [m³]", shrink=0.85)
     return fig
 

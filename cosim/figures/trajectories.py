@@ -228,8 +228,9 @@ def cartesian_tracking(
     ax_p.set_title("FK(q) against the target pose")
     ax_o.set_xlabel("t [s]")
     ax_o.set_xlim(0.0, path.duration)
-    ax_p.legend()
-    handles, _ = ax3.get_legend_handles_labels()
+    ax_p.tick_params(labelbottom=False)  # t ticks once, under the lower panel
+    # one legend below everything: on the error axes it hid the curve it names
+    handles = ax3.get_legend_handles_labels()[0] + ax_p.get_legend_handles_labels()[0]
     fig.legend(handles=handles, loc="outside lower center", ncols=3)
     return fig
 

@@ -36,3 +36,47 @@ def line_xyz(line: object) -> NDArray[np.float64]:
     """(k, 3) vertices of a 3D line."""
     x, y, z = line.get_data_3d()  # type: ignore[attr-defined]
     return np.column_stack([x, y, z])
+
+
+def label_extents(fig: object) -> dict[str, object]:
+    """The rendered bboxes (display units) of a figure's words: its suptitle and legends,
+    each axes' title, axis labels (z too) and legend, keyed ``"<axes index>:<what>"``.
+    Draws the figure first (the layout engine places them)."""
+    fig.canvas.draw()  # type: ignore[attr-defined]
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    out: dict[str, object] = {}
+
+    def put(key: str, artist: object) -> None:
+        if (
+            artist is not None
+            and artist.get_visible()
+            and (  # type: ignore[attr-defined]
+                not hasattr(artist, "get_text") or artist.get_text()  # type: ignore[attr-defined]
+            )
+        ):
+            out[key] = artist.get_window_extent(renderer)  # type: ignore[attr-defined]
+
+    put("suptitle", getattr(fig, "_suptitle", None))
+    for i, legend in enumerate(fig.legends):  # type: ignore[attr-defined]
+        put(f"legend{i}", legend)
+    for i, ax in enumerate(fig.axes):  # type: ignore[attr-defined]
+        put(f"{i}:title", ax.title)
+        put(f"{i}:xlabel", ax.xaxis.label)
+        put(f"{i}:ylabel", ax.yaxis.label)
+        if hasattr(ax, "zaxis"):
+            put(f"{i}:zlabel", ax.zaxis.label)
+        put(f"{i}:legend", ax.get_legend())
+    return out
+
+
+def assert_labels_clear(fig: object) -> None:
+    """Every word of :func:`label_extents` lies inside the figure and overlaps no other."""
+    boxes = label_extents(fig)
+    page = fig.bbox.padded(0.5)  # type: ignore[attr-defined]
+    for key, b in boxes.items():
+        corners = ((b.x0, b.y0), (b.x1, b.y1))  # type: ignore[attr-defined]
+        assert all(page.contains(x, y) for x, y in corners), f"{key} off the page"
+    keys = list(boxes)
+    for i, a in enumerate(keys):
+        for b in keys[i + 1 :]:
+            assert not boxes[a].overlaps(boxes[b]), f"{a} overlaps {b}"  # type: ignore[attr-defined]

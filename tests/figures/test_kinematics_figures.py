@@ -12,7 +12,14 @@ import math
 
 import numpy as np
 import pytest
-from figure_checks import assert_equal_3d, legend_texts, line_xyz, step_heights
+from figure_checks import (
+    assert_equal_3d,
+    assert_labels_clear,
+    label_extents,
+    legend_texts,
+    line_xyz,
+    step_heights,
+)
 
 from cosim.errors import InputError
 from cosim.figures.kinematics import (
@@ -109,7 +116,16 @@ def test_workspace_points_are_fk_of_the_seeded_draw(arm: Arm) -> None:
     np.testing.assert_allclose(scatter.get_array(), arm.manipulability(Q[inside]))
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("x [m]", "z [m]")
     assert cbar.get_ylabel() == "manipulability |det J| [m³]"
-    assert legend_texts(ax.get_legend())[0] == f"|y| <= 0.05 m ({int(inside.sum())} of {n})"
+    # the legend below the slice (not over its points), the title over the figure (a 3D
+    # axes' title was clipped at the page's left), every word clear of the others
+    assert ax.get_legend() is None
+    (legend,) = fig.legends
+    assert legend_texts(legend) == [f"|y| <= 0.05 m ({int(inside.sum())} of {n})",
+                                    "base origin"]  # fmt: skip
+    assert fig._suptitle.get_text() == "UR5e: reachable flange (TCP) positions"
+    assert ax3.get_title() == f"3D, 500 of {n} configurations"
+    assert_labels_clear(fig)
+    assert label_extents(fig)["legend0"].y1 < ax.get_window_extent().y0
     # the reach of the UR5e: no flange point beyond a2 + a3 + d5 + d6 of the shoulder
     reach = 0.425 + 0.3922 + math.hypot(0.1333, 0.0997 + 0.0996)
     assert np.linalg.norm(p - [0, 0, 0.1625], axis=1).max() < reach

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from figure_checks import assert_equal_3d, legend_texts, line_xyz
+from figure_checks import (
+    assert_equal_3d,
+    assert_labels_clear,
+    label_extents,
+    legend_texts,
+    line_xyz,
+)
 from scipy.spatial.transform import Rotation
 
 from cosim.errors import InputError
@@ -135,8 +141,18 @@ def test_cartesian_tracking_target_line_fk_path_and_log_errors(arm: Arm) -> None
         if ax is ax_p:
             assert between_line.get_ydata().max() >= off.max() * (1 - 1e-6)
     assert ax_o.get_xlim() == (0.0, 2.0)
-    assert legend_texts(ax_p.get_legend()) == ["between samples (interpolated)",
-                                               "at the IK samples"]  # fmt: skip
+    # one legend, below the axes (on the error axes it hid the curve), every word clear
+    assert ax_p.get_legend() is None
+    (legend,) = fig.legends
+    assert legend_texts(legend) == [
+        "target line", "flange path, FK of the joint path", f"IK samples ({samples})",
+        "arm at start", "arm at end", "between samples (interpolated)",
+        "at the IK samples"]  # fmt: skip
+    assert not any(t.get_visible() and t.get_text() for t in ax_p.get_xticklabels())
+    assert_labels_clear(fig)
+    (fig_legend,) = [b for k, b in label_extents(fig).items() if k == "legend0"]
+    for ax in (ax_p, ax_o):  # below the error axes, not over them
+        assert fig_legend.y1 < ax.get_window_extent().y0
 
 
 def test_cartesian_tracking_needs_all_three_end_arguments(arm: Arm) -> None:
