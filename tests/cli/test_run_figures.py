@@ -25,10 +25,11 @@ def test_an_arm_run_draws_the_tracking_set_and_prints_the_errors(tmp_path, capsy
     summary = tracking_summary(result)
     assert str(summary) in out  # the per-joint table of the saved run
     assert summary.within_limits  # torques within the UR5e limits
-    for j in range(6):
-        line = next(ln for ln in out.splitlines() if ln.startswith(f"joint {j + 1} "))
+    names = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
+    for j, name in enumerate(names):  # rows named as the UR5e's arm file names the joints
+        line = next(ln for ln in out.splitlines() if ln.startswith(f"joint {j + 1} ({name}) "))
         e = np.asarray(result["planner.q"])[:, j] - np.asarray(result["arm.q"])[:, j]
-        assert float(line.split()[2]) == pytest.approx(np.max(np.abs(e)), rel=1e-3)
+        assert float(line.split()[3]) == pytest.approx(np.max(np.abs(e)), rel=1e-3)
 
 
 def test_a_servo_step_draws_its_response_and_prints_its_metrics(tmp_path, capsys) -> None:
