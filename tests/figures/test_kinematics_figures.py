@@ -12,7 +12,14 @@ import math
 
 import numpy as np
 import pytest
-from figure_checks import assert_equal_3d, legend_texts, line_xyz, step_heights
+from figure_checks import (
+    assert_equal_3d,
+    assert_labels_clear,
+    label_extents,
+    legend_texts,
+    line_xyz,
+    step_heights,
+)
 
 from cosim.errors import InputError
 from cosim.figures.kinematics import (
@@ -109,7 +116,16 @@ def test_workspace_points_are_fk_of_the_seeded_draw(arm: Arm) -> None:
     np.testing.assert_allclose(scatter.get_array(), arm.manipulability(Q[inside]))
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("x [m]", "z [m]")
     assert cbar.get_ylabel() == "manipulability |det J| [m³]"
-    assert legend_texts(ax.get_legend())[0] == f"|y| <= 0.05 m ({int(inside.sum())} of {n})"
+    # the legend below the slice (not over its points), the title over the figure (a 3D
+    # axes' title was clipped at the page's left), every word clear of the others
+    assert ax.get_legend() is None
+    (legend,) = fig.legends
+    assert legend_texts(legend) == [f"|y| <= 0.05 m ({int(inside.sum())} of {n})",
+                                    "base origin"]  # fmt: skip
+    assert fig._suptitle.get_text() == "UR5e: reachable flange (TCP) positions"
+    assert ax3.get_title() == f"3D, 500 of {n} configurations"
+    assert_labels_clear(fig)
+    assert label_extents(fig)["legend0"].y1 < ax.get_window_extent().y0
     # the reach of the UR5e: no flange point beyond a2 + a3 + d5 + d6 of the shoulder
     reach = 0.425 + 0.3922 + math.hypot(0.1333, 0.0997 + 0.0996)
     assert np.linalg.norm(p - [0, 0, 0.1625], axis=1).max() < reach
@@ -259,6 +275,22 @@ def test_ik_verification_histograms_and_error_vs_manipulability(arm: Arm) -> Non
         # every plotted error is below the verification thresholds (issue 2)
         assert np.all(numerical.get_offsets()[:, 1] <= tol)
         assert np.all(closed.get_offsets()[:, 1] <= 1e-10)
+    # the note of exact zeros in words, each count out of its series' size, and clear of
+    # the histogram outlines (its box holds no outline vertex)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in (hist_p, hist_o):
+        (note,) = ax.texts
+        head, closed_row, numerical_row = note.get_text().splitlines()
+        assert head == "exactly 0 (drawn at 1e-18):"
+        assert closed_row.endswith(f" of {solutions} closed-form solutions")
+        assert numerical_row.endswith(f" of {n} numerical solves")
+        box = note.get_bbox_patch().get_window_extent(renderer)
+        assert ax.get_window_extent(renderer).contains(box.x0, box.y0)
+        for patch in ax.patches:
+            xy = patch.get_transform().transform(patch.get_xy())
+            inside = (box.x0 < xy[:, 0]) & (xy[:, 0] < box.x1) & (box.y0 < xy[:, 1])
+            assert not np.any(inside & (xy[:, 1] < box.y1))
     (legend,) = fig.legends
     assert legend_texts(legend) == [
         f"closed form ik_all (every solution) (n={solutions})",
