@@ -19,8 +19,15 @@ _EPILOG = """examples:
   cosim run models/diagrams/servo_tf.toml --t-end 1000 --decimation 100
   cosim run models/diagrams/servo_tf.toml --realtime       # paced to the wall clock
 
+The run is made in a child process that this one watches (--no-supervise: in this one):
+if a unit crashes the process (SIGSEGV, abort, exit), hangs (--unit-timeout), or this
+process gets SIGINT or SIGTERM, the results up to the last committed tick are saved,
+marked incomplete. While it runs, OUT/STEM.record holds them (a kill -9 of cosim run
+leaves it: cosim.core.results.load_partial reads it).
+
 exit codes: 0 done, 1 the run started and failed (what it computed is saved, marked
-incomplete), 2 bad file, key or argument.
+incomplete), 2 bad file, key or argument, 130 interrupted (SIGINT), 143 terminated
+(SIGTERM).
 """
 
 
@@ -61,6 +68,19 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "(default 1); overruns are reported",
     )
     p.add_argument("--no-plot", action="store_true", help="do not draw figures")
+    p.add_argument(
+        "--no-supervise",
+        action="store_true",
+        help="run in this process (default: in a child process watched by this one, so "
+        "that a crashing or hanging unit loses nothing computed)",
+    )
+    p.add_argument(
+        "--unit-timeout",
+        type=_time("> 0"),
+        metavar="S",
+        help="stop a supervised run whose ticks make no progress for S seconds (a hung "
+        "unit call), keeping its results (default: no limit)",
+    )
     p.add_argument(
         "--engine",
         choices=("auto", "interpreted", "compiled"),
@@ -154,7 +174,6 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def main(args: argparse.Namespace) -> int:
     from cosim.config import load_diagram
-    from cosim.core.master import simulate
 
     diagram = load_diagram(args.diagram, overrides(args))
     check_options(diagram, args)  # wiring, settings and memory before anything runs
@@ -162,19 +181,50 @@ def main(args: argparse.Namespace) -> int:
     stem = args.diagram.stem
     if not args.no_plot:
         output_dir(out / stem)  # the figures' directory, also before the run
+    if args.no_supervise:
+        return execute(diagram, args, out, stem)
+    from cosim.cli._supervise import supervise
+
+    def save_partial(result: Any) -> None:
+        path = result.save(out / f"{stem}.{args.format}")
+        print(
+            f"results   {path}  ({len(result)} samples x {result.data.shape[1]} columns)"
+            "  INCOMPLETE"
+        )
+
+    return supervise(
+        lambda committer: execute(diagram, args, out, stem, committer),
+        out / f"{stem}.record",
+        save_partial,
+        unit_timeout=args.unit_timeout,
+    )
+
+
+def execute(
+    diagram: Any, args: argparse.Namespace, out: Path, stem: str, committer: Any = None
+) -> int:
+    """The run, its results file, figures and summary, in this process (``committer``:
+    a function of the run giving the observer that keeps its record file, supervised)."""
+    from cosim.core.master import Run
+
     bar = ProgressBar()
     failure: SimulationError | None = None
     try:
-        result = simulate(
+        run = Run(
             diagram,
-            t_end=args.t_end,
-            dt=args.dt,
-            scheme=args.scheme,
+            args.t_end,
+            args.dt,
+            args.scheme,
             decimation=args.decimation,
             engine=args.engine,
             realtime=args.realtime,
             observers=[bar],
         )
+        with run:
+            if committer is not None:
+                run.observe(committer(run))  # the record file, reserved before any tick
+            run.step()
+        result = run.results()  # as simulate() makes it
     except SimulationError as exc:
         failure, result = exc, exc.result
     finally:

@@ -780,3 +780,122 @@ def _csv_signals(cols: list[str], line_no: int) -> dict[str, tuple[int, int]]:
             raise ConfigError(f"line {line_no}: the columns of '{name}' appear twice")
         signals[name] = (offset, end - first)
     return signals
+
+
+# ---------------------------------------------------------------------------- the run's record file
+
+_RECORD_MAGIC = b"COSIMREC"
+_RECORD_FIXED = 40  # magic, header length, rows, width, committed rows (8 bytes each)
+_RECORD_COMMITTED = 32  # offset of the committed-rows counter
+
+
+class RecordSpaceError(CosimError):
+    """The run's record file could not be reserved (a full disk): refused before the run."""
+
+
+class RecordFile:
+    """A run's record on disk, written as the run goes: a file that holds the results up
+    to the last committed row whatever happens to the process that writes it (a crash,
+    ``kill -9``), read back by :func:`load_partial`.
+
+    Layout (little-endian): ``b"COSIMREC"``, then four uint64 — the JSON header's length
+    H, the rows reserved R, the record's width W, the rows committed — then the header (a
+    :meth:`Results.save` header: signals, units, metadata), then, from the next 4096-byte
+    boundary, R rows of ``1 + W`` float64 (time, then the record's columns). The whole
+    file is reserved at :meth:`create` (``posix_fallocate``), so a disk without room
+    refuses the run before its first tick, naming the path and the size. A chunk's rows
+    are written first and the counter after them: a reader never sees a row half written.
+    """
+
+    def __init__(self, path: Path, rows: int, width: int, offset: int, fh: Any, mm: Any):
+        self.path, self.rows, self.width = path, rows, width
+        self._fh, self._mm = fh, mm
+        self.table = np.ndarray((rows, 1 + width), np.float64, mm, offset)
+        self.committed = 0
+
+    @classmethod
+    def create(cls, path: str | os.PathLike[str], rows: int, empty: Results) -> RecordFile:
+        """Reserve the record of ``rows`` rows laid out as ``empty`` (a run's results at
+        its start: the signals, units and metadata) at ``path``."""
+        import mmap
+
+        path = Path(path)
+        width = int(empty.data.shape[1])
+        header = json.dumps(empty._header(), default=_json_default).encode()
+        offset = -(-(_RECORD_FIXED + len(header)) // 4096) * 4096
+        size = offset + max(rows, 1) * (1 + width) * 8
+        try:
+            fh = open(path, "w+b")  # noqa: SIM115 - kept open for the mapping's life
+        except OSError as exc:
+            raise RecordSpaceError(
+                f"cannot create the run's record {path}: {exc.strerror or exc}"
+            ) from None
+        try:
+            if hasattr(os, "posix_fallocate"):
+                os.posix_fallocate(fh.fileno(), 0, size)
+            else:  # pragma: no cover - not Linux
+                fh.truncate(size)
+            fh.write(_RECORD_MAGIC)
+            fh.write(np.array([len(header), rows, width, 0], "<u8").tobytes())
+            fh.write(header)
+            fh.flush()
+            mm = mmap.mmap(fh.fileno(), size)
+        except OSError as exc:
+            fh.close()
+            path.unlink(missing_ok=True)
+            raise RecordSpaceError(
+                f"cannot reserve {_megabytes(size)} for the run's record at {path}: "
+                f"{exc.strerror or exc}"
+            ) from None
+        return cls(path, rows, width, offset, fh, mm)
+
+    def commit(self, m0: int, time: Array, data: Array) -> None:
+        """Write rows ``m0 ..`` (their times and records), then mark them committed."""
+        m1 = m0 + len(time)
+        self.table[m0:m1, 0] = time
+        self.table[m0:m1, 1:] = data
+        self.committed = m1
+        self._mm[_RECORD_COMMITTED : _RECORD_COMMITTED + 8] = int(m1).to_bytes(8, "little")
+
+    def close(self, remove: bool = False) -> None:
+        """Unmap and close the file (``remove``: and delete it, the run's results saved)."""
+        del self.table
+        self._mm.close()
+        self._fh.close()
+        if remove:
+            self.path.unlink(missing_ok=True)
+
+
+def _megabytes(size: int) -> str:
+    return f"{size / 1e6:.3g} MB ({size} bytes)"
+
+
+def load_partial(path: str | os.PathLike[str], error: str | None = None) -> Results:
+    """The results in a run's record file (:class:`RecordFile`) up to its last committed
+    row, however the run that wrote it ended. They are marked incomplete with ``error``
+    (default: the record's own words, how many rows it holds and where it stopped), unless
+    every tick was committed and no error is given."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the run's record: {exc.strerror or exc}") from None
+    if len(raw) < _RECORD_FIXED or raw[:8] != _RECORD_MAGIC:
+        raise InputError(f"{path}: not a cosim run record (no {_RECORD_MAGIC!r} header)")
+    n_header, rows, width, committed = (int(v) for v in np.frombuffer(raw, "<u8", 4, 8))
+    offset = -(-(_RECORD_FIXED + n_header) // 4096) * 4096
+    if committed > rows or len(raw) < offset + committed * (1 + width) * 8:
+        raise InputError(f"{path}: a damaged run record ({committed} of {rows} rows, cut short)")
+    try:
+        header = json.loads(raw[_RECORD_FIXED : _RECORD_FIXED + n_header].decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: a damaged run record header: {exc}") from None
+    table = np.frombuffer(raw, np.float64, committed * (1 + width), offset)
+    table = table.reshape(committed, 1 + width).copy()
+    full = committed == rows
+    if error is None and not full:
+        last = f"t = {table[-1, 0]:.9g} s" if committed else "before its first tick"
+        error = f"the run's record ends at {last} ({committed} of {rows} samples committed)"
+    header["complete"] = error is None
+    header["error"] = error
+    return _from_header(table[:, 0].copy(), table[:, 1:].copy(), json.dumps(header))
