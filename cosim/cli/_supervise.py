@@ -66,12 +66,16 @@ class Committer(Observer):
     phase = "writing the record"
     chunk_seconds = COMMIT_SECONDS
 
-    def __init__(self, path: Path, run: Any, beat: Any = None):
+    def __init__(self, path: Path, beat: Any = None):
+        self.path, self.beat = path, beat
+        self.chunk_ticks: int | None = None
+
+    def on_start(self, run: Any) -> None:
+        """Reserve the record file (before the first tick: a full disk refuses the run)."""
         from cosim.core.results import RecordFile
 
-        self.beat = beat
         self.chunk_ticks = max(16, run.spec.n // COMMIT_CHUNKS)
-        self.file = RecordFile.create(path, int(run.rec.shape[0]), run.results())
+        self.file = RecordFile.create(self.path, int(run.rec.shape[0]), run.results())
 
     def on_chunk(self, run: Any, k0: int, k1: int, view: Any) -> None:
         self.file.commit(view.m0, view.time, view.data)
@@ -106,9 +110,7 @@ def _isatty(stream: Any) -> bool:
         return False
 
 
-def _child(
-    work: Callable[[Callable[[Any], Committer]], int], record: Path, conn: Any, beat: Any
-) -> None:
+def _child(work: Callable[[Committer], int], record: Path, conn: Any, beat: Any) -> None:
     """The child's life: the run, reported as ``cosim`` reports a command's end."""
     import faulthandler
 
@@ -125,7 +127,7 @@ def _child(
     sys.stderr = _Forward(conn, "err", _isatty(sys.__stderr__))
     code = EXIT_FAILED_RUN
     try:
-        code = int(work(lambda run: Committer(record, run, beat)) or 0)
+        code = int(work(Committer(record, beat)) or 0)
     except SimulationError as exc:
         print(f"cosim: error: {printable(exc)}", file=sys.stderr)
         code = EXIT_INTERRUPTED if exc.interrupted else EXIT_FAILED_RUN
@@ -158,14 +160,15 @@ def _signal_name(code: int) -> str:
 
 
 def supervise(
-    work: Callable[[Callable[[Any], Committer]], int],
+    work: Callable[[Committer], int],
     record: Path,
     save: Callable[[Any], None],
     unit_timeout: float | None = None,
 ) -> int:
     """Run ``work(committer)`` in a child process and watch it (see the module).
 
-    ``work`` makes the run, attaching ``committer(run)`` to it, and returns the exit code;
+    ``work(committer)`` makes the run with the observer ``committer`` and returns the exit
+    code;
     ``save(results)`` saves and reports the results of a child that did not finish
     (loaded from ``record``, marked incomplete). Returns the exit code.
     """

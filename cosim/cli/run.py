@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -204,28 +205,27 @@ def execute(
     diagram: Any, args: argparse.Namespace, out: Path, stem: str, committer: Any = None
 ) -> int:
     """The run, its results file, figures and summary, in this process (``committer``:
-    a function of the run giving the observer that keeps its record file, supervised)."""
-    from cosim.core.master import Run
+    the observer that keeps its record file, when supervised)."""
+    from cosim.core import master
 
     bar = ProgressBar()
     failure: SimulationError | None = None
     try:
-        run = Run(
+        result = master.simulate(
             diagram,
-            args.t_end,
-            args.dt,
-            args.scheme,
+            t_end=args.t_end,
+            dt=args.dt,
+            scheme=args.scheme,
             decimation=args.decimation,
             engine=args.engine,
             realtime=args.realtime,
-            observers=[bar],
+            observers=[_FromFirstTick(bar), bar, *([] if committer is None else [committer])],
         )
-        with run:
-            if committer is not None:
-                run.observe(committer(run))  # the record file, reserved before any tick
-            run.step()
-        result = run.results()  # as simulate() makes it
     except SimulationError as exc:
+        from cosim.core.results import RecordSpaceError
+
+        if isinstance(exc.__cause__, RecordSpaceError):  # no room for the record: no run
+            raise exc.__cause__ from None
         failure, result = exc, exc.result
     finally:
         bar.close()
@@ -247,6 +247,17 @@ def execute(
     if failure is not None:
         raise failure
     return 0
+
+
+class _FromFirstTick:
+    """Starts the progress bar's clock when the run is set up (the set-up has its own line
+    in the summary; a run that is quick once set up shows no bar)."""
+
+    def __init__(self, bar: ProgressBar):
+        self.bar = bar
+
+    def on_start(self, run: Any) -> None:
+        self.bar.start = time.perf_counter()
 
 
 def draw_run_figures(result: Any, directory: Path) -> list[Path]:
