@@ -252,3 +252,29 @@ def test_the_supervised_run_works_from_main_in_process(
     assert "INCOMPLETE" not in out
     result = Results.load(tmp_path / "hostile.npz")
     np.testing.assert_array_equal(result.data, normal.data)
+
+
+def test_no_room_for_the_record_refuses_the_run_before_its_first_tick(
+    diagram: Path, tmp_path: Path
+) -> None:
+    """A file size limit (RLIMIT_FSIZE: a full disk's refusal without mounting one) below
+    the record's size: one line naming the record's path and size, exit 2, nothing run."""
+    import resource
+
+    def small_files() -> None:
+        _sigint_default()
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, resource.RLIM_INFINITY))
+
+    done = subprocess.run(
+        _cli(diagram, tmp_path, "--t-end", "5000"),
+        capture_output=True, text=True, env=_env(), timeout=300, preexec_fn=small_files,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    record = tmp_path / "hostile.record"
+    size = 4096 + 500_001 * 4 * 8  # the header's page, then 500,001 rows of time + 3 columns
+    assert done.stderr.strip() == (
+        f"cosim: error: cannot reserve {size / 1e6:.3g} MB ({size} bytes) for the run's "
+        f"record at {record}: File too large"
+    )
+    assert not record.exists()
+    assert not (tmp_path / "hostile.npz").exists()
