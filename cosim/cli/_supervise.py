@@ -52,8 +52,9 @@ POLL = 0.05
 GRACE = 3.0
 #: wall time between two committed chunks at most [s]
 COMMIT_SECONDS = 0.1
-#: chunks per run at least (so the last committed tick is near a crash)
-COMMIT_CHUNKS = 200
+#: chunks per run at least (so the last committed tick is near a crash; a chunk of the
+#: interpreted loop costs about 1 ms on arm_quintic: 200 cost 40 % of its tick loop)
+COMMIT_CHUNKS = 20
 
 EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_TERMINATED = 1, 130, 143
 
