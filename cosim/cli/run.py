@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +20,15 @@ _EPILOG = """examples:
   cosim run models/diagrams/servo_tf.toml --t-end 1000 --decimation 100
   cosim run models/diagrams/servo_tf.toml --realtime       # paced to the wall clock
 
+The run is made in a child process that this one watches (--no-supervise: in this one):
+if a unit crashes the process (SIGSEGV, abort, exit), hangs (--unit-timeout), or this
+process gets SIGINT or SIGTERM, the results up to the last committed tick are saved,
+marked incomplete. While it runs, OUT/STEM.record holds them (a kill -9 of cosim run
+leaves it: cosim.core.results.load_partial reads it).
+
 exit codes: 0 done, 1 the run started and failed (what it computed is saved, marked
-incomplete), 2 bad file, key or argument.
+incomplete), 2 bad file, key or argument, 130 interrupted (SIGINT), 143 terminated
+(SIGTERM).
 """
 
 
@@ -61,6 +69,19 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "(default 1); overruns are reported",
     )
     p.add_argument("--no-plot", action="store_true", help="do not draw figures")
+    p.add_argument(
+        "--no-supervise",
+        action="store_true",
+        help="run in this process (default: in a child process watched by this one, so "
+        "that a crashing or hanging unit loses nothing computed)",
+    )
+    p.add_argument(
+        "--unit-timeout",
+        type=_time("> 0"),
+        metavar="S",
+        help="stop a supervised run whose ticks make no progress for S seconds (a hung "
+        "unit call), keeping its results (default: no limit)",
+    )
     p.add_argument(
         "--engine",
         choices=("auto", "interpreted", "compiled"),
@@ -154,7 +175,6 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def main(args: argparse.Namespace) -> int:
     from cosim.config import load_diagram
-    from cosim.core.master import simulate
 
     diagram = load_diagram(args.diagram, overrides(args))
     check_options(diagram, args)  # wiring, settings and memory before anything runs
@@ -162,10 +182,36 @@ def main(args: argparse.Namespace) -> int:
     stem = args.diagram.stem
     if not args.no_plot:
         output_dir(out / stem)  # the figures' directory, also before the run
+    if args.no_supervise:
+        return execute(diagram, args, out, stem)
+    from cosim.cli._supervise import supervise
+
+    def save_partial(result: Any) -> None:
+        path = result.save(out / f"{stem}.{args.format}")
+        print(
+            f"results   {path}  ({len(result)} samples x {result.data.shape[1]} columns)"
+            "  INCOMPLETE"
+        )
+
+    return supervise(
+        lambda committer: execute(diagram, args, out, stem, committer),
+        out / f"{stem}.record",
+        save_partial,
+        unit_timeout=args.unit_timeout,
+    )
+
+
+def execute(
+    diagram: Any, args: argparse.Namespace, out: Path, stem: str, committer: Any = None
+) -> int:
+    """The run, its results file, figures and summary, in this process (``committer``:
+    the observer that keeps its record file, when supervised)."""
+    from cosim.core import master
+
     bar = ProgressBar()
     failure: SimulationError | None = None
     try:
-        result = simulate(
+        result = master.simulate(
             diagram,
             t_end=args.t_end,
             dt=args.dt,
@@ -173,9 +219,13 @@ def main(args: argparse.Namespace) -> int:
             decimation=args.decimation,
             engine=args.engine,
             realtime=args.realtime,
-            observers=[bar],
+            observers=[_FromFirstTick(bar), bar, *([] if committer is None else [committer])],
         )
     except SimulationError as exc:
+        from cosim.core.results import RecordSpaceError
+
+        if isinstance(exc.__cause__, RecordSpaceError):  # no room for the record: no run
+            raise exc.__cause__ from None
         failure, result = exc, exc.result
     finally:
         bar.close()
@@ -198,6 +248,17 @@ def main(args: argparse.Namespace) -> int:
     if failure is not None:
         raise failure
     return 0
+
+
+class _FromFirstTick:
+    """Starts the progress bar's clock when the run is set up (the set-up has its own line
+    in the summary; a run that is quick once set up shows no bar)."""
+
+    def __init__(self, bar: ProgressBar):
+        self.bar = bar
+
+    def on_start(self, run: Any) -> None:
+        self.bar.start = time.perf_counter()
 
 
 def draw_run_figures(result: Any, directory: Path) -> list[Path]:
