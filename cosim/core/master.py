@@ -391,6 +391,13 @@ class Recording:
     units: dict[str, str]
 
 
+def recorded(diagram: Diagram, record: list[str] | None = None) -> dict[str, int]:
+    """The signals a run of ``diagram`` records (``record``: the settings' list, None for
+    every output and every sink's inputs): ``{"block.port": width}`` in record order."""
+    plan = diagram.build()
+    return {name: width for name, _, width in _recording(diagram, plan, record).names}
+
+
 def _recording(diagram: Diagram, plan: Plan, record: list[str] | None) -> Recording:
     where = f"{diagram.file}: " if diagram.file else ""
     ports: list[Port] = []

@@ -279,11 +279,9 @@ class PageSession:
         return plots
 
     def _recorded(self) -> dict[str, int]:
-        from cosim.core.master import _recording
+        from cosim.core.master import recorded
 
-        plan = self.diagram.build()
-        rec = _recording(self.diagram, plan, self.spec.settings.record)
-        return {name: w for name, _, w in rec.names}
+        return recorded(self.diagram, self.spec.settings.record)
 
     @staticmethod
     def _step_signals(names: dict[str, int]) -> tuple[str, str] | None:
@@ -343,14 +341,25 @@ class PageSession:
             self.overrides = merged
             return self._start(diagram)
 
+    def _run_args(self, checked: Any) -> tuple[Any, dict[str, Any]]:
+        """The diagram and the replaced blocks of a run of ``checked`` (the page's diagram
+        built with its overrides): the page's own diagram with the overridden blocks taken
+        from ``checked`` (built once per page, not per edit), or ``checked`` itself when
+        the run's settings are overridden."""
+        heads = {key.partition(".")[0] for key in self.overrides}
+        if "simulation" in heads:
+            return checked, {}
+        return self.diagram, {name: checked.blocks[name] for name in sorted(heads)}
+
     def _start(self, diagram: Any = None, *, play: bool = True) -> int:
         with self.lock:
             if diagram is None:
                 diagram = self.check(self.overrides)
             self._finish_live()
             self.gen += 1
+            base, replace = self._run_args(diagram)
             try:
-                self.live = LiveRun(diagram, engine=self.engine)
+                self.live = LiveRun(base, engine=self.engine, replace=replace)
             except CosimError as exc:
                 self.live = None
                 raise RefusedError(next(iter(self.overrides), ""), str(exc)) from None
@@ -450,14 +459,19 @@ class PageSession:
             parsed = {k: parse_value(k, v, self._current(k)) for k, v in changes.items()}
             merged = {**self.overrides, **parsed}
             diagram = self.check(merged)
-            child = self.live.fork(cp, diagram, engine=self.engine)
+            replace = {name: diagram.blocks[name] for name in sorted(
+                {key.partition(".")[0] for key in merged} - {"simulation"})}  # fmt: skip
+            try:
+                child = self.live.fork(cp, replace)
+            except CosimError as exc:
+                raise RefusedError(next(iter(changes), "checkpoint"), str(exc)) from None
             self.forks.append(self.live)
             while len(self.forks) > MAX_FORKS:
                 self.forks.pop(0).close()
             self.overrides = merged
             self.gen += 1
             self.live = child
-            self.checkpoints = {cid: cp}
+            self.checkpoints = {cid: child.checkpoint()}  # the same point, of the fork
             self.playing, self.step_target = True, None
             return self.gen
 

@@ -29,7 +29,7 @@ with warnings.catch_warnings():  # starlette's own notice about httpx
     from starlette.testclient import TestClient
 
 from cosim.config.loader import load_diagram
-from cosim.core.master import simulate
+from cosim.core.master import Run, simulate
 from cosim.errors import ConfigError, SimulationError
 from cosim.figures.response import step_metrics_of
 from cosim.serve.app import ServeConfig, ServeError, create_app
@@ -310,6 +310,33 @@ def test_fork_continues_from_the_checkpoint_with_other_gains(root: Path) -> None
     np.testing.assert_allclose(theta[:k], base["servo.theta"][:k, 0].astype(np.float32), rtol=1e-6)
     assert not np.allclose(theta[k + 50 :], base["servo.theta"][k + 50 :, 0], rtol=1e-4)
     assert np.all(np.isfinite(theta))
+    # after it: what the core's own fork at tick 120 of a fresh run gives for kp = 800
+    other = load_diagram(path, {"pid.kp": 800.0})
+    run = Run(load_diagram(path)).step(k)
+    ref = run.fork(replace={"pid": other.blocks["pid"]}).step().results()
+    np.testing.assert_allclose(theta, ref["servo.theta"][:, 0].astype(np.float32), rtol=1e-6)
+
+
+def test_a_fork_rolls_back_to_its_checkpoint_and_keeps_its_gains(root: Path) -> None:
+    with client_of(root) as client, open_page(client) as ws:
+        page = Page(ws)
+        page.settle(page.json("accepted")["gen"])
+        page.send(op="reset")
+        gen = page.json("accepted")["gen"]
+        page.send(op="step", ticks=300)
+        page.settle(gen, 300)
+        page.send(op="checkpoint")
+        cp = page.json("checkpoint")
+        page.send(op="fork", id=cp["id"], changes={"pid.kp": "800"})
+        gen = page.json("accepted")["gen"]
+        _, first, _ = page.settle(gen)
+        page.send(op="rollback", id=cp["id"])  # the fork's checkpoint: the same point
+        page.settle(gen, 300)
+        page.send(op="run")
+        _, again, _ = page.settle(gen)
+    a, b = series(first, "servo.theta[0]"), series(again, "servo.theta[0]")
+    assert len(a) == len(b) == 1001
+    np.testing.assert_array_equal(a, b)  # the replay of the fork, bit for bit
 
 
 def test_downloads_are_the_results_writers_files(root: Path) -> None:
