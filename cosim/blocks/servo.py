@@ -42,6 +42,7 @@ from numba import njit
 from cosim.blocks import _params as prm
 from cosim.core.block import Array, KernelBlock, Params, Ports
 from cosim.errors import ConfigError
+from cosim.servo.plant import USES
 
 MODES = ("rigid", "flexible", "bench")
 #: the spec's default number of RK4 sub-steps
@@ -62,16 +63,6 @@ DEFAULTS: dict[str, float] = {
     "torque_damping": 0.7,
 }
 
-#: the parameters each mode reads (the others are errors when given)
-USES: dict[str, tuple[str, ...]] = {
-    "rigid": ("gear_ratio", "torque_constant", "current_limit", "torque_bandwidth",
-              "torque_damping", "tau0"),
-    "flexible": ("gear_ratio", "rotor_inertia", "motor_viscous", "torque_constant",
-                 "current_limit", "coulomb", "coulomb_velocity", "gear_stiffness",
-                 "gear_damping", "q0", "tau0", "link_inertia"),
-    "bench": ("gear_ratio", "rotor_inertia", "motor_viscous", "torque_constant",
-              "current_limit", "coulomb", "coulomb_velocity", "theta0"),
-}  # fmt: skip
 
 #: what an arm file's [motors] table fills in (spec parameter -> motors field); viscous is
 #: joint side in the arm file and motor side here, so motor_viscous = viscous / N²

@@ -53,8 +53,10 @@ def unknown_type(name: object, reason: str) -> str:
 
     if isinstance(name, str) and difflib.get_close_matches(name.lower(), ["subsystem"], n=1):
         return f"unknown block type '{name}' (did you mean '{SUBSYSTEM}'?)"
-    if "valid types:" in reason:  # no close match: the list names Subsystem too
-        return f"{reason}; or {SUBSYSTEM} (another diagram file as a block)"
+    head, sep, tail = reason.partition("; valid types: ")
+    if sep:  # no close match: the list names Subsystem too (the way to register stays last)
+        types, semi, rest = tail.partition("; ")
+        return f"{head}{sep}{types}, or {SUBSYSTEM} (another diagram file as a block){semi}{rest}"
     return reason
 
 

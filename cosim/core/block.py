@@ -549,6 +549,19 @@ class NoParams(NamedTuple):
     """The parameter tuple of a kernel block without parameters."""
 
 
+class KernelArguments(NamedTuple):
+    """A kernel block's run arguments in one run context (:mod:`cosim.core.context`), its
+    ``x0`` kept for initialize."""
+
+    P: Any
+    x: Array
+    x0: Array
+    u: Any
+    du: Any
+    y: Any
+    dy: Any
+
+
 class KernelBlock(Block):
     """A block whose arithmetic is numba kernels with named arguments::
 
@@ -665,9 +678,7 @@ class KernelBlock(Block):
         """A run context's arguments, built once per run after the ports are bound to the
         context's views: ``P`` (:meth:`kernel_params`), ``x`` and ``x0``
         (:meth:`initial_state`) and the port tuples of the views
-        (a :class:`cosim.core.context.KernelArguments`)."""
-        from cosim.core.context import KernelArguments
-
+        (a :class:`KernelArguments`)."""
         In, Out, Der = self.port_tuples()
         u = In(*(p.value for p in self.in_ports.values()))
         du = In(*(p.slope for p in self.in_ports.values()))
@@ -681,8 +692,6 @@ class KernelBlock(Block):
 
     def current_kernel_arguments(self) -> Any:
         """The arguments the block computes with now (a ``KernelArguments``)."""
-        from cosim.core.context import KernelArguments
-
         return KernelArguments(self._P, self._x, self._x0, self._u, self._du, self._y, self._dy)
 
     def use_kernel_arguments(self, args: Any) -> None:

@@ -28,31 +28,19 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cosim.core import _tick
-from cosim.core.block import Block, KernelBlock, Port
+from cosim.core.block import Block, KernelArguments, KernelBlock, Port
 from cosim.errors import InputError
 
 if TYPE_CHECKING:
     from cosim.core.diagram import Plan
 
 Array = NDArray[np.float64]
-
-
-class KernelArguments(NamedTuple):
-    """A kernel block's run arguments in one context (its ``x0`` kept for initialize)."""
-
-    P: Any
-    x: Array
-    x0: Array
-    u: Any
-    du: Any
-    y: Any
-    dy: Any
 
 
 class Context:

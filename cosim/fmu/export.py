@@ -47,7 +47,7 @@ import re
 import subprocess
 import tempfile
 import uuid
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -119,6 +119,28 @@ class _Model:
 # ------------------------------------------------------------------------ public API
 
 
+#: reads a diagram file (cosim.config.load_diagram): registered by cosim.config, which
+#: sits above this layer, so that a diagram naming an exported FMU builds it on demand
+_LOADER: list[Callable[[Path], Any]] = []
+
+
+def use_diagram_loader(load: Callable[[Path], Any]) -> None:
+    """Register the function that reads diagram files (:mod:`cosim.config` does, when it
+    is imported), for :func:`export_diagram` (and so for :func:`cosim.fmu.build.build` of
+    an exported FMU)."""
+    _LOADER[:] = [load]
+
+
+def diagram_loader() -> Callable[[Path], Any]:
+    """The registered diagram loader (importing :mod:`cosim.config` registers it)."""
+    if not _LOADER:
+        raise ExportError(
+            "an exported FMU is built from its diagram file: import cosim.config (or use "
+            "cosim fmu build NAME) so that diagram files can be read"
+        )
+    return _LOADER[0]
+
+
 def export(
     block: Any,
     out: str | os.PathLike[str],
@@ -178,17 +200,21 @@ def export_diagram(
     out: str | os.PathLike[str],
     *,
     fmi_version: int = 2,
+    load: Any = None,
 ) -> Path:
     """Export block ``block`` of the diagram file ``path`` (``cosim fmu export``).
+
+    ``load(path)`` reads the diagram (default: the loader :mod:`cosim.config` registered
+    with :func:`use_diagram_loader`; this layer does not import it).
 
     ``block=None`` exports the diagram as a whole: that needs every block to have a C
     form (the first that has none is named in the ExportError); a diagram of several
     blocks, all with C forms, is refused too (composing them into one FMU is not
     implemented: export the blocks one by one and connect the FMUs in a diagram).
     """
-    from cosim.config import load_diagram
-
-    with load_diagram(path) as diagram:
+    if load is None:  # the diagram loader sits above this layer (cosim.config)
+        load = diagram_loader()
+    with load(path) as diagram:
         diagram.build()
         h = diagram.settings.dt
         if block is None:
@@ -475,7 +501,7 @@ _TUNABLE = {
 
 
 def _servo_model(block: Any, identifier: str, h: float) -> _Model:
-    from cosim.blocks.servo import MODES, USES
+    from cosim.servo.plant import MODES, USES
 
     n = block.in_ports["u"].width
     if n is None:

@@ -29,6 +29,7 @@ from cosim.config.loader import DiagramSpec, apply_overrides, build_diagram, par
 from cosim.core.results import Results
 from cosim.errors import CosimError, InputError
 from cosim.serve.layout import diagram_layout
+from cosim.serve.refused import RefusedError
 from cosim.serve.session import Checkpoint, LiveRun
 from cosim.serve.traces import COLUMNS, decimate, encode_frame
 
@@ -48,14 +49,6 @@ PARAM_UNITS = {
 LOG_PARAMS = {"kp", "ki", "kd", "tf", "gain", "rotor_inertia", "motor_viscous", "torque_bandwidth"}
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 NOMINAL_Q = (0.0, -1.2, 1.4, -1.6, -1.57, 0.0)
-
-
-class RefusedError(CosimError):
-    """A value from the page the diagram cannot take; ``key`` names the field."""
-
-    def __init__(self, key: str, message: str):
-        super().__init__(message)
-        self.key = key
 
 
 def parse_value(key: str, raw: Any, current: Any) -> Any:

@@ -22,7 +22,7 @@ from cosim.errors import CosimError
 
 def _plant(diagram: Any, joint: int, q: list[float] | None) -> tuple[Any, str, int | None]:
     """(plant, description, joint index or None for a single servo)."""
-    from cosim.serve.page import RefusedError
+    from cosim.serve.refused import RefusedError
     from cosim.servo import ServoParams, joint_plant, servo_tf
 
     arm = next((b for b in diagram.blocks.values() if type(b).__name__ == "ArmDynamics"), None)
@@ -54,7 +54,7 @@ def design(diagram: Any, spec: Any, block: str, params: dict[str, Any], joint: i
     """Gains, margins, Bode and step responses of one joint (module docstring)."""
     import control
 
-    from cosim.serve.page import RefusedError
+    from cosim.serve.refused import RefusedError
     from cosim.servo import continuous_pid, evaluate, tune
 
     for key, v in (("crossover", crossover_hz), ("phase_margin", phase_margin)):

@@ -61,6 +61,17 @@ Array = NDArray[np.float64]
 Mode = Literal["rigid", "flexible", "bench"]
 MODES: tuple[str, ...] = ("rigid", "flexible", "bench")  # index = the block's integer code
 
+#: the parameters each mode of the ServoPlant block reads (the others are errors when given)
+USES: dict[str, tuple[str, ...]] = {
+    "rigid": ("gear_ratio", "torque_constant", "current_limit", "torque_bandwidth",
+              "torque_damping", "tau0"),
+    "flexible": ("gear_ratio", "rotor_inertia", "motor_viscous", "torque_constant",
+                 "current_limit", "coulomb", "coulomb_velocity", "gear_stiffness",
+                 "gear_damping", "q0", "tau0", "link_inertia"),
+    "bench": ("gear_ratio", "rotor_inertia", "motor_viscous", "torque_constant",
+              "current_limit", "coulomb", "coulomb_velocity", "theta0"),
+}  # fmt: skip
+
 __all__ = [
     "MODES",
     "ServoParams",

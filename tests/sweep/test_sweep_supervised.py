@@ -112,7 +112,12 @@ def test_crashing_and_hanging_runs_are_failed_rows_and_the_good_ones_are_kept(
     }
     for index, kind in bad.items():
         assert rows[index].status == "failed", index
-        assert rows[index].error == reasons[kind]
+        if kind == EXIT:  # exit(0) runs the C exit handlers under the worker's other
+            # threads, which now and then crash the process on its way out: either way
+            # the run is failed with what happened to its process
+            assert rows[index].error in (reasons[EXIT], reasons[SEGV]), rows[index].error
+        else:
+            assert rows[index].error == reasons[kind]
     good = [i for i in range(100) if i not in bad]
     assert all(rows[i].status == "ok" for i in good)
     # the same good runs made serially, in this process
