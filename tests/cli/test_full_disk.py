@@ -51,11 +51,22 @@ def test_results_that_do_not_fit_name_their_file(
 ) -> None:
     monkeypatch.chdir(ROOT)
     diagram = "models/diagrams/servo_step.toml"
-    code = cli(["run", diagram, "--out", str(full_disk), "--no-plot", "--engine", "interpreted"])
+    # in-process: the run is made, and writing its results fails
+    args = ["run", diagram, "--out", str(full_disk), "--no-plot", "--engine", "interpreted"]
+    code = cli([*args, "--no-supervise"])
     err = capsys.readouterr().err
     assert code == 2
     assert err.splitlines()[-1] == (  # after the progress bar
         f"cosim: error: {full_disk / 'servo_step.npz'}: could not write: No space left on device"
+    )
+    # supervised (the default): the record's space is reserved before the first tick
+    code = cli(args)
+    err = capsys.readouterr().err
+    assert code == 2
+    record = full_disk / "servo_step.record"
+    assert err.splitlines()[-1].startswith("cosim: error: cannot reserve ")
+    assert err.splitlines()[-1].endswith(
+        f"for the run's record at {record}: No space left on device"
     )
 
 

@@ -168,5 +168,7 @@ def test_a_misspelt_subsystem_type_is_suggested(tmp_path: Path) -> None:
         f"{path}: blocks.a: unknown block type 'SubSystem' (did you mean 'Subsystem'?)"
     )
     path.write_text('[blocks.a]\ntype = "Xyzzy"\n')
-    with pytest.raises(ConfigError, match=r"; or Subsystem \(another diagram file as a block\)$"):
+    with pytest.raises(
+        ConfigError, match=r", or Subsystem \(another diagram file as a block\); a type"
+    ):
         load_diagram(path)
