@@ -29,7 +29,6 @@ from cosim.figures.response import step_metrics_of  # noqa: E402
 from cosim.serve.app import ServeConfig, Server, free_port  # noqa: E402
 from cosim.serve.page import step_text  # noqa: E402
 
-FIGURES = Path(__file__).resolve().parents[2] / "docs" / "figures"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 
@@ -324,24 +323,29 @@ def test_every_request_the_page_makes_goes_to_the_loopback_address(server, brows
     assert any(url.endswith("/plotly.min.js") for url in urls)
 
 
-def test_screenshots_of_each_view(open_page) -> None:
-    FIGURES.mkdir(parents=True, exist_ok=True)
+def test_screenshots_of_each_view(open_page, tmp_path) -> None:
+    """A screenshot of each view. They go to a temporary folder, so that running the suite
+    leaves the work tree as it was; ``COSIM_SCREENSHOTS=docs/figures`` writes the README's."""
+    import os
+
+    folder = Path(os.environ.get("COSIM_SCREENSHOTS") or tmp_path)
+    folder.mkdir(parents=True, exist_ok=True)
     page = open_page()
     wait(page, "cosim.tuning && !cosim.tuneInflight")
-    page.screenshot(path=str(FIGURES / "serve_servo_step.png"))
-    page.locator("#tuning").screenshot(path=str(FIGURES / "serve_tuning.png"))
+    page.screenshot(path=str(folder / "serve_servo_step.png"))
+    page.locator("#tuning").screenshot(path=str(folder / "serve_tuning.png"))
     field = page.locator("[id='field-pid.kp']")
     field.fill("-5")
     field.dispatch_event("change")
     wait(page, "document.getElementById('msg-pid.kp').textContent.length > 0")
-    page.locator("#left").screenshot(path=str(FIGURES / "serve_bad_value.png"))
+    page.locator("#left").screenshot(path=str(folder / "serve_bad_value.png"))
     arm = open_page("arm_quintic.toml")
     wait(arm, "cosim.armFrame !== null")
     arm.locator("#scrubber").fill("60")
-    arm.screenshot(path=str(FIGURES / "serve_arm_quintic.png"), full_page=True)
-    arm.locator("#arm-view").screenshot(path=str(FIGURES / "serve_arm3d.png"))
+    arm.screenshot(path=str(folder / "serve_arm_quintic.png"), full_page=True)
+    arm.locator("#arm-view").screenshot(path=str(folder / "serve_arm3d.png"))
     for name in ("servo_step", "tuning", "bad_value", "arm_quintic", "arm3d"):
-        data = (FIGURES / f"serve_{name}.png").read_bytes()
+        data = (folder / f"serve_{name}.png").read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n"
         assert len(data) > 5000
 
