@@ -37,7 +37,6 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,8 +61,6 @@ from cosim.sweep.spec import Key, RunSpec, SpecError, Sweep
 BATCH_MEMORY = 256e6
 #: at most this many members per batched task, runs per per-run task
 MAX_BATCH, MAX_CHUNK = 512, 32
-#: a broken local pool (a worker died) is started again at most this often
-POOL_RESTARTS = 3
 #: seconds a cluster may have no worker before the sweep gives up (run_sweep's worker_wait)
 WORKER_WAIT = 30.0
 
@@ -442,7 +439,7 @@ def run_sweep(
     SweepInterrupted
         Ctrl-C (SIGINT in the main thread) stopped the sweep between tasks.
     """
-    from cosim.sweep.engines import LocalPool, Serial
+    from cosim.sweep.engines import Serial
 
     engine = engine if engine is not None else Serial()
     t_start = time.perf_counter()
@@ -522,19 +519,6 @@ def run_sweep(
                 job = pending.pop(fut)
                 try:
                     result: ChunkResult = fut.result()
-                except BrokenProcessPool:
-                    if not isinstance(engine, LocalPool) or engine.restarts >= POOL_RESTARTS:
-                        raise SimulationError(
-                            "a worker process died and the pool was restarted "
-                            f"{POOL_RESTARTS} times: giving up"
-                        ) from None
-                    if note is not None:
-                        note("a worker process died: restarting the pool, unfinished tasks "
-                             "run again")  # fmt: skip
-                    jobs.extendleft([job, *pending.values()])
-                    pending.clear()
-                    engine.restart()
-                    break
                 except cf.CancelledError:
                     jobs.appendleft(job)
                     continue

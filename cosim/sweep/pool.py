@@ -262,10 +262,6 @@ class LocalPool:
         if missing:
             os.write(self._wake_w, b"x")
 
-    def restart(self) -> None:
-        """The pool replaces dead workers itself (:meth:`maintain`)."""
-        self.maintain()
-
     def kill(self) -> None:
         """Stop now: cancel what waits, kill the workers."""
         self._stop(kill=True)

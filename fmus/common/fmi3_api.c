@@ -48,17 +48,11 @@ static void refuse(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, cons
     }
 }
 
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
-                                          fmi3String resourcePath, fmi3Boolean visible,
-                                          fmi3Boolean loggingOn,
-                                          fmi3InstanceEnvironment instanceEnvironment,
-                                          fmi3LogMessageCallback logMessage) {
-    UNUSED(resourcePath), UNUSED(visible);
+/* The instance, once the interface's own checks passed: the token checked, memory taken. */
+static fmi3Instance instantiate(fmi3String instanceName, fmi3String instantiationToken,
+                                fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                                fmi3LogMessageCallback logMessage) {
     char text[256];
-    if (!MODEL.model_exchange) {
-        refuse(logMessage, instanceEnvironment, "has no FMI 3.0 Model Exchange interface");
-        return NULL;
-    }
     if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0) {
         snprintf(text, sizeof text, "expects the instantiation token %s, got %s", MODEL_GUID,
                  instantiationToken ? instantiationToken : "NULL");
@@ -71,6 +65,20 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
     return fmu;
 }
 
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible,
+                                          fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+    UNUSED(resourcePath), UNUSED(visible);
+    if (!MODEL.model_exchange) {
+        refuse(logMessage, instanceEnvironment, "has no FMI 3.0 Model Exchange interface");
+        return NULL;
+    }
+    return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment,
+                       logMessage);
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
@@ -80,7 +88,6 @@ fmi3Instance fmi3InstantiateCoSimulation(
     UNUSED(resourcePath), UNUSED(visible), UNUSED(earlyReturnAllowed);
     UNUSED(requiredIntermediateVariables), UNUSED(nRequiredIntermediateVariables);
     UNUSED(intermediateUpdate);
-    char text[256];
     if (!MODEL.co_simulation) {
         refuse(logMessage, instanceEnvironment, "has no Co-Simulation interface");
         return NULL;
@@ -89,16 +96,8 @@ fmi3Instance fmi3InstantiateCoSimulation(
         refuse(logMessage, instanceEnvironment, "has no event mode (hasEventMode=\"false\")");
         return NULL;
     }
-    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0) {
-        snprintf(text, sizeof text, "expects the instantiation token %s, got %s", MODEL_GUID,
-                 instantiationToken ? instantiationToken : "NULL");
-        refuse(logMessage, instanceEnvironment, text);
-        return NULL;
-    }
-    FmuInstance *fmu = fmu_new(instanceName ? instanceName : MODEL.identifier, emit3,
-                               (void *)logMessage, instanceEnvironment, loggingOn);
-    if (!fmu) refuse(logMessage, instanceEnvironment, "is out of memory");
-    return fmu;
+    return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment,
+                       logMessage);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
