@@ -801,10 +801,9 @@ class Run:
         #: the arm's loop, which takes a hundred arrays)
         self._dispatching = self.engine == "compiled" and not code.yields
         if self._dispatching:
-            dispatcher = getattr(fn, "fn", fn)
-            known = self.plan.memo.get(("entry point", id(dispatcher)))
-            if known is not None and known[0] is dispatcher:  # the plan's runs share types
-                self.loop_fn, self._dispatching = self._through(known[1]), False
+            known = self.plan.memo.get(("entry point", id(fn.fn)))
+            if known is not None and known[0] is fn.fn:  # the plan's runs share types
+                self.loop_fn, self._dispatching = fn.through(known[1]), False
         args: list[Any] = []
         for block in code.kernel_blocks:
             a = ctx.kernel[block]
@@ -814,17 +813,10 @@ class Run:
     def _entry_point(self, call: tuple[Any, ...]) -> Any:
         """The compiled loop's entry point for the types of ``call`` (found once per plan:
         typing a hundred arguments costs milliseconds), as the loop to call."""
-        fn = self.loop_fn
-        dispatcher = getattr(fn, "fn", fn)
-        inner = fn.loop_arguments(call) if hasattr(fn, "loop_arguments") else call
-        ep = entry_point(dispatcher, inner)
-        self.plan.memo[("entry point", id(dispatcher))] = (dispatcher, ep)
-        return self._through(ep)
-
-    def _through(self, ep: Any) -> Any:
-        """The run's loop called through the entry point ``ep``."""
-        fn = self.loop_fn
-        return fn.through(ep) if hasattr(fn, "through") else ep
+        fn = self.loop_fn  # the compiled loop's caller (compiled._Loop)
+        ep = entry_point(fn.fn, fn.loop_arguments(call))
+        self.plan.memo[("entry point", id(fn.fn))] = (fn.fn, ep)
+        return fn.through(ep)
 
     def _master_pack(self) -> Any:
         """The interpreted loop's pack of the record's buffers (argpack.MasterArgs)."""
