@@ -207,6 +207,22 @@ class Results:
         self._data = x.view()
         self._data.flags.writeable = False
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickle by the constructor's arguments: a result crosses process boundaries (a
+        sweep's worker, a Dask task, ``multiprocessing``) and is checked again on arrival."""
+        return (
+            type(self),
+            (
+                np.asarray(self._time),
+                np.asarray(self._data),
+                dict(self._index),
+                dict(self._units),
+                dict(self._metadata),
+                self._complete,
+                self._error,
+            ),
+        )
+
     # ------------------------------------------------------------------ access
 
     @property

@@ -596,3 +596,22 @@ def test_npz_header_errors(tmp_path, header, message):
     with pytest.raises(ConfigError) as info:
         Results.load(path)
     assert str(info.value).startswith(f"{path}: {message}"), str(info.value)
+
+
+@pytest.mark.parametrize("complete", [True, False])
+def test_results_survive_pickle_and_a_process_boundary(complete):
+    """A result crosses processes (sweep workers, Dask): a pickled copy is equal in every part,
+    still read-only, and it arrives through a real child process unchanged."""
+    import multiprocessing
+    import pickle
+
+    r = _make(3, complete=complete, error=None if complete else "stopped at t = 0.1 s")
+    back = pickle.loads(pickle.dumps(r))
+    assert np.array_equal(back.time, r.time) and np.array_equal(back.data, r.data)
+    assert dict(back.signals) == dict(r.signals) and dict(back.units) == dict(r.units)
+    assert dict(back.metadata) == dict(r.metadata)
+    assert (back.complete, back.error) == (r.complete, r.error)
+    assert not back.data.flags.writeable
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        echoed = pool.apply(pickle.loads, (pickle.dumps(r),))
+    assert np.array_equal(echoed["arm.q"], r["arm.q"]) and echoed.error == r.error
