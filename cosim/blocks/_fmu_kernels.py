@@ -85,7 +85,9 @@ from numpy.typing import NDArray
     H_ME_BUF,  # address of the integrator's float64 scratch (H_ME_STRIDE per instance)
     H_ME_STRIDE,  # float64 values per instance in that scratch
     H_ME_CIS,  # 1: call completedIntegratorStep after each integrator step
-) = range(26)
+    H_MARK,  # address of the call marker (cosim.core.callmark; else the block's scratch)
+    H_MCODE,  # the block's code base in the marker (a call's code: base + its role)
+) = range(28)
 HEADER = 32
 #: a segment row: Real, Integer and Boolean counts, first variable index
 SEG = 4
@@ -151,6 +153,55 @@ FUNCTION_NAMES = {
         None,
     ),
 }
+#: the calls made from Python (set-up, lifecycle, states), numbered after the roles
+(
+    C_INSTANTIATE,
+    C_SETUP,
+    C_ENTER_INIT,
+    C_EXIT_INIT,
+    C_TERMINATE,
+    C_RESET,
+    C_FREE,
+    C_GET_STATE,
+    C_SET_STATE,
+    C_FREE_STATE,
+    C_STATE_SIZE,
+    C_SERIALIZE,
+    C_DESERIALIZE,
+) = range(ROLES, ROLES + 13)
+#: the library helper (cosim.fmu.capi ``_NAMES``) of each such call
+HELPER_CALLS = {
+    "exit": C_EXIT_INIT,
+    "terminate": C_TERMINATE,
+    "reset": C_RESET,
+    "get_state": C_GET_STATE,
+    "set_state": C_SET_STATE,
+    "free_state": C_FREE_STATE,
+    "state_size": C_STATE_SIZE,
+    "serialize": C_SERIALIZE,
+    "deserialize": C_DESERIALIZE,
+}
+
+
+def call_names(fmi: int, model_exchange: bool) -> tuple[str, ...]:
+    """The C function of every marked call (a role, then a ``C_*`` call), for the call
+    marker's directory: what a supervisor names when the process dies inside one."""
+    if fmi == 2:
+        rest = ("fmi2Instantiate", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+                "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2Reset", "fmi2FreeInstance",
+                "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
+                "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate",
+                "fmi2DeSerializeFMUstate")  # fmt: skip
+    else:
+        kind = "ModelExchange" if model_exchange else "CoSimulation"
+        rest = (f"fmi3Instantiate{kind}", "?", "fmi3EnterInitializationMode",
+                "fmi3ExitInitializationMode", "fmi3Terminate", "fmi3Reset", "fmi3FreeInstance",
+                "fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState",
+                "fmi3SerializedFMUStateSize", "fmi3SerializeFMUState",
+                "fmi3DeserializeFMUState")  # fmt: skip
+    return tuple(f or "?" for f in FUNCTION_NAMES[fmi]) + rest
+
+
 #: the set role of each variable kind (REAL, INTEGER, BOOLEAN)
 SET_ROLE = (F_SET_REAL, F_SET_INT, F_SET_BOOL)
 #: float64 scratch: the failure time, FMI 3.0's last successful time, then the values
@@ -348,6 +399,22 @@ def to_int32(v):  # type: ignore[no-untyped-def]
     return np.int32(r if v >= 0.0 else -r)
 
 
+@njit(cache=True, inline="always")
+def mark(m, role, t):  # type: ignore[no-untyped-def]
+    """The call of ``role`` at ``t`` begins (the call marker, see
+    :mod:`cosim.core.callmark`: the counter, the call's code, its time)."""
+    mk = _m(m, H_MARK)
+    store_i64(mk, load_i64(mk) + 1)
+    store_i64(mk + 8, _m(m, H_MCODE) + role)
+    store_f64(mk + 16, t)
+
+
+@njit(cache=True, inline="always")
+def unmark(m):  # type: ignore[no-untyped-def]
+    """The call returned."""
+    store_i64(_m(m, H_MARK) + 8, np.int64(0))
+
+
 @njit(cache=True)
 def _fail(m, st, kind, role, fmi_status, i, t):  # type: ignore[no-untyped-def]
     store_i64(st + 8 * S_KIND, kind)
@@ -370,11 +437,15 @@ def _ok(m, st, s, role, i, t):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _call_array(m, role, inst, vr, n, values):  # type: ignore[no-untyped-def]
+def _call_array(m, role, inst, vr, n, values, t):  # type: ignore[no-untyped-def]
     fn = _m(m, _m(m, H_FN) + role)
+    mark(m, role, t)
     if _m(m, H_FMI3) != 0:
-        return call_vsvs(fn, inst, vr, n, values, n)
-    return call_vsv(fn, inst, vr, n, values)
+        s = call_vsvs(fn, inst, vr, n, values, n)
+    else:
+        s = call_vsv(fn, inst, vr, n, values)
+    unmark(m)
+    return s
 
 
 @njit(cache=True, inline="always")
@@ -405,7 +476,7 @@ def _set_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
             changed |= _remember(m, _m(m, slots + j) * n + i, bits)
             store_i64(values + 8 * j, bits)
         if changed:
-            s = _call_array(m, F_SET_REAL, inst, vr, n_real, values)
+            s = _call_array(m, F_SET_REAL, inst, vr, n_real, values, t)
             if not _ok(m, st, s, F_SET_REAL, i, t):
                 return False
     if n_int > 0:
@@ -416,7 +487,7 @@ def _set_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
             changed |= _remember(m, _m(m, slots + n_real + j) * n + i, np.int64(v))
             store_i32(values + 4 * j, v)
         if changed:
-            s = _call_array(m, F_SET_INT, inst, vr + 4 * n_real, n_int, values)
+            s = _call_array(m, F_SET_INT, inst, vr + 4 * n_real, n_int, values, t)
             if not _ok(m, st, s, F_SET_INT, i, t):
                 return False
     if n_bool > 0:
@@ -431,7 +502,7 @@ def _set_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
             else:
                 store_i32(values + 4 * j, np.int32(1 if on else 0))
         if changed:
-            s = _call_array(m, F_SET_BOOL, inst, vr + 4 * (n_real + n_int), n_bool, values)
+            s = _call_array(m, F_SET_BOOL, inst, vr + 4 * (n_real + n_int), n_bool, values, t)
             if not _ok(m, st, s, F_SET_BOOL, i, t):
                 return False
     return True
@@ -447,14 +518,14 @@ def _get_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
     addr = _m(m, H_ADDR) + first * n + i
     if n_real > 0:
         values = _m(m, H_RBUF) + 8 * R_VALUES
-        s = _call_array(m, F_GET_REAL, inst, vr, n_real, values)
+        s = _call_array(m, F_GET_REAL, inst, vr, n_real, values, t)
         if not _ok(m, st, s, F_GET_REAL, i, t):
             return False
         for j in range(n_real):
             store_f64(_m(m, addr + j * n), load_f64(values + 8 * j))
     if n_int > 0:
         values = _m(m, H_IBUF)
-        s = _call_array(m, F_GET_INT, inst, vr + 4 * n_real, n_int, values)
+        s = _call_array(m, F_GET_INT, inst, vr + 4 * n_real, n_int, values, t)
         if not _ok(m, st, s, F_GET_INT, i, t):
             return False
         for j in range(n_int):
@@ -462,7 +533,7 @@ def _get_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
     if n_bool > 0:
         fmi3 = _m(m, H_FMI3) != 0
         values = _m(m, H_BBUF) + B_VALUES if fmi3 else _m(m, H_IBUF)
-        s = _call_array(m, F_GET_BOOL, inst, vr + 4 * (n_real + n_int), n_bool, values)
+        s = _call_array(m, F_GET_BOOL, inst, vr + 4 * (n_real + n_int), n_bool, values, t)
         if not _ok(m, st, s, F_GET_BOOL, i, t):
             return False
         for j in range(n_bool):
@@ -484,7 +555,9 @@ def _set_derivatives(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
     for j in range(n_real):
         store_f64(values + 8 * j, load_f64(_m(m, addr + j * n)))
     fn = _m(m, _m(m, H_FN) + F_SET_RDER)
+    mark(m, F_SET_RDER, t)
     s = call_vsvv(fn, inst, _m(m, H_VR) + 4 * first, n_real, _m(m, H_ORDER), values)
+    unmark(m)
     return _ok(m, st, s, F_SET_RDER, i, t)
 
 
@@ -532,7 +605,7 @@ _FMI2_TERMINATED = 3
 
 
 @njit(cache=True)
-def _terminated2(m, inst):  # type: ignore[no-untyped-def]
+def _terminated2(m, inst, t):  # type: ignore[no-untyped-def]
     """Whether an FMI 2.0 FMU whose doStep returned Discard asks to terminate
     (fmi2GetBooleanStatus(fmi2Terminated); False when it cannot say)."""
     fn = _m(m, _m(m, H_FN) + F_BOOL_STATUS)
@@ -540,7 +613,9 @@ def _terminated2(m, inst):  # type: ignore[no-untyped-def]
         return False
     flag = _m(m, H_IBUF)
     store_i32(flag, np.int32(0))
+    mark(m, F_BOOL_STATUS, t)
     s = call_vip(fn, inst, _FMI2_TERMINATED, flag)
+    unmark(m)
     return s <= 1 and load_i32(flag) != 0
 
 
@@ -563,15 +638,19 @@ def _advance(t, h, m, st):  # type: ignore[no-untyped-def]
             flags = _m(m, H_BBUF) + B_FLAGS
             last = _m(m, H_RBUF) + 8 * R_LAST
             store_u8(flags + 1, np.uint8(0))
+            mark(m, F_DO_STEP, t)
             s = call_step3(fn, inst, t, h, noset, flags, flags + 1, flags + 2, last)
+            unmark(m)
             if s <= 2 and load_u8(flags + 1) != 0:  # terminateSimulation
                 _fail(m, st, FAIL_TERMINATE, F_DO_STEP, s, i, t)
                 return
             if not _ok(m, st, s, F_DO_STEP, i, t):
                 return
         else:
+            mark(m, F_DO_STEP, t)
             s = call_step2(fn, inst, t, h, noset)
-            if s == 2 and _terminated2(m, inst):  # Discard: the FMU may ask to stop
+            unmark(m)
+            if s == 2 and _terminated2(m, inst, t):  # Discard: the FMU may ask to stop
                 _fail(m, st, FAIL_TERMINATE, F_DO_STEP, s, i, t)
                 return
             if not _ok(m, st, s, F_DO_STEP, i, t):

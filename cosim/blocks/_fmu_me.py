@@ -72,7 +72,9 @@ from cosim.blocks._fmu_kernels import (
     load_f64,
     load_i32,
     load_u8,
+    mark,
     store_f64,
+    unmark,
 )
 
 #: solvers (``meta[H_ME_SOLVER]``)
@@ -205,11 +207,15 @@ def _at(b, offset):  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def _states_to(m, st, i, inst, t, x, nx):  # type: ignore[no-untyped-def]
     """setTime(t) and setContinuousStates(x)."""
+    mark(m, F_SET_TIME, t)
     s = call_vd(_f(m, F_SET_TIME), inst, t)
+    unmark(m)
     if not _ok(m, st, s, F_SET_TIME, i, t):
         return False
     if nx > 0:
+        mark(m, F_SET_X, t)
         s = call_vpn(_f(m, F_SET_X), inst, x, nx)
+        unmark(m)
         if not _ok(m, st, s, F_SET_X, i, t):
             return False
     return True
@@ -220,7 +226,9 @@ def _derivatives(m, st, i, inst, t, x, dx, nx):  # type: ignore[no-untyped-def]
     """The derivatives at (t, x) into ``dx``."""
     if not _states_to(m, st, i, inst, t, x, nx):
         return False
+    mark(m, F_GET_DX, t)
     s = call_vpn(_f(m, F_GET_DX), inst, dx, nx)
+    unmark(m)
     return _ok(m, st, s, F_GET_DX, i, t)
 
 
@@ -263,7 +271,9 @@ def _solver_step(m, st, i, inst, b, nx, t, dt, src, dst):  # type: ignore[no-unt
 def _indicators(m, st, i, inst, t, z, nz):  # type: ignore[no-untyped-def]
     if nz == 0:
         return True
+    mark(m, F_GET_Z, t)
     s = call_vpn(_f(m, F_GET_Z), inst, z, nz)
+    unmark(m)
     return _ok(m, st, s, F_GET_Z, i, t)
 
 
@@ -291,7 +301,9 @@ def _event_iteration(m, st, i, inst, b, t, enter):  # type: ignore[no-untyped-de
     fmi3 = _m(m, H_FMI3) != 0
     nx, nz = _m(m, H_ME_NX), _m(m, H_ME_NZ)
     if enter:
+        mark(m, F_ENTER_EVENT, t)
         s = call_v(_f(m, F_ENTER_EVENT), inst)
+        unmark(m)
         if not _ok(m, st, s, F_ENTER_EVENT, i, t):
             return False
     info = _at(b, O_INFO)
@@ -302,12 +314,16 @@ def _event_iteration(m, st, i, inst, b, t, enter):  # type: ignore[no-untyped-de
             store_f64(info + 8 * j, 0.0)
         if fmi3:
             fn = _f(m, F_UPDATE)
+            mark(m, F_UPDATE, t)
             s = call_v6p(fn, inst, info, info + 1, info + 2, info + 3, info + 4, info + 8)
+            unmark(m)
             more, stop = load_u8(info) != 0, load_u8(info + 1) != 0
             changed |= load_u8(info + 3) != 0
             defined, next_time = load_u8(info + 4) != 0, load_f64(info + 8)
         else:  # fmi2EventInfo: five fmi2Booleans (int32), then the time at offset 24
+            mark(m, F_UPDATE, t)
             s = call_vp(_f(m, F_UPDATE), inst, info)
+            unmark(m)
             more, stop = load_i32(info) != 0, load_i32(info + 4) != 0
             changed |= load_i32(info + 12) != 0
             defined, next_time = load_i32(info + 16) != 0, load_f64(info + 24)
@@ -324,11 +340,15 @@ def _event_iteration(m, st, i, inst, b, t, enter):  # type: ignore[no-untyped-de
     if not done:
         _fail(m, st, FAIL_EVENTS, F_UPDATE, 0, i, t)
         return False
+    mark(m, F_ENTER_CT, t)
     s = call_v(_f(m, F_ENTER_CT), inst)
+    unmark(m)
     if not _ok(m, st, s, F_ENTER_CT, i, t):
         return False
     if changed and nx > 0:
+        mark(m, F_GET_X, t)
         s = call_vpn(_f(m, F_GET_X), inst, _at(b, O_STATES), nx)
+        unmark(m)
         if not _ok(m, st, s, F_GET_X, i, t):
             return False
     return _indicators(m, st, i, inst, t, _at(b, O_STATES + 8 * nx), nz)
@@ -377,7 +397,9 @@ def _advance(t, h, m, st):  # type: ignore[no-untyped-def]
         if not _set_segment(m, st, every, i, inst, t):
             return
         if nx > 0:
+            mark(m, F_GET_X, t)
             s = call_vpn(_f(m, F_GET_X), inst, x, nx)
+            unmark(m)
             if not _ok(m, st, s, F_GET_X, i, t):
                 return
         if not _indicators(m, st, i, inst, t, z0, nz):
@@ -430,7 +452,9 @@ def _advance(t, h, m, st):  # type: ignore[no-untyped-def]
                 if cis:
                     flags = _at(b, O_INFO)
                     store_f64(flags, 0.0)
+                    mark(m, F_COMPLETED, te)
                     s = call_vipp(_f(m, F_COMPLETED), inst, 1, flags, flags + 4)
+                    unmark(m)
                     fmi3 = _m(m, H_FMI3) != 0
                     if fmi3:
                         step_event, stop = load_u8(flags) != 0, load_u8(flags + 4) != 0

@@ -379,6 +379,9 @@ class FMU(KernelBlock):
         self._starts = self._parameters(parameters)
         #: inputs no connection feeds (released by the diagram): port -> what they keep
         self.unconnected_inputs: dict[str, str] = {}
+        self._marker: Any = None  # the process's call marker (cosim.core.callmark), if any
+        self._mark_base = 0  # this block's code base in it
+        self._mark_scratch = np.zeros(4, dtype=np.int64)  # where calls are marked without
         self._layout()
         self._lib: Any = None
         self._inst = [0] * instances  # instance pointers (0: none)
@@ -784,6 +787,8 @@ class FMU(KernelBlock):
         meta[fk.H_SLOT] = slot_at
         meta[fk.H_CACHE] = self._cache.ctypes.data
         meta[fk.H_VALID] = self._valid.ctypes.data
+        meta[fk.H_MARK] = self._marker.address if self._marker else self._mark_scratch.ctypes.data
+        meta[fk.H_MCODE] = self._mark_base
         self._layout_integrator(meta)
         meta[inseg_at:addr_at] = np.array(rows, dtype=np.int64).ravel()
         self._template = meta
@@ -838,12 +843,41 @@ class FMU(KernelBlock):
         for role, fname in enumerate(fk.FUNCTION_NAMES[self.fmi]):
             self._set_pointer("function", role, lib.address(fname) if fname else 0)
         self._lib = lib
+        self._install_marker()
         try:
             for i in range(self.instances):
                 self._instantiate(i)
         except BaseException:
             self._free_all()
             raise
+
+    def _install_marker(self) -> None:
+        """Mark this block's FMU calls in the process's call marker, when it has one (a
+        supervised run: its supervisor names the block and the call a crash or a hang
+        happened in, see :mod:`cosim.core.callmark`)."""
+        from cosim.core import callmark
+
+        marker = callmark.installed()
+        if marker is self._marker:
+            return
+        calls = fk.call_names(self.fmi, self.model_exchange)
+        self._marker = marker
+        self._mark_base = marker.register(self.name, "FMU", calls) if marker else 0
+        address = marker.address if marker else self._mark_scratch.ctypes.data
+        for meta in self._live_metas():
+            meta[fk.H_MARK], meta[fk.H_MCODE] = address, self._mark_base
+
+    def _marked(self, call: int, fn: Any, *args: Any, t: float = math.nan, **kw: Any) -> Any:
+        """``fn(*args, **kw)``, marked as the FMU call ``call`` (a role or ``fk.C_*``) at
+        ``t`` (see :mod:`cosim.core.callmark`)."""
+        marker = self._marker
+        if marker is None:
+            return fn(*args, **kw)
+        marker.enter(self._mark_base + call, t)
+        try:
+            return fn(*args, **kw)
+        finally:
+            marker.leave()
 
     def _instance_name(self, i: int) -> str:
         return self.name if self.instances == 1 else f"{self.name}[{i}]"
@@ -853,7 +887,9 @@ class FMU(KernelBlock):
 
         sink = functools.partial(self._on_message, i)
         try:
-            inst = self._lib.instantiate(
+            inst = self._marked(
+                fk.C_INSTANTIATE,
+                self._lib.instantiate,
                 self._instance_name(i),
                 logging=self.logging,
                 sink=sink,
@@ -874,6 +910,7 @@ class FMU(KernelBlock):
     def kernel_params(self, h: float) -> fk.FmuParams:
         """This run's ``meta``: the template with the addresses of every variable's value
         (and an input's slope) in the master's buffers, bound for the run."""
+        self._install_marker()  # opened before the process had its marker: from now on
         meta = self._template.copy()
         meta[fk.H_EXTRAP] = int(self.extrapolating and self.can_interpolate)
         n = self.instances
@@ -929,18 +966,23 @@ class FMU(KernelBlock):
             )
 
     def _initialize_instance(self, i: int, t0: float) -> None:
-        lib, inst = self._lib, self._inst[i]
+        lib, inst, call = self._lib, self._inst[i], self._marked
         if self.fmi == 2:
-            self._check(i, "fmi2SetupExperiment", lib.fmi2SetupExperiment(inst, 0, 0.0, t0, 0, 0.0))
+            status = call(fk.C_SETUP, lib.fmi2SetupExperiment, inst, 0, 0.0, t0, 0, 0.0, t=t0)
+            self._check(i, "fmi2SetupExperiment", status)
         for var, values in self._starts:
             self._set_start(i, var, values[i])
         if self.fmi == 2:
-            self._check(i, "fmi2EnterInitializationMode", lib.fmi2EnterInitializationMode(inst))
-            self._check(i, "fmi2ExitInitializationMode", lib.fmi2ExitInitializationMode(inst))
+            status = call(fk.C_ENTER_INIT, lib.fmi2EnterInitializationMode, inst, t=t0)
+            self._check(i, "fmi2EnterInitializationMode", status)
+            status = call(fk.C_EXIT_INIT, lib.fmi2ExitInitializationMode, inst, t=t0)
+            self._check(i, "fmi2ExitInitializationMode", status)
         else:
-            status = lib.fmi3EnterInitializationMode(inst, False, 0.0, t0, False, 0.0)
+            enter = lib.fmi3EnterInitializationMode
+            status = call(fk.C_ENTER_INIT, enter, inst, False, 0.0, t0, False, 0.0, t=t0)
             self._check(i, "fmi3EnterInitializationMode", status)
-            self._check(i, "fmi3ExitInitializationMode", lib.fmi3ExitInitializationMode(inst))
+            status = call(fk.C_EXIT_INIT, lib.fmi3ExitInitializationMode, inst, t=t0)
+            self._check(i, "fmi3ExitInitializationMode", status)
         self._initialized[i] = True
 
     def _set_start(self, i: int, var: _Var, value: Any) -> None:
@@ -954,7 +996,7 @@ class FMU(KernelBlock):
             buf = np.array([value], dtype=np.int32 if self.fmi == 2 else np.bool_)
         function = fk.FUNCTION_NAMES[self.fmi][fk.SET_ROLE[var.kind]]
         args = (inst, vr.ctypes.data, 1, buf.ctypes.data) + (() if self.fmi == 2 else (1,))
-        status = getattr(lib, function)(*args)
+        status = self._marked(fk.SET_ROLE[var.kind], getattr(lib, function), *args)
         if status > 1:
             said = self._last_message(i)
             raise ConfigError(
@@ -1015,14 +1057,14 @@ class FMU(KernelBlock):
         for i, state in [*self._handles, *enumerate(self._state_slots)]:
             if state and self._inst[i] and not self._fatal:
                 slot = ctypes.c_void_p(state)
-                free_state(self._inst[i], ctypes.addressof(slot))
+                self._marked(fk.C_FREE_STATE, free_state, self._inst[i], ctypes.addressof(slot))
         self._handles.clear()
         self._state_slots = [0] * self.instances
         for i in range(self.instances):
             inst, self._inst[i] = self._inst[i], 0
             self._set_pointer("instance", i, 0)
             if inst and not self._fatal:
-                lib.free(inst)
+                self._marked(fk.C_FREE, lib.free, inst)
             self._initialized[i] = False
 
     # ------------------------------------------------------------------ checkpoints
@@ -1115,7 +1157,8 @@ class FMU(KernelBlock):
         """The C function of the library's ``helper`` (its FMI 2.0 or 3.0 name, from the
         library's own table), its status checked."""
         function = self._lib._NAMES[helper]
-        self._check(i, function, getattr(self._lib, function)(*args))
+        call = fk.HELPER_CALLS[helper]
+        self._check(i, function, self._marked(call, getattr(self._lib, function), *args))
 
     def _check(self, i: int, function: str, status: int) -> None:
         if status == 1:

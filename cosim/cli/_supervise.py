@@ -13,14 +13,22 @@ summary, results file and figures), and the parent watches it:
   run`` too);
 * what the child prints goes through a pipe to the parent, which prints it (a test that
   captures ``sys.stdout`` in-process sees it as before);
+* the child marks every FMU call it makes (:mod:`cosim.core.callmark`: a counter, the
+  block and call, the simulation time, in memory shared with the parent; four stores a
+  call), so the parent knows which call the child was in when it died or stopped;
 * if the child dies by a signal or exits without saying it finished, the parent loads the
   record, saves it as the normal results file marked incomplete, prints its ``results``
-  line and one error line (``the run crashed with SIGSEGV near t = 0.47 s (the last
-  committed tick)``) and returns 1;
-* ``unit_timeout``: once the first chunk is committed (the set-up and the loop's compile
-  come before it), a run whose committed tick does not advance for that many seconds (one
-  unit call that long: chunks are cut to a tenth of a second of wall time) is killed,
-  saved and reported the same way;
+  line and one error line (``block 'f' (FMU) crashed with SIGSEGV in fmi2DoStep near t =
+  0.5 s``; without a call under way ``the run crashed with SIGSEGV near t = 0.47 s (the
+  last committed tick)``) and returns 1;
+* ``unit_timeout``: one FMU call that has not returned for that many seconds — in the
+  set-up (instantiate, initialization) as in the run — is a hung unit: the child is
+  killed, saved and reported the same way (``block 'f' (FMU) made no progress in
+  fmi2DoStep for 1 s (--unit-timeout) near t = 0.5 s: stopped``). Building the diagram
+  and compiling its loop make no FMU call and never count. Outside FMU calls, once the
+  first chunk is committed and until the run ends, a committed tick that does not
+  advance for that long (another unit hung in a tick: chunks are cut to a tenth of a
+  second of wall time) stops the run the same way;
 * SIGINT and SIGTERM to the parent are passed to the child as SIGINT, which stops the run
   and saves it as an interrupted run does in-process; a child that does not finish within
   GRACE seconds (hung in a native call) is killed and its record saved. The exit code is
@@ -83,6 +91,11 @@ class Committer(Observer):
         if self.beat is not None:
             self.beat.value = time.monotonic()
 
+    def on_end(self, run: Any, results: Any) -> None:
+        """The ticks are over (saving and drawing follow): no more chunks to wait for."""
+        if self.beat is not None:
+            self.beat.value = 0.0
+
     def on_restore(self, run: Any, snapshot: Any) -> None:  # pragma: no cover - CLI: none
         self.file.committed = min(self.file.committed, int(snapshot.m))
 
@@ -111,15 +124,19 @@ def _isatty(stream: Any) -> bool:
         return False
 
 
-def _child(work: Callable[[Committer], int], record: Path, conn: Any, beat: Any) -> None:
+def _child(
+    work: Callable[[Committer], int], record: Path, conn: Any, beat: Any, marker: Any
+) -> None:
     """The child's life: the run, reported as ``cosim`` reports a command's end."""
     import faulthandler
 
+    from cosim.core import callmark
     from cosim.errors import CosimError, SimulationError, printable
     from cosim.sweep.pool import _die_with_parent
 
     faulthandler.disable()  # the parent reports a crash, in one line
     _die_with_parent()
+    callmark.install(marker)
     with contextlib.suppress(OSError):
         os.setpgid(0, 0)  # Ctrl-C at a terminal reaches the parent, which passes it on
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -165,19 +182,25 @@ def supervise(
     record: Path,
     save: Callable[[Any], None],
     unit_timeout: float | None = None,
+    timeout_key: str = "--unit-timeout",
 ) -> int:
     """Run ``work(committer)`` in a child process and watch it (see the module).
 
     ``work(committer)`` makes the run with the observer ``committer`` and returns the exit
     code;
     ``save(results)`` saves and reports the results of a child that did not finish
-    (loaded from ``record``, marked incomplete). Returns the exit code.
+    (loaded from ``record``, marked incomplete); ``timeout_key`` names where
+    ``unit_timeout`` came from in the message. Returns the exit code.
     """
+    from cosim.core.callmark import CallMarker, Watch
+
     ctx = mp.get_context("fork")
     ours, theirs = ctx.Pipe(duplex=False)
     beat = ctx.RawValue("d", 0.0)
+    marker = CallMarker()  # a shared anonymous mapping: the forked child writes into it
+    watch = Watch(marker, unit_timeout)
     record.unlink(missing_ok=True)  # a stale record of an earlier run is not this one's
-    process = ctx.Process(target=_child, args=(work, record, theirs, beat), daemon=False)
+    process = ctx.Process(target=_child, args=(work, record, theirs, beat, marker), daemon=False)
     process.start()
     theirs.close()
     main_thread = threading.current_thread() is threading.main_thread()
@@ -203,15 +226,18 @@ def supervise(
                 if time.monotonic() > deadline:
                     process.kill()
                     continue
+                if stopping is not None or unit_timeout is None:
+                    continue
+                now = time.monotonic()
+                hung = watch.look(now)
                 last = beat.value
-                if (
-                    stopping is None
-                    and unit_timeout is not None
-                    and last > 0.0
-                    and time.monotonic() - last > unit_timeout
-                ):
+                if hung is not None:
+                    detail = f" for {unit_timeout:g} s ({timeout_key})"
+                    killed = hung.said("made no progress", detail) + ": stopped"
+                    process.kill()
+                elif not watch.in_call and last > 0.0 and now - last > unit_timeout:
                     killed = (
-                        f"the run made no progress for {unit_timeout:g} s (--unit-timeout) "
+                        f"the run made no progress for {unit_timeout:g} s ({timeout_key}) "
                         "{where}: stopped"
                     )
                     process.kill()
@@ -238,11 +264,19 @@ def supervise(
             return stopping
         return finished
     code = process.exitcode or 0
+    mark = marker.read()  # the call the child was in, if any
     if stopping is not None:
         how = "interrupted (SIGINT)" if stopping == EXIT_INTERRUPTED else "terminated (SIGTERM)"
         reason = f"the run was {how} {{where}} and did not stop within {GRACE:g} s: killed"
+        if mark.in_call:
+            sig = "SIGINT" if stopping == EXIT_INTERRUPTED else "SIGTERM"
+            reason = mark.said(f"did not stop within {GRACE:g} s of the {sig}") + ": killed"
     elif killed is not None:
         reason = killed
+    elif mark.in_call and code < 0:
+        reason = mark.said(f"crashed with {_signal_name(code)}")
+    elif mark.in_call:
+        reason = mark.said(f"ended the process (exit code {code})")
     elif code < 0:
         reason = f"the run crashed with {_signal_name(code)} {{where}}"
     else:
@@ -276,6 +310,11 @@ def _salvage(record: Path, reason: str, save: Callable[[Any], None], code: int) 
     from cosim.core.results import load_partial
     from cosim.errors import CosimError, printable
 
+    if not record.exists():  # it died in the set-up, before the run's first tick
+        reason = reason.replace(" {where}", "").replace(", {where}", "")
+        print(f"cosim: error: {printable(reason)} (before the first tick: no results)",
+              file=sys.stderr)  # fmt: skip
+        return code
     try:
         partial = load_partial(record, error="?")
     except CosimError as exc:

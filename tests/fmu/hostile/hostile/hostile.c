@@ -8,6 +8,9 @@
  *   0 nothing (a well-behaved integrator), 1 dereferences NULL (SIGSEGV), 2 calls abort()
  *   (SIGABRT), 3 calls exit(0) (the process ends "successfully" mid-run), 4 never returns
  *   (a hang: sleeps in a loop).
+ * In the set-up: mode 5 hangs in fmi2ExitInitializationMode, mode 6 dereferences NULL
+ * there; the environment variable HOSTILE_INSTANTIATE=K (1..4) makes fmi2Instantiate (and
+ * fmi2Reset) do what mode K does (a parameter is set only after instantiation).
  * Never shipped: built only by the tests (tests/fmu/hostile/).
  */
 #define _POSIX_C_SOURCE 200809L /* nanosleep under -std=c99 */
@@ -24,10 +27,15 @@ typedef struct {
     int32_t mode;
 } Hostile;
 
+static void misbehave(int32_t mode);
+
 static void reset(void *model) {
     Hostile *m = model;
+    const char *at_instantiate = getenv("HOSTILE_INSTANTIATE");
     m->t_fail = 0.5;
     m->mode = 0;
+    if (at_instantiate)
+        misbehave((int32_t)atoi(at_instantiate));
 }
 
 static void misbehave(int32_t mode) {
@@ -38,16 +46,27 @@ static void misbehave(int32_t mode) {
     case 2: abort();
     case 3: exit(0);
     case 4:
+    case 5:
         for (;;) nanosleep(&nap, NULL);
+    case 6: *nowhere = 1; break;
     default: break;
     }
+}
+
+static FmuStatus initialize(FmuInstance *fmu, void *model) {
+    const Hostile *m = model;
+    (void)fmu;
+    if (m->mode == 5 || m->mode == 6)
+        misbehave(m->mode);
+    return FMU_OK;
 }
 
 static FmuStatus do_step(FmuInstance *fmu, void *model, double t, double h) {
     Hostile *m = model;
     (void)fmu;
-    if (t >= m->t_fail - 1e-9 * h)
-        misbehave(m->mode != 0 ? m->mode : (int32_t)lround(m->trigger));
+    int32_t mode = m->mode != 0 ? m->mode : (int32_t)lround(m->trigger);
+    if (t >= m->t_fail - 1e-9 * h && mode <= 4)
+        misbehave(mode);
     m->x += m->u * h;
     return FMU_OK;
 }
@@ -84,8 +103,8 @@ static FmuStatus get_integer(FmuInstance *fmu, const void *model, uint32_t vr, i
 static FmuStatus set_integer(FmuInstance *fmu, void *model, uint32_t vr, int32_t v) {
     if (vr != VR_MODE)
         return fmu_log(fmu, FMU_ERROR, "hostile: no Integer variable with value reference %u", vr);
-    if (v < 0 || v > 4)
-        return fmu_log(fmu, FMU_ERROR, "hostile: mode must be 0..4, got %d", (int)v);
+    if (v < 0 || v > 6)
+        return fmu_log(fmu, FMU_ERROR, "hostile: mode must be 0..6, got %d", (int)v);
     ((Hostile *)model)->mode = v;
     return FMU_OK;
 }
@@ -99,5 +118,6 @@ const FmuModel MODEL = {
     .set_real = set_real,
     .get_integer = get_integer,
     .set_integer = set_integer,
+    .initialize = initialize,
     .do_step = do_step,
 };
