@@ -170,6 +170,15 @@ class _TerminatedError(Exception):
     """SIGTERM reached the supervising parent."""
 
 
+def unit_timeout(option: float | None, settings: Any) -> tuple[float | None, str]:
+    """The unit timeout of a run and where it comes from: ``--unit-timeout`` when given,
+    else the diagram's ``simulation.unit_timeout`` (None: no limit)."""
+    if option is not None:
+        return option, "--unit-timeout"
+    value = getattr(settings, "unit_timeout", None)
+    return value, "simulation.unit_timeout"
+
+
 def _signal_name(code: int) -> str:
     try:
         return signal.Signals(-code).name

@@ -79,8 +79,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--unit-timeout",
         type=_time("> 0"),
         metavar="S",
-        help="stop a supervised run whose ticks make no progress for S seconds (a hung "
-        "unit call), keeping its results (default: no limit)",
+        help="stop a supervised run when one FMU call has not returned for S seconds (a "
+        "hung unit, set-up included), keeping its results (default: the diagram's "
+        "simulation.unit_timeout, else no limit)",
     )
     p.add_argument(
         "--engine",
@@ -184,7 +185,7 @@ def main(args: argparse.Namespace) -> int:
         output_dir(out / stem)  # the figures' directory, also before the run
     if args.no_supervise:
         return execute(diagram, args, out, stem)
-    from cosim.cli._supervise import supervise
+    from cosim.cli._supervise import supervise, unit_timeout
 
     def save_partial(result: Any) -> None:
         path = result.save(out / f"{stem}.{args.format}")
@@ -197,7 +198,7 @@ def main(args: argparse.Namespace) -> int:
         lambda committer: execute(diagram, args, out, stem, committer),
         out / f"{stem}.record",
         save_partial,
-        unit_timeout=args.unit_timeout,
+        *unit_timeout(args.unit_timeout, diagram.settings),
     )
 
 

@@ -140,8 +140,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--unit-timeout",
         type=positive_seconds,
         metavar="S",
-        help="local pool: a run without progress for S seconds (a hung FMU) is stopped "
-        "and recorded as failed (default: no limit)",
+        help="a run with an FMU call that has not returned for S seconds (a hung FMU) is "
+        "stopped and recorded as failed (default: the diagram's simulation.unit_timeout, "
+        "else no limit)",
     )
     eng.add_argument(
         "--chunk",
@@ -201,19 +202,24 @@ class RunProgress(ProgressBar):
         super().__call__(done, total)
 
 
-def make_engine(args: argparse.Namespace) -> Any:
+def make_engine(args: argparse.Namespace, settings: Any = None) -> Any:
     """The engine the options ask for (Dask connects here: an unreachable scheduler is
-    one line, exit 2)."""
+    one line, exit 2); the unit timeout from ``--unit-timeout``, else the diagram's
+    ``simulation.unit_timeout`` (``settings``)."""
+    from cosim.cli._supervise import unit_timeout
     from cosim.sweep import engines
 
+    timeout, key = unit_timeout(args.unit_timeout, settings)
     if args.scheduler is not None:
-        return engines.DaskEngine(address=args.scheduler)
+        return engines.DaskEngine(address=args.scheduler, unit_timeout=timeout, timeout_key=key)
     if args.dask_local is not None:
-        return engines.DaskEngine(local_workers=args.dask_local)
+        return engines.DaskEngine(
+            local_workers=args.dask_local, unit_timeout=timeout, timeout_key=key
+        )
     n = args.workers if args.workers is not None else engines.cores()
     # a pool even of one: a run that crashes its process is then a failed row, not the
     # end of the sweep (engines.Serial, in this process, stays the API's default)
-    return engines.LocalPool(n, unit_timeout=args.unit_timeout)
+    return engines.LocalPool(n, unit_timeout=timeout, timeout_key=key)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -250,7 +256,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"sweep     {prepared.spec.name} ({args.diagram}): {sweep.describe()}")
     print(f"signals   reference {s.reference}, actual {s.actual}, "
           f"torque {s.torque or '(none: no torque metrics)'}")  # fmt: skip
-    engine = make_engine(args)
+    engine = make_engine(args, prepared.spec.settings)
     try:
         from cosim.sweep.driver import chunk_size
 

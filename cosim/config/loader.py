@@ -19,6 +19,7 @@ File layout (docs/design.md, "Diagram files")::
     loop_max_iterations = 50           # per tick
     growth_limit = 1e12                # a signal above it is reported (unstable?)
     memory_limit = 4e9                 # bytes a recording may take (default: half the free memory)
+    unit_timeout = 5.0                 # s one FMU call of a supervised run may take (default: none)
 
     [blocks.NAME]
     type = "Gain"                      # a registered type (cosim.blocks.registry)
@@ -76,6 +77,7 @@ _SIM_KEYS = (
     "loop_max_iterations",
     "growth_limit",
     "memory_limit",
+    "unit_timeout",
 )
 
 
@@ -226,7 +228,7 @@ def _settings(tab: Any, fname: str | None) -> Settings:
                     key=f"simulation.{key}",
                 )
             setattr(s, key, v)
-    for key in ("loop_tolerance", "growth_limit", "memory_limit"):
+    for key in ("loop_tolerance", "growth_limit", "memory_limit", "unit_timeout"):
         if key in tab:
             v = tab[key]
             if (

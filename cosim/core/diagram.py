@@ -161,6 +161,9 @@ class Settings:
     ``loop_max_iterations`` iterations per tick). ``growth_limit``: a signal whose size
     passes it is reported once after the run (unstable?). ``memory_limit``: the largest
     recording a run may allocate, bytes (``None``: half of the memory available).
+    ``unit_timeout``: seconds one FMU call of a supervised run (``cosim run``, a sweep's
+    run) may take before the run is stopped (``None``: no limit; ``--unit-timeout``
+    wins); an in-process ``simulate`` has no supervisor and ignores it.
     """
 
     t_end: float | None = None
@@ -175,6 +178,7 @@ class Settings:
     loop_max_iterations: int = 50
     growth_limit: float = 1e12
     memory_limit: float | None = None
+    unit_timeout: float | None = None
 
 
 class Diagram:

@@ -17,10 +17,13 @@ Every engine is a :class:`concurrent.futures.Executor` of tasks ``run_job(job)``
 * :func:`dask_client` — a Dask ``distributed`` client of an existing scheduler
   (``--scheduler tcp://HOST:PORT``; workers started with ``dask worker ADDRESS
   --nthreads 1``: a simulation holds the GIL) or of a ``LocalCluster`` of N worker
-  processes of one thread (``--dask-local N``), as ``client.get_executor()``. A worker
-  that dies mid-task is Dask's to handle: the scheduler runs its tasks again elsewhere.
+  processes of one thread (``--dask-local N``), as ``client.get_executor()``. Each Dask
+  worker runs its tasks in a supervised local pool of its own (:mod:`cosim.sweep._dask`),
+  so a run that crashes or hangs (``unit_timeout``) is a failed row with its reason, as
+  on the local pool. A worker that dies mid-task is Dask's to handle: the scheduler runs
+  its tasks again elsewhere.
 
-dask is imported only here, only for the Dask engines.
+dask is imported only here (and in :mod:`cosim.sweep._dask`), only for the Dask engines.
 """
 
 from __future__ import annotations
@@ -87,9 +90,17 @@ def check_address(address: str) -> str:
 
 
 class DaskEngine:
-    """A Dask client (of a scheduler, or of a LocalCluster it started) as an executor."""
+    """A Dask client (of a scheduler, or of a LocalCluster it started) as an executor;
+    its workers run the sweep's tasks supervised (``unit_timeout``: seconds one FMU call
+    may take, None: no limit; ``timeout_key`` names it in a failed row's reason)."""
 
-    def __init__(self, address: str | None = None, local_workers: int | None = None):
+    def __init__(
+        self,
+        address: str | None = None,
+        local_workers: int | None = None,
+        unit_timeout: float | None = None,
+        timeout_key: str = "--unit-timeout",
+    ):
         try:
             from distributed import Client
         except ImportError:
@@ -123,6 +134,9 @@ class DaskEngine:
             )
             self.client = Client(self.cluster, set_as_default=False)
             self.name = f"Dask LocalCluster of {n} workers"
+        from cosim.sweep._dask import SupervisedRuns
+
+        self.client.register_plugin(SupervisedRuns(unit_timeout, timeout_key))
         self.executor = self.client.get_executor(pure=False)
 
     @property
@@ -142,7 +156,11 @@ class DaskEngine:
             return 0
 
     def submit(self, fn: Callable[..., Any], /, *args: Any) -> cf.Future:
-        return self.executor.submit(fn, *args)
+        """``fn(*args)`` on a worker; a sweep's task (``run_job``) in its supervised pool."""
+        from cosim.sweep._dask import run_supervised
+        from cosim.sweep.runner import run_job
+
+        return self.executor.submit(run_supervised if fn is run_job else fn, *args)
 
     def kill(self) -> None:
         if self.client is not None:

@@ -8,16 +8,21 @@ hundreds, to be reported as such while every good run is kept. So the pool here 
 own worker processes and watches each one:
 
 * a worker runs one task (:class:`~cosim.sweep.runner.Job`) at a time and tells the
-  parent, through its pipe, which run it starts (``("start", index)``); a thread of the
-  worker beats a shared heartbeat every 0.1 s for as long as it gets the GIL, which code
-  hung inside an FMU call (compiled: the GIL is held) never gives back;
+  parent, through its pipe, which run it starts (``("start", index)``); it marks every
+  FMU call it makes in a call marker shared with the parent
+  (:mod:`cosim.core.callmark`: the block, the call, the simulation time), and a thread of
+  the worker beats a shared heartbeat every 0.1 s for as long as it gets the GIL;
 * the parent's supervisor thread waits on every worker's pipe and process sentinel at
   once. A worker that dies (a signal, or an exit without its result) has its current run
-  recorded as failed (``the worker process died with SIGSEGV during the run``) and the
-  task's other runs submitted again, without it, to a fresh worker (the runs are pure
-  functions of their seeds: a run done twice gives the same row); a worker whose run
-  makes no progress for ``unit_timeout`` seconds (no heartbeat: one call that long) is
-  killed and its run failed the same way (``no progress for 5 s: stopped``);
+  recorded as failed with what its marker says (``block 'f' (FMU) crashed with SIGSEGV
+  in fmi2DoStep near t = 0.5 s``; ``the worker process died with SIGSEGV during the
+  run`` outside an FMU call) and the task's other runs submitted again, without it, to a
+  fresh worker (the runs are pure functions of their seeds: a run done twice gives the
+  same row); a worker whose FMU call has not returned for ``unit_timeout`` seconds (set-up
+  included; the build and the compile are no FMU call and never count), or which outside
+  FMU calls gives no heartbeat for that long (other code holding the GIL), is killed and
+  its run failed the same way (``block 'f' (FMU) made no progress in fmi2DoStep for 5 s
+  (--unit-timeout) near t = 0.5 s: stopped``);
 * workers die with the parent: Linux's ``PR_SET_PDEATHSIG`` sends them SIGKILL when the
   process that started them ends, however it ends (``kill -9`` included), and a worker
   whose pipe to the parent closes exits.
@@ -88,13 +93,15 @@ def _pulse(beat: Any) -> None:
         time.sleep(PULSE)
 
 
-def _worker_main(conn: Any, beat: Any, parent: int) -> None:
+def _worker_main(conn: Any, beat: Any, parent: int, marker: Any = None) -> None:
     """A worker's life: take a task, run it (reporting each run and its progress), send
     the result; exit when the pipe closes or the parent is gone."""
     import faulthandler
 
+    from cosim.core import callmark
     from cosim.sweep import runner
 
+    callmark.install(marker)
     faulthandler.disable()  # a crash is reported by the parent, in one line
     _die_with_parent()  # the parent: the pool's process (fork), or its forkserver
     if parent and os.getppid() != parent:  # forked, and the pool died before prctl
@@ -148,6 +155,8 @@ class _Worker:
     process: Any
     conn: Any
     beat: Any
+    marker: Any  # its call marker (cosim.core.callmark.CallMarker)
+    watch: Any  # the supervisor's look at it (callmark.Watch)
     task: _Task | None = None
     current: int | None = None  # the run index it works on
     killed: str | None = None  # why the supervisor killed it
@@ -172,12 +181,18 @@ class LocalPool:
         the loaded modules and compiled loops), else ``"forkserver"`` (``"spawn"`` where
         there is none).
     unit_timeout
-        Seconds a run may go without progress (one report per few thousand ticks, or the
-        start of the run) before its worker is killed and the run failed; None: no limit.
+        Seconds one FMU call of a run may take (or, outside FMU calls, the run may hold
+        the GIL) before its worker is killed and the run failed; None: no limit.
+    timeout_key
+        Where ``unit_timeout`` came from, for the failed row's reason.
     """
 
     def __init__(
-        self, workers: int, start_method: str | None = None, unit_timeout: float | None = None
+        self,
+        workers: int,
+        start_method: str | None = None,
+        unit_timeout: float | None = None,
+        timeout_key: str = "--unit-timeout",
     ):
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
@@ -185,6 +200,7 @@ class LocalPool:
             raise ValueError(f"unit_timeout must be > 0 seconds, got {unit_timeout}")
         self.workers = int(workers)
         self.unit_timeout = unit_timeout
+        self.timeout_key = timeout_key
         if start_method is None:
             alone = threading.active_count() == 1 and not _numba_threads()
             methods = mp.get_all_start_methods()
@@ -215,12 +231,15 @@ class LocalPool:
     def _spawn(self) -> _Worker:
         ctx = self._ctx
         ours, theirs = ctx.Pipe(duplex=True)
+        from cosim.core.callmark import CallMarker, Watch
+
         beat = ctx.RawValue("d", time.monotonic())
+        marker = CallMarker.shared(ctx)
         parent = os.getpid() if self.start_method == "fork" else 0
-        process = ctx.Process(target=_worker_main, args=(theirs, beat, parent), daemon=True)
+        process = ctx.Process(target=_worker_main, args=(theirs, beat, parent, marker), daemon=True)
         process.start()
         theirs.close()
-        return _Worker(process, ours, beat)
+        return _Worker(process, ours, beat, marker, Watch(marker, self.unit_timeout))
 
     def _retire(self, worker: _Worker) -> None:
         with contextlib.suppress(OSError):
@@ -345,9 +364,6 @@ class LocalPool:
                         self._bury(worker)
                         self._pool[i] = None
                     elif self._hung(worker):
-                        worker.killed = (
-                            f"no progress for {self.unit_timeout:g} s (--unit-timeout): stopped"
-                        )
                         worker.process.kill()
                         worker.process.join(timeout=GRACE)
                         self._bury(worker)
@@ -387,9 +403,21 @@ class LocalPool:
                 task.future.set_result(self._merge(task, message[2]))
 
     def _hung(self, worker: _Worker) -> bool:
+        """Whether ``worker`` is hung (and why, in ``worker.killed``): in one FMU call for
+        longer than the unit timeout, or, outside FMU calls, without a heartbeat that
+        long."""
         if self.unit_timeout is None or worker.task is None:
             return False
-        return time.monotonic() - worker.beat.value > self.unit_timeout
+        now = time.monotonic()
+        mark = worker.watch.look(now)
+        if mark is not None:
+            detail = f" for {self.unit_timeout:g} s ({self.timeout_key})"
+            worker.killed = mark.said("made no progress", detail, "").rstrip() + ": stopped"
+            return True
+        if not worker.watch.in_call and now - worker.beat.value > self.unit_timeout:
+            worker.killed = f"no progress for {self.unit_timeout:g} s ({self.timeout_key}): stopped"
+            return True
+        return False
 
     def _bury(self, worker: _Worker) -> None:
         """``worker`` is dead: fail its current run and put the task's other runs back at
@@ -400,8 +428,14 @@ class LocalPool:
         code = worker.process.exitcode
         self.restarts += 1
         if task is not None:
+            mark = worker.marker.read()
             if worker.killed is not None:
                 reason = worker.killed
+            elif mark.in_call and code is not None and code < 0:
+                reason = mark.said(f"crashed with {_signal_name(code)}", "", "").rstrip()
+            elif mark.in_call:
+                reason = mark.said(f"ended its worker process (exit code {code})", "", "")
+                reason = reason.rstrip()
             elif code is not None and code < 0:
                 reason = f"the worker process died with {_signal_name(code)} during the run"
             else:
