@@ -1,16 +1,18 @@
-"""``cosim run`` survives its units: an FMU that crashes, aborts, exits or hangs in doStep,
-SIGINT, SIGTERM and ``kill -9`` of ``cosim run`` itself leave the results up to the last
-committed tick, readable, and equal to the same rows of a normal in-process run.
+"""``cosim run`` survives its units: an FMU that crashes, aborts, exits or hangs in doStep
+or in its set-up, SIGINT, SIGTERM and ``kill -9`` of ``cosim run`` itself leave the
+results up to the last committed tick, readable, and equal to the same rows of a normal
+in-process run; the one error line names the block, the FMI call and the time.
 
 The FMU is built from tests/fmu/hostile (C, gcc); its input ``trigger`` (the Constant
 ``sel``) chooses what doStep does from t = 0.5 s on: 0 nothing, 1 SIGSEGV, 2 abort(),
-3 exit(0), 4 a hang.
+3 exit(0), 4 a hang; its parameter ``mode`` 5 hangs and 6 crashes in
+fmi2ExitInitializationMode; HOSTILE_INSTANTIATE=K in the environment makes
+fmi2Instantiate do what mode K does.
 """
 
 from __future__ import annotations
 
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -74,13 +76,21 @@ def normal(diagram: Path) -> Results:
     return simulate(load_diagram(diagram, {"sel.value": 0.0}), engine="interpreted")
 
 
-def _cli(diagram: Path, out: Path, *extra: str) -> list[str]:
+def _cli(diagram: Path, out: Path, *extra: str, engine: str = "interpreted") -> list[str]:
     return [sys.executable, "-m", "cosim", "run", str(diagram), "--out", str(out), "--no-plot",
-            "--engine", "interpreted", *extra]  # fmt: skip
+            "--engine", engine, *extra]  # fmt: skip
 
 
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(ROOT)}
+def _env(**extra: str) -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(ROOT), **extra}
+
+
+def _error_line(stderr: str) -> str:
+    """The one ``cosim: error:`` line (and no traceback)."""
+    errors = [ln for ln in stderr.splitlines() if ln.startswith("cosim: error:")]
+    assert len(errors) == 1, stderr
+    assert "Traceback" not in stderr
+    return errors[0]
 
 
 def _sigint_default() -> None:
@@ -103,50 +113,125 @@ def _assert_prefix(result: Results, normal: Results, before: float) -> None:
             np.testing.assert_array_equal(result[name], normal[name][:m], err_msg=name)
 
 
+@pytest.mark.parametrize("engine", ["interpreted", "compiled"])
 @pytest.mark.parametrize(
     ("kind", "said"),
     [
-        (SEGV, "the run crashed with SIGSEGV near t = "),
-        (ABORT, "the run crashed with SIGABRT near t = "),
-        (EXIT, "the run's process exited (code 0) without finishing, near t = "),
+        (SEGV, "block 'f' (FMU) crashed with SIGSEGV in fmi2DoStep near t = 0.5 s"),
+        (ABORT, "block 'f' (FMU) crashed with SIGABRT in fmi2DoStep near t = 0.5 s"),
+        (EXIT, "block 'f' (FMU) ended the process (exit code 0) in fmi2DoStep near t = 0.5 s"),
     ],
 )
 def test_a_crashing_fmu_fails_the_run_in_one_line_and_keeps_its_results(
-    diagram: Path, normal: Results, tmp_path: Path, kind: int, said: str
+    diagram: Path, normal: Results, tmp_path: Path, kind: int, said: str, engine: str
 ) -> None:
+    """Each crash kind, in both engines: exit 1, one line naming the block, the call and
+    the time of the call (doStep from t = 0.5 s), the rows before it kept and equal to a
+    normal run's."""
     done = subprocess.run(
-        _cli(diagram, tmp_path, "--set", f"sel.value={kind}"),
+        _cli(diagram, tmp_path, "--set", f"sel.value={kind}", engine=engine),
         capture_output=True, text=True, env=_env(), timeout=300,
     )  # fmt: skip
     assert done.returncode == 1, done.stderr
-    errors = [ln for ln in done.stderr.splitlines() if ln.startswith("cosim: error:")]
-    assert len(errors) == 1, done.stderr
-    t = float(re.search(r"near t = ([0-9.]+) s \(the last committed tick\)$", errors[0])[1])
-    assert said in errors[0]
-    assert "Traceback" not in done.stderr
+    assert _error_line(done.stderr) == f"cosim: error: {said}"
     result = Results.load(tmp_path / "hostile.npz")
     _assert_prefix(result, normal, before=0.5)
-    assert t == pytest.approx(result.time[-1], abs=1e-9)
+    assert result.error == said
     assert "INCOMPLETE" in done.stdout
     assert not (tmp_path / "hostile.record").exists()  # saved as the results file
 
 
+@pytest.mark.parametrize("engine", ["interpreted", "compiled"])
 def test_a_hung_fmu_is_stopped_by_the_unit_timeout_and_its_results_kept(
-    diagram: Path, normal: Results, tmp_path: Path
+    diagram: Path, normal: Results, tmp_path: Path, engine: str
 ) -> None:
     start = time.monotonic()
     done = subprocess.run(
-        _cli(diagram, tmp_path, "--set", f"sel.value={HANG}", "--unit-timeout", "1"),
+        _cli(diagram, tmp_path, "--set", f"sel.value={HANG}", "--unit-timeout", "1",
+             engine=engine),
         capture_output=True, text=True, env=_env(), timeout=300,
     )  # fmt: skip
     assert done.returncode == 1, done.stderr
     assert time.monotonic() - start < 250  # stopped, not waited out by the harness
-    assert re.search(
-        r"cosim: error: the run made no progress for 1 s \(--unit-timeout\) near t = [0-9.]+ s "
-        r"\(the last committed tick\): stopped$",
-        done.stderr.strip(),
-    ), done.stderr
+    assert _error_line(done.stderr) == (
+        "cosim: error: block 'f' (FMU) made no progress in fmi2DoStep for 1 s "
+        "(--unit-timeout) near t = 0.5 s: stopped"
+    )
     _assert_prefix(Results.load(tmp_path / "hostile.npz"), normal, before=0.5)
+
+
+def _with_simulation_keys(diagram: Path, folder: Path, **keys: object) -> Path:
+    """A copy of the diagram with ``keys`` added to its [simulation] table."""
+    extra = "".join(f"{k} = {v}\n" for k, v in keys.items())
+    path = folder / "hostile_keys.toml"
+    path.write_text(diagram.read_text().replace("dt = 0.01\n", f"dt = 0.01\n{extra}"))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("source", "extra", "said"),
+    [
+        ("simulation.unit_timeout", (), "for 1 s (simulation.unit_timeout)"),
+        ("--unit-timeout", ("--unit-timeout", "2"), "for 2 s (--unit-timeout)"),
+    ],
+)
+def test_a_hang_in_the_set_up_is_stopped_by_the_unit_timeout_of_the_file_or_the_flag(
+    diagram: Path, tmp_path: Path, source: str, extra: tuple[str, ...], said: str
+) -> None:
+    """fmi2ExitInitializationMode never returns (mode 5): the diagram's
+    simulation.unit_timeout stops it (the flag, when given, wins), before any tick."""
+    path = _with_simulation_keys(diagram, tmp_path, unit_timeout=1.0)
+    done = subprocess.run(
+        _cli(path, tmp_path, "--set", "f.parameters={mode = 5}", *extra),
+        capture_output=True, text=True, env=_env(), timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    assert _error_line(done.stderr) == (
+        f"cosim: error: block 'f' (FMU) made no progress in fmi2ExitInitializationMode {said} "
+        "near t = 0 s: stopped (before the first tick: no results)"
+    ), source
+    assert not (tmp_path / "hostile_keys.npz").exists()
+
+
+@pytest.mark.parametrize(
+    ("env", "parameters", "said"),
+    [
+        ({}, "{mode = 6}", "crashed with SIGSEGV in fmi2ExitInitializationMode near t = 0 s"),
+        ({"HOSTILE_INSTANTIATE": str(SEGV)}, "{}", "crashed with SIGSEGV in fmi2Instantiate"),
+        ({"HOSTILE_INSTANTIATE": str(ABORT)}, "{}", "crashed with SIGABRT in fmi2Instantiate"),
+        (
+            {"HOSTILE_INSTANTIATE": str(HANG)},
+            "{}",
+            "made no progress in fmi2Instantiate for 1 s (--unit-timeout): stopped",
+        ),
+    ],
+)
+def test_a_crash_or_hang_in_the_set_up_names_the_call(
+    diagram: Path, tmp_path: Path, env: dict[str, str], parameters: str, said: str
+) -> None:
+    done = subprocess.run(
+        _cli(diagram, tmp_path, "--set", f"f.parameters={parameters}", "--unit-timeout", "1"),
+        capture_output=True, text=True, env=_env(**env), timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    assert _error_line(done.stderr) == (
+        f"cosim: error: block 'f' (FMU) {said} (before the first tick: no results)"
+    )
+    assert not (tmp_path / "hostile.npz").exists()
+    assert not (tmp_path / "hostile.record").exists()
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "'soon'", "nan", "true"])
+def test_a_bad_unit_timeout_in_the_file_is_one_line_naming_the_key(
+    diagram: Path, tmp_path: Path, value: str
+) -> None:
+    path = _with_simulation_keys(diagram, tmp_path, unit_timeout=value)
+    done = subprocess.run(
+        _cli(path, tmp_path), capture_output=True, text=True, env=_env(), timeout=300
+    )
+    assert done.returncode == 2, done.stderr
+    line = _error_line(done.stderr)
+    assert f"{path}: simulation.unit_timeout: must be a finite number > 0, got " in line
 
 
 def _wait_for_commit(record: Path, process: subprocess.Popen, rows: int = 1) -> Results:
@@ -244,7 +329,7 @@ def test_the_supervised_run_works_from_main_in_process(
     argv = ["run", str(diagram), "--out", str(tmp_path), "--no-plot", "--engine", "interpreted"]
     assert main([*argv, "--set", f"sel.value={SEGV}"]) == 1
     err = capsys.readouterr().err
-    assert "the run crashed with SIGSEGV near t = " in err
+    assert "block 'f' (FMU) crashed with SIGSEGV in fmi2DoStep near t = 0.5 s" in err
     _assert_prefix(Results.load(tmp_path / "hostile.npz"), normal, before=0.5)
     assert main(argv) == 0
     out = capsys.readouterr().out
