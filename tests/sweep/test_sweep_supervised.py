@@ -79,17 +79,19 @@ def _prepared(diagram: Path, triggers: list[float], gains: list[float]) -> objec
     return prepare(diagram, make_sweep(grid, [], None, None), reference="ref.y", actual="f.y")
 
 
-def test_crashing_and_hanging_runs_are_failed_rows_and_the_good_ones_are_kept(
-    diagram: Path, tmp_path: Path
-) -> None:
-    """100 runs (25 gains x 4 triggers in the grid's order: every 4th a misbehaving
-    kind among SIGSEGV, abort, exit(0), hang once each) on a pool of 2 with a 3 s unit
-    timeout: the bad rows are failed with their reason, the 96 good rows equal the serial
-    sweep of the same good runs, value for value."""
-    gains = [1.0 + 0.1 * i for i in range(25)]
-    triggers = [float(OK), float(OK), float(OK), float(OK)]
-    p = _prepared(diagram, triggers, gains)
-    bad = {5: SEGV, 30: ABORT, 61: EXIT, 90: HANG}
+REASONS = {
+    SEGV: "block 'f' (FMU) crashed with SIGSEGV in fmi2DoStep near t = 0.5 s",
+    ABORT: "block 'f' (FMU) crashed with SIGABRT in fmi2DoStep near t = 0.5 s",
+    EXIT: "block 'f' (FMU) ended its worker process (exit code 0) in fmi2DoStep near t = 0.5 s",
+    HANG: "block 'f' (FMU) made no progress in fmi2DoStep for 3 s (--unit-timeout) near "
+    "t = 0.5 s: stopped",
+}
+
+
+def _with_bad_runs(diagram: Path, n_gains: int, bad: dict[int, int]) -> object:
+    """n_gains x 4 runs of trigger 0, the runs ``bad`` names given their misbehaviour."""
+    gains = [1.0 + 0.1 * i for i in range(n_gains)]
+    p = _prepared(diagram, [float(OK)] * 4, gains)
     # the grid has only 0 triggers; the bad runs get theirs by editing their values
     runs = list(p.runs)
     for index, kind in bad.items():
@@ -97,37 +99,100 @@ def test_crashing_and_hanging_runs_are_failed_rows_and_the_good_ones_are_kept(
         values[0] = float(kind)
         runs[index] = replace(runs[index], values=tuple(values))
     p.runs = runs
+    return p
+
+
+def _check_rows(p: object, result: object, bad: dict[int, int], n: int) -> None:
+    """The bad rows failed with their reasons, the good ones equal to the serial sweep of
+    the same good runs (in this process), value for value."""
+    rows = {r.index: r for r in result.rows}
+    assert sorted(rows) == list(range(n))
+    for index, kind in bad.items():
+        assert rows[index].status == "failed", index
+        if kind == EXIT:  # exit(0) runs the C exit handlers under the worker's other
+            # threads, which now and then crash the process on its way out: either way
+            # the run is failed with what happened in its FMU call
+            assert rows[index].error in (REASONS[EXIT], REASONS[SEGV]), rows[index].error
+        else:
+            assert rows[index].error == REASONS[kind]
+    good = [i for i in range(n) if i not in bad]
+    assert all(rows[i].status == "ok" for i in good)
+    runs = p.runs
+    p.runs = [runs[i] for i in good]
+    try:
+        serial = run_sweep(p, Serial())
+    finally:
+        p.runs = runs
+    np.testing.assert_array_equal(  # value for value, nan where a metric has none
+        np.array([r.metrics for r in serial.rows]), np.array([rows[i].metrics for i in good])
+    )
+
+
+def test_crashing_and_hanging_runs_are_failed_rows_and_the_good_ones_are_kept(
+    diagram: Path, tmp_path: Path
+) -> None:
+    """100 runs (25 gains x 4 triggers in the grid's order: a misbehaving kind among
+    SIGSEGV, abort, exit(0), hang once each) on a pool of 2 with a 3 s unit timeout: the
+    bad rows are failed with their reason (block, FMI call, time), the 96 good rows equal
+    the serial sweep of the same good runs, value for value."""
+    bad = {5: SEGV, 30: ABORT, 61: EXIT, 90: HANG}
+    p = _with_bad_runs(diagram, 25, bad)
     pool = LocalPool(2, unit_timeout=3.0)
     try:
         result = run_sweep(p, pool, out=tmp_path / "pool", chunk=7)
     finally:
         pool.kill()
-    rows = {r.index: r for r in result.rows}
-    assert sorted(rows) == list(range(100))
-    reasons = {
-        SEGV: "the worker process died with SIGSEGV during the run",
-        ABORT: "the worker process died with SIGABRT during the run",
-        EXIT: "the worker process exited (code 0) during the run, without its result",
-        HANG: "no progress for 3 s (--unit-timeout): stopped",
-    }
-    for index, kind in bad.items():
-        assert rows[index].status == "failed", index
-        if kind == EXIT:  # exit(0) runs the C exit handlers under the worker's other
-            # threads, which now and then crash the process on its way out: either way
-            # the run is failed with what happened to its process
-            assert rows[index].error in (reasons[EXIT], reasons[SEGV]), rows[index].error
-        else:
-            assert rows[index].error == reasons[kind]
-    good = [i for i in range(100) if i not in bad]
-    assert all(rows[i].status == "ok" for i in good)
-    # the same good runs made serially, in this process
-    p.runs = [runs[i] for i in good]
-    serial = run_sweep(p, Serial())
-    np.testing.assert_array_equal(  # value for value, nan where a metric has none
-        np.array([r.metrics for r in serial.rows]), np.array([rows[i].metrics for i in good])
-    )
+    _check_rows(p, result, bad, 100)
     table = (tmp_path / "pool" / tbl.TABLE).read_text().splitlines()
     assert len(table) == 101  # the header and every run, the failed ones included
+
+
+@pytest.mark.slow
+def test_on_dask_crashing_and_hanging_runs_are_failed_rows_too(
+    diagram: Path, tmp_path: Path
+) -> None:
+    """20 runs with a crash of each kind and a hang on a Dask LocalCluster of 2 with a 3 s
+    unit timeout: each Dask worker runs its tasks supervised, so the hang is stopped and
+    every bad run is a failed row with the reason the local pool gives; the good rows
+    equal the serial sweep's."""
+    pytest.importorskip("distributed")
+    from cosim.sweep.engines import DaskEngine
+
+    bad = {1: SEGV, 6: HANG, 11: ABORT, 16: EXIT}
+    p = _with_bad_runs(diagram, 5, bad)
+    engine = DaskEngine(local_workers=2, unit_timeout=3.0)
+    try:
+        result = run_sweep(p, engine, out=tmp_path / "dask", chunk=3)
+    finally:
+        engine.shutdown()
+    _check_rows(p, result, bad, 20)
+    # the rows name the Dask workers' processes, not the pools' children
+    workers = {r.worker for r in result.rows}
+    assert 1 <= len(workers) <= 2
+
+
+def test_the_diagrams_unit_timeout_stops_a_hung_run_of_a_cli_sweep(
+    diagram: Path, tmp_path: Path
+) -> None:
+    """simulation.unit_timeout in the diagram file bounds the FMU calls of a sweep's runs
+    (no --unit-timeout given); the failed row names where the limit came from."""
+    path = tmp_path / "timed.toml"
+    path.write_text(diagram.read_text().replace("dt = 0.01\n", "dt = 0.01\nunit_timeout = 2\n"))
+    out = tmp_path / "cli"
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim", "sweep", str(path), "--grid",
+         f"sel.value=[{OK}, {HANG}]", "--workers", "1", "--reference", "ref.y",
+         "--actual", "f.y", "--out", str(out), "--no-plot"],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    lines = (out / tbl.TABLE).read_text().splitlines()
+    assert len(lines) == 3
+    assert lines[2].endswith(
+        ",failed,,,,,,,block 'f' (FMU) made no progress in fmi2DoStep for 2 s "
+        "(simulation.unit_timeout) near t = 0.5 s: stopped"
+    )
+    assert ",ok," in lines[1]
 
 
 def test_a_single_worker_pool_turns_a_crash_into_a_failed_row(
@@ -142,7 +207,7 @@ def test_a_single_worker_pool_turns_a_crash_into_a_failed_row(
     finally:
         pool.kill()
     assert [r.status for r in result.rows] == ["ok", "failed", "ok"]
-    assert "SIGSEGV" in result.rows[1].error
+    assert result.rows[1].error == REASONS[SEGV]
 
 
 def test_the_cli_sweep_reports_failed_rows_and_exits_normally(
