@@ -38,6 +38,11 @@ Per output group g, per instance i:  set the inputs of segment g, get its output
 Per step, per instance i:            set every input, their derivatives (FMI 2.0, when
                                      the run extrapolates), doStep.
 
+Every FMU call is **marked** (:func:`mark` before, :func:`unmark` after: a counter, the
+call's code ``meta[H_MCODE] + role`` and its time, stored at ``meta[H_MARK]``), so that a
+supervisor knows which block and call a process died or hung in
+(:mod:`cosim.core.callmark`; without a marker the address is a scratch of the block's).
+
 An FMU keeps an input's value until it is set again, so a set whose values are, bit for
 bit, those the instance was last given is skipped (a cache per instance and input,
 invalidated when the instance is reset or its state restored): the inputs a group set
