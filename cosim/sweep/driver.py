@@ -118,6 +118,10 @@ def load_spec(path: str | Path, fixed: Mapping[str, Any] | None = None) -> Diagr
     return apply_overrides(spec, dict(fixed or {}))
 
 
+#: the settings a sweep may vary (the unit timeout is the supervisor's, not a run's)
+_SWEPT_SETTINGS = tuple(k for k in _SIM_KEYS if k != "unit_timeout")
+
+
 def _option(key: Key, sweep: Sweep) -> str:
     return "--grid" if any(a.key is key for a in sweep.axes) else "--random"
 
@@ -138,9 +142,14 @@ def _resolve(spec: DiagramSpec, sweep: Sweep, widths: Mapping[str, int]) -> tupl
     for key in sweep.keys:
         opt = f"{_option(key, sweep)} {key.text}"
         if key.setting:
-            if key.param not in _SIM_KEYS:
-                raise SpecError(f"{opt}: unknown setting{did_you_mean(key.param, _SIM_KEYS)}; "
-                                f"settings: {', '.join(_SIM_KEYS)}")  # fmt: skip
+            if key.param == "unit_timeout":  # the supervisor's, one for the whole sweep
+                raise SpecError(f"{opt}: the unit timeout bounds every run of the sweep; give "
+                                "it once (--unit-timeout, or simulation.unit_timeout in the "
+                                "file)")  # fmt: skip
+            if key.param not in _SWEPT_SETTINGS:
+                raise SpecError(f"{opt}: unknown setting"
+                                f"{did_you_mean(key.param, _SWEPT_SETTINGS)}; "
+                                f"settings: {', '.join(_SWEPT_SETTINGS)}")  # fmt: skip
             value = getattr(spec.settings, key.param)
         else:
             if key.block not in blocks:

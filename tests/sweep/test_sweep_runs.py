@@ -195,6 +195,11 @@ def test_a_python_block_runs_per_run(monkeypatch: pytest.MonkeyPatch, tmp_path: 
             "dt, t0, scheme, record, decimation, extrapolation, algebraic_loops, "
             "loop_tolerance, loop_max_iterations, growth_limit, memory_limit",
         ),
+        (
+            "simulation.unit_timeout=[1, 2]",
+            "--grid simulation.unit_timeout: the unit timeout bounds every run of the sweep; "
+            "give it once (--unit-timeout, or simulation.unit_timeout in the file)",
+        ),
     ],
 )
 def test_key_errors_word_for_word(grid: str, message: str) -> None:
