@@ -45,6 +45,7 @@ def register(actions: argparse._SubParsersAction) -> None:  # type: ignore[type-
 
 
 def _export(args: argparse.Namespace) -> int:
+    import cosim.config  # noqa: F401  (registers the diagram reader the exporter reads with)
     from cosim.fmu.export import export_diagram
 
     start = time.perf_counter()

@@ -458,3 +458,26 @@ def test_cli_exports_and_refuses_with_one_line_and_exit_2(
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert "unknown block 'amr'" in err
+
+
+def test_the_help_example_exports_in_a_fresh_process(tmp_path: Path) -> None:
+    """`cosim fmu export` as a user types it: a new interpreter that has not imported
+    cosim.config (the in-process tests above always have), so the exporter must find its
+    diagram reader itself."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "drives.fmu"
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim", "fmu", "export", "servo"]
+        + ["--diagram", str(QUINTIC), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(root)},
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(f"exported  {out}  (FMI 2.0, ")
+    assert fmpy.read_model_description(str(out)).modelName == "drives"
