@@ -22,6 +22,9 @@ type is a port of its name (characters a port name cannot hold become ``_``:
     solver = "rk4"                     # Model Exchange: "rk4" (default) or "euler",
     substeps = 10                      # fixed steps per block step (default 10),
     event_tolerance = 1e-12            # state events located to this [s]
+    isolate = true                     # run the FMU in a process of its own (a crash
+    timeout = 5.0                      # or a hang fails this block only); a bound [s]
+                                       # on any one of its calls (isolated blocks)
 
 An input no connection feeds keeps its start value (or its ``parameters`` value), as in
 fmpy and OMSimulator; ``cosim check`` lists such inputs. An FMU that asks to terminate
@@ -290,6 +293,13 @@ class FMU(KernelBlock):
     solver, substeps, event_tolerance
         Model Exchange: the integrator (``"rk4"`` or ``"euler"``), its fixed steps per
         block step (default 10) and the time tolerance of state events (default 1e-12 s).
+    isolate
+        Run the FMU in a child process (:mod:`cosim.blocks._fmu_isolate`): a crash,
+        exit or hang of the FMU fails this block's run, naming the FMU call, instead of
+        ending the process; the same FMI calls and results, 10-20 µs more per call.
+    timeout
+        With ``isolate``: seconds any one call of the FMU may take before its process is
+        killed and the run fails (default: no limit; ``cosim run --unit-timeout``).
     """
 
     PATH_PARAMETERS = ("path",)
@@ -299,6 +309,20 @@ class FMU(KernelBlock):
     output_kernel = fk.fmu_outputs
     group_output_kernel = fk.fmu_group_outputs
     advance_kernel = fk.fmu_advance
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Any:
+        """``isolate = true`` makes the isolated block (:mod:`cosim.blocks._fmu_isolate`),
+        which runs this class in its child process."""
+        isolate = kwargs.pop("isolate", False)
+        name = args[0] if args else kwargs.get("name", "?")
+        if not isinstance(isolate, bool):
+            raise ConfigError(f"must be true or false, got {isolate!r}", key=f"{name}.isolate")
+        if not isolate:
+            return super().__new__(cls)
+        from cosim.blocks._fmu_isolate import make
+
+        timeout = kwargs.pop("timeout", None)
+        return make(cls, name, {k: v for k, v in kwargs.items() if k != "name"}, timeout)
 
     def __init__(
         self,
@@ -319,8 +343,14 @@ class FMU(KernelBlock):
         solver: str | None = None,
         substeps: int | None = None,
         event_tolerance: float | None = None,
+        isolate: bool = False,
+        timeout: float | None = None,
     ):
         super().__init__(name, rate=rate)
+        if timeout is not None:
+            raise ConfigError(
+                "applies to an isolated FMU (isolate = true)", key=self._key("timeout")
+            )
         for key, value in (
             ("path", path),
             ("fmu", fmu),

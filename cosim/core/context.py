@@ -130,8 +130,8 @@ class Context:
                     exact = src_port.derivative and block.rate % src_port.block.rate == 0
                     rows.append([col, width, off, block.rate, int(exact), col])
                     steps.append(block.rate * dt)
-            if isinstance(block, KernelBlock):
-                block.extrapolating = slopes
+            if isinstance(block, KernelBlock) or hasattr(block, "extrapolating"):
+                block.extrapolating = slopes  # (a Python block may ask: an isolated FMU)
         self.views = views
         if rows:
             self.slopes = _tick.Slopes(
