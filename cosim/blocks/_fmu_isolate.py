@@ -56,7 +56,6 @@ from __future__ import annotations
 import contextlib
 import mmap
 import os
-import pickle
 import select
 import signal
 import socket
@@ -86,6 +85,9 @@ HEADER = 2
 SETUP_TIMEOUT = 600.0
 #: seconds a child asked to exit gets before SIGKILL
 GRACE = 2.0
+#: seconds a supervised run's no-progress bound exceeds its isolated FMUs' (theirs fire
+#: first, naming the call; ``cosim run --unit-timeout``)
+ISOLATED_MARGIN = 1.0
 #: the unpacked-FMU folder prefix of cosim.blocks.fmu (``<tmp>/cosim-fmu-pid<pid>-*``)
 _FOLDER_PREFIX = "cosim-fmu-pid"
 
@@ -486,8 +488,7 @@ class IsolatedFMU(Block):
         self._generation += 1
         self._finalizer = weakref.finalize(self, _stop, child)
         self._bound = None
-        self._request("setup", self._setup, what=f"fmi{self.fmi}Instantiate", t=None,
-                      timeout=SETUP_TIMEOUT)  # fmt: skip
+        self._request("setup", self._setup, what="the set-up", timeout=SETUP_TIMEOUT)
         return child
 
     def _lost(self, child: _Child) -> None:
@@ -498,15 +499,14 @@ class IsolatedFMU(Block):
             self._finalizer.detach()
         self._child = None
 
-    def _wait(self, child: _Child, what: str, t: float | None, timeout: float | None) -> bool:
+    def _wait(self, child: _Child, what: str, timeout: float | None) -> bool:
         """Wait for the child's answer to ``what``: True done, False failed (its message
         on the control socket); raises IsolatedFMUError when it died or timed out."""
         try:
             if timeout is not None and not child._poll.poll(max(1, int(timeout * 1000))):
                 self._lost(child)
                 raise IsolatedFMUError(
-                    f"the isolated FMU did not return from {what} within {timeout:g} s"
-                    f"{_near(t)}: stopped"
+                    f"the isolated FMU did not return from {what} within {timeout:g} s: stopped"
                 )
             answer = os.read(child.answer, 1)
         except IsolatedFMUError:
@@ -524,14 +524,13 @@ class IsolatedFMU(Block):
             how = f"exited (code {code})"
         else:  # pragma: no cover - closed its pipe yet lives on
             how = "closed its pipe"
-        raise IsolatedFMUError(f"the isolated FMU {how} in {what}{_near(t)}")
+        raise IsolatedFMUError(f"the isolated FMU {how} in {what}")
 
     def _request(
         self,
         method: str,
         *args: Any,
         what: str,
-        t: float | None = None,
         timeout: float | None = None,
     ) -> Any:
         """A control request to the child, its result (its error raised typed here)."""
@@ -542,7 +541,7 @@ class IsolatedFMU(Block):
         with contextlib.suppress(OSError):  # a child gone: the wait below says how
             child.control.send((method, payload))
             os.write(child.request, bytes([OP_CONTROL]))
-        self._wait(child, what, t, self.timeout if timeout is None else timeout)
+        self._wait(child, what, self.timeout if timeout is None else timeout)
         reply = child.control.recv()
         if reply[0] == "ok":
             return reply[1]
@@ -589,8 +588,7 @@ class IsolatedFMU(Block):
             self._request("bind", *bound, what="binding the FMU's buffers",
                           timeout=SETUP_TIMEOUT)  # fmt: skip
             self._bound = bound
-        self._request("initialize", float(t0), what=f"fmi{self.fmi}EnterInitializationMode",
-                      t=t0)  # fmt: skip
+        self._request("initialize", float(t0), what=f"fmi{self.fmi}EnterInitializationMode")
 
     def group_outputs(self, group: OutputGroup, k: int, t: float) -> None:
         child = self._child
@@ -603,7 +601,7 @@ class IsolatedFMU(Block):
             shared[a:b] = ports[name].value
         with contextlib.suppress(OSError):  # a child gone: the wait says how
             os.write(child.request, bytes([group.index]))
-        if not self._wait(child, self._outputs_call, t, self.timeout):
+        if not self._wait(child, self._outputs_call, self.timeout):
             raise IsolatedFMUError(child.control.recv()[2])
         outs = self.out_ports
         for name, a, b in self._outs[group.index]:
@@ -624,7 +622,7 @@ class IsolatedFMU(Block):
                 shared[a:b] = ports[name].slope
         with contextlib.suppress(OSError):
             os.write(child.request, bytes([OP_ADVANCE]))
-        if not self._wait(child, self._step_call, t, self.timeout):
+        if not self._wait(child, self._step_call, self.timeout):
             raise IsolatedFMUError(child.control.recv()[2])
 
     def reset(self) -> None:
@@ -656,9 +654,9 @@ class IsolatedFMU(Block):
             raise InputError(
                 f"block '{self.name}': its isolated FMU's process is not running: no state"
             )
-        what = f"fmi{self.fmi}{'Get' if 'get' in method or method == 'context_state' else 'Set'}"
-        return self._request(method, *args, what=what + ("FMUstate" if self.fmi == 2 else
-                                                          "FMUState"))  # fmt: skip
+        verb = "Set" if method.startswith("set") else "Get"
+        what = f"fmi{self.fmi}{verb}{'FMUstate' if self.fmi == 2 else 'FMUState'}"
+        return self._request(method, *args, what=what)
 
     def _own(self, state: Any) -> Any:
         generation, inner = state
@@ -682,10 +680,6 @@ class IsolatedFMU(Block):
 
     def set_context_state(self, state: Any) -> None:
         self._state_call("set_context_state", self._own(state))
-
-
-def _near(t: float | None) -> str:
-    return f" near t = {t:.6g} s" if t is not None else ""
 
 
 def _stop(child: _Child) -> None:

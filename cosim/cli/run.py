@@ -178,6 +178,10 @@ def main(args: argparse.Namespace) -> int:
 
     diagram = load_diagram(args.diagram, overrides(args))
     check_options(diagram, args)  # wiring, settings and memory before anything runs
+    from cosim.blocks._fmu_isolate import ISOLATED_MARGIN, apply_unit_timeout
+
+    # an isolated FMU's own bound names the call; the supervisor's comes a little later
+    isolated = apply_unit_timeout(diagram.blocks.values(), args.unit_timeout)
     out: Path = output_dir(args.out)
     stem = args.diagram.stem
     if not args.no_plot:
@@ -197,7 +201,7 @@ def main(args: argparse.Namespace) -> int:
         lambda committer: execute(diagram, args, out, stem, committer),
         out / f"{stem}.record",
         save_partial,
-        unit_timeout=args.unit_timeout,
+        unit_timeout=args.unit_timeout + ISOLATED_MARGIN if isolated else args.unit_timeout,
     )
 
 

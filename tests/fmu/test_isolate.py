@@ -1,0 +1,334 @@
+"""``isolate = true``: an FMU in a process of its own (cosim.blocks._fmu_isolate).
+
+The isolated block runs the same FMU block's kernels in its child, so its results are the
+in-process block's bit for bit (both engines; FMI 2.0 and 3.0 Co-Simulation, Model
+Exchange, input derivatives, a loop closed through an FMU in process, checkpoints). A
+hostile FMU (tests/fmu/hostile: from t = 0.5 s its doStep dereferences NULL, aborts,
+exits or hangs, as its input ``trigger`` says) then fails its block's run in one line
+naming the FMU call and the tick, the results up to the failure kept and equal to a
+normal run's, the other blocks' columns intact, this process alive — from ``simulate``
+and ``cosim run --no-supervise``, where nothing else could save it — and no child
+process left behind.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.blocks import Constant, Sine
+from cosim.blocks._fmu_isolate import IsolatedFMU
+from cosim.blocks.fmu import FMU
+from cosim.config import loads_diagram
+from cosim.core.diagram import Diagram
+from cosim.core.master import Run, simulate
+from cosim.core.results import Results
+from cosim.errors import ConfigError, SimulationError
+from cosim.fmu.build import build
+
+ROOT = Path(__file__).resolve().parents[2]
+HOSTILE = ROOT / "tests" / "fmu" / "hostile"
+ENGINES = ("interpreted", "compiled")
+OK, SEGV, ABORT, EXIT, HANG = 0, 1, 2, 3, 4
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("isolate")
+    return {
+        "servo": build("servo", folder, 2),
+        "servo3": build("servo", folder, 3),
+        "feedthrough": build("feedthrough", folder, 2),
+        "bouncing_ball": build("bouncing_ball", folder, 2),
+        "hostile": build("hostile", folder, 2, models=HOSTILE),
+    }
+
+
+def _children() -> list[int]:
+    """The pids of this process's living children (zombies too: not reaped)."""
+    me, out = os.getpid(), []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if int(fields[1]) == me:  # fields: state, ppid, ...
+            out.append(int(entry))
+    return out
+
+
+def _assert_same(a: Results, b: Results) -> None:
+    assert a.names == b.names
+    np.testing.assert_array_equal(a.time, b.time)
+    for name in a.names:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+# ---------------------------------------------------------------------------- equality
+
+
+def _servo(fmu: Path, isolate: bool, extrapolation: str | None = None) -> Diagram:
+    d = Diagram("servo").add(
+        Sine("s", amplitude=30.0, frequency=2.0, unit="N m"),
+        FMU("f", path=str(fmu), inputs=["u"], isolate=isolate, extrapolation=extrapolation),
+    )
+    return d.connect("s.y -> f.u")
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize(
+    ("fmu", "extrapolation"), [("servo", None), ("servo", "linear"), ("servo3", None)]
+)
+def test_an_isolated_fmu_gives_the_in_process_results_bit_for_bit(
+    built: dict[str, Path], engine: str, fmu: str, extrapolation: str | None
+) -> None:
+    results = [
+        simulate(_servo(built[fmu], iso, extrapolation), t_end=0.5, dt=1e-3, engine=engine)
+        for iso in (False, True)
+    ]
+    tau = results[0]["f.tau"]
+    assert np.ptp(tau) > 1.0  # a signal worth comparing
+    assert np.all(np.isfinite(tau))
+    _assert_same(*results)
+    assert not _children()
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_loop_through_an_isolated_and_an_in_process_fmu_is_bit_identical(
+    built: dict[str, Path], engine: str
+) -> None:
+    """The servo on a bench whose load is a spring computed by another FMU, both ways."""
+
+    def diagram(isolate: bool) -> Diagram:
+        d = Diagram("two").add(
+            FMU("servo", path=str(built["servo"]), inputs=["tau_load"], outputs=["theta"],
+                parameters={"mode": 2, "u": 1.0}, isolate=isolate),
+            FMU("spring", path=str(built["feedthrough"]), inputs=["u1"], outputs=["y3"]),
+        )  # fmt: skip
+        return d.connect("servo.theta -> spring.u1").connect("spring.y3 -> servo.tau_load")
+
+    a, b = (simulate(diagram(iso), t_end=0.25, dt=1e-3, engine=engine) for iso in (False, True))
+    assert np.ptp(a["servo.theta"]) > 0
+    _assert_same(a, b)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_an_isolated_model_exchange_fmu_keeps_its_events(
+    built: dict[str, Path], engine: str
+) -> None:
+    def diagram(isolate: bool) -> Diagram:
+        return Diagram("ball").add(
+            FMU("b", path=str(built["bouncing_ball"]), interface="me", isolate=isolate)
+        )
+
+    a, b = (simulate(diagram(iso), t_end=2.0, dt=1e-2, engine=engine) for iso in (False, True))
+    v = a["b.v"].ravel()
+    assert np.any(np.diff(np.sign(v)) > 0)  # it bounced: v went from negative to positive
+    _assert_same(a, b)
+
+
+def test_checkpoints_go_through_the_child(built: dict[str, Path]) -> None:
+    """save_state / restore / fork of a run with an isolated FMU replay the run."""
+    whole = simulate(_servo(built["servo"], False), t_end=0.5, dt=1e-3, engine="interpreted")
+    d = _servo(built["servo"], True)
+    with Run(d, t_end=0.5, dt=1e-3, engine="interpreted") as run:
+        run.step(200)
+        snap = run.save_state()
+        run.step()
+        first = run.results()
+        run.restore(snap)
+        run.step()
+        _assert_same(run.results(), first)
+    _assert_same(first, whole)
+    d.close()
+    assert not _children()
+
+
+# ---------------------------------------------------------------------------- failures
+
+
+def _hostile(fmu: Path, trigger: int, **kw: object) -> Diagram:
+    d = Diagram("hostile").add(
+        Constant("c", value=1.5),
+        Constant("sel", value=float(trigger)),
+        FMU("f", path=str(fmu), inputs=["u", "trigger"], outputs=["y"], isolate=True, **kw),
+        FMU("g", path=str(fmu), inputs=["u"], outputs=["y"]),  # in process, behaves
+    )
+    return d.connect("c.y -> f.u").connect("sel.y -> f.trigger").connect("c.y -> g.u")
+
+
+@pytest.fixture(scope="module")
+def normal(built: dict[str, Path]) -> Results:
+    return simulate(_hostile(built["hostile"], OK), t_end=1.0, dt=0.01, engine="interpreted")
+
+
+def _assert_prefix(result: Results, normal: Results) -> None:
+    """Incomplete, every row up to t = 0.5 s kept, each equal to the normal run's (the
+    trigger's column aside), the in-process block's too."""
+    assert not result.complete
+    m = len(result)
+    assert m == 51  # the outputs of t = 0.5 s are recorded before its step fails
+    np.testing.assert_array_equal(result.time, normal.time[:m])
+    assert np.ptp(result["f.y"]) > 0.5
+    for name in normal.names:
+        if name != "sel.y":
+            np.testing.assert_array_equal(result[name], normal[name][:m], err_msg=name)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize(
+    ("kind", "said"),
+    [
+        (SEGV, "the isolated FMU crashed with SIGSEGV in fmi2DoStep"),
+        (ABORT, "the isolated FMU crashed with SIGABRT in fmi2DoStep"),
+        (EXIT, "the isolated FMU exited (code 0) in fmi2DoStep"),
+        (HANG, "the isolated FMU did not return from fmi2DoStep within 0.5 s: stopped"),
+    ],
+)
+def test_a_crash_or_hang_of_an_isolated_fmu_fails_its_block_only(
+    built: dict[str, Path], normal: Results, engine: str, kind: int, said: str
+) -> None:
+    d = _hostile(built["hostile"], kind, timeout=0.5)
+    with pytest.raises(SimulationError) as info:
+        simulate(d, t_end=1.0, dt=0.01, engine=engine)
+    message = str(info.value)
+    assert message == (
+        f"block 'f' raised IsolatedFMUError in advance: {said} at tick 50 (t = 0.5 s); "
+        "51 samples kept"
+    )
+    _assert_prefix(info.value.result, normal)
+    assert not _children()  # reaped, and killed when it hung
+    # the block runs again: a new child (which fails the same way)
+    with pytest.raises(SimulationError, match=re.escape(said)):
+        simulate(d, t_end=1.0, dt=0.01, engine=engine)
+    d.close()
+    assert not _children()
+
+
+def test_an_fmu_error_in_the_child_is_its_message(built: dict[str, Path]) -> None:
+    """A failing FMI call (not a crash) says what the block in process says."""
+    d = Diagram("bad").add(
+        FMU("f", path=str(built["hostile"]), isolate=True, parameters={"mode": 7})
+    )
+    with pytest.raises(ConfigError) as info:
+        simulate(d, t_end=0.1, dt=0.01)
+    assert str(info.value) == (
+        "f.parameters.mode: fmi2SetInteger returned Error for mode = 7: "
+        "hostile: mode must be 0..4, got 7"
+    )
+    d.close()
+    assert not _children()
+
+
+# ---------------------------------------------------------------------------- the file
+
+
+def _toml(fmu: Path, isolate: str, extra: str = "") -> str:
+    return textwrap.dedent(
+        f"""\
+        name = "hostile"
+        connections = ["c.y -> f.u", "sel.y -> f.trigger"]
+
+        [simulation]
+        t_end = 1.0
+        dt = 0.01
+
+        [blocks.c]
+        type = "Constant"
+        value = 1.5
+
+        [blocks.sel]
+        type = "Constant"
+        value = 0.0
+
+        [blocks.f]
+        type = "FMU"
+        path = "{fmu}"
+        inputs = ["u", "trigger"]
+        outputs = ["y"]
+        isolate = {isolate}
+        {extra}
+        """
+    )
+
+
+def test_isolate_in_a_diagram_file_and_its_bad_values(built: dict[str, Path]) -> None:
+    d = loads_diagram(_toml(built["hostile"], "true"))
+    assert isinstance(d.blocks["f"], IsolatedFMU)
+    assert d.blocks["f"].parameters["isolate"] is True
+    d.close()
+    with pytest.raises(ConfigError) as info:
+        loads_diagram(_toml(built["hostile"], '"yes"'))
+    assert str(info.value) == "blocks.f.isolate: must be true or false, got 'yes'"
+    with pytest.raises(ConfigError) as info:
+        loads_diagram(_toml(built["hostile"], "true", "timeout = -1"))
+    assert str(info.value) == "blocks.f.timeout: must be a number of seconds > 0, got -1"
+    with pytest.raises(ConfigError) as info:
+        loads_diagram(_toml(built["hostile"], "false", "timeout = 1"))
+    assert str(info.value) == "blocks.f.timeout: applies to an isolated FMU (isolate = true)"
+
+
+def test_cosim_blocks_fmu_describes_isolate() -> None:
+    from cosim.cli.blocks import describe_type
+
+    text = describe_type("FMU")
+    assert re.search(r"^\s*isolate\b.*False", text, re.M), text
+    assert "child process" in text
+    assert re.search(r"^\s*timeout\b", text, re.M)
+
+
+def _cli(path: Path, out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "cosim", "run", str(path), "--out", str(out), "--no-plot",
+         "--engine", "interpreted", *extra],
+        capture_output=True, text=True, timeout=300,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("kind", "extra", "said"),
+    [
+        (SEGV, ("--no-supervise",), "the isolated FMU crashed with SIGSEGV in fmi2DoStep"),
+        (EXIT, ("--no-supervise",), "the isolated FMU exited (code 0) in fmi2DoStep"),
+        (
+            HANG,
+            ("--unit-timeout", "1"),  # supervised: the block's bound names the call first
+            "the isolated FMU did not return from fmi2DoStep within 1 s: stopped",
+        ),
+    ],
+)
+def test_cosim_run_reports_the_isolated_block_and_keeps_the_results(
+    built: dict[str, Path],
+    normal: Results,
+    tmp_path: Path,
+    kind: int,
+    extra: tuple[str, ...],
+    said: str,
+) -> None:
+    path = tmp_path / "hostile.toml"
+    path.write_text(_toml(built["hostile"], "true").replace("value = 0.0", f"value = {kind}.0"))
+    done = _cli(path, tmp_path, *extra)
+    assert done.returncode == 1, done.stderr
+    errors = [ln for ln in done.stderr.splitlines() if ln.startswith("cosim: error:")]
+    assert errors == [
+        f"cosim: error: block 'f' raised IsolatedFMUError in advance: {said} at tick 50 "
+        "(t = 0.5 s); 51 samples kept"
+    ], done.stderr
+    assert "Traceback" not in done.stderr
+    result = Results.load(tmp_path / "hostile.npz")
+    m = len(result)
+    assert m == 51
+    assert not result.complete
+    for name in ("c.y", "f.y"):
+        np.testing.assert_array_equal(result[name], normal[name][:m], err_msg=name)
