@@ -30,6 +30,14 @@ run: binding, instantiating, initializing) and the ratios behind the targets: th
 interpreted block at most 1.2x the hand fmpy loop, the compiled one at most 2x the numba
 floor and faster than ecospy.
 
+**Isolated FMUs** (``isolate = true``; ``--isolate`` runs this section alone): the bench
+workload (2.) with the servo in a child process, beside the same block in process, both
+engines, the results checked bit for bit first: CPU per step beyond the run's set-up,
+this process's and the child's (the child's counted once it is reaped: each measured run
+builds, runs and closes its diagram), and the ratio isolated ÷ in process; first the
+handshake alone (one byte each way with a forked child) over two pipes (what the block
+uses), two semaphores (a bounded wait) and a socketpair.
+
 Exported FMUs (``cosim fmu export``; ``--export`` runs these sections alone):
 
 4. **export time**: ``cosim fmu export arm`` of arm_quintic's UR5e (ur5e_motors.toml), a
@@ -292,10 +300,14 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--export", action="store_true", help="only the exported-FMU sections")
+    parser.add_argument("--isolate", action="store_true", help="only the isolated-FMU section")
     args = parser.parse_args()
     steps, repeats = args.steps, args.repeats
     if args.export:
         export_sections(min(repeats, 3))
+        return
+    if args.isolate:
+        isolate_section(steps, repeats)
         return
     t_end = steps * DT
 
@@ -423,7 +435,123 @@ def main() -> None:
             ]
         )
     print(table(["workload", "interpreted ÷ fmpy", "compiled ÷ numba", "compiled ÷ ecospy"], rows))
+    isolate_section(steps, repeats)
     export_sections(min(repeats, 3))
+
+
+# ------------------------------------------------------------------- isolated FMUs
+
+
+def _cpu_with_children() -> float:
+    """CPU seconds of this process and of its reaped children."""
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _round_trips(kind: str, n: int) -> tuple[float, float]:
+    """(wall, CPU of both processes) per round trip of a one-byte handshake with a forked
+    child: two pipes (what the isolated block uses), two semaphores, one socketpair."""
+    import multiprocessing as mp
+    import socket
+
+    if kind == "semaphores":
+        ctx = mp.get_context("fork")
+        ping, pong = ctx.Semaphore(0), ctx.Semaphore(0)
+        pid = os.fork()
+        if pid == 0:
+            for _ in range(n):
+                ping.acquire()
+                pong.release()
+            os._exit(0)
+        c, t = _cpu_with_children(), time.perf_counter()
+        for _ in range(n):
+            ping.release()
+            pong.acquire(timeout=5.0)  # a bounded wait, as a timeout needs
+        wall = time.perf_counter() - t
+        os.waitpid(pid, 0)
+        return wall / n, (_cpu_with_children() - c) / n
+    if kind == "pipes":
+        (r1, w1), (r2, w2) = os.pipe(), os.pipe()
+        theirs, ours = (r1, w2), (w1, r2)
+    else:
+        p, q = socket.socketpair()
+        theirs, ours = (q.fileno(), q.fileno()), (p.fileno(), p.fileno())
+    pid = os.fork()
+    if pid == 0:
+        for _ in range(n):
+            os.read(theirs[0], 1)
+            os.write(theirs[1], b"\0")
+        os._exit(0)
+    c, t = _cpu_with_children(), time.perf_counter()
+    for _ in range(n):
+        os.write(ours[0], b"\1")
+        os.read(ours[1], 1)
+    wall = time.perf_counter() - t
+    os.waitpid(pid, 0)
+    return wall / n, (_cpu_with_children() - c) / n
+
+
+def isolate_section(steps: int, repeats: int) -> None:
+    """The isolated-FMU section of the module docstring."""
+    rows = []
+    for kind in ("pipes", "semaphores", "socketpair"):
+        best = min((_round_trips(kind, steps) for _ in range(repeats)), key=lambda v: v[1])
+        rows.append([kind, f"{best[1] * 1e6:.2f}", f"{best[0] * 1e6:.2f}"])
+    print(f"\nhandshake with a forked child, {steps:,} round trips, best of {repeats}")
+    print(table(["channel", "µs CPU (both)", "µs wall"], rows))
+    work = Path(tempfile.mkdtemp(prefix="cosim-bench-fmu-isolate-"))
+    servo = build("servo", work)
+    frequency = 0.01 / (2 * math.pi * DT)
+
+    def diagram(isolate: bool) -> Diagram:
+        d = Diagram("one_fmu").add(
+            Sine("s", amplitude=30.0, frequency=frequency, unit="N m"),
+            FMU("servo", path=str(servo), inputs=["u"], outputs=["tau", "current"],
+                parameters={"mode": 2, "substeps": 1}, isolate=isolate),
+        )  # fmt: skip
+        return d.connect("s.y -> servo.u")
+
+    def run(isolate: bool, engine: str, n: int) -> Any:
+        with diagram(isolate) as d:
+            return simulate(d, max(n, 1) * DT, DT, engine=engine)
+
+    def timed(isolate: bool, engine: str) -> tuple[float, float]:
+        """Medians of (wall, CPU with the child) per step beyond a 1-step run."""
+        walls: dict[int, list[float]] = {steps: [], 1: []}
+        cpus: dict[int, list[float]] = {steps: [], 1: []}
+        run(isolate, engine, steps)  # warm-up
+        for _ in range(repeats):
+            for n in (steps, 1):
+                c, t = _cpu_with_children(), time.perf_counter()
+                run(isolate, engine, n)
+                walls[n].append(time.perf_counter() - t)
+                cpus[n].append(_cpu_with_children() - c)
+        wall = (np.median(walls[steps]) - np.median(walls[1])) / (steps - 1)
+        cpu = (np.median(cpus[steps]) - np.median(cpus[1])) / (steps - 1)
+        return float(wall), float(cpu)
+
+    rows = []
+    for engine in ("interpreted", "compiled"):
+        a, b = run(False, engine, steps), run(True, engine, steps)
+        if not np.array_equal(a.data, b.data):
+            raise SystemExit(f"the isolated FMU differs from the FMU in process ({engine})")
+        inside, isolated = timed(False, engine), timed(True, engine)
+        rows.append([f"in process, {engine}", f"{inside[1] * 1e6:.2f}",
+                     f"{inside[0] * 1e6:.2f}", "1.00"])  # fmt: skip
+        rows.append([f"isolated, {engine}", f"{isolated[1] * 1e6:.2f}",
+                     f"{isolated[0] * 1e6:.2f}", f"{isolated[1] / inside[1]:.2f}"])  # fmt: skip
+        rows.append([f"  the isolation's cost per step, {engine}",
+                     f"{(isolated[1] - inside[1]) * 1e6:.2f}",
+                     f"{(isolated[0] - inside[0]) * 1e6:.2f}", ""])  # fmt: skip
+    print(
+        f"\nisolated servo FMU (bench mode, 1 sub-step: 2 calls a step, the output group and"
+        f" the step), {steps:,} steps, median of {repeats}"
+    )
+    print(table(["FMU block", "µs/step CPU (with child)", "µs/step wall", "CPU ÷ in process"],
+                rows))  # fmt: skip
 
 
 # ------------------------------------------------------------------- exported FMUs

@@ -85,9 +85,11 @@ HEADER = 2
 SETUP_TIMEOUT = 600.0
 #: seconds a child asked to exit gets before SIGKILL
 GRACE = 2.0
+#: seconds a child whose answer pipe closed gets to end (its exit status says how)
+EXIT_WAIT = 30.0
 #: seconds a supervised run's no-progress bound exceeds its isolated FMUs' (theirs fire
 #: first, naming the call; ``cosim run --unit-timeout``)
-ISOLATED_MARGIN = 1.0
+ISOLATED_MARGIN = 2.0
 #: the unpacked-FMU folder prefix of cosim.blocks.fmu (``<tmp>/cosim-fmu-pid<pid>-*``)
 _FOLDER_PREFIX = "cosim-fmu-pid"
 
@@ -152,32 +154,32 @@ class _Server:
         for port in block.out_ports.values():
             port.value = shared[at : at + port.width]
             at += port.width
-        self.groups = block.output_groups()
-        self.group_kernel: Any = None
-        self.advance_kernel: Any = None
+        self.pack: Any = None
 
     def bind(self, h: float, extrapolating: bool) -> None:
-        """This run's kernel arguments and the kernels' entry points."""
+        """This run's kernel arguments, packed as the interpreted engine packs them (one
+        pointer to unbox per call: :mod:`cosim.core.argpack`), and the compiled entry
+        points of the kernels' wrappers."""
         from cosim.core.block import entry_point
+        from cosim.core.compiled import kernel_pack, kernel_wrapper
 
         block = self.block
         block.extrapolating = extrapolating
         block.bind_kernel(h)
-        P, x, u, du, y, dy = block.kernel_arguments()
-        self.args = (P, x, u, du, y, dy)
-        self.status = P.status
-        self.group_kernel = entry_point(block.group_kernel(), (0.0, P, x, u, y, dy, np.int64(0)))
-        advance = block.kernels()[2]
-        self.advance_kernel = entry_point(advance, (0.0, 0.0, P, x, u, du))
+        group, advance = block.group_kernel(), block.kernels()[2]
+        pack = kernel_pack(group, "grp", block.kernel_arguments())
+        self.pack = pack
+        self.status = block.kernel_arguments()[0].status
+        self.group_call = entry_point(kernel_wrapper(group, "grp"), (0.0, pack, np.int64(0)))
+        self.advance_call = entry_point(kernel_wrapper(advance, "adv"), (0.0, 0.0, pack))
 
     def call(self, op: int) -> str | None:
         """Run output group ``op`` or the step; the failure's message, or None."""
-        P, x, u, du, y, dy = self.args
-        t = float(self.shared[0])
+        shared = self.shared
         if op == OP_ADVANCE:
-            self.advance_kernel(t, float(self.shared[1]), P, x, u, du)
+            self.advance_call(shared.item(0), shared.item(1), self.pack)
         else:
-            self.group_kernel(t, P, x, u, y, dy, np.int64(op))
+            self.group_call(shared.item(0), self.pack, np.int64(op))
         if self.status[0] == 0:
             return None
         block = self.block
@@ -186,8 +188,7 @@ class _Server:
             block._status[:] = 0
             return f"{stop} (an isolated FMU's request to stop fails its run)"
         block._note_kernel_failure()
-        message = block.failure_message()
-        return message
+        return str(block.failure_message())
 
     def control(self, method: str, args: tuple[Any, ...]) -> Any:
         if method == "bind":
@@ -351,10 +352,16 @@ class _Child:
             time.sleep(0.002)
 
     def kill(self) -> None:
+        """SIGKILL the child and reap it (a killed process always ends: the wait blocks,
+        so that no zombie is left however long the kernel takes to tear it down)."""
         if self.exitcode is None:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(self.pid, signal.SIGKILL)
-            self.reap(GRACE)
+            try:
+                _, status = os.waitpid(self.pid, 0)
+                self.exitcode = os.waitstatus_to_exitcode(status)
+            except ChildProcessError:  # reaped elsewhere
+                self.exitcode = -signal.SIGKILL
 
     def close(self) -> None:
         """Release the pipes, socket and buffer (the child is gone, or goes on EOF)."""
@@ -516,14 +523,16 @@ class IsolatedFMU(Block):
             raise
         if answer:
             return answer == b"\x00"
-        code = child.reap(GRACE)
+        # the answer pipe closes as the child exits: its exit status follows (a large
+        # process takes a while to be torn down on a loaded machine)
+        code = child.reap(EXIT_WAIT)
         self._lost(child)
         if code is not None and code < 0:
             how = f"crashed with {_signal_name(code)}"
         elif code is not None:
             how = f"exited (code {code})"
-        else:  # pragma: no cover - closed its pipe yet lives on
-            how = "closed its pipe"
+        else:  # pragma: no cover - closed its pipe yet lived on: killed
+            how = "closed its answer pipe (killed)"
         raise IsolatedFMUError(f"the isolated FMU {how} in {what}")
 
     def _request(

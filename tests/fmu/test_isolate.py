@@ -18,6 +18,7 @@ import re
 import subprocess
 import sys
 import textwrap
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -198,7 +199,9 @@ def _assert_prefix(result: Results, normal: Results) -> None:
 def test_a_crash_or_hang_of_an_isolated_fmu_fails_its_block_only(
     built: dict[str, Path], normal: Results, engine: str, kind: int, said: str
 ) -> None:
-    d = _hostile(built["hostile"], kind, timeout=0.5)
+    # a bound on the calls only for the hang: a crashing child's teardown may take longer
+    # than half a second on a loaded machine (its exit status waits for it)
+    d = _hostile(built["hostile"], kind, **({"timeout": 0.5} if kind == HANG else {}))
     with pytest.raises(SimulationError) as info:
         simulate(d, t_end=1.0, dt=0.01, engine=engine)
     message = str(info.value)
@@ -227,6 +230,34 @@ def test_an_fmu_error_in_the_child_is_its_message(built: dict[str, Path]) -> Non
         "hostile: mode must be 0..4, got 7"
     )
     d.close()
+    assert not _children()
+
+
+def test_a_process_with_threads_starts_a_fresh_interpreter(
+    built: dict[str, Path], normal: Results
+) -> None:
+    """Forking a process that runs other threads can deadlock the child: the child is then
+    a new interpreter (``python -c``), with the same results and failures."""
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        d = _servo(built["servo"], True, "linear")
+        with Run(d, t_end=0.25, dt=1e-3, engine="interpreted") as run:
+            (child,) = _children()
+            cmdline = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+            assert b"from cosim.blocks._fmu_isolate import _spawned; _spawned()" in cmdline
+            run.step()
+            isolated = run.results()
+        d.close()
+        inside = simulate(_servo(built["servo"], False, "linear"), t_end=0.25, dt=1e-3)
+        _assert_same(isolated, inside)
+        with pytest.raises(SimulationError, match="crashed with SIGSEGV in fmi2DoStep") as info:
+            simulate(_hostile(built["hostile"], SEGV), t_end=1.0, dt=0.01, engine="compiled")
+        _assert_prefix(info.value.result, normal)
+    finally:
+        stop.set()
+        other.join()
     assert not _children()
 
 
