@@ -294,7 +294,7 @@ class FMU(KernelBlock):
         Model Exchange: the integrator (``"rk4"`` or ``"euler"``), its fixed steps per
         block step (default 10) and the time tolerance of state events (default 1e-12 s).
     isolate
-        Run the FMU in a child process (:mod:`cosim.blocks._fmu_isolate`): a crash,
+        Run the FMU in a child process (cosim.blocks._fmu_isolate): a crash,
         exit or hang of the FMU fails this block's run, naming the FMU call, instead of
         ending the process; the same FMI calls and results, 10-20 µs more per call.
     timeout

@@ -19,6 +19,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -151,8 +152,62 @@ def test_checkpoints_go_through_the_child(built: dict[str, Path]) -> None:
         run.step()
         _assert_same(run.results(), first)
     _assert_same(first, whole)
+    with Run(d, t_end=0.5, dt=1e-3, engine="compiled") as run:
+        run.step(300)
+        branch = run.fork()  # two live runs share the child: its state moves between them
+        branch.step(50)
+        run.step()
+        branch.step()
+        _assert_same(run.results(), whole)
+        _assert_same(branch.results(), whole)
+        branch.close()
     d.close()
     assert not _children()
+
+
+def test_the_child_dies_with_its_parent(built: dict[str, Path], tmp_path: Path) -> None:
+    """kill -9 of the process running an isolated FMU leaves no child behind."""
+    script = tmp_path / "parent.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""\
+            import os, sys, time
+            from cosim.blocks import Sine
+            from cosim.blocks.fmu import FMU
+            from cosim.core.diagram import Diagram
+            from cosim.core.master import Run
+            d = Diagram("servo").add(Sine("s", amplitude=1.0, frequency=1.0, unit="N m"),
+                                     FMU("f", path={str(built["servo"])!r}, isolate=True))
+            d.connect("s.y -> f.u")
+            run = Run(d, t_end=1.0, dt=1e-3, engine="interpreted")
+            print(d.blocks["f"]._child.pid, flush=True)
+            time.sleep(600)
+            """
+        )
+    )
+    parent = subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )  # fmt: skip
+    assert parent.stdout is not None
+    child = int(parent.stdout.readline())
+    assert Path(f"/proc/{child}").exists()
+    parent.kill()
+    parent.wait()
+    for _ in range(600):  # PR_SET_PDEATHSIG: the kernel kills it (then init reaps it)
+        if not _alive(child):
+            break
+        time.sleep(0.05)
+    assert not _alive(child)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie waiting for init to reap it does not)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 # ---------------------------------------------------------------------------- failures
