@@ -40,8 +40,8 @@ state is no longer known). The error is :class:`IsolatedFMUError`, which the mas
 reports as any block's exception (``block 'f' raised IsolatedFMUError in advance: ... at
 tick 50 (t = 0.5 s); 50 samples kept``). After a crash the block's next run starts a new
 child. The FMU's request to end the simulation (fmi2Discard with fmi2Terminated, FMI 3.0
-``terminateSimulation``) fails the isolated block's run with its message, where the block
-in process ends the run normally.
+``terminateSimulation``) ends the run normally there, as in process: the block raises
+:class:`~cosim.core.block.StopRequest`, the Python blocks' twin of a kernel's stop.
 
 **The child.** Forked when the calling process runs no other thread (it inherits the
 loaded modules and compiled kernels), else a fresh interpreter (``python -c``, the
@@ -72,13 +72,15 @@ from typing import Any
 
 import numpy as np
 
-from cosim.core.block import Block, OutputGroup
+from cosim.core.block import Block, OutputGroup, StopRequest
 from cosim.errors import ConfigError, InputError, SimulationError
 
 #: requests: output group g is byte g; these are the others
 OP_ADVANCE, OP_CONTROL = 254, 255
 #: answers
 DONE, FAILED = 0, 1
+#: the prefix of a failure message that is the FMU's request to end the run normally
+STOP = "stop: "
 #: float64 slots before the ports in the shared buffer: t, h
 HEADER = 2
 #: seconds the set-up of the child (its imports, the kernels' loading) may take
@@ -184,9 +186,8 @@ class _Server:
             return None
         block = self.block
         stop = block.stop_request()
-        if stop is not None:
-            block._status[:] = 0
-            return f"{stop} (an isolated FMU's request to stop fails its run)"
+        if stop is not None:  # the FMU asked to end the simulation: a normal end
+            return STOP + stop
         block._note_kernel_failure()
         return str(block.failure_message())
 
@@ -611,7 +612,7 @@ class IsolatedFMU(Block):
         with contextlib.suppress(OSError):  # a child gone: the wait says how
             os.write(child.request, bytes([group.index]))
         if not self._wait(child, self._outputs_call, self.timeout):
-            raise IsolatedFMUError(child.control.recv()[2])
+            self._failed(child)
         outs = self.out_ports
         for name, a, b in self._outs[group.index]:
             outs[name].value[:] = shared[a:b]
@@ -632,7 +633,16 @@ class IsolatedFMU(Block):
         with contextlib.suppress(OSError):
             os.write(child.request, bytes([OP_ADVANCE]))
         if not self._wait(child, self._step_call, self.timeout):
-            raise IsolatedFMUError(child.control.recv()[2])
+            self._failed(child)
+
+    def _failed(self, child: _Child) -> None:
+        """Raise what the child said of a failed call: the FMU's request to end the run
+        (:class:`~cosim.core.block.StopRequest`, a normal end as in process), or its
+        error."""
+        message = str(child.control.recv()[2])
+        if message.startswith(STOP):
+            raise StopRequest(message[len(STOP) :])
+        raise IsolatedFMUError(message)
 
     def reset(self) -> None:
         if self._child is not None:

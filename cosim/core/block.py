@@ -542,6 +542,13 @@ def _share(block: Block, attr: Literal["width", "unit"]) -> bool:
     return changed
 
 
+class StopRequest(Exception):  # noqa: N818 - a request, not an error
+    """Raised by a Python block's ``outputs`` / ``advance`` to end the run normally at this
+    tick (the twin of a kernel's :meth:`KernelBlock.stop_request`: a unit that reached
+    the end of its own simulation, an isolated FMU asking to terminate); the message is
+    the reason the run's ``metadata["stopped"]`` records."""
+
+
 KernelFn = Callable[..., None]
 
 

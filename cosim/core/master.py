@@ -84,7 +84,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.core import _tick
-from cosim.core.block import EXTRAPOLATIONS, Block, KernelBlock, Port, entry_point
+from cosim.core.block import (
+    EXTRAPOLATIONS,
+    Block,
+    KernelBlock,
+    Port,
+    StopRequest,
+    entry_point,
+)
 from cosim.core.context import Context
 from cosim.core.diagram import LOOP_MODES, SCHEMES, Diagram, Endpoint, Plan
 from cosim.core.loopgen import (
@@ -1059,6 +1066,12 @@ class Run:
             self._locate(exc)
             self._sync()
             raise self._interrupted("outputs" if st[S_PHASE] == 0 else "advance") from None
+        except StopRequest as exc:  # a Python block ended the run normally at this tick
+            self._locate(exc)
+            self._sync()
+            block = self.code.sites[code].block if code >= 0 else self._where_in_loop()[0]
+            self._stop_at(block, int(st[S_TICK]), str(exc))
+            return
         except SimulationError:
             self._sync()
             raise
@@ -1095,10 +1108,14 @@ class Run:
         reason = block.stop_request()
         if not reason:
             return False
+        self._stop_at(block, k, reason)
+        return True
+
+    def _stop_at(self, block: Block, k: int, reason: str) -> None:
+        """End the run normally at tick k, as ``block`` asked (results complete to it)."""
         t = self.spec.t0 + k * self.spec.dt
         self.stopped = {"block": block.name, "tick": k, "t": t, "reason": reason}
         self.k = self.spec.n + 1  # done: nothing more to compute
-        return True
 
     def _locate(self, exc: BaseException) -> None:
         """Where the interpreted loop was when ``exc`` came through it: its frame's tick and

@@ -50,6 +50,8 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "feedthrough": build("feedthrough", folder, 2),
         "bouncing_ball": build("bouncing_ball", folder, 2),
         "hostile": build("hostile", folder, 2, models=HOSTILE),
+        "faulty": build("faulty", folder, 2),
+        "faulty3": build("faulty", folder, 3),
     }
 
 
@@ -137,6 +139,31 @@ def test_an_isolated_model_exchange_fmu_keeps_its_events(
     v = a["b.v"].ravel()
     assert np.any(np.diff(np.sign(v)) > 0)  # it bounced: v went from negative to positive
     _assert_same(a, b)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("fmu", ["faulty", "faulty3"])
+def test_an_isolated_fmu_that_asks_to_terminate_ends_the_run_normally(
+    built: dict[str, Path], engine: str, fmu: str
+) -> None:
+    """fmi2Discard with fmi2Terminated (FMI 3.0: terminateSimulation) at t_fail: the run
+    ends there, complete, as with the block in process (core.block.StopRequest)."""
+
+    def diagram(isolate: bool) -> Diagram:
+        d = Diagram("faulty").add(
+            Constant("c", value=2.0),
+            FMU("f", path=str(built[fmu]), parameters={"t_fail": 0.375}, isolate=isolate),
+        )
+        return d.connect("c.y -> f.u")
+
+    a, b = (simulate(diagram(iso), 1.0, 0.125, engine=engine) for iso in (False, True))
+    assert b.complete
+    assert b.time[-1] == 0.375
+    _assert_same(a, b)
+    assert b.metadata["stopped"] == a.metadata["stopped"]
+    assert b.metadata["stopped"]["reason"].startswith(
+        f"fmi{2 if fmu == 'faulty' else 3}DoStep asked to terminate the simulation at t = 0.375 s"
+    )
 
 
 def test_checkpoints_go_through_the_child(built: dict[str, Path]) -> None:
