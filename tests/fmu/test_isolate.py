@@ -29,6 +29,7 @@ from cosim.blocks import Constant, Sine
 from cosim.blocks._fmu_isolate import IsolatedFMU
 from cosim.blocks.fmu import FMU
 from cosim.config import loads_diagram
+from cosim.core.block import Block, StopRequest
 from cosim.core.diagram import Diagram
 from cosim.core.master import Run, simulate
 from cosim.core.results import Results
@@ -166,6 +167,32 @@ def test_an_isolated_fmu_that_asks_to_terminate_ends_the_run_normally(
     )
 
 
+class _Countdown(Block):
+    """y = t until t reaches ``t_stop``, where its outputs ask to end the run."""
+
+    def __init__(self, name: str, t_stop: float):
+        super().__init__(name)
+        self.t_stop = t_stop
+        self.declare_output("y", 1)
+
+    def outputs(self, k: int, t: float) -> None:
+        if t >= self.t_stop:
+            raise StopRequest(f"the countdown reached t = {t:g} s")
+        self.port("y").value[0] = t
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_python_block_may_end_the_run_normally(engine: str) -> None:
+    d = Diagram("countdown").add(_Countdown("c", 0.25), Constant("k", value=1.0))
+    r = simulate(d, 1.0, 0.125, engine=engine)
+    assert r.complete
+    np.testing.assert_array_equal(r.time, [0.0, 0.125])  # tick 2's outputs never came
+    np.testing.assert_array_equal(r["c.y"][:, 0], [0.0, 0.125])
+    assert r.metadata["stopped"] == {
+        "block": "c", "tick": 2, "t": 0.25, "reason": "the countdown reached t = 0.25 s"
+    }  # fmt: skip
+
+
 def test_checkpoints_go_through_the_child(built: dict[str, Path]) -> None:
     """save_state / restore / fork of a run with an isolated FMU replay the run."""
     whole = simulate(_servo(built["servo"], False), t_end=0.5, dt=1e-3, engine="interpreted")
@@ -201,7 +228,8 @@ def test_the_child_dies_with_its_parent(built: dict[str, Path], tmp_path: Path) 
             import os, sys, time
             from cosim.blocks import Sine
             from cosim.blocks.fmu import FMU
-            from cosim.core.diagram import Diagram
+            from cosim.core.block import Block, StopRequest
+from cosim.core.diagram import Diagram
             from cosim.core.master import Run
             d = Diagram("servo").add(Sine("s", amplitude=1.0, frequency=1.0, unit="N m"),
                                      FMU("f", path={str(built["servo"])!r}, isolate=True))
