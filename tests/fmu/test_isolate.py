@@ -228,8 +228,7 @@ def test_the_child_dies_with_its_parent(built: dict[str, Path], tmp_path: Path) 
             import os, sys, time
             from cosim.blocks import Sine
             from cosim.blocks.fmu import FMU
-            from cosim.core.block import Block, StopRequest
-from cosim.core.diagram import Diagram
+            from cosim.core.diagram import Diagram
             from cosim.core.master import Run
             d = Diagram("servo").add(Sine("s", amplitude=1.0, frequency=1.0, unit="N m"),
                                      FMU("f", path={str(built["servo"])!r}, isolate=True))
@@ -244,11 +243,13 @@ from cosim.core.diagram import Diagram
         [sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )  # fmt: skip
-    assert parent.stdout is not None
-    child = int(parent.stdout.readline())
-    assert Path(f"/proc/{child}").exists()
-    parent.kill()
-    parent.wait()
+    try:
+        assert parent.stdout is not None
+        child = int(parent.stdout.readline())
+        assert _alive(child)
+    finally:
+        parent.kill()
+        parent.wait()
     for _ in range(600):  # PR_SET_PDEATHSIG: the kernel kills it (then init reaps it)
         if not _alive(child):
             break
