@@ -268,12 +268,16 @@ def _child(request: int, answer: int, control_fd: int, shared_fd: int, size: int
     except BaseException:  # pragma: no cover - the parent sees the pipe close
         code = 1
     finally:
-        pid = os.getpid()
-        for folder in Path(tempfile.gettempdir()).glob(f"{_FOLDER_PREFIX}{pid}-*"):
-            import shutil
-
-            shutil.rmtree(folder, ignore_errors=True)
+        _remove_folders(os.getpid())
         os._exit(code)
+
+
+def _remove_folders(pid: int) -> None:
+    """Remove the FMU folders that process ``pid`` unpacked (it exited, or crashed)."""
+    import shutil
+
+    for folder in Path(tempfile.gettempdir()).glob(f"{_FOLDER_PREFIX}{pid}-*"):
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _spawned() -> None:
@@ -500,9 +504,10 @@ class IsolatedFMU(Block):
         return child
 
     def _lost(self, child: _Child) -> None:
-        """The child is gone (or killed): forget it."""
+        """The child is gone (or killed): forget it, and remove what it unpacked."""
         child.kill()
         child.close()
+        _remove_folders(child.pid)
         if self._finalizer is not None:
             self._finalizer.detach()
         self._child = None

@@ -17,6 +17,7 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 import textwrap
 import threading
 import time
@@ -363,9 +364,16 @@ def test_a_process_with_threads_starts_a_fresh_interpreter(
         d.close()
         inside = simulate(_servo(built["servo"], False, "linear"), t_end=0.25, dt=1e-3)
         _assert_same(isolated, inside)
-        with pytest.raises(SimulationError, match="crashed with SIGSEGV in fmi2DoStep") as info:
-            simulate(_hostile(built["hostile"], SEGV), t_end=1.0, dt=0.01, engine="compiled")
+        d = _hostile(built["hostile"], SEGV)
+        with Run(d, t_end=1.0, dt=0.01, engine="compiled") as run:
+            (child,) = _children()
+            unpacked = list(Path(tempfile.gettempdir()).glob(f"cosim-fmu-pid{child}-*"))
+            assert unpacked  # a new interpreter unpacks the FMU itself
+            with pytest.raises(SimulationError, match="crashed with SIGSEGV in fmi2DoStep") as info:
+                run.step()
         _assert_prefix(info.value.result, normal)
+        assert not any(folder.exists() for folder in unpacked)  # removed for the dead child
+        d.close()
     finally:
         stop.set()
         other.join()
