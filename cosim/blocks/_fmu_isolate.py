@@ -583,6 +583,7 @@ class IsolatedFMU(Block):
     # ------------------------------------------------------------------ lifecycle
 
     def check_run(self, dt: float) -> list[str]:
+        """The FMU block's check; the step ``rate * dt`` is kept for the child's binding."""
         self._dt = float(dt)
         return list(self.template.check_run(dt))
 
@@ -596,6 +597,8 @@ class IsolatedFMU(Block):
             raise
 
     def initialize(self, t0: float) -> None:
+        """Bind the child's kernels for this run (when the step or extrapolation changed)
+        and initialize there; a child lost in an earlier run is started again."""
         self._running()
         h = self.rate * (self._dt if self._dt is not None else 1.0)
         bound = (h, bool(self.extrapolating))
@@ -606,6 +609,7 @@ class IsolatedFMU(Block):
         self._request("initialize", float(t0), what=f"fmi{self.fmi}EnterInitializationMode")
 
     def group_outputs(self, group: OutputGroup, k: int, t: float) -> None:
+        """Output group ``group`` computed by the child (see the module docstring)."""
         child = self._child
         if child is None:
             raise IsolatedFMUError("the isolated FMU's process is not running")
@@ -623,6 +627,7 @@ class IsolatedFMU(Block):
             outs[name].value[:] = shared[a:b]
 
     def advance(self, k: int, t: float, h: float) -> None:
+        """The FMU's step over ``[t, t + h]``, made by the child."""
         child = self._child
         if child is None:
             raise IsolatedFMUError("the isolated FMU's process is not running")
@@ -650,14 +655,17 @@ class IsolatedFMU(Block):
         raise IsolatedFMUError(message)
 
     def reset(self) -> None:
+        """fmi2Reset / fmi3Reset in the child (nothing when it is gone: a new one comes)."""
         if self._child is not None:
             self._request("reset", what=f"fmi{self.fmi}Reset")
 
     def terminate(self) -> None:
+        """fmi2Terminate / fmi3Terminate in the child (nothing when it is gone)."""
         if self._child is not None:
             self._request("terminate", what=f"fmi{self.fmi}Terminate")
 
     def close(self) -> None:
+        """Free the instances in the child and let it exit (SIGKILL after GRACE)."""
         self._close_child()
 
     def _close_child(self) -> None:
@@ -697,12 +705,15 @@ class IsolatedFMU(Block):
         return self._generation, self._state_call("get_state")
 
     def set_state(self, state: Any) -> None:
+        """Restore a :meth:`get_state` of the same child."""
         self._state_call("set_state", self._own(state))
 
     def context_state(self) -> Any:
+        """The child block's context state (FMU states and lifecycle flags), tagged."""
         return self._generation, self._state_call("context_state")
 
     def set_context_state(self, state: Any) -> None:
+        """Take back a :meth:`context_state` of the same child."""
         self._state_call("set_context_state", self._own(state))
 
 
