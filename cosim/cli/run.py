@@ -179,13 +179,19 @@ def main(args: argparse.Namespace) -> int:
 
     diagram = load_diagram(args.diagram, overrides(args))
     check_options(diagram, args)  # wiring, settings and memory before anything runs
+    from cosim.blocks._fmu_isolate import ISOLATED_MARGIN, apply_unit_timeout
+    from cosim.cli._supervise import unit_timeout
+
+    timeout, timeout_key = unit_timeout(args.unit_timeout, diagram.settings)
+    # an isolated FMU's own bound names the call; the supervisor's comes a little later
+    isolated = apply_unit_timeout(diagram.blocks.values(), timeout)
     out: Path = output_dir(args.out)
     stem = args.diagram.stem
     if not args.no_plot:
         output_dir(out / stem)  # the figures' directory, also before the run
     if args.no_supervise:
         return execute(diagram, args, out, stem)
-    from cosim.cli._supervise import supervise, unit_timeout
+    from cosim.cli._supervise import supervise
 
     def save_partial(result: Any) -> None:
         path = result.save(out / f"{stem}.{args.format}")
@@ -198,7 +204,8 @@ def main(args: argparse.Namespace) -> int:
         lambda committer: execute(diagram, args, out, stem, committer),
         out / f"{stem}.record",
         save_partial,
-        *unit_timeout(args.unit_timeout, diagram.settings),
+        timeout + ISOLATED_MARGIN if isolated and timeout is not None else timeout,
+        timeout_key,
     )
 
 
