@@ -58,7 +58,9 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def _children() -> list[int]:
-    """The pids of this process's living children (zombies too: not reaped)."""
+    """The pids of this process's living children (zombies too: not reaped), less the
+    helpers multiprocessing keeps for the whole process (its resource tracker, a forkserver
+    another test file in this worker started)."""
     me, out = os.getpid(), []
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
@@ -68,8 +70,15 @@ def _children() -> list[int]:
         except OSError:
             continue
         fields = stat.rsplit(")", 1)[1].split()
-        if int(fields[1]) == me:  # fields: state, ppid, ...
-            out.append(int(entry))
+        if int(fields[1]) != me:  # fields: state, ppid, ...
+            continue
+        try:
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes()
+        except OSError:
+            cmdline = b""
+        if b"resource_tracker" in cmdline or b"forkserver" in cmdline:
+            continue
+        out.append(int(entry))
     return out
 
 
@@ -339,7 +348,7 @@ def test_an_fmu_error_in_the_child_is_its_message(built: dict[str, Path]) -> Non
         simulate(d, t_end=0.1, dt=0.01)
     assert str(info.value) == (
         "f.parameters.mode: fmi2SetInteger returned Error for mode = 7: "
-        "hostile: mode must be 0..4, got 7"
+        "hostile: mode must be 0..6, got 7"
     )
     d.close()
     assert not _children()
