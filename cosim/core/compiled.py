@@ -216,7 +216,8 @@ class _Loop:
         #: seconds the calls so far spent compiling (or loading from numba's cache) the
         #: loop, before running it: the master reports them apart from the run
         self.compile_seconds = 0.0
-        self.bases = np.array([r.base for r in code.runs], dtype=np.int64)
+        #: per run, where each member's call is (``st[S_NODE]``), repetition by position
+        self.bases = tuple(_run_nodes(r) for r in code.runs)
         self._flat: tuple[Any, ...] = ()
         self._runs: dict[str, Any] = {}
 
@@ -273,11 +274,26 @@ class _Loop:
 
 
 def _run_packs(run: Run, flat: tuple[Any, ...]) -> tuple[Any, ...]:
-    """The tuple of the argument packs of ``run``'s members (made by the compiled, cached
-    constructor beside the run's kernel's wrapper)."""
-    make = _wrapper_module(run.kernel, run.kind).make
+    """The argument packs of ``run``'s members nested as its loop reads them
+    (:meth:`Run.layout`), each made by the compiled, cached constructor beside its group's
+    kernel's wrapper."""
+    makes = [_wrapper_module(kernel, kind).make for kernel, kind in run.makers]
+    which = [i for _ in range(len(run.members) // sum(run.counts)) for i, c in
+             enumerate(run.counts) for _ in range(c)]  # fmt: skip
     n = len(FIELDS)
-    return tuple(make(*flat[b * n : b * n + n]) for b in run.members)
+    packs = [makes[w](*flat[b * n : b * n + n]) for w, b in zip(which, run.members, strict=True)]
+    return run.layout(packs)
+
+
+def _run_nodes(run: Run) -> tuple[Any, ...]:
+    """Where each of ``run``'s calls is (``st[S_NODE]``), as its loop reads it: per group,
+    an int64 array of (repetition, call)."""
+    nodes = np.array(run.nodes, dtype=np.int64)
+    if run.period == 1:
+        return (nodes.reshape(1, -1),)
+    per = nodes.reshape(-1, sum(run.counts))
+    firsts = np.cumsum((0, *run.counts))
+    return tuple(np.ascontiguousarray(per[:, firsts[i] : firsts[i + 1]]) for i in range(run.period))
 
 
 # ---------------------------------------------------------------------------- interpreted

@@ -65,6 +65,8 @@ constant of the loop, so numba compiles the kernel once, not once per group).
 
 from __future__ import annotations
 
+import heapq
+import itertools
 from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -125,14 +127,41 @@ class KernelRef:
 
 @dataclass(frozen=True)
 class Run:
-    """Consecutive calls of the same kernels for ``members`` (indices in kernel_blocks),
-    made by a loop over the tuple of their argument packs."""
+    """Like calls made by one loop over a tuple of argument packs (see the module
+    docstring). ``period`` 1: ``counts[0]`` calls of the same kernels, a tuple of one pack
+    per call. ``period`` p > 1: a pattern of p groups of like calls (group i:
+    ``counts[i]`` calls of ``calls[i]``) repeated; a tuple, per repetition, of p tuples of
+    packs."""
 
-    name: str  # the list's argument name
-    members: tuple[int, ...]
-    kernel: Any  # the first kernel called (its wrapper module makes the packs and list)
-    kind: str
-    base: int  # st[S_NODE] of member 0; member j is base + j (advance: base - j)
+    name: str  # the tuple's argument name
+    members: tuple[int, ...]  # indices in kernel_blocks, in call order
+    calls: tuple[tuple[tuple[Any, str], ...], ...]  # per group: its (kernel, kind) calls
+    counts: tuple[int, ...]  # per group: its calls per repetition
+    nodes: tuple[int, ...]  # st[S_NODE] of each member's call (advance: -1 - order index)
+
+    @property
+    def period(self) -> int:
+        return len(self.counts)
+
+    @property
+    def makers(self) -> tuple[tuple[Any, str], ...]:
+        """Per group, the first kernel called (its wrapper module makes the packs)."""
+        return tuple(c[0] for c in self.calls)
+
+    def layout(self, values: list[Any]) -> tuple[Any, ...]:
+        """``values`` (one per member, in call order) nested as the loop reads them:
+        ``(v, ...)`` for a run of one group, else per repetition per group."""
+        if self.period == 1:
+            return tuple(values)
+        reps: list[tuple[Any, ...]] = []
+        i = 0
+        while i < len(values):
+            groups = []
+            for c in self.counts:
+                groups.append(tuple(values[i : i + c]))
+                i += c
+            reps.append(tuple(groups))
+        return tuple(reps)
 
 
 @dataclass
@@ -330,7 +359,8 @@ class _Gen:
     # ---------------------------------------------------------------- runs
 
     def run_key(self, block: Block, calls: tuple[Any, ...]) -> Hashable | None:
-        """What blocks of one run share (None: the block is called on its own)."""
+        """What the calls of one position of a run share (None: the block is called on
+        its own, where the schedule put it)."""
         if self.signatures is None or id(block) in self.python:
             return None
         if not isinstance(block, KernelBlock):
@@ -342,19 +372,6 @@ class _Gen:
             return None
         return (calls, block.rate, sig)
 
-    def split(self, items: list[Any], key: Any, index: Any) -> list[list[Any]]:
-        """``items`` cut into maximal stretches of equal keys and consecutive indices."""
-        out: list[list[Any]] = []
-        last_key: Any = None
-        for item in items:
-            k = key(item)
-            if out and k is not None and k == last_key and index(item) == index(out[-1][-1]) + 1:
-                out[-1].append(item)
-            else:
-                out.append([item])
-            last_key = k
-        return out
-
     def node_key(self, step: Any) -> Hashable | None:
         if not isinstance(step, Node) or not isinstance(step.block, KernelBlock):
             return None
@@ -363,41 +380,107 @@ class _Gen:
         calls = tuple((fn, kind) for fn, kind in self.output_calls(step.block, step))
         return self.run_key(step.block, calls)
 
-    def run(
-        self,
-        blocks: list[KernelBlock],
-        calls: list[tuple[Any, str]],
-        base: int,
-        d: int,
-        advance: bool,
-    ) -> None:
-        """One loop over the argument packs of ``blocks`` (see the module docstring)."""
+    def output_dependencies(self, steps: list[Any]) -> list[set[int]]:
+        """For every step, the earlier steps it must follow: those computing the outputs
+        its nodes read this tick (none under Jacobi, where every input reads the previous
+        tick's copy), and the block's own earlier output group."""
+        plan = self.plan
+        step_of: dict[int, int] = {}
+        for i, step in enumerate(steps):
+            for node in step.nodes if isinstance(step, Loop) else [step]:
+                step_of[id(node)] = i
+        owner = [-1] * plan.width  # signal column -> the step computing it
+        last_of_block: dict[int, int] = {}
+        deps: list[set[int]] = [set() for _ in steps]
+        for i, step in enumerate(steps):
+            for node in step.nodes if isinstance(step, Loop) else [step]:
+                for port in node.group.ports:
+                    o = plan.out_offset[port]
+                    owner[o : o + (port.width or 0)] = [i] * (port.width or 0)
+                prior = last_of_block.get(id(node.block))
+                if prior is not None and prior != i:
+                    deps[i].add(prior)
+                last_of_block[id(node.block)] = i
+        if self.jacobi:
+            return deps
+        for i, step in enumerate(steps):
+            for node in step.nodes if isinstance(step, Loop) else [step]:
+                for port in node.group.depends:
+                    read = plan.source.get(port)
+                    if read is None or port in plan.tear_offset:
+                        continue
+                    col, width = read
+                    deps[i].update(c for c in set(owner[col : col + width]) if c != i)
+        return deps
+
+    def run(self, items: list[Any], counts: tuple[int, ...], d: int, advance: bool) -> None:
+        """One loop over the argument packs of the blocks of ``items`` (``counts``: the
+        calls of each group of the pattern; see :class:`Run`)."""
+        blocks = [s.block if isinstance(s, Node) else s for s in items]
         members = tuple(self.karg[id(b)] for b in blocks)
-        cls = type(blocks[0]).__name__
-        name = f"run{len(self.runs)}_{cls}"
-        self.runs.append(Run(name, members, calls[0][0], calls[0][1], base))
-        d = self.due(blocks[0], d)
+        firsts = [sum(counts[:i]) for i in range(len(counts))]  # each group's first item
+        if advance:
+            calls = [((blocks[f].kernels()[2], "adv"),) for f in firsts]
+            nodes = tuple(-1 - self.order_index[id(b)] for b in blocks)
+        else:
+            calls = [tuple(self.output_calls(items[f].block, items[f])) for f in firsts]
+            nodes = tuple(self.node_index[id(s)] for s in items)
+        classes = [type(blocks[f]).__name__ for f in firsts]
+        r = len(self.runs)
+        name = f"run{r}_{'_'.join(dict.fromkeys(classes))}"
+        self.runs.append(Run(name, members, tuple(calls), counts, nodes))
+        self.node = nodes[0]
         # no block names here: a diagram whose runs differ in length only reuses the loop
-        self.emit(d, f"for j in range(len({name})):  # a run of {cls} blocks")
-        self.emit(d + 1, f"A = {name}[j]")
-        sign = "-" if advance else "+"
-        self.mark(d + 1, "node", f"RB[{len(self.runs) - 1}] {sign} j")
+        if len(counts) == 1:
+            d = self.due(blocks[0], d)
+            self.emit(d, f"for j in range(len({name})):  # a run of {classes[0]} blocks")
+            self.emit(d + 1, f"A = {name}[j]")
+            self.mark(d + 1, "node", f"RB[{r}][0][0, j]")
+            self.run_calls(calls[0], classes[0], members[0], blocks[0].rate, d + 1, advance)
+            return
+        what = ", ".join(classes)
+        self.emit(d, f"for j in range(len({name})):  # a pattern of ({what}) blocks, repeated")
+        self.emit(d + 1, f"R = {name}[j]")
+        for i, f in enumerate(firsts):
+            dd = self.due(blocks[f], d + 1)
+            self.emit(dd, f"for q in range(len(R[{i}])):")
+            self.emit(dd + 1, f"A = R[{i}][q]")
+            self.mark(dd + 1, "node", f"RB[{r}][{i}][j, q]")
+            self.run_calls(calls[i], classes[i], members[f], blocks[f].rate, dd + 1, advance)
+
+    def run_calls(
+        self, calls: tuple[tuple[Any, str], ...], cls: str, b: int, rate: int, d: int, advance: bool
+    ) -> None:
+        """The kernel calls of a run's member ``A`` (named after its class)."""
         for fn, kind in calls:
-            local = self.kernel(fn, kind, cls, members[0])
+            local = self.kernel(fn, kind, cls, b)
             if advance:
-                h = f"{blocks[0].rate}.0 * dt" if blocks[0].rate > 1 else "dt"
-                self.emit(d + 1, f"{local}(t, {h}, A.P, A.x, A.u, A.du)")
+                h = f"{rate}.0 * dt" if rate > 1 else "dt"
+                self.emit(d, f"{local}(t, {h}, A.P, A.x, A.u, A.du)")
             else:
-                self.emit(d + 1, f"{local}(t, A.P, A.x, A.u, A.y, A.dy)")
+                self.emit(d, f"{local}(t, A.P, A.x, A.u, A.y, A.dy)")
+
+    def grouped(
+        self, items: list[Any], keys: list[Hashable | None], deps: list[set[int]]
+    ) -> list[tuple[list[Any], tuple[int, ...]]]:
+        """``items`` reordered (:func:`regroup`) and cut into runs (:func:`patterns`):
+        ``(items, counts)`` of a run, ``(items, ())`` of items called one by one."""
+        order = regroup(keys, deps)
+        items = [items[i] for i in order]
+        keys = [keys[i] for i in order]
+        return [
+            (items[start : start + length], counts)
+            for start, length, counts in patterns(keys, RUN_MIN)
+        ]
 
     def output_steps(self, steps: list[Any], d: int) -> None:
-        for part in self.split(steps, self.node_key, lambda s: self.node_index.get(id(s), -9)):
-            key = self.node_key(part[0])
-            if key is not None and len(part) >= RUN_MIN:
-                calls = self.output_calls(part[0].block, part[0])
-                base = self.node_index[id(part[0])]
-                self.node = base
-                self.run([s.block for s in part], calls, base, d, advance=False)
+        parts: list[tuple[list[Any], tuple[int, ...]]] = [([s], ()) for s in steps]
+        if self.signatures is not None:  # the compiled loop: regrouped into runs
+            keys = [self.node_key(s) for s in steps]
+            parts = self.grouped(steps, keys, self.output_dependencies(steps))
+        for part, counts in parts:
+            if counts:
+                self.run(part, counts, d, advance=False)
                 continue
             for step in part:
                 if isinstance(step, Loop):
@@ -411,13 +494,17 @@ class _Gen:
         return self.run_key(block, ((block.kernels()[2], "adv"),))
 
     def advance_steps(self, d: int) -> bool:
+        """The advance phase: every block with state, in plan order (the compiled loop
+        groups kernel blocks into runs: advances are independent of each other — each
+        reads its inputs, this tick's outputs, and writes only its own state)."""
         blocks = [b for b in self.plan.order if b.has_state]
-        for part in self.split(blocks, self.advance_key, lambda b: self.order_index[id(b)]):
-            if self.advance_key(part[0]) is not None and len(part) >= RUN_MIN:
-                adv = part[0].kernels()[2]
-                base = -1 - self.order_index[id(part[0])]
-                self.node = base
-                self.run(part, [(adv, "adv")], base, d, advance=True)
+        parts: list[tuple[list[Any], tuple[int, ...]]] = [([b], ()) for b in blocks]
+        if self.signatures is not None:
+            keys = [self.advance_key(b) for b in blocks]
+            parts = self.grouped(blocks, keys, [set() for _ in blocks])
+        for part, counts in parts:
+            if counts:
+                self.run(part, counts, d, advance=True)
                 continue
             for block in part:
                 self.advance_call(block, d)
@@ -507,3 +594,105 @@ class _Gen:
             arguments=arguments,
             runs=self.runs,
         )
+
+
+#: the longest pattern of calls a run repeats
+PERIOD_MAX = 8
+
+
+def regroup(keys: list[Hashable | None], deps: list[set[int]]) -> list[int]:
+    """An order of the items ``0 .. len(keys) - 1`` that respects ``deps`` (item i after
+    every item of ``deps[i]``) and brings like items together: after an item of key K the
+    next is the first ready item of key K, if any, else the first ready item. Items of key
+    None (called on their own: Python blocks, FMUs, algebraic loops) keep their order
+    among themselves. Items whose order is free are independent computations, so the
+    results do not depend on the order chosen, to the bit."""
+    n = len(keys)
+    deps = [set(d) for d in deps]
+    fixed = [i for i in range(n) if keys[i] is None]
+    for a, b in itertools.pairwise(fixed):
+        deps[b].add(a)
+    succ: list[list[int]] = [[] for _ in range(n)]
+    indeg = [0] * n
+    for i, d in enumerate(deps):
+        for j in d:
+            succ[j].append(i)
+        indeg[i] = len(d)
+    ready: list[int] = []
+    by_key: dict[Hashable, list[int]] = {}
+    done = [False] * n
+
+    def push(i: int) -> None:
+        heapq.heappush(ready, i)
+        if keys[i] is not None:
+            heapq.heappush(by_key.setdefault(keys[i], []), i)
+
+    for i in range(n):
+        if indeg[i] == 0:
+            push(i)
+    order: list[int] = []
+    last: Hashable | None = None
+    while ready:
+        pick = -1
+        same = by_key.get(last) if last is not None else None
+        while same and done[same[0]]:
+            heapq.heappop(same)
+        if same:
+            pick = heapq.heappop(same)
+        else:
+            while done[ready[0]]:
+                heapq.heappop(ready)
+            pick = heapq.heappop(ready)
+        done[pick] = True
+        order.append(pick)
+        last = keys[pick]
+        for j in succ[pick]:
+            indeg[j] -= 1
+            if indeg[j] == 0:
+                push(j)
+        while ready and done[ready[0]]:
+            heapq.heappop(ready)
+    assert len(order) == n, "the dependencies have a cycle"
+    return order
+
+
+def patterns(keys: list[Hashable | None], min_calls: int) -> list[tuple[int, int, tuple[int, ...]]]:
+    """``keys`` cut into ``(start, length, counts)``: runs of like calls and single calls
+    (``counts`` empty).
+
+    Consecutive equal keys (never None) form groups; a run is either one group of at
+    least ``min_calls`` calls (``counts = (c,)``), or a pattern of 2 to
+    :data:`PERIOD_MAX` groups repeated at least twice with the same counts, at least
+    ``min_calls`` calls in all (``counts`` the groups' sizes): from each group, the choice
+    that covers the most calls (the shorter pattern on a tie)."""
+    groups: list[list[Any]] = []  # [start, key, count]
+    for i, k in enumerate(keys):
+        if groups and k is not None and groups[-1][1] == k:
+            groups[-1][2] += 1
+        else:
+            groups.append([i, k, 1])
+    gkeys = [None if k is None else (k, c) for _, k, c in groups]
+    out: list[tuple[int, int, tuple[int, ...]]] = []
+    g = 0
+    while g < len(groups):
+        start, key, count = groups[g]
+        best: tuple[int, int, int] = (count if key is not None and count >= min_calls else 0, 1, 1)
+        for p in range(2, PERIOD_MAX + 1):
+            if key is None or g + 2 * p > len(groups) or gkeys[g + p - 1] is None:
+                break
+            pattern = gkeys[g : g + p]
+            r = 1
+            while g + (r + 1) * p <= len(groups) and gkeys[g + r * p : g + (r + 1) * p] == pattern:
+                r += 1
+            calls = r * sum(c for _, c in pattern)  # type: ignore[misc]
+            if r >= 2 and calls >= min_calls and calls > best[0]:
+                best = (calls, p, r)
+        calls, p, r = best
+        if calls == 0:  # called one by one
+            out.extend((i, 1, ()) for i in range(start, start + count))
+            g += 1
+            continue
+        counts = tuple(groups[g + i][2] for i in range(p))
+        out.append((start, calls, counts))
+        g += p * r
+    return out
