@@ -778,9 +778,20 @@ def _compile_child(kind: str) -> None:
             d.connect("c.y -> b0.u")
             for i in range(1, int(n)):
                 d.connect(f"b{i - 1}.y -> b{i}.u")
-    t = time.perf_counter()
-    simulate(d, engine="compiled", t_end=0.01)
-    print(json.dumps({"first": time.perf_counter() - t}))
+    t, c = time.perf_counter(), time.process_time()
+    r = simulate(d, engine="compiled", t_end=0.01)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    meta = r.metadata
+    print(
+        json.dumps(
+            {
+                "first": wall,
+                "cpu": cpu,
+                "setup": meta.get("setup_time_s", 0.0),
+                "compile": meta.get("compile_time_s", 0.0),
+            }
+        )
+    )
 
 
 #: (label, diagram kind, cache): a fresh COSIM_CACHE_DIR per cache name, in this order
@@ -793,11 +804,12 @@ SCALING: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def compile_scaling() -> dict[str, float]:
+def compile_scaling() -> dict[str, dict[str, float]]:
     """First compiled simulate() per diagram, each in a fresh process: a fresh
-    COSIM_CACHE_DIR per cache name of :data:`SCALING` (block kernels in numba's cache)."""
+    COSIM_CACHE_DIR per cache name of :data:`SCALING` (block kernels in numba's cache):
+    wall and CPU time of the call, and the master's set-up and compile times in it."""
     script = os.path.abspath(__file__)
-    out: dict[str, float] = {}
+    out: dict[str, dict[str, float]] = {}
     base = {k: v for k, v in os.environ.items() if k != "COSIM_CACHE_DIR"}
     with tempfile.TemporaryDirectory(prefix="cosim-bench-") as tmp:
         for label, kind, cache in SCALING:
@@ -810,30 +822,42 @@ def compile_scaling() -> dict[str, float]:
             )
             if proc.returncode != 0:
                 raise RuntimeError(f"compile child {kind} failed:\n{proc.stderr}")
-            out[label] = json.loads(proc.stdout.strip().splitlines()[-1])["first"]
+            out[label] = json.loads(proc.stdout.strip().splitlines()[-1])
     return out
 
 
-def compile_scaling_targets(times: dict[str, float]) -> list[list[str]]:
-    """Issue 17's compile targets: ``[metric, value, target, verdict]`` rows."""
+def compile_scaling_targets(times: dict[str, dict[str, float]]) -> list[list[str]]:
+    """Issue 17's compile targets: ``[metric, value, target, verdict]`` rows, judged by
+    CPU time (the machine is shared; wall time beside it)."""
     ten, hundred = times[SCALING[1][0]], times[SCALING[2][0]]
     second = times[SCALING[3][0]]
+
+    def both(t: dict[str, float]) -> str:
+        return f"{fmt_time(t['cpu'])} CPU ({fmt_time(t['first'])} wall)"
+
+    ratio = hundred["cpu"] / ten["cpu"]
     return [
-        ["100-Gain chain / 10-Gain chain, first compile", _ratio(hundred / ten), "<= 3x",
-         _verdict(hundred <= 3 * ten)],
-        ["100-Gain chain, first compile", fmt_time(hundred), "<= 5 s", _verdict(hundred <= 5)],
-        ["a second diagram of compiled block types", fmt_time(second), "<= 1 s",
-         _verdict(second <= 1)],
+        ["100-Gain chain / 10-Gain chain, first compile",
+         f"{_ratio(ratio)} CPU ({_ratio(hundred['first'] / ten['first'])} wall)", "<= 3x",
+         _verdict(ratio <= 3)],
+        ["100-Gain chain, first compile", both(hundred), "<= 5 s", _verdict(hundred["cpu"] <= 5)],
+        ["a second diagram of compiled block types", both(second), "<= 1 s",
+         _verdict(second["cpu"] <= 1)],
     ]  # fmt: skip
 
 
-def compile_scaling_report(times: dict[str, float]) -> str:
-    rows = [[label, fmt_time(v)] for label, v in times.items()]
+def compile_scaling_report(times: dict[str, dict[str, float]]) -> str:
+    rows = [
+        [label, fmt_time(v["first"]), fmt_time(v["cpu"]), fmt_time(v["setup"]),
+         fmt_time(v["compile"])]
+        for label, v in times.items()
+    ]  # fmt: skip
     return "\n".join(
         [
             "PART 5 — first compiled simulate() (compile included) in fresh processes, block "
-            "kernels in numba's cache; a fresh COSIM_CACHE_DIR unless said",
-            table(["diagram", "first simulate()"], rows),
+            "kernels in numba's cache; a fresh COSIM_CACHE_DIR unless said; set-up and compile "
+            "as the master reports them (metadata setup_time_s, compile_time_s)",
+            table(["diagram", "wall", "CPU", "set-up", "loop compile/load"], rows),
             "",
             table(["target (issue 17)", "value", "target", "verdict"],
                   compile_scaling_targets(times)),
@@ -846,7 +870,7 @@ def summary(
     p2: Part2,
     compile_rows: list[tuple[str, dict[str, Any]]],
     p3: Part3,
-    scaling: dict[str, float],
+    scaling: dict[str, dict[str, float]],
 ) -> str:
     """Every target with its wall-clock and CPU-time value."""
     inline = p1.inline
@@ -904,15 +928,15 @@ def summary(
             "",
         ]
     )
-    first = scaling.get(SCALING[0][0])
-    if first is not None:
+    single = scaling.get(SCALING[0][0])
+    if single is not None:
         rows.append(
             [
                 "first compile of the single-joint loop, fresh cache",
-                fmt_time(first),
-                "",
+                fmt_time(single["first"]),
+                fmt_time(single["cpu"]),
                 "<= 3 s",
-                _verdict(first <= 3.0),
+                _verdict(single["cpu"] <= 3.0),
             ]
         )
     for label, r in compile_rows:

@@ -2,7 +2,8 @@
 recently used entries.
 
 An **entry** is one generated module of :mod:`cosim.core.compiled` — a loop
-(``loop_*``), a kernel wrapper (``wrap_*``) or a batch loop (``batch_*``) — with the
+(``loop_*``), a kernel wrapper (``wrap_*``), a batch loop (``batch_*``) or a subsystem's
+segment (``seg_*``) — with the
 files kept for it: its source ``<stem>.py``, the marker of its first compilation
 ``<stem>.compiled``, its use stamp ``<stem>.used`` (touched whenever a process loads it:
 its modification time is the entry's last use) and, in ``__pycache__``, Python's byte
@@ -40,7 +41,12 @@ from cosim.errors import ConfigError
 DEFAULT_MAX_MB = 500.0
 #: entries used this recently are never evicted (a concurrent process may be loading one)
 GRACE_S = 60.0
-_KINDS = {"loop": "loops", "wrap": "kernel wrappers", "batch": "batch loops"}
+_KINDS = {
+    "loop": "loops",
+    "wrap": "kernel wrappers",
+    "batch": "batch loops",
+    "seg": "subsystem segments",  # a subsystem's own function, called by loops
+}
 
 
 class Entry(NamedTuple):

@@ -74,6 +74,7 @@ from typing import Any
 from cosim.core.block import Block, KernelBlock
 from cosim.core.diagram import Plan
 from cosim.core.schedule import Loop, Node
+from cosim.core.subsystem import subsystem_of
 
 #: st fields
 S_TICK, S_RECORDS, S_NODE, S_PHASE, S_STATUS, S_DETAIL = range(6)
@@ -164,6 +165,24 @@ class Run:
         return tuple(reps)
 
 
+@dataclass(frozen=True)
+class Segment:
+    """Consecutive calls of one subsystem's blocks, made by a function of their own
+    (``source``, module-level names: ``segment`` and its kernels) that the loop calls as
+    ``name(t, dt, k, st, arg, SB[i])``: ``arg`` the tuple of the members' argument packs,
+    ``SB[i]`` where each call is (``st[S_NODE]``). The source names no block, no parameter
+    value and no wiring (the packs carry them): subsystems of the same structure share it,
+    and numba caches it apart from the loops that call it."""
+
+    name: str  # the function's local name in the loop
+    arg: str  # the loop's argument holding the packs
+    members: tuple[int, ...]  # indices in kernel_blocks, in call order
+    makers: tuple[tuple[Any, str], ...]  # per member: its first (kernel, kind)
+    nodes: tuple[int, ...]  # st[S_NODE] of each call (advance: -1 - order index)
+    source: str  # the segment function
+    kernels: dict[str, KernelRef]  # its local names -> kernels
+
+
 @dataclass
 class LoopCode:
     """A generated loop's source and what it refers to."""
@@ -179,6 +198,7 @@ class LoopCode:
     #: FIELDS) of a block argument, or a run's name (then ``RB``, when there are runs)
     arguments: list[tuple[int, int] | str] = field(default_factory=list)
     runs: list[Run] = field(default_factory=list)
+    segments: list[Segment] = field(default_factory=list)
 
 
 def block_index(plan: Plan) -> dict[int, int]:
@@ -232,6 +252,7 @@ class _Gen:
         self.node, self.phase = -1, 0
         self.used: dict[int, set[str]] = {}  # kernel block -> the fields its calls read
         self.runs: list[Run] = []
+        self.segments: list[Segment] = []
 
     # ---------------------------------------------------------------- emitting
 
@@ -462,23 +483,99 @@ class _Gen:
 
     def grouped(
         self, items: list[Any], keys: list[Hashable | None], deps: list[set[int]]
-    ) -> list[tuple[list[Any], tuple[int, ...]]]:
-        """``items`` reordered (:func:`regroup`) and cut into runs (:func:`patterns`):
-        ``(items, counts)`` of a run, ``(items, ())`` of items called one by one."""
-        order = regroup(keys, deps)
+    ) -> list[tuple[list[Any], tuple[int, ...] | str]]:
+        """``items`` reordered (:func:`regroup`: a subsystem's calls together, then like
+        calls together) and cut into segments of one subsystem's calls ``(items, name)``,
+        runs (:func:`patterns`) ``(items, counts)`` and single calls ``(items, ())``."""
+        subs = [
+            subsystem_of(_block(it)) if k is not None else None
+            for it, k in zip(items, keys, strict=True)
+        ]
+        order = regroup(keys, deps, subs)
         items = [items[i] for i in order]
         keys = [keys[i] for i in order]
-        return [
-            (items[start : start + length], counts)
-            for start, length, counts in patterns(keys, RUN_MIN)
-        ]
+        subs = [subs[i] for i in order]
+        out: list[tuple[list[Any], tuple[int, ...] | str]] = []
+
+        def starts_segment(j: int) -> bool:
+            return j + 1 < len(items) and subs[j] is not None and subs[j + 1] == subs[j]
+
+        i = 0
+        while i < len(items):
+            j = i
+            while j < len(items) and subs[j] is not None and subs[j] == subs[i]:
+                j += 1
+            if j - i >= 2:  # a segment (one call alone is made where it is)
+                out.append((items[i:j], subs[i]))  # type: ignore[arg-type]
+                i = j
+                continue
+            j = i + 1
+            while j < len(items) and not starts_segment(j):
+                j += 1
+            free = items[i:j]
+            out += [
+                (free[start : start + length], counts)
+                for start, length, counts in patterns(keys[i:j], RUN_MIN)
+            ]
+            i = j
+        return out
+
+    def segment(self, items: list[Any], sub: str, d: int, advance: bool) -> None:
+        """A call of the segment function of ``items`` (see :class:`Segment`)."""
+        blocks = [_block(it) for it in items]
+        members = tuple(self.karg[id(b)] for b in blocks)
+        lines = ["def segment(t, dt, k, st, A, RB):"]
+        kernels: dict[str, KernelRef] = {}
+        makers = []
+        nodes = []
+        for i, (item, block) in enumerate(zip(items, blocks, strict=True)):
+            dd = 1
+            if block.rate > 1:
+                lines.append(f"    if k % {block.rate} == 0:")
+                dd = 2
+            ind = "    " * dd
+            lines.append(f"{ind}st[S_NODE] = RB[{i}]")
+            lines.append(f"{ind}B = A[{i}]")
+            if advance:
+                calls = [(block.kernels()[2], "adv")]
+                nodes.append(-1 - self.order_index[id(block)])
+            else:
+                calls = self.output_calls(block, item)
+                nodes.append(self.node_index[id(item)])
+            makers.append(calls[0])
+            for fn, kind in calls:
+                py = fn.py_func
+                ref = f"{py.__module__}:{py.__qualname__}"
+                local, n = f"{kind}_{type(block).__name__}", 1
+                while local in kernels and kernels[local].ref != ref:
+                    n += 1
+                    local = f"{kind}_{type(block).__name__}_{n}"
+                kernels.setdefault(local, KernelRef(fn, ref, kind, members[i]))
+                if advance:
+                    h = f"{block.rate}.0 * dt" if block.rate > 1 else "dt"
+                    lines.append(f"{ind}{local}(t, {h}, B.P, B.x, B.u, B.du)")
+                else:
+                    lines.append(f"{ind}{local}(t, B.P, B.x, B.u, B.y, B.dy)")
+        n = len(self.segments)
+        name, arg = f"seg{n}_{sub}", f"blocks{n}_{sub}"
+        self.segments.append(
+            Segment(
+                name, arg, members, tuple(makers), tuple(nodes), "\n".join(lines) + "\n", kernels
+            )
+        )
+        self.node = nodes[0]
+        what = "advance" if advance else "outputs"
+        self.emit(d, f"{name}(t, dt, k, st, {arg}, SB[{n}])  # subsystem {sub}: {what}")
 
     def output_steps(self, steps: list[Any], d: int) -> None:
-        parts: list[tuple[list[Any], tuple[int, ...]]] = [([s], ()) for s in steps]
+        parts: list[tuple[list[Any], tuple[int, ...] | str]] = [([s], ()) for s in steps]
         if self.signatures is not None:  # the compiled loop: regrouped into runs
             keys = [self.node_key(s) for s in steps]
             parts = self.grouped(steps, keys, self.output_dependencies(steps))
         for part, counts in parts:
+            if isinstance(counts, str):
+                self.segment(part, counts, d, advance=False)
+                continue
             if counts:
                 self.run(part, counts, d, advance=False)
                 continue
@@ -498,11 +595,14 @@ class _Gen:
         groups kernel blocks into runs: advances are independent of each other — each
         reads its inputs, this tick's outputs, and writes only its own state)."""
         blocks = [b for b in self.plan.order if b.has_state]
-        parts: list[tuple[list[Any], tuple[int, ...]]] = [([b], ()) for b in blocks]
+        parts: list[tuple[list[Any], tuple[int, ...] | str]] = [([b], ()) for b in blocks]
         if self.signatures is not None:
             keys = [self.advance_key(b) for b in blocks]
             parts = self.grouped(blocks, keys, [set() for _ in blocks])
         for part, counts in parts:
+            if isinstance(counts, str):
+                self.segment(part, counts, d, advance=True)
+                continue
             if counts:
                 self.run(part, counts, d, advance=True)
                 continue
@@ -568,8 +668,9 @@ class _Gen:
                     if field_ in self.used.get(b, ()):
                         arguments.append((b, f))
                         names.append(f"{field_}_{block.name}")
-            arguments += [r.name for r in self.runs]
-            names += [r.name for r in self.runs] + (["RB"] if self.runs else [])
+            arguments += [r.name for r in self.runs] + [g.arg for g in self.segments]
+            names += [r.name for r in self.runs] + [g.arg for g in self.segments]
+            names += (["RB"] if self.runs else []) + (["SB"] if self.segments else [])
         args = "k0, k1, n, t0, dt, dec, st, sig, src, dsig, rec, cols, all_cols, grow, S, L"
         if self.compiled:
             args += "".join(f", {a}" for a in names)
@@ -593,6 +694,7 @@ class _Gen:
             where=where,
             arguments=arguments,
             runs=self.runs,
+            segments=self.segments,
         )
 
 
@@ -600,10 +702,13 @@ class _Gen:
 PERIOD_MAX = 8
 
 
-def regroup(keys: list[Hashable | None], deps: list[set[int]]) -> list[int]:
+def regroup(
+    keys: list[Hashable | None], deps: list[set[int]], groups: list[Hashable | None] | None = None
+) -> list[int]:
     """An order of the items ``0 .. len(keys) - 1`` that respects ``deps`` (item i after
-    every item of ``deps[i]``) and brings like items together: after an item of key K the
-    next is the first ready item of key K, if any, else the first ready item. Items of key
+    every item of ``deps[i]``) and brings items together: after an item of group G (not
+    None: a subsystem) the next is the first ready item of group G, if any; else after an
+    item of key K the first ready item of key K, if any; else the first ready item. Items of key
     None (called on their own: Python blocks, FMUs, algebraic loops) keep their order
     among themselves. Items whose order is free are independent computations, so the
     results do not depend on the order chosen, to the bit."""
@@ -620,32 +725,40 @@ def regroup(keys: list[Hashable | None], deps: list[set[int]]) -> list[int]:
         indeg[i] = len(d)
     ready: list[int] = []
     by_key: dict[Hashable, list[int]] = {}
+    by_group: dict[Hashable, list[int]] = {}
     done = [False] * n
+    groups = groups or [None] * n
 
     def push(i: int) -> None:
         heapq.heappush(ready, i)
         if keys[i] is not None:
             heapq.heappush(by_key.setdefault(keys[i], []), i)
+        if groups[i] is not None:
+            heapq.heappush(by_group.setdefault(groups[i], []), i)
+
+    def first(heap: list[int] | None) -> int:
+        while heap and done[heap[0]]:
+            heapq.heappop(heap)
+        return heapq.heappop(heap) if heap else -1
 
     for i in range(n):
         if indeg[i] == 0:
             push(i)
     order: list[int] = []
     last: Hashable | None = None
+    last_group: Hashable | None = None
     while ready:
-        pick = -1
-        same = by_key.get(last) if last is not None else None
-        while same and done[same[0]]:
-            heapq.heappop(same)
-        if same:
-            pick = heapq.heappop(same)
-        else:
-            while done[ready[0]]:
-                heapq.heappop(ready)
-            pick = heapq.heappop(ready)
+        pick = first(by_group.get(last_group)) if last_group is not None else -1
+        if pick < 0 and last is not None:
+            pick = first(by_key.get(last))
+        if pick < 0:
+            pick = first(ready)
+        if groups[pick] is not None and groups[pick] != last_group:  # entering a group:
+            heapq.heappush(ready, pick)  # at its first ready item, whatever led here
+            pick = first(by_group.get(groups[pick]))
         done[pick] = True
         order.append(pick)
-        last = keys[pick]
+        last, last_group = keys[pick], groups[pick]
         for j in succ[pick]:
             indeg[j] -= 1
             if indeg[j] == 0:
@@ -696,3 +809,8 @@ def patterns(keys: list[Hashable | None], min_calls: int) -> list[tuple[int, int
         out.append((start, calls, counts))
         g += p * r
     return out
+
+
+def _block(item: Any) -> Block:
+    """The block of an output step (a Node) or of an advance (the block itself)."""
+    return item.block if isinstance(item, Node) else item  # type: ignore[no-any-return]

@@ -15,8 +15,11 @@ A connection of the parent that names a subsystem port (``"ref.y -> axis.ref"``,
 ranges compose), so the parent's plan is one flat diagram: one global schedule, one
 signal buffer, the same compiled loop as if the blocks had been written inline. A
 subsystem therefore equals the same blocks inlined, in the same declaration order, bit
-for bit in both engines. The inner diagram's run settings are ignored (the parent's run
-them); the inner diagram is consumed (its blocks now belong to the parent).
+for bit in both engines. Each block remembers the subsystem it came from
+(:func:`subsystem_of`): the compiled loop calls a subsystem's blocks through segments of
+their own, cached by structure (:mod:`cosim.core.loopgen`). The inner diagram's run
+settings are ignored (the parent's run them); the inner diagram is consumed (its blocks
+now belong to the parent).
 """
 
 from __future__ import annotations
@@ -35,6 +38,14 @@ Parse = Callable[[str], Any]
 
 #: joins a subsystem's name and an inner block's name into the flat block name
 SEPARATOR = "__"
+#: the attribute naming, on a flattened block, the outermost subsystem it belongs to (the
+#: compiled loop calls a subsystem's blocks through a segment of their own)
+SUBSYSTEM = "_cosim_subsystem"
+
+
+def subsystem_of(block: Any) -> str | None:
+    """The name of the outermost subsystem ``block`` was flattened from (None: none)."""
+    return getattr(block, SUBSYSTEM, None)
 
 
 @dataclass(frozen=True)
@@ -112,6 +123,7 @@ def flatten_into(
             raise DiagramError(f"{where}: block '{new}' exists already")
     for block in list(inner.blocks.values()):
         block.name = flat_name(name, block.name)
+        setattr(block, SUBSYSTEM, name)  # the outermost, once the parent is flattened too
         parent.blocks[block.name] = block
     parent.connections.extend(inner.connections)
     inner.blocks.clear()
