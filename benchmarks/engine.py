@@ -37,7 +37,12 @@ dispatcher, and of the same compiled function called directly (``entry_point``).
 Part 5 — the first compiled run in fresh processes (a fresh ``COSIM_CACHE_DIR``): the
 single-joint loop, Gain chains of 10 and 100 blocks, a second diagram of the same block
 types and a chain of another length in the 100-chain's cache, against issue 17's targets
-(100-chain <= 3x the 10-chain and <= 5 s; a second diagram <= 1 s); ``--compile-scaling``
+(100-chain <= 3x the 10-chain and <= 5 s; a second diagram <= 1 s), judged by CPU time
+(wall beside it: the machine may be shared), with the master's set-up and loop
+compile/load times; and numba's one-off start-up alone, which the first function loaded
+from numba's cache in any process pays — ``BaseContext.refresh()``: importing numba's
+typing and lowering registries (``numba.np.arraymath``'s BLAS check imports
+``scipy.linalg``) — and which is most of a second diagram's first run. ``--compile-scaling``
 runs only this part.
 
 Targets (issue 5): engine <= 3x the inline loop, >= 50x faster than bdsim, <= 2 µs per
@@ -767,6 +772,14 @@ class Part3:
 def _compile_child(kind: str) -> None:
     """In a fresh process: time the first compiled simulate() of diagram ``kind``
     (``single``, ``N`` a chain of N gains, ``N-other`` the same chain with other values)."""
+    if kind == "numba":  # numba's one-off start-up, what the first cache load pays
+        from numba.core.registry import cpu_target
+
+        t, c = time.perf_counter(), time.process_time()
+        cpu_target.target_context.refresh()
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+        print(json.dumps({"first": wall, "cpu": cpu, "setup": 0.0, "compile": 0.0}))
+        return
     if kind == "single":
         d = single_joint_loop()
     else:
@@ -801,6 +814,7 @@ SCALING: tuple[tuple[str, str, str], ...] = (
     ("Gain chain, 100 blocks", "100", "100"),
     ("then: 100 other gains, same cache (a second diagram)", "100-other", "100"),
     ("then: 37 gains, same cache (another run length)", "37", "100"),
+    ("numba's start-up alone (its target context's refresh), a fresh process", "numba", "100"),
 )
 
 
@@ -832,6 +846,8 @@ def compile_scaling_targets(times: dict[str, dict[str, float]]) -> list[list[str
     ten, hundred = times[SCALING[1][0]], times[SCALING[2][0]]
     second = times[SCALING[3][0]]
 
+    numba = times[SCALING[5][0]]
+
     def both(t: dict[str, float]) -> str:
         return f"{fmt_time(t['cpu'])} CPU ({fmt_time(t['first'])} wall)"
 
@@ -843,6 +859,7 @@ def compile_scaling_targets(times: dict[str, dict[str, float]]) -> list[list[str
         ["100-Gain chain, first compile", both(hundred), "<= 5 s", _verdict(hundred["cpu"] <= 5)],
         ["a second diagram of compiled block types", both(second), "<= 1 s",
          _verdict(second["cpu"] <= 1)],
+        ["  of which numba's one-off start-up", f"{fmt_time(numba['cpu'])} CPU", "", ""],
     ]  # fmt: skip
 
 

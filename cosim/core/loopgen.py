@@ -404,7 +404,8 @@ class _Gen:
     def output_dependencies(self, steps: list[Any]) -> list[set[int]]:
         """For every step, the earlier steps it must follow: those computing the outputs
         its nodes read this tick (none under Jacobi, where every input reads the previous
-        tick's copy), and the block's own earlier output group."""
+        tick's copy), the block's own earlier output group, and the last call of a Python
+        block before it (every step before such a call stays before it)."""
         plan = self.plan
         step_of: dict[int, int] = {}
         for i, step in enumerate(steps):
@@ -422,6 +423,15 @@ class _Gen:
                 if prior is not None and prior != i:
                     deps[i].add(prior)
                 last_of_block[id(node.block)] = i
+        # a Python block's call is a barrier: its outputs() may read more than its groups
+        # declare, as the schedule's order let it (nothing moves across it)
+        barrier = -1
+        for i, step in enumerate(steps):
+            if isinstance(step, Node) and id(step.block) in self.python:
+                deps[i].update(range(barrier + 1, i))
+                barrier = i
+            elif barrier >= 0:
+                deps[i].add(barrier)
         if self.jacobi:
             return deps
         for i, step in enumerate(steps):

@@ -261,3 +261,39 @@ def test_patterns_cover_the_sequence_with_the_longest_runs() -> None:
     assert cut[4:] == [(16, 1, ()), (17, 1, ())]  # two d: too few for a run
     covered = [i for s, length, _ in cut for i in range(s, s + length)]
     assert covered == list(range(len(keys)))
+
+
+class Peek(Block):
+    """A Python block that reads its input in ``outputs()`` although it declares no
+    feedthrough: it sees whatever the schedule's order gives it."""
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.u = self.declare_input("u", 1)
+        self.y = self.declare_output("y", 1)
+
+    def outputs(self, k: int, t: float) -> None:
+        self.y.value[:] = self.u.value
+
+
+def test_nothing_moves_across_a_python_blocks_call() -> None:
+    """A chain of gains with a Python block declared within it, reading a gain further
+    down: the gains are not regrouped past it, so it sees what the schedule gives it (the
+    interpreted engine's values) in the compiled loop too."""
+
+    def diagram() -> Diagram:
+        d = Diagram("peek", settings=Settings(t_end=TICKS * DT, dt=DT))
+        d.add(Sine("s", amplitude=1.0, frequency=3.0))
+        d.add(*(Gain(f"g{j}", k=1.0 + j) for j in range(3)), Peek("p"))
+        d.add(*(Gain(f"g{j}", k=1.0 + j) for j in range(3, 8)))
+        d.connect("s.y -> g0.u")
+        for j in range(1, 8):
+            d.connect(f"g{j - 1}.y -> g{j}.u")
+        d.connect("g5.y -> p.u")
+        return d
+
+    a = simulate(diagram(), engine="interpreted")
+    b = simulate(diagram(), engine="compiled")
+    np.testing.assert_array_equal(a.data, b.data)
+    # p ran before g5 in the tick: it holds g5's value of the tick before
+    np.testing.assert_array_equal(a["p.y"][1:, 0], a["g5.y"][:-1, 0])
