@@ -36,7 +36,8 @@ dispatcher, and of the same compiled function called directly (``entry_point``).
 
 Part 5 — the first compiled run in fresh processes (a fresh ``COSIM_CACHE_DIR``): the
 single-joint loop, Gain chains of 10 and 100 blocks, a second diagram of the same block
-types and a chain of another length in the 100-chain's cache, against issue 17's targets
+types and a chain of another length in the 100-chain's cache, two interleaved Gain/Sum
+chains of 200 blocks (one loop over a repeated pattern), against issue 17's targets
 (100-chain <= 3x the 10-chain and <= 5 s; a second diagram <= 1 s), judged by CPU time
 (wall beside it: the machine may be shared), with the master's set-up and loop
 compile/load times; and numba's one-off start-up alone, which the first function loaded
@@ -133,6 +134,24 @@ def chain(n_blocks: int, python: bool = False) -> Diagram:
     d.connect("c.y -> b0.u")
     for i in range(1, n_blocks):
         d.connect(f"b{i - 1}.y -> b{i}.u")
+    return d
+
+
+def interleaved_chains(pairs: int) -> Diagram:
+    """Two chains ``c -> Gain -> Sum -> Gain -> Sum ...`` of ``pairs`` Gain/Sum pairs
+    each (every Sum subtracts the constant), declared alternating between the chains."""
+    d = Diagram(f"pairs-{pairs}", settings=Settings(t_end=T_END, dt=DT))
+    d.add(Constant("c", value=1.0))
+    for j in range(pairs):
+        for ch in "ab":
+            d.add(Gain(f"{ch}g{j}", k=1.0), Sum(f"{ch}s{j}", signs="+-"))
+    for ch in "ab":
+        d.connect(f"c.y -> {ch}g0.u")
+        for j in range(pairs):
+            d.connect(f"{ch}g{j}.y -> {ch}s{j}.u1")
+            d.connect(f"c.y -> {ch}s{j}.u2")
+            if j + 1 < pairs:
+                d.connect(f"{ch}s{j}.y -> {ch}g{j + 1}.u")
     return d
 
 
@@ -782,6 +801,8 @@ def _compile_child(kind: str) -> None:
         return
     if kind == "single":
         d = single_joint_loop()
+    elif kind.startswith("pairs"):
+        d = interleaved_chains(int(kind[5:]))
     else:
         n, _, other = kind.partition("-")
         d = chain(int(n))
@@ -814,6 +835,7 @@ SCALING: tuple[tuple[str, str, str], ...] = (
     ("Gain chain, 100 blocks", "100", "100"),
     ("then: 100 other gains, same cache (a second diagram)", "100-other", "100"),
     ("then: 37 gains, same cache (another run length)", "37", "100"),
+    ("two interleaved Gain/Sum chains, 50 pairs each (200 blocks)", "pairs50", "pairs"),
     ("numba's start-up alone (its target context's refresh), a fresh process", "numba", "100"),
 )
 
@@ -846,7 +868,7 @@ def compile_scaling_targets(times: dict[str, dict[str, float]]) -> list[list[str
     ten, hundred = times[SCALING[1][0]], times[SCALING[2][0]]
     second = times[SCALING[3][0]]
 
-    numba = times[SCALING[5][0]]
+    numba = times[SCALING[6][0]]
 
     def both(t: dict[str, float]) -> str:
         return f"{fmt_time(t['cpu'])} CPU ({fmt_time(t['first'])} wall)"

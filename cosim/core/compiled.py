@@ -429,10 +429,12 @@ def _wrapper_module(kernel: Any, kind: str) -> Any:
 
 
 def kernel_calls(code: LoopCode) -> list[tuple[str, Any, str, Any, tuple[Any, ...]]]:
-    """``(local name, block, phase, kernel, arguments)`` of every kernel ``code`` calls,
-    with the run's bound arguments (``t`` and ``h`` as 0.0, a group index as int64 0)."""
+    """``(local name, block, phase, kernel, arguments)`` of every kernel ``code`` calls
+    (its segments' too), with the run's bound arguments (``t`` and ``h`` as 0.0, a group
+    index as int64 0)."""
     calls = []
-    for name, k in code.kernel_names.items():
+    named = [*code.kernel_names.items(), *(n for g in code.segments for n in g.kernels.items())]
+    for name, k in named:
         block, kernel, prefix = code.kernel_blocks[k.block], k.kernel, k.kind
         P, x, u, du, y, dy = block.kernel_arguments()
         if prefix == "adv":

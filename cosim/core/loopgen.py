@@ -22,7 +22,8 @@ same, so the engines are bit-identical by construction. The loop's arguments::
 
     run(k0, k1, n, t0, dt, dec, st, sig, src, dsig, rec, cols, all_cols, grow, S, L,
         P_pid, x_pid, u_pid, y_pid, dy_pid, ...   the arguments each kernel block uses,
-        run0_Gain, ..., RB                        the runs (below) and their bases)
+        run0_Gain, ..., blocks0_axis, ..., RB, SB the runs and segments (below), where
+                                                  their calls are)
 
 named after the blocks (``out_pid`` is block ``pid``'s output kernel, ``adv_servo`` the
 advance kernel of ``servo``); only the arguments a block's kernels read are passed.
@@ -34,22 +35,32 @@ slope work (:class:`~cosim.core._tick.Slopes`) or ``()``, ``L`` the tuple of loo
 workspaces. The master passes every kernel block's ``(P, x, u, du, y, dy)`` in
 ``kernel_blocks`` order; :attr:`LoopCode.arguments` says which of them the loop takes.
 
-**Runs** (compiled loop only): at least :data:`RUN_MIN` consecutive calls of the same
-kernels on arguments of the same types (a chain of Gain blocks, a bank of PIDs), at the
-same rate, are one loop over a tuple of the blocks' argument packs
-(:class:`~cosim.core.argpack.KernelArgs`)::
+**Runs** (compiled loop only): like calls — the same kernels on arguments of the same
+types at the same rate (a chain of Gain blocks, a bank of PIDs) — are made by one loop
+over a tuple of the blocks' argument packs (:class:`~cosim.core.argpack.KernelArgs`)::
 
     for j in range(len(run0_Gain)):
         A = run0_Gain[j]
-        st[S_NODE] = RB[0] + j
+        st[S_NODE] = RB[0][0, j]
         out_Gain(t, A.P, A.x, A.u, A.y, A.dy)
 
-The tuple is one argument whatever its length and the source names none of its members
-(where the run starts, for error messages, is the data ``RB``): the loop's source, and so
-its compilation, does not grow with the blocks of a run, and a diagram whose runs have the
-same lengths reuses the compiled loop (numba compiles the source once per tuple length,
-which the tuple's type carries). Blocks that report failures or compute output groups by
-dependency (FMUs) are always called one by one.
+whatever the order the blocks were declared in: the calls the schedule leaves
+independent are first reordered so that like calls come together (:func:`regroup`; the
+order of independent computations changes no number), then cut (:func:`patterns`) into
+runs of at least :data:`RUN_MIN` like calls and repeated patterns of groups of like calls
+(Gain, Sum, Gain, Sum, ...: one loop whose body has a loop per group). The tuple is one
+argument whatever its length and the source names none of its members (where each call
+is, for error messages, is the data ``RB``): the loop's source, and so its compilation,
+grows with the block types, not the blocks, and a diagram whose runs have the same shape
+reuses the compiled loop (numba compiles the source once per tuple shape, which the
+tuple's type carries). Blocks that report failures or compute output groups by
+dependency (FMUs), Python blocks and algebraic loops are always called one by one, in
+their order, and nothing moves across a Python block's call.
+
+**Segments** (compiled loop only): consecutive calls of one subsystem's blocks
+(:func:`cosim.core.subsystem.subsystem_of`) are made by a function of their own
+(:class:`Segment`), whose source is the subsystem's structure only and which numba caches
+apart from the loops that call it (:mod:`cosim.core.compiled`).
 
 **Kernel blocks that can fail** (an FMU whose C function returns an error status) set
 ``reports_failures``: their ``P`` has a field ``status``, an int64 array whose element 0 a
@@ -407,10 +418,6 @@ class _Gen:
         tick's copy), the block's own earlier output group, and the last call of a Python
         block before it (every step before such a call stays before it)."""
         plan = self.plan
-        step_of: dict[int, int] = {}
-        for i, step in enumerate(steps):
-            for node in step.nodes if isinstance(step, Loop) else [step]:
-                step_of[id(node)] = i
         owner = [-1] * plan.width  # signal column -> the step computing it
         last_of_block: dict[int, int] = {}
         deps: list[set[int]] = [set() for _ in steps]
