@@ -36,8 +36,14 @@ dispatcher, and of the same compiled function called directly (``entry_point``).
 
 Part 5 — the first compiled run in fresh processes (a fresh ``COSIM_CACHE_DIR``): the
 single-joint loop, Gain chains of 10 and 100 blocks, a second diagram of the same block
-types and a chain of another length in the 100-chain's cache, against issue 17's targets
-(100-chain <= 3x the 10-chain and <= 5 s; a second diagram <= 1 s); ``--compile-scaling``
+types and a chain of another length in the 100-chain's cache, two interleaved Gain/Sum
+chains of 200 blocks (one loop over a repeated pattern), against issue 17's targets
+(100-chain <= 3x the 10-chain and <= 5 s; a second diagram <= 1 s), judged by CPU time
+(wall beside it: the machine may be shared), with the master's set-up and loop
+compile/load times; and numba's one-off start-up alone, which the first function loaded
+from numba's cache in any process pays — ``BaseContext.refresh()``: importing numba's
+typing and lowering registries (``numba.np.arraymath``'s BLAS check imports
+``scipy.linalg``) — and which is most of a second diagram's first run. ``--compile-scaling``
 runs only this part.
 
 Targets (issue 5): engine <= 3x the inline loop, >= 50x faster than bdsim, <= 2 µs per
@@ -128,6 +134,24 @@ def chain(n_blocks: int, python: bool = False) -> Diagram:
     d.connect("c.y -> b0.u")
     for i in range(1, n_blocks):
         d.connect(f"b{i - 1}.y -> b{i}.u")
+    return d
+
+
+def interleaved_chains(pairs: int) -> Diagram:
+    """Two chains ``c -> Gain -> Sum -> Gain -> Sum ...`` of ``pairs`` Gain/Sum pairs
+    each (every Sum subtracts the constant), declared alternating between the chains."""
+    d = Diagram(f"pairs-{pairs}", settings=Settings(t_end=T_END, dt=DT))
+    d.add(Constant("c", value=1.0))
+    for j in range(pairs):
+        for ch in "ab":
+            d.add(Gain(f"{ch}g{j}", k=1.0), Sum(f"{ch}s{j}", signs="+-"))
+    for ch in "ab":
+        d.connect(f"c.y -> {ch}g0.u")
+        for j in range(pairs):
+            d.connect(f"{ch}g{j}.y -> {ch}s{j}.u1")
+            d.connect(f"c.y -> {ch}s{j}.u2")
+            if j + 1 < pairs:
+                d.connect(f"{ch}s{j}.y -> {ch}g{j + 1}.u")
     return d
 
 
@@ -767,8 +791,18 @@ class Part3:
 def _compile_child(kind: str) -> None:
     """In a fresh process: time the first compiled simulate() of diagram ``kind``
     (``single``, ``N`` a chain of N gains, ``N-other`` the same chain with other values)."""
+    if kind == "numba":  # numba's one-off start-up, what the first cache load pays
+        from numba.core.registry import cpu_target
+
+        t, c = time.perf_counter(), time.process_time()
+        cpu_target.target_context.refresh()
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+        print(json.dumps({"first": wall, "cpu": cpu, "setup": 0.0, "compile": 0.0}))
+        return
     if kind == "single":
         d = single_joint_loop()
+    elif kind.startswith("pairs"):
+        d = interleaved_chains(int(kind[5:]))
     else:
         n, _, other = kind.partition("-")
         d = chain(int(n))
@@ -778,9 +812,20 @@ def _compile_child(kind: str) -> None:
             d.connect("c.y -> b0.u")
             for i in range(1, int(n)):
                 d.connect(f"b{i - 1}.y -> b{i}.u")
-    t = time.perf_counter()
-    simulate(d, engine="compiled", t_end=0.01)
-    print(json.dumps({"first": time.perf_counter() - t}))
+    t, c = time.perf_counter(), time.process_time()
+    r = simulate(d, engine="compiled", t_end=0.01)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    meta = r.metadata
+    print(
+        json.dumps(
+            {
+                "first": wall,
+                "cpu": cpu,
+                "setup": meta.get("setup_time_s", 0.0),
+                "compile": meta.get("compile_time_s", 0.0),
+            }
+        )
+    )
 
 
 #: (label, diagram kind, cache): a fresh COSIM_CACHE_DIR per cache name, in this order
@@ -790,14 +835,17 @@ SCALING: tuple[tuple[str, str, str], ...] = (
     ("Gain chain, 100 blocks", "100", "100"),
     ("then: 100 other gains, same cache (a second diagram)", "100-other", "100"),
     ("then: 37 gains, same cache (another run length)", "37", "100"),
+    ("two interleaved Gain/Sum chains, 50 pairs each (200 blocks)", "pairs50", "pairs"),
+    ("numba's start-up alone (its target context's refresh), a fresh process", "numba", "100"),
 )
 
 
-def compile_scaling() -> dict[str, float]:
+def compile_scaling() -> dict[str, dict[str, float]]:
     """First compiled simulate() per diagram, each in a fresh process: a fresh
-    COSIM_CACHE_DIR per cache name of :data:`SCALING` (block kernels in numba's cache)."""
+    COSIM_CACHE_DIR per cache name of :data:`SCALING` (block kernels in numba's cache):
+    wall and CPU time of the call, and the master's set-up and compile times in it."""
     script = os.path.abspath(__file__)
-    out: dict[str, float] = {}
+    out: dict[str, dict[str, float]] = {}
     base = {k: v for k, v in os.environ.items() if k != "COSIM_CACHE_DIR"}
     with tempfile.TemporaryDirectory(prefix="cosim-bench-") as tmp:
         for label, kind, cache in SCALING:
@@ -810,30 +858,45 @@ def compile_scaling() -> dict[str, float]:
             )
             if proc.returncode != 0:
                 raise RuntimeError(f"compile child {kind} failed:\n{proc.stderr}")
-            out[label] = json.loads(proc.stdout.strip().splitlines()[-1])["first"]
+            out[label] = json.loads(proc.stdout.strip().splitlines()[-1])
     return out
 
 
-def compile_scaling_targets(times: dict[str, float]) -> list[list[str]]:
-    """Issue 17's compile targets: ``[metric, value, target, verdict]`` rows."""
+def compile_scaling_targets(times: dict[str, dict[str, float]]) -> list[list[str]]:
+    """Issue 17's compile targets: ``[metric, value, target, verdict]`` rows, judged by
+    CPU time (the machine is shared; wall time beside it)."""
     ten, hundred = times[SCALING[1][0]], times[SCALING[2][0]]
     second = times[SCALING[3][0]]
+
+    numba = times[SCALING[6][0]]
+
+    def both(t: dict[str, float]) -> str:
+        return f"{fmt_time(t['cpu'])} CPU ({fmt_time(t['first'])} wall)"
+
+    ratio = hundred["cpu"] / ten["cpu"]
     return [
-        ["100-Gain chain / 10-Gain chain, first compile", _ratio(hundred / ten), "<= 3x",
-         _verdict(hundred <= 3 * ten)],
-        ["100-Gain chain, first compile", fmt_time(hundred), "<= 5 s", _verdict(hundred <= 5)],
-        ["a second diagram of compiled block types", fmt_time(second), "<= 1 s",
-         _verdict(second <= 1)],
+        ["100-Gain chain / 10-Gain chain, first compile",
+         f"{_ratio(ratio)} CPU ({_ratio(hundred['first'] / ten['first'])} wall)", "<= 3x",
+         _verdict(ratio <= 3)],
+        ["100-Gain chain, first compile", both(hundred), "<= 5 s", _verdict(hundred["cpu"] <= 5)],
+        ["a second diagram of compiled block types", both(second), "<= 1 s",
+         _verdict(second["cpu"] <= 1)],
+        ["  of which numba's one-off start-up", f"{fmt_time(numba['cpu'])} CPU", "", ""],
     ]  # fmt: skip
 
 
-def compile_scaling_report(times: dict[str, float]) -> str:
-    rows = [[label, fmt_time(v)] for label, v in times.items()]
+def compile_scaling_report(times: dict[str, dict[str, float]]) -> str:
+    rows = [
+        [label, fmt_time(v["first"]), fmt_time(v["cpu"]), fmt_time(v["setup"]),
+         fmt_time(v["compile"])]
+        for label, v in times.items()
+    ]  # fmt: skip
     return "\n".join(
         [
             "PART 5 — first compiled simulate() (compile included) in fresh processes, block "
-            "kernels in numba's cache; a fresh COSIM_CACHE_DIR unless said",
-            table(["diagram", "first simulate()"], rows),
+            "kernels in numba's cache; a fresh COSIM_CACHE_DIR unless said; set-up and compile "
+            "as the master reports them (metadata setup_time_s, compile_time_s)",
+            table(["diagram", "wall", "CPU", "set-up", "loop compile/load"], rows),
             "",
             table(["target (issue 17)", "value", "target", "verdict"],
                   compile_scaling_targets(times)),
@@ -846,7 +909,7 @@ def summary(
     p2: Part2,
     compile_rows: list[tuple[str, dict[str, Any]]],
     p3: Part3,
-    scaling: dict[str, float],
+    scaling: dict[str, dict[str, float]],
 ) -> str:
     """Every target with its wall-clock and CPU-time value."""
     inline = p1.inline
@@ -904,15 +967,15 @@ def summary(
             "",
         ]
     )
-    first = scaling.get(SCALING[0][0])
-    if first is not None:
+    single = scaling.get(SCALING[0][0])
+    if single is not None:
         rows.append(
             [
                 "first compile of the single-joint loop, fresh cache",
-                fmt_time(first),
-                "",
+                fmt_time(single["first"]),
+                fmt_time(single["cpu"]),
                 "<= 3 s",
-                _verdict(first <= 3.0),
+                _verdict(single["cpu"] <= 3.0),
             ]
         )
     for label, r in compile_rows:
