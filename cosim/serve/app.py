@@ -33,10 +33,16 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosim.errors import CosimError
-from cosim.serve.page import PageSession, RefusedError, Update
+from cosim.serve.refused import RefusedError
+
+if TYPE_CHECKING:
+    from cosim.serve.page import PageSession, Update
+
+# cosim.serve.page (numba, the blocks, the loader) is imported by the first page's
+# websocket or the warm-up thread, not before the server answers: the page paints first
 
 STATIC = Path(__file__).parent / "static"
 STATIC_FILES = {
@@ -49,8 +55,13 @@ STATIC_FILES = {
 #: Bounds: bytes of a request body or websocket message, open pages, update budget [s].
 MAX_MESSAGE, MAX_PAGES, BUDGET_S = 64 * 1024, 8, 0.05
 #: The streaming period of the traces and the delay of a run's first traces [s] (progress
-#: goes after every step: 20 a second).
-FRAME_S, FIRST_FRAME_S = 0.09, 0.3
+#: goes after every step: 20 a second). A streamed frame waits until the page has drawn
+#: the one before (its "drawn" message, or FRAME_ACK_S without one): a slow draw is never
+#: queued behind, and a short run (a slider move) is drawn once, when it ends.
+FRAME_S, FIRST_FRAME_S, FRAME_ACK_S = 0.09, 0.3, 2.0
+#: Traces stream only while the run has at least this much wall time left [s]: a run about
+#: to end (a slider move's) is drawn once, at its end, not held up by a draw of its middle.
+STREAM_LEFT_S = 0.5
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
@@ -102,6 +113,42 @@ def plotly_js() -> Path:
     if not path.is_file():
         raise ServeError(f"plotly.min.js not found in the plotly package ({path})")
     return path
+
+
+class PlotlyBundle:
+    """plotly.min.js under a name of its content (``/plotly-<digest>.min.js``: cached by
+    the browser as immutable), gzipped once in the background after its first request
+    (4.8 MB, 1.4 MB gzipped: nothing spent at start-up, when a warm browser asks for
+    nothing) and from then on served gzipped to the browsers that take it."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        stat = path.stat()
+        import hashlib
+
+        key = f"{path}:{stat.st_size}:{stat.st_mtime_ns}".encode()
+        self.digest = hashlib.sha256(key).hexdigest()[:12]
+        self.url = f"/plotly-{self.digest}.min.js"
+        self._gzip: bytes | None = None
+        self._started = False
+        self._lock = threading.Lock()
+
+    def compress(self) -> None:
+        """Make the gzipped copy (once)."""
+        import gzip
+
+        data = gzip.compress(self.path.read_bytes(), compresslevel=6, mtime=0)
+        with self._lock:
+            self._gzip = data
+
+    def gzipped(self) -> bytes | None:
+        """The gzipped copy when it is ready, else None (the plain file is served) and
+        its making started on a thread."""
+        with self._lock:
+            if self._gzip is None and not self._started:
+                self._started = True
+                threading.Thread(target=self.compress, daemon=True).start()
+            return self._gzip
 
 
 class Catalogue:
@@ -161,6 +208,10 @@ def create_app(config: ServeConfig) -> Any:
 
     catalogue = Catalogue(config.diagrams, config.root)
     pages: dict[str, PageSession] = {}
+    bundle = PlotlyBundle(plotly_js())
+    index_html = (
+        (STATIC / "index.html").read_text(encoding="utf-8").replace("/plotly.min.js", bundle.url)
+    )
     origins = {f"http://{h}" for h in config.hosts}
     csp = (
         "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
@@ -199,7 +250,10 @@ def create_app(config: ServeConfig) -> Any:
                 from urllib.parse import parse_qs
 
                 qs = {k: v[0] for k, v in parse_qs(scope.get("query_string", b"").decode()).items()}
-                public = scope["path"].startswith("/static/") or scope["path"] == "/plotly.min.js"
+                public = scope["path"].startswith("/static/") or scope["path"] in (
+                    "/plotly.min.js",
+                    bundle.url,
+                )
                 if not public and not token_ok(qs, headers):
                     why = "missing or wrong token"
             if why is None:
@@ -211,25 +265,34 @@ def create_app(config: ServeConfig) -> Any:
             status = 413 if why == "request too large" else 403
             await PlainTextResponse(why, status_code=status)(scope, receive, send)
 
-    def secured(resp: Response, *, cache: bool = False) -> Response:
+    def secured(resp: Response, *, cache: str | None = None) -> Response:
         resp.headers["Content-Security-Policy"] = csp
         resp.headers["X-Content-Type-Options"] = "nosniff"
         resp.headers["Referrer-Policy"] = "no-referrer"
-        # the page's code may be cached (plotly.min.js is 4.8 MB); data never
-        resp.headers["Cache-Control"] = "private, max-age=600" if cache else "no-store"
+        # the page's code may be cached (plotly.min.js for good: its name is its
+        # content's); data never
+        resp.headers["Cache-Control"] = cache or "no-store"
         return resp
 
     async def index(request: Request) -> Response:
-        return secured(FileResponse(STATIC / "index.html", media_type="text/html"))
+        return secured(Response(index_html, media_type="text/html"))
 
     async def static(request: Request) -> Response:
         name = request.path_params["name"]
         if name not in STATIC_FILES:
             return PlainTextResponse("not found", status_code=404)
-        return secured(FileResponse(STATIC / name, media_type=STATIC_FILES[name]), cache=True)
+        return secured(FileResponse(STATIC / name, media_type=STATIC_FILES[name]),
+                       cache="private, no-cache")  # fmt: skip
 
     async def plotly(request: Request) -> Response:
-        return secured(FileResponse(plotly_js(), media_type="text/javascript"), cache=True)
+        immutable = request.url.path == bundle.url
+        cache = "public, max-age=31536000, immutable" if immutable else "private, max-age=600"
+        packed = bundle.gzipped()
+        if packed is not None and "gzip" in request.headers.get("accept-encoding", ""):
+            headers = {"Content-Encoding": "gzip", "Vary": "Accept-Encoding"}
+            resp = Response(packed, media_type="text/javascript", headers=headers)
+            return secured(resp, cache=cache)
+        return secured(FileResponse(bundle.path, media_type="text/javascript"), cache=cache)
 
     async def favicon(request: Request) -> Response:
         return Response(status_code=204)
@@ -274,16 +337,20 @@ def create_app(config: ServeConfig) -> Any:
             return
         try:
             path = catalogue.resolve(name)
-            page = await run_in_threadpool(PageSession, path, engine=config.engine)
+            columns = ws.query_params.get("columns")
+            page = await run_in_threadpool(open_page, path, config.engine)
+            if columns is not None and columns.isdigit():
+                page.view(None, int(columns))
         except (RefusedError, CosimError, OSError) as exc:
             await ws.send_json({"type": "fatal", "message": str(exc)})
             await ws.close(1008)
             return
         sid = secrets.token_urlsafe(12)
         pages[sid] = page
-        has_arm = page.describe()["arm"]
         send_lock = asyncio.Lock()
         wake = asyncio.Event()
+        #: when the page was sent a streamed frame it has not said it drew (0: none)
+        unacked = [0.0]
 
         async def send(msg: Any) -> None:
             async with send_lock:
@@ -298,10 +365,8 @@ def create_app(config: ServeConfig) -> Any:
                 await send(update.frame)
             if update.metrics is not None:
                 await send({"type": "metrics", "gen": update.gen, **update.metrics})
-            if update.final and has_arm and update.frame is not None:
-                frame = await run_in_threadpool(page.arm_frames)
-                if frame is not None:
-                    await send(frame)
+            # the arm in 3-D (fk of the recorded q) is sent when the page asks ("arm"):
+            # when it shows the view, after it has drawn the run's traces
             if update.final and update.info.get("error"):
                 await send({"type": "run_error", "gen": update.gen,
                             "message": update.info["error"]})  # fmt: skip
@@ -316,9 +381,11 @@ def create_app(config: ServeConfig) -> Any:
                     now = time.monotonic()
                     if gen != run_gen:
                         run_gen, started = gen, now
-                    # traces at most every FRAME_S, and none before FIRST_FRAME_S: a short
-                    # run (a slider move) is drawn once, when it ends
-                    due = now - last >= FRAME_S and now - started >= FIRST_FRAME_S
+                    # traces at most every FRAME_S, none before FIRST_FRAME_S, none while
+                    # the page draws the last (module constants)
+                    due = (now - last >= FRAME_S and now - started >= FIRST_FRAME_S
+                           and (not unacked[0] or now - unacked[0] > FRAME_ACK_S)
+                           and page.time_left() >= STREAM_LEFT_S)  # fmt: skip
                     update = await run_in_threadpool(
                         functools.partial(page.advance, gen, BUDGET_S, frame=due)
                     )
@@ -326,12 +393,12 @@ def create_app(config: ServeConfig) -> Any:
                         continue  # computed for a stale value: dropped (latest wins)
                     if update.frame is not None:
                         last = time.monotonic()
+                        unacked[0] = last
                     await push(update)
 
         async def new_generation(gen: int) -> None:
+            # the previous run's traces: the page keeps the last complete run it drew
             await send({"type": "accepted", "gen": gen})
-            if page.previous is not None:
-                await send(page.previous)
             wake.set()
 
         async def handle(msg: dict[str, Any]) -> None:
@@ -393,6 +460,12 @@ def create_app(config: ServeConfig) -> Any:
                     frame = await run_in_threadpool(page.arm_frames)
                     if frame is not None:
                         await send(frame)
+                elif op == "drawn":  # the page drew the traces it was sent
+                    unacked[0] = 0.0
+                elif op == "view":  # lazy plot groups opened or closed, the plots' width
+                    await run_in_threadpool(page.view, msg.get("open"), msg.get("columns"))
+                    if page.live is not None and page.live.k > 0 and not page.playing:
+                        await push(await run_in_threadpool(page.update))
                 else:
                     raise RefusedError("op", f"unknown operation {op!r}")
             except RefusedError as exc:
@@ -435,6 +508,7 @@ def create_app(config: ServeConfig) -> Any:
         Route("/", index),
         Route("/static/{name}", static),
         Route("/plotly.min.js", plotly),
+        Route(bundle.url, plotly),
         Route("/favicon.ico", favicon),
         Route("/api/diagrams", diagrams),
         Route("/api/s/{sid}/download", download),
@@ -446,15 +520,24 @@ def create_app(config: ServeConfig) -> Any:
     return Guard(app)
 
 
+def open_page(path: Path, engine: str) -> PageSession:
+    """A new page session of the diagram file ``path`` (imports the simulation's modules
+    the first time)."""
+    from cosim.serve.page import PageSession
+
+    return PageSession(path, engine=engine)
+
+
 def warm_up(config: ServeConfig) -> None:
-    """Run the first diagram once (numba's kernels and the compiled loop loaded from their
-    caches) while the browser loads the page; errors are the page's to report."""
+    """Import the simulation's modules and run the first diagram once (numba's kernels
+    and the compiled loop loaded from their caches) while the browser loads the page;
+    errors are the page's to report."""
     with contextlib.suppress(Exception):
         catalogue = Catalogue(config.diagrams, config.root)
         names = catalogue.names()
         if not names:
             return
-        page = PageSession(catalogue.resolve(names[0]), engine=config.engine)
+        page = open_page(catalogue.resolve(names[0]), config.engine)
         gen = page.restart()
         while page.playing:
             page.advance(gen, 1.0, frame=False)

@@ -14,6 +14,7 @@ bumps the generation counter; an update computed for an older generation is drop
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 import re
@@ -31,10 +32,12 @@ from cosim.errors import CosimError, InputError
 from cosim.serve.layout import diagram_layout
 from cosim.serve.refused import RefusedError
 from cosim.serve.session import Checkpoint, LiveRun
-from cosim.serve.traces import COLUMNS, decimate, encode_frame
+from cosim.serve.traces import COLUMNS, decimate_channels, encode_frame
 
 #: Bounds per page: checkpoints kept, pinned runs, forks alive, elements of a vector edit.
 MAX_CHECKPOINTS, MAX_PINNED, MAX_FORKS, MAX_ELEMENTS = 8, 4, 2, 64
+#: The pixel columns a page may ask its traces decimated to.
+MIN_COLUMNS, MAX_COLUMNS = 50, 4000
 #: Units of common parameters (the block's own ``unit`` names its output).
 PARAM_UNITS = {
     "kp": "out/rad", "ki": "out/(rad s)", "kd": "out s/rad", "tf": "s", "time": "s",
@@ -157,13 +160,18 @@ class PageSession:
         self.step_target: int | None = None
         self.checkpoints: dict[int, Checkpoint] = {}
         self._next_checkpoint = 1
-        self.previous: bytes | None = None  # the last complete run's traces
         self.pinned: list[_Pinned] = []
+        #: the lazy plot groups the page shows (their series go into the frames too)
+        self.open_groups: set[str] = set()
+        #: the blocks of the page's edits, built alone (the fast path of :meth:`edit`)
+        self._edited: dict[str, Any] = {}
+        self._arm_cache: tuple[int, int, bytes] | None = None  # (gen, k, frame)
         self.forks: list[LiveRun] = []
         self.last_good: Results | None = None
         self.tuned: dict[str, _Tuned] = {}
         self.diagram = build_diagram(self.spec)  # checks the file; the layout's blocks
         self.layout = diagram_layout(self.diagram)
+        self._plot_specs: list[dict[str, Any]] | None = None
 
     # ----------------------------------------------------------------- description
 
@@ -238,23 +246,33 @@ class PageSession:
 
     def _plots(self) -> list[dict[str, Any]]:
         """The figure groups of ``cosim run``: tracking, error, torques for an arm run,
-        the step response for a servo step, every recorded signal by block."""
+        the step response for a servo step, every recorded signal by block (the page's
+        diagram's: what it records does not change with the page's values)."""
+        if self._plot_specs is None:
+            self._plot_specs = self._make_plots()
+        return self._plot_specs
+
+    def _make_plots(self) -> list[dict[str, Any]]:
         from cosim.figures.tracking import REFERENCES, TORQUES
 
         names = self._recorded()
         plots: list[dict[str, Any]] = []
         ref = next((r for r in REFERENCES if r in names), None)
         if "arm.q" in names and ref is not None:
+            # one panel per joint, each on its own scale, as cosim run's figures draw them
             n = names["arm.q"]
+            panels = [f"joint {j + 1}" for j in range(n)]
             plots.append({"id": "tracking", "title": f"{ref} (dashed) vs arm.q", "unit": "rad",
+                          "panels": panels,
                           "series": [[f"{ref}[{j}]", j, "ref"] for j in range(n)]
                           + [[f"arm.q[{j}]", j, "act"] for j in range(n)]})  # fmt: skip
             plots.append({"id": "error", "title": f"tracking error {ref} - arm.q", "unit": "mrad",
+                          "panels": panels,
                           "series": [[f"error[{j}]", j, "act"] for j in range(n)]})  # fmt: skip
             tau = next((t for t in TORQUES if t in names), None)
             if tau is not None:
-                plots.append({"id": "torques", "title": f"{tau} against the limits",
-                              "unit": "N m", "limits": self._limits(n),
+                plots.append({"id": "torques", "title": f"{tau} against the limits (dashed)",
+                              "unit": "N m", "limits": self._limits(n), "panels": panels,
                               "series": [[f"{tau}[{j}]", j, "act"] for j in range(n)]})  # fmt: skip
         step = self._step_signals(names)
         if step is not None:
@@ -330,9 +348,43 @@ class PageSession:
             parsed[key] = parse_value(key, raw, current)
         with self.lock:
             merged = {**self.overrides, **parsed}
-            diagram = self.check(merged)
+            edited = self._edited_blocks(merged, parsed)
+            if edited is None:  # the whole diagram built and checked
+                diagram = self.check(merged)
+                self.overrides = merged
+                self._edited = {}
+                return self._start(diagram, key=next(iter(parsed)))
             self.overrides = merged
-            return self._start(diagram)
+            self._edited = edited
+            return self._start(self.diagram, edited, key=next(iter(parsed)))
+
+    def _edited_blocks(self, merged: dict[str, Any], parsed: dict[str, Any]) -> Any:
+        """The edit's fast path: when every new value has the shape of the value it
+        replaces (a number for a number, a list of as many numbers), the edit cannot change
+        the diagram's signals, and only the edited blocks are built again (by the loader,
+        whose blocks check every value as for the TOML file); they replace the page's
+        blocks in the run. None: the edit goes the whole way (:meth:`check`)."""
+        heads = {key.partition(".")[0] for key in merged}
+        if "simulation" in heads:
+            return None
+        types = {b.name: b.type for b in self.spec.blocks}
+        for key, value in parsed.items():
+            head = key.partition(".")[0]
+            if types.get(head) == "Subsystem" or not _same_shape(value, self._current(key)):
+                return None
+        changed = {key.partition(".")[0] for key in parsed}
+        rebuild = sorted(h for h in heads if h in changed or h not in self._edited)
+        try:
+            spec = apply_overrides(self.spec, merged)
+            alone = dataclasses.replace(
+                spec, blocks=tuple(b for b in spec.blocks if b.name in rebuild), connections=()
+            )
+            built = build_diagram(alone)
+        except CosimError as exc:
+            key = getattr(exc, "key", None) or next(iter(parsed), "")
+            key = key.removeprefix("blocks.")
+            raise RefusedError(key, getattr(exc, "reason", None) or str(exc)) from None
+        return {h: built.blocks[h] if h in rebuild else self._edited[h] for h in sorted(heads)}
 
     def _run_args(self, checked: Any) -> tuple[Any, dict[str, Any]]:
         """The diagram and the replaced blocks of a run of ``checked`` (the page's diagram
@@ -344,18 +396,36 @@ class PageSession:
             return checked, {}
         return self.diagram, {name: checked.blocks[name] for name in sorted(heads)}
 
-    def _start(self, diagram: Any = None, *, play: bool = True) -> int:
+    def _start(
+        self,
+        diagram: Any = None,
+        replace: dict[str, Any] | None = None,
+        *,
+        play: bool = True,
+        key: str | None = None,
+    ) -> int:
+        """A new live run: of ``diagram`` (the page's diagram built with its overrides,
+        :meth:`check`), or of the page's diagram with the blocks ``replace``."""
         with self.lock:
-            if diagram is None:
-                diagram = self.check(self.overrides)
+            if diagram is None:  # the page's current values
+                if not self.overrides:
+                    diagram, replace = self.diagram, {}
+                elif self._edited:  # (set only while no run setting is overridden)
+                    diagram, replace = self.diagram, dict(self._edited)
+                else:
+                    diagram = self.check(self.overrides)
+            if replace is None:
+                base, replace = self._run_args(diagram)
+            else:
+                base = diagram
             self._finish_live()
             self.gen += 1
-            base, replace = self._run_args(diagram)
             try:
                 self.live = LiveRun(base, engine=self.engine, replace=replace)
             except CosimError as exc:
                 self.live = None
-                raise RefusedError(next(iter(self.overrides), ""), str(exc)) from None
+                why = key or next(iter(self.overrides), "")
+                raise RefusedError(why, str(exc)) from None
             self.checkpoints.clear()
             self.playing, self.step_target = play, None
             return self.gen
@@ -366,9 +436,8 @@ class PageSession:
         return self._start(play=play)
 
     def _finish_live(self) -> None:
+        # the previous run's traces are the page's: it keeps the last complete run's frame
         if self.live is not None:
-            if self.live.done and self.live.failure is None and self.live.k > 0:
-                self.previous = self._frame(self.live, slot="previous")
             self.live.close()
             self.live = None
 
@@ -386,6 +455,14 @@ class PageSession:
                 self.playing = False
                 self.step_target = None
             return self.update(final=live.done, frame=frame or ended)
+
+    def time_left(self) -> float:
+        """The live run's wall time to its end at its latest pace [s] (inf: not known)."""
+        live = self.live
+        if live is None:
+            return 0.0
+        rate = live.pulse.tick_s
+        return (live.n + 1 - live.k) * rate if rate > 0 else math.inf
 
     def update(self, *, final: bool = False, frame: bool = True) -> Update:
         """The page's view of the live run now: progress, traces, step metrics."""
@@ -462,6 +539,7 @@ class PageSession:
             while len(self.forks) > MAX_FORKS:
                 self.forks.pop(0).close()
             self.overrides = merged
+            self._edited = {}
             self.gen += 1
             self.live = child
             self.checkpoints = {cid: child.checkpoint()}  # the same point, of the fork
@@ -503,24 +581,58 @@ class PageSession:
 
     # ----------------------------------------------------------------- traces
 
+    def view(self, open_groups: Any = None, columns: Any = None) -> None:
+        """What the page shows: the lazy plot groups open (their series go into the
+        frames from now on) and the pixel columns of its plots (the decimation)."""
+        groups = open_groups if open_groups is not None else sorted(self.open_groups)
+        if not isinstance(groups, list) or len(groups) > 64:
+            raise RefusedError("view", "expected a list of plot groups")
+        lazy = {p["id"] for p in self._plots() if p.get("lazy")}
+        unknown = [g for g in groups if g not in lazy]
+        if unknown:
+            raise RefusedError("view", f"no lazy plot group {unknown[0]!r}")
+        if columns is not None:
+            if isinstance(columns, bool) or not isinstance(columns, int | float):
+                raise RefusedError("columns", f"must be a number, got {columns!r}")
+            columns = int(min(MAX_COLUMNS, max(MIN_COLUMNS, columns)))
+        with self.lock:
+            self.open_groups = set(groups)
+            if columns is not None:
+                self.columns = columns
+
+    def _wanted(self) -> set[str]:
+        """The series the page's plots draw: every shown group's, and the open lazy ones'."""
+        out: set[str] = set()
+        for plot in self._plots():
+            if not plot.get("lazy") or plot["id"] in self.open_groups:
+                out.update(s[0] for s in plot["series"])
+        return out
+
+    def _columns(self) -> int:
+        """The pixel columns of the frames' traces: the page's plot width, half of it when
+        every plot drawn has its panels per joint (two side by side)."""
+        shown = [p for p in self._plots() if not p.get("lazy") or p["id"] in self.open_groups]
+        paneled = bool(shown) and all(len(p.get("panels") or ()) > 1 for p in shown)
+        return max(MIN_COLUMNS, self.columns // 2) if paneled else self.columns
+
     def _frame(self, live: LiveRun, *, slot: str, label: str = "") -> bytes:
-        """The binary frame of ``live``'s records: every recorded column and, for an arm
-        run, the tracking error [mrad], decimated for the screen."""
+        """The binary frame of ``live``'s records: the recorded columns the page's plots
+        show and, for an arm run, the tracking error [mrad], decimated for the screen."""
         res = live.results()
         t = np.asarray(res.time)
+        wanted = self._wanted()
         cols = res.columns()
-        data = np.asarray(res.data)
-        extra_names: list[str] = []
-        extra: list[np.ndarray] = []
+        index = [i for i, name in enumerate(cols) if name in wanted]
+        names = [cols[i] for i in index]
+        rows = np.asarray(res.data)[:, index].T  # channel-major: a copy of what is drawn
         from cosim.figures.tracking import REFERENCES
 
         ref = next((r for r in REFERENCES if r in res.names), None)
-        if ref is not None and "arm.q" in res.names:
-            err = (np.asarray(res[ref]) - np.asarray(res["arm.q"])) * 1e3
-            extra_names = [f"error[{j}]" for j in range(err.shape[1])]
-            extra = [err]
-        values = np.concatenate([data, *extra], axis=1) if extra else data
-        td, yd = decimate(t, values, self.columns)
+        if ref is not None and "arm.q" in res.names and "error[0]" in wanted:
+            err = (np.asarray(res[ref]) - np.asarray(res["arm.q"])).T * 1e3
+            names += [f"error[{j}]" for j in range(err.shape[0])]
+            rows = np.concatenate([rows, err])
+        td, yd = decimate_channels(t, rows, self._columns())
         header = {
             "kind": "traces",
             "slot": slot,
@@ -528,10 +640,11 @@ class PageSession:
             "gen": self.gen,
             "k": min(live.k, live.n),
             "n": live.n,
+            "complete": bool(live.done and live.failure is None),
             "t_end": float(live.run.spec.t0 + live.n * live.run.spec.dt),
-            "names": cols + extra_names,
+            "names": names,
         }
-        return encode_frame(header, td, [yd[:, i] for i in range(yd.shape[1])])
+        return encode_frame(header, td, yd)
 
     def _metrics(self, res: Results) -> dict[str, Any] | None:
         """The step metrics of a servo step (the functions ``cosim run`` draws with)."""
@@ -563,6 +676,9 @@ class PageSession:
             live = self.live
             if arm is None or live is None or live.k == 0:
                 return None
+            gen, k = self.gen, live.k
+            if self._arm_cache is not None and self._arm_cache[:2] == (gen, k):
+                return self._arm_cache[2]
             res = live.results()
         from cosim.robot.arm import Arm
 
@@ -574,8 +690,11 @@ class PageSession:
         for i in range(origins.shape[1]):
             series += [origins[:, i, 0], origins[:, i, 1], origins[:, i, 2]]
         names = [f"{c}{i}" for i in range(origins.shape[1]) for c in "xyz"]
-        header = {"kind": "arm", "joints": int(origins.shape[1]), "gen": self.gen, "names": names}
-        return encode_frame(header, t[idx], series)
+        header = {"kind": "arm", "joints": int(origins.shape[1]), "gen": gen, "names": names}
+        frame = encode_frame(header, t[idx], series)
+        with self.lock:
+            self._arm_cache = (gen, k, frame)
+        return frame
 
     # ----------------------------------------------------------------- tuning
 
@@ -706,6 +825,23 @@ def step_text(m: Any) -> str:
         f"rise {_duration(m.rise_time)} · settling {_duration(m.settling_time)} · "
         f"overshoot {m.overshoot:.3g} %"
     )
+
+
+def _same_shape(value: Any, current: Any) -> bool:
+    """Whether ``value`` is a float like ``current`` or a list of as many floats (an
+    edit that cannot change the diagram's structure: integers and words may size ports
+    or choose modes)."""
+
+    def real(x: Any) -> bool:
+        return isinstance(x, float)
+
+    if isinstance(value, list):
+        return (
+            isinstance(current, list)
+            and len(value) == len(current)
+            and all(real(v) and real(c) for v, c in zip(value, current, strict=True))
+        )
+    return real(value) and real(current)
 
 
 def _finite(x: float) -> float | None:

@@ -36,23 +36,33 @@ def decimate(t: Array, y: Array, columns: int = COLUMNS) -> tuple[Array, Array]:
     y
         (N, C) values.
     """
+    td, yd = decimate_channels(t, np.asarray(y, dtype=np.float64).reshape(len(t), -1).T, columns)
+    return td, yd.T
+
+
+def decimate_channels(t: Array, y: Array, columns: int = COLUMNS) -> tuple[Array, Array]:
+    """:func:`decimate` of channel-major values: ``y`` is (C, N), the result (C, M).
+
+    Each channel is one contiguous row, so the reductions run along memory (the record's
+    (N, C) layout reduced over the middle axis costs several times more).
+    """
     t = np.asarray(t, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64).reshape(len(t), -1)
+    y = np.ascontiguousarray(y, dtype=np.float64).reshape(-1, len(t))
     n = len(t)
     if n <= 2 * columns:
         return t, y
     size = -(-n // columns)
     buckets = -(-n // size)
     pad = buckets * size - n
-    yp = np.concatenate([y, np.repeat(y[-1:], pad, axis=0)]) if pad else y
-    blocks = yp.reshape(buckets, size, -1)
-    i_min, i_max = blocks.argmin(axis=1), blocks.argmax(axis=1)
-    lo = np.take_along_axis(blocks, i_min[:, None, :], axis=1)[:, 0, :]
-    hi = np.take_along_axis(blocks, i_max[:, None, :], axis=1)[:, 0, :]
+    yp = np.concatenate([y, np.repeat(y[:, -1:], pad, axis=1)], axis=1) if pad else y
+    blocks = yp.reshape(y.shape[0], buckets, size)
+    i_min, i_max = blocks.argmin(axis=2), blocks.argmax(axis=2)
+    lo = np.take_along_axis(blocks, i_min[:, :, None], axis=2)[:, :, 0]
+    hi = np.take_along_axis(blocks, i_max[:, :, None], axis=2)[:, :, 0]
     min_first = i_min <= i_max
-    out = np.empty((2 * buckets, y.shape[1]))
-    out[0::2] = np.where(min_first, lo, hi)
-    out[1::2] = np.where(min_first, hi, lo)
+    out = np.empty((y.shape[0], 2 * buckets))
+    out[:, 0::2] = np.where(min_first, lo, hi)
+    out[:, 1::2] = np.where(min_first, hi, lo)
     starts = np.arange(buckets) * size
     ends = np.minimum(starts + size, n) - 1
     tt = np.empty(2 * buckets)

@@ -12,6 +12,7 @@ import io
 import json
 import math
 import os
+import re
 import shutil
 import tomllib
 import warnings
@@ -207,6 +208,89 @@ def test_a_failing_run_reports_one_line_and_the_server_keeps_serving(root: Path)
         assert metrics is not None
         assert math.isfinite(metrics["overshoot"])
         assert client.get("/api/diagrams").status_code == 200
+
+
+def test_an_edit_that_would_change_the_signals_is_refused_and_the_run_kept(root: Path) -> None:
+    # a vector of another length cannot take the edit's fast path (only the edited block
+    # built): it goes through the whole diagram's check, which refuses it
+    with client_of(root) as client, open_page(client, "arm_quintic.toml") as ws:
+        page = Page(ws)
+        gen = page.json("accepted")["gen"]
+        page.settle(gen)
+        page.send(op="edit", changes={"pid.kp": ["100", "200", "300"]})
+        bad = page.json("invalid")
+        assert bad["key"].startswith("pid")
+        with pytest.raises(ConfigError):
+            load_diagram(root / "arm_quintic.toml", {"pid.kp": [100.0, 200.0, 300.0]})
+        sid = page.hello["session"]
+        assert client.get(f"/api/s/{sid}/download?format=npz").status_code == 200
+
+
+def test_frames_carry_the_shown_plots_series_and_an_opened_group(root: Path) -> None:
+    with client_of(root) as client, open_page(client) as ws:
+        page = Page(ws)
+        _, frame, _ = page.settle(page.json("accepted")["gen"])
+        plots = page.hello["diagram"]["plots"]
+        shown = {s[0] for p in plots if not p.get("lazy") for s in p["series"]}
+        assert set(frame["head"]["names"]) == shown
+        assert frame["head"]["complete"] is True
+        page.send(op="view", open=["signals:pid"])
+        _, opened, _ = page.settle(frame["head"]["gen"])
+        assert "pid.u[0]" in opened["head"]["names"]
+        ref = simulate(load_diagram(root / "servo_step.toml"))
+        expected = ref["pid.u"][:, 0].astype(np.float32)
+        np.testing.assert_allclose(series(opened, "pid.u[0]"), expected, rtol=1e-6)
+        page.send(op="view", open=["nosuch"])
+        assert page.json("invalid")["key"] == "view"
+
+
+def test_the_arm_frames_are_sent_when_the_page_asks(root: Path) -> None:
+    from cosim.robot.arm import Arm
+    from cosim.robot.model import load_arm_model
+
+    with client_of(root) as client, open_page(client, "arm_quintic.toml") as ws:
+        page = Page(ws)
+        gen = page.json("accepted")["gen"]
+        page.settle(gen)
+        page.send(op="arm")
+        while True:
+            m = page.recv()
+            if isinstance(m, bytes) and decode_frame(m)[0]["kind"] == "arm":
+                break
+            assert not (isinstance(m, bytes) and decode_frame(m)[0]["kind"] == "traces")
+        head, values = decode_frame(m)
+        assert head["gen"] == gen
+        ref = simulate(load_diagram(root / "arm_quintic.toml"))
+        i = int(np.argmin(np.abs(ref.time - values[0][-1])))
+        model = load_arm_model(root.parent / "arms" / "ur5e_motors.toml")
+        tcp = Arm(model).frames(ref["arm.q"][i : i + 1])[0, -1, :3, 3]
+        n = head["joints"] - 1
+        got = [values[1 + head["names"].index(f"{c}{n}")][-1] for c in "xyz"]
+        np.testing.assert_allclose(got, tcp, atol=1e-5)
+
+
+def test_plotly_is_served_gzipped_under_its_contents_name(root: Path) -> None:
+    import gzip
+    import time
+
+    from cosim.serve.app import plotly_js
+
+    with client_of(root) as client:
+        html = client.get("/").text
+        url = re.search(r'href="(/plotly-[0-9a-f]+\.min\.js)"', html).group(1)
+        plain = plotly_js().read_bytes()
+        for _ in range(200):  # gzipped in the background at start-up
+            r = client.get(url, headers={"accept-encoding": "gzip"})
+            if r.headers.get("content-encoding") == "gzip":
+                break
+            time.sleep(0.05)
+        assert r.headers["content-encoding"] == "gzip"
+        assert "immutable" in r.headers["cache-control"]
+        assert r.content == plain  # httpx decodes it
+        assert len(gzip.compress(plain)) < len(plain) / 2
+        r = client.get(url, headers={"accept-encoding": "identity"})
+        assert "content-encoding" not in r.headers
+        assert r.content == plain
 
 
 # ----------------------------------------------------------------------------- tuning

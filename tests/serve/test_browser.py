@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -267,6 +268,44 @@ def test_the_previous_run_is_overlaid_faded_and_pins_are_kept(open_page) -> None
     assert "servo.theta[0]" in names
 
 
+def test_arm_plots_have_a_panel_per_joint_error_in_mrad_and_torque_limits(
+    open_page, served
+) -> None:
+    from cosim.robot.model import load_arm_model
+
+    page = open_page("arm_quintic.toml")
+    ref = simulate(load_diagram(served / "arm_quintic.toml"))
+    limits = load_arm_model(served.parent / "arms" / "ur5e_motors.toml").tau_max
+    for plot in ("plot-tracking", "plot-error", "plot-torques"):
+        axes = page.evaluate(f"Object.keys(document.getElementById('{plot}').layout)"
+                             ".filter(k => /^yaxis\\d*$/.test(k)).length")  # fmt: skip
+        assert axes == 6, plot
+    # each joint's traces on its own panel (the axes of joint j: y, y2, ..., y6)
+    for j in range(6):
+        axis = "y" if j == 0 else f"y{j + 1}"
+        names = page.evaluate(
+            f"document.getElementById('plot-tracking').data.filter(t => t.yaxis === '{axis}')"
+            ".map(t => t.name)"
+        )
+        assert f"planner.q[{j}]" in names
+        assert f"arm.q[{j}]" in names
+        assert not any(f"[{i}]" in n for n in names for i in range(6) if i != j)
+    # the error in mrad: every plotted value one of the run's (min/max per pixel column),
+    # its peaks kept
+    err = live_trace(page, "plot-error", "error[2]")
+    expected = ((ref["planner.q"][:, 2] - ref["arm.q"][:, 2]) * 1e3).astype(np.float32)
+    gap = np.abs(err[:, None] - expected[None, :]).min(axis=1)
+    assert gap.max() <= 1e-6 * np.abs(expected).max()
+    assert err.max() == pytest.approx(expected.max(), rel=1e-6)
+    assert err.min() == pytest.approx(expected.min(), rel=1e-6)
+    shapes = page.evaluate("document.getElementById('plot-torques').layout.shapes"
+                           ".filter(s => s.name === 'limit').map(s => [s.yref, s.y0])")  # fmt: skip
+    for j in range(6):
+        axis = "y" if j == 0 else f"y{j + 1}"
+        got = sorted(y for a, y in shapes if a == axis)
+        assert got == pytest.approx([-limits[j], limits[j]])
+
+
 def test_an_arm_run_streams_with_a_progress_bar(open_page) -> None:
     page = open_page("arm_quintic.toml")
     page.locator("#block-pid").click()
@@ -320,7 +359,7 @@ def test_every_request_the_page_makes_goes_to_the_loopback_address(server, brows
         u = urlparse(url)
         assert (u.hostname, u.port) == ("127.0.0.1", port), url
     assert any(url.startswith("ws://") for url in urls)
-    assert any(url.endswith("/plotly.min.js") for url in urls)
+    assert any(re.search(r"/plotly-[0-9a-f]+\.min\.js$", url) for url in urls)
 
 
 def test_screenshots_of_each_view(open_page, tmp_path) -> None:

@@ -1,6 +1,7 @@
-// cosim serve: the page. Plain ES modules; Plotly from /plotly.min.js (the plotly package).
+// cosim serve: the page. Plain ES modules; Plotly from the plotly package's plotly.min.js,
+// loaded after the diagram is drawn (the page paints first).
 import { drawDiagram, markSelected } from "./diagram.js";
-import { decodeFrame, drawPlot, moveCursor } from "./plots.js";
+import { decodeFrame, drawPlot, moveCursor, panelWidth } from "./plots.js";
 import { ArmView } from "./arm3d.js";
 
 const $ = (id) => document.getElementById(id);
@@ -14,9 +15,34 @@ const state = {
   drawnGen: -1, draws: 0, lastDraw: null, bytes: 0, progress: null, cursorT: null,
   pending: null, inflight: false, tuning: null, tunePending: null, tuneInflight: false,
   checkpoints: [], armFrame: null, drawScheduled: false, drawMs: 0, messages: [], errors: [], progressLog: [],
+  lastComplete: null, armAsked: -1, marks: {},
 };
 window.cosim = state;
 const arm = new ArmView($("arm3d"));
+
+// A moment of the page's life (performance marks: the benchmark reads them).
+function mark(name) {
+  if (state.marks[name] === undefined) {
+    state.marks[name] = performance.now();
+    performance.mark(`cosim:${name}`);
+  }
+}
+
+// Plotly: the preloaded script run once the diagram is drawn; drawing waits for it.
+let plotlyLoading = null;
+function loadPlotly() {
+  if (!plotlyLoading) {
+    plotlyLoading = new Promise((done, fail) => {
+      if (window.Plotly) { done(); return; }
+      const s = document.createElement("script");
+      s.src = $("plotly-js").href;
+      s.onload = () => { mark("plotly"); done(); };
+      s.onerror = () => fail(new Error("plotly.min.js did not load"));
+      document.head.appendChild(s);
+    });
+  }
+  return plotlyLoading;
+}
 
 function send(msg) { state.ws.send(JSON.stringify(msg)); }
 
@@ -42,7 +68,8 @@ async function start() {
 }
 
 function connect(name) {
-  const url = withToken(`ws://${location.host}/ws?diagram=${encodeURIComponent(name)}`);
+  const columns = panelWidth($("plots"), {});  // the plots' width [px] (panels: half)
+  const url = withToken(`ws://${location.host}/ws?diagram=${encodeURIComponent(name)}&columns=${columns}`);
   const ws = new WebSocket(url);
   ws.binaryType = "arraybuffer";
   state.ws = ws;
@@ -68,6 +95,8 @@ function onMessage(m) {
   } else if (m.type === "accepted") {
     state.gen = m.gen;
     state.inflight = false;
+    // the previous run, drawn faded: the last complete run this page drew
+    if (state.lastComplete && state.lastComplete.gen !== m.gen) state.frames.previous = state.lastComplete;
     state.frames.live = null;
     showError("");
     clearMessages();
@@ -98,9 +127,11 @@ function onMessage(m) {
     $("checkpoints").value = m.id;
   } else if (m.type === "tuned") {
     state.tuneInflight = false;
-    state.tuning = m;
-    drawTuning(m);
-    flushTune();
+    loadPlotly().then(() => {
+      state.tuning = m;
+      drawTuning(m);
+      flushTune();
+    });
   } else if (m.type === "saved") {
     $("tune-status").textContent = m.message;
   } else if (m.type === "fatal") {
@@ -110,8 +141,10 @@ function onMessage(m) {
 
 function onFrame(f) {
   state.bytes += f.bytes;
-  if (f.kind === "arm") { state.armFrame = f; setupArm(f); return; }
-  if (f.slot === "previous") { state.frames.previous = f; return; }
+  if (f.kind === "arm") {
+    if (f.gen === state.gen) { state.armFrame = f; setupArm(f); }
+    return;
+  }
   if (f.slot.startsWith("pin")) {
     state.frames.pins[Number(f.slot.slice(3))] = f;
     drawAll();
@@ -119,17 +152,16 @@ function onFrame(f) {
   }
   if (f.gen !== state.gen) return;  // a stale run: dropped
   state.frames.live = f;
+  if (f.complete) state.lastComplete = f;
   // one draw per animation frame, of the newest traces: a slow draw skips frames, never queues
-  if (!state.drawScheduled) {
-    state.drawScheduled = true;
-    requestAnimationFrame(drawLive);
-  }
+  scheduleDraw();
 }
 
 function drawLive() {
   state.drawScheduled = false;
   const f = state.frames.live;
   if (!f || f.gen !== state.gen) return;
+  if (!window.Plotly) { loadPlotly().then(() => scheduleDraw()); return; }
   const t0 = performance.now();
   drawAll();
   state.drawnGen = f.gen;
@@ -137,6 +169,26 @@ function drawLive() {
   state.draws += 1;
   state.lastDraw = performance.now();
   state.drawMs = state.lastDraw - t0;
+  mark("first-plot");
+  send({ op: "drawn", gen: f.gen, k: f.k });  // the server streams the next frame now
+  if (f.complete) setTimeout(askArm, 0);  // the arm in 3-D, once the traces are drawn
+}
+
+function scheduleDraw() {
+  if (!state.drawScheduled) {
+    state.drawScheduled = true;
+    requestAnimationFrame(drawLive);
+  }
+}
+
+// The arm's frames (fk of the recorded q) are computed when the 3-D view is open.
+function askArm() {
+  const d = state.diagram;
+  if (!d || !d.arm || !$("arm-details").open || state.armAsked === state.gen) return;
+  const f = state.frames.live;
+  if (!f || !f.complete || f.gen !== state.gen) return;
+  state.armAsked = state.gen;
+  send({ op: "arm" });
 }
 
 // ------------------------------------------------------------------ diagram, parameters
@@ -145,6 +197,10 @@ function setupDiagram() {
   const d = state.diagram;
   $("diagram-name").textContent = `${d.name} (${d.file})`;
   drawDiagram($("diagram"), d.layout, selectBlock);
+  requestAnimationFrame(() => {  // painted: now the plots' code (parsed while the run runs)
+    mark("diagram");
+    setTimeout(() => loadPlotly().catch((e) => showError(String(e))), 0);
+  });
   const plots = $("plots");
   plots.replaceChildren();
   for (const spec of d.plots) {
@@ -156,7 +212,14 @@ function setupDiagram() {
       const sum = document.createElement("summary");
       sum.textContent = spec.title;
       det.append(sum, div);
-      det.addEventListener("toggle", () => { if (det.open) drawAll(); });
+      det.addEventListener("toggle", () => {
+        // the server sends an open group's series (and draws it now)
+        const open = [...document.querySelectorAll("#plots details")]
+          .filter((e) => e.open).map((e) => e.dataset.group);
+        send({ op: "view", open });
+        if (det.open) drawAll();
+      });
+      det.dataset.group = spec.id;
       plots.appendChild(det);
     } else {
       plots.appendChild(div);
@@ -292,7 +355,7 @@ function flushEdits() {
 }
 
 function drawAll() {
-  if (!state.diagram) return;
+  if (!state.diagram || !window.Plotly) return;
   for (const spec of state.diagram.plots) {
     const div = document.getElementById(`plot-${spec.id.replace(":", "-")}`);
     if (!div) continue;
@@ -414,10 +477,12 @@ function scrubTo(i) {
   arm.draw(i);
   state.cursorT = f.t[i];
   $("scrub-time").textContent = `t = ${f.t[i].toFixed(3)} s`;
+  if (!window.Plotly) return;
   for (const div of document.querySelectorAll("#plots .plot")) moveCursor(div, state.cursorT);
 }
 
 $("scrubber").addEventListener("input", () => scrubTo(Number($("scrubber").value)));
+$("arm-details").addEventListener("toggle", askArm);
 $("azimuth").addEventListener("input", () => { arm.azimuth = Number($("azimuth").value); arm.draw(arm.index); });
 let playing = null;
 $("btn-play3d").onclick = () => {
