@@ -232,7 +232,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--moves", type=int, default=50)
     ap.add_argument("--baseline", type=Path, help="another checkout measured in the same run")
+    ap.add_argument("--diagrams", nargs="+", choices=list(TARGETS), default=list(TARGETS))
     args = ap.parse_args()
+    for name in list(TARGETS):
+        if name not in args.diagrams:
+            del TARGETS[name]
     from playwright.sync_api import sync_playwright
 
     trees = [("this tree " + str(ROOT), ROOT)]
@@ -243,7 +247,7 @@ def main() -> None:
         root = Path(tmp) / "diagrams"
         root.mkdir()
         shutil.copytree(ROOT / "models" / "arms", Path(tmp) / "arms")
-        for name in TARGETS:
+        for name in ("servo_step", "arm_quintic"):  # the start-up opens servo_step
             shutil.copy(ROOT / "models" / "diagrams" / f"{name}.toml", root / f"{name}.toml")
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True,

@@ -529,19 +529,13 @@ def open_page(path: Path, engine: str) -> PageSession:
 
 
 def warm_up(config: ServeConfig) -> None:
-    """Import the simulation's modules and run the first diagram once (numba's kernels
-    and the compiled loop loaded from their caches) while the browser loads the page;
-    errors are the page's to report."""
+    """Import the simulation's modules (numba, the blocks, the loader: about a second)
+    while the browser loads the page. Nothing is run: the page's own first run loads its
+    diagram's kernels and loop from numba's caches, after its diagram is drawn (a warm-up
+    run of another diagram than the page's would only compete with it for the CPU)."""
     with contextlib.suppress(Exception):
-        catalogue = Catalogue(config.diagrams, config.root)
-        names = catalogue.names()
-        if not names:
-            return
-        page = open_page(catalogue.resolve(names[0]), config.engine)
-        gen = page.restart()
-        while page.playing:
-            page.advance(gen, 1.0, frame=False)
-        page.close()
+        import cosim.core.compiled
+        import cosim.serve.page  # noqa: F401
 
 
 def _int(x: Any) -> int:
