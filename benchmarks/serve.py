@@ -168,7 +168,6 @@ def start_up(ctx, tree: Path, root: Path) -> tuple[float, float, Serve]:
 
 def slider_moves(ctx, srv: Serve, moves: int) -> dict[str, tuple]:
     rows = {}
-    browser_pids = descendants(os.getpid())
     for name, (slider, target) in TARGETS.items():
         page = ctx.new_page()
         page.goto(srv.url(name), timeout=120_000)
@@ -176,6 +175,7 @@ def slider_moves(ctx, srv: Serve, moves: int) -> dict[str, tuple]:
         page.locator("#block-pid").click()
         for pos in (480, 520):  # warm: the loop of this structure loaded
             page.evaluate(MOVE, [slider, pos])
+        browser_pids = descendants(os.getpid())  # the page's renderer process included
         cpu_srv, cpu_all = cpu_seconds([srv.proc.pid]), cpu_seconds(browser_pids)
         samples = [page.evaluate(MOVE, [slider, 400 + (i * 37) % 200]) for i in range(moves)]
         cpu_srv = (cpu_seconds([srv.proc.pid]) - cpu_srv) / moves
