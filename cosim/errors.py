@@ -91,9 +91,14 @@ class OutputError(CosimError, OSError):
         reason = exc.strerror or str(exc)
         super().__init__(exc.errno, f"{path}: could not write: {reason}")
         self.path = str(path)
+        self.reason = reason
 
     def __str__(self) -> str:
         return str(self.args[1])
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # pickled as it was made (a figure worker's error reaches the parent process)
+        return (type(self), (self.path, OSError(self.errno, self.reason)))
 
 
 @contextmanager

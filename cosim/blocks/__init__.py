@@ -1,23 +1,35 @@
 """The standard block library and the registry of block type names.
 
 Import a block from here (``from cosim.blocks import Gain``) or from its module; diagram
-files name it by its type (:data:`BLOCK_TYPES`).
+files name it by its type (:data:`BLOCK_TYPES`). A block class is imported from its module
+when it is first named here (:data:`~cosim.blocks.registry.STANDARD_MODULES`), so that
+``import cosim.blocks`` (which every block module does) costs nothing and a diagram
+imports only the block modules it uses.
 """
 
-from cosim.blocks.arm import ArmDynamics, ForwardKinematics, InverseDynamics
-from cosim.blocks.continuous import Integrator, StateSpace, TransferFunction
-from cosim.blocks.discrete import UnitDelay, ZeroOrderHold
-from cosim.blocks.fmu import FMU
-from cosim.blocks.math import Gain, Product, Sum
-from cosim.blocks.nonlinear import DeadZone, Quantizer, Saturation
-from cosim.blocks.pid import PID
-from cosim.blocks.planner import CartesianLine, QuinticPlanner
-from cosim.blocks.registry import BLOCK_TYPES, REQUIRED, block_type, parameters_of_type
-from cosim.blocks.routing import Demux, Mux
-from cosim.blocks.servo import ServoPlant
-from cosim.blocks.sinks import Recorder
-from cosim.blocks.sources import Constant, Ramp, Sine, Step
-from cosim.blocks.table import Table
+from typing import Any
+
+from cosim.blocks.registry import (
+    BLOCK_TYPES,
+    REQUIRED,
+    STANDARD_MODULES,
+    block_type,
+    parameters_of_type,
+)
+
+
+def __getattr__(name: str) -> Any:
+    """A standard block class, imported from its module on first use."""
+    if name in STANDARD_MODULES:
+        cls = BLOCK_TYPES[name]
+        globals()[name] = cls
+        return cls
+    raise AttributeError(f"module 'cosim.blocks' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "BLOCK_TYPES",

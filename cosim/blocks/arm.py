@@ -248,7 +248,7 @@ class ArmDynamics(KernelBlock):
         if not self.motors:
             return []
         slope = self.model.viscous + self.model.coulomb / self.model.coulomb_velocity
-        m_jj = np.diag(robot("dynamics").mass_matrix(self.model, self.q0, motors=True))
+        m_jj = mass_diagonal(self.model, self.q0)
         lam = slope / m_jj
         j = int(np.argmax(lam))
         if lam[j] * h < RK4_LIMIT:
@@ -277,6 +277,39 @@ class ArmDynamics(KernelBlock):
 
     def initial_state(self) -> Array:
         return np.concatenate([self.q0, self.qd0])
+
+
+def mass_diagonal(model: Any, q: Array) -> Array:
+    """The diagonal of the mass matrix ``M(q)`` [kg m²], armature included, with numpy.
+
+    ``M_jj`` is the inertia about joint ``j``'s axis of the links it carries (the
+    composite of links ``j .. n-1``, payload merged) plus the armature ``N² Jm``:
+    ``Σ_k z_jᵀ Iw_k z_j + m_k |z_j × (c_k − p_j)|²`` over ``k >= j``, with ``z_j``, ``p_j``
+    the joint's axis and axis point and ``c_k``, ``Iw_k`` link ``k``'s COM and inertia, all
+    in base axes (what :func:`cosim.robot.dynamics.mass_matrix` computes on the diagonal,
+    tested against it). No numba kernel runs, so that :meth:`ArmDynamics.check_run` costs
+    ``cosim check`` nothing."""
+    mass, com, inertia = robot("dynamics").merge_payload(model)
+    n = model.n
+    T = np.eye(4)
+    axes, points, coms, inertias = [], [], [], []
+    for i in range(n):
+        c, s = np.cos(q[i] + model.theta_offset[i]), np.sin(q[i] + model.theta_offset[i])
+        rz = np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1]])
+        at_axis = T @ model.joint_pre[i]
+        axes.append(at_axis[:3, 2])
+        points.append(at_axis[:3, 3])
+        T = at_axis @ rz @ model.joint_post[i]
+        R = T[:3, :3]
+        coms.append(R @ com[i] + T[:3, 3])
+        inertias.append(R @ inertia[i] @ R.T)
+    diag = np.array(model.gear_ratio, dtype=np.float64) ** 2 * model.rotor_inertia
+    for j in range(n):
+        z = axes[j]
+        for k in range(j, n):
+            arm = np.cross(z, coms[k] - points[j])
+            diag[j] += z @ inertias[k] @ z + mass[k] * (arm @ arm)
+    return diag
 
 
 def _flag(block: str, key: str, value: Any) -> bool:

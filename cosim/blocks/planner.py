@@ -178,7 +178,7 @@ def plan_excess(trajectory: Any, arm: Any) -> list[str]:
     (an infinite limit is none), and the positions against ``[q_min, q_max]``."""
     qd_peak, qdd_peak = trajectory.peaks()
     t = np.linspace(0.0, trajectory.duration, 64 * trajectory.n_segments + 1)
-    q = trajectory.sample(t)[0]
+    q = _positions(trajectory, t)
     q_low, q_high = q.min(axis=0), q.max(axis=0)
     out = []
     for j in range(trajectory.n):
@@ -195,6 +195,24 @@ def plan_excess(trajectory: Any, arm: Any) -> list[str]:
         if over:
             out.append(f"joint {j + 1} " + ", ".join(over))
     return out
+
+
+def _positions(trajectory: Any, t: Array) -> Array:
+    """The positions ``(m, n)`` of ``trajectory`` at the times ``t`` inside ``[0,
+    duration]``, with numpy: the sum of :func:`~cosim.robot.trajectory.pp_eval_one` (the
+    same piece, the last whose break is ``<= t``, and the same sums), without calling a
+    numba kernel, so that building the block (``cosim check``) loads none."""
+    breaks, coefs = trajectory.breaks, trajectory.coefs
+    s = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, coefs.shape[0] - 1)
+    x = (t - breaks[s])[:, None]
+    c = coefs[s]  # (m, 6, n)
+    x2 = x * x
+    x3, x4 = x2 * x, x2 * x2
+    return (
+        (c[:, 0] + c[:, 1] * x)
+        + (c[:, 2] * x2 + c[:, 3] * x3)
+        + (c[:, 4] * x4 + c[:, 5] * (x4 * x))
+    )
 
 
 def _check_rows(name: str, waypoints: Any, model: Any) -> None:

@@ -27,65 +27,100 @@ import importlib
 import importlib.util
 import inspect
 import sys
+from collections.abc import Iterator, Mapping, MutableMapping
 from pathlib import Path
 from typing import Any, Final
 
-from cosim.blocks.arm import ArmDynamics, ForwardKinematics, InverseDynamics
-from cosim.blocks.continuous import Integrator, StateSpace, TransferFunction
-from cosim.blocks.discrete import UnitDelay, ZeroOrderHold
-from cosim.blocks.fmu import FMU
-from cosim.blocks.math import Gain, Product, Sum
-from cosim.blocks.nonlinear import DeadZone, Quantizer, Saturation
-from cosim.blocks.pid import PID
-from cosim.blocks.planner import CartesianLine, QuinticPlanner
-from cosim.blocks.routing import Demux, Mux
-from cosim.blocks.servo import ServoPlant
-from cosim.blocks.sinks import Recorder
-from cosim.blocks.sources import Constant, Ramp, Sine, Step
-from cosim.blocks.table import Table
 from cosim.core.block import Block
 from cosim.errors import ConfigError
 
-#: every standard block type, by the name diagram files use
-BLOCK_TYPES: Final[dict[str, type[Block]]] = {
+#: where every standard block type is defined, by the name diagram files use: the module
+#: is imported when a diagram (or a caller of :data:`BLOCK_TYPES`) first names the type, so
+#: that reading a servo diagram does not import the arm's, the FMU's or the planner's code
+STANDARD_MODULES: Final[dict[str, str]] = {
     # sources
-    "Constant": Constant,
-    "Step": Step,
-    "Ramp": Ramp,
-    "Sine": Sine,
-    "Table": Table,
+    "Constant": "cosim.blocks.sources",
+    "Step": "cosim.blocks.sources",
+    "Ramp": "cosim.blocks.sources",
+    "Sine": "cosim.blocks.sources",
+    "Table": "cosim.blocks.table",
     # math
-    "Gain": Gain,
-    "Sum": Sum,
-    "Product": Product,
+    "Gain": "cosim.blocks.math",
+    "Sum": "cosim.blocks.math",
+    "Product": "cosim.blocks.math",
     # routing
-    "Mux": Mux,
-    "Demux": Demux,
+    "Mux": "cosim.blocks.routing",
+    "Demux": "cosim.blocks.routing",
     # nonlinear
-    "Saturation": Saturation,
-    "DeadZone": DeadZone,
-    "Quantizer": Quantizer,
+    "Saturation": "cosim.blocks.nonlinear",
+    "DeadZone": "cosim.blocks.nonlinear",
+    "Quantizer": "cosim.blocks.nonlinear",
     # discrete
-    "UnitDelay": UnitDelay,
-    "ZeroOrderHold": ZeroOrderHold,
+    "UnitDelay": "cosim.blocks.discrete",
+    "ZeroOrderHold": "cosim.blocks.discrete",
     # continuous
-    "Integrator": Integrator,
-    "TransferFunction": TransferFunction,
-    "StateSpace": StateSpace,
+    "Integrator": "cosim.blocks.continuous",
+    "TransferFunction": "cosim.blocks.continuous",
+    "StateSpace": "cosim.blocks.continuous",
     # control and servo
-    "PID": PID,
-    "ServoPlant": ServoPlant,
+    "PID": "cosim.blocks.pid",
+    "ServoPlant": "cosim.blocks.servo",
     # sinks
-    "Recorder": Recorder,
+    "Recorder": "cosim.blocks.sinks",
     # the arm
-    "QuinticPlanner": QuinticPlanner,
-    "CartesianLine": CartesianLine,
-    "ArmDynamics": ArmDynamics,
-    "InverseDynamics": InverseDynamics,
-    "ForwardKinematics": ForwardKinematics,
+    "QuinticPlanner": "cosim.blocks.planner",
+    "CartesianLine": "cosim.blocks.planner",
+    "ArmDynamics": "cosim.blocks.arm",
+    "InverseDynamics": "cosim.blocks.arm",
+    "ForwardKinematics": "cosim.blocks.arm",
     # co-simulation units
-    "FMU": FMU,
+    "FMU": "cosim.blocks.fmu",
 }
+
+
+class _StandardTypes(MutableMapping[str, type[Block]]):
+    """The standard block types by name, each class imported from
+    :data:`STANDARD_MODULES` on first use (its name and order are known without importing
+    anything). It is a mapping like the dict it replaced: iterating gives the names,
+    ``BLOCK_TYPES[name]`` the class, and an entry can be set or deleted (a test's
+    stand-in type)."""
+
+    def __init__(self, modules: Mapping[str, str]):
+        self._modules: dict[str, str | None] = dict(modules)
+        self._classes: dict[str, type[Block]] = {}
+
+    def __getitem__(self, name: str) -> type[Block]:
+        cls = self._classes.get(name)
+        if cls is None:
+            module = self._modules[name]  # KeyError: not a standard type
+            assert module is not None
+            cls = self._classes[name] = getattr(importlib.import_module(module), name)
+        return cls
+
+    def __setitem__(self, name: str, cls: type[Block]) -> None:
+        self._modules[name] = None
+        self._classes[name] = cls
+
+    def __delitem__(self, name: str) -> None:
+        del self._modules[name]
+        self._classes.pop(name, None)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._modules
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._modules)
+
+    def __len__(self) -> int:
+        return len(self._modules)
+
+    def __repr__(self) -> str:
+        return f"BLOCK_TYPES({', '.join(self._modules)})"
+
+
+#: every standard block type, by the name diagram files use (a mapping that imports a
+#: type's module when the type is first looked up)
+BLOCK_TYPES: Final[MutableMapping[str, type[Block]]] = _StandardTypes(STANDARD_MODULES)
 
 
 class _Required:

@@ -205,10 +205,16 @@ def execute(
     diagram: Any, args: argparse.Namespace, out: Path, stem: str, committer: Any = None
 ) -> int:
     """The run, its results file, figures and summary, in this process (``committer``:
-    the observer that keeps its record file, when supervised)."""
+    the observer that keeps its record file, when supervised).
+
+    The results file and the summary come from an observer of the run
+    (:class:`RunSummary`), at the run's end; the figures are drawn after it, so a figure
+    that cannot be written (a full disk) is an error of its own (exit 2) after the
+    ``results`` line, whose file stays."""
     from cosim.core import master
 
     bar = ProgressBar()
+    report = RunSummary(out / f"{stem}.{args.format}")
     failure: SimulationError | None = None
     try:
         result = master.simulate(
@@ -219,7 +225,12 @@ def execute(
             decimation=args.decimation,
             engine=args.engine,
             realtime=args.realtime,
-            observers=[_FromFirstTick(bar), bar, *([] if committer is None else [committer])],
+            observers=[
+                _FromFirstTick(bar),
+                bar,
+                *([] if committer is None else [committer]),
+                report,
+            ],
         )
     except SimulationError as exc:
         from cosim.core.results import RecordSpaceError
@@ -229,25 +240,62 @@ def execute(
         failure, result = exc, exc.result
     finally:
         bar.close()
-    try:
-        with writing(out / f"{stem}.{args.format}"):  # a full disk names the file
-            path = result.save(out / f"{stem}.{args.format}")
-        figures: list[Path] = []
-        if not args.no_plot and len(result) > 0:
-            figures = draw_run_figures(result, out / stem)
-    except OSError as exc:
+    if report.save_error is not None:
         if failure is None:
-            raise
+            raise report.save_error
         # the run's own failure is the news: say why nothing was saved, then report it
-        print(f"cosim: error: could not save the results: {exc}", file=sys.stderr)
+        print(f"cosim: error: could not save the results: {report.save_error}", file=sys.stderr)
         raise failure from None
-    print(summary(result, path, figures))
-    report = loop_report(result)
-    if report:
-        print(report)
+    if not args.no_plot and len(result) > 0:
+        figures = draw_run_figures(result, out / stem)  # OutputError: its own line, exit 2
+        if figures:
+            print(figures_line(figures))
     if failure is not None:
         raise failure
     return 0
+
+
+class RunSummary:
+    """The observer of a ``cosim run`` that saves its results file and prints its summary
+    at the run's end (:mod:`cosim.core.observe`): the settings, the run and set-up times,
+    the ``results`` line and what the loop did (:func:`summary`, :func:`loop_report`).
+
+    It runs at ``on_end`` (a complete run, or a failed one with the results up to the
+    failure, marked incomplete); ``on_failure`` keeps the failure. A results file that
+    cannot be written is not raised into the run (that would turn it into a failure of
+    the run): it is kept as :attr:`save_error` and nothing is printed, for the command to
+    report."""
+
+    who, phase = "the run summary", "the summary"
+
+    def __init__(self, path: Path):
+        self.path = path
+        #: the results file written, once the run ended
+        self.saved: Path | None = None
+        #: the error that kept the results file from being written (a full disk)
+        self.save_error: OSError | None = None
+        #: the run's failure (a SimulationError), when it failed
+        self.failure: SimulationError | None = None
+
+    def on_failure(self, run: Any, error: Any) -> None:
+        self.failure = error
+
+    def on_end(self, run: Any, results: Any) -> None:
+        try:
+            with writing(self.path):  # a full disk names the file
+                self.saved = results.save(self.path)
+        except OSError as exc:
+            self.save_error = exc
+            return
+        print(summary(results, self.saved, []))
+        report = loop_report(results)
+        if report:
+            print(report)
+
+
+def figures_line(figures: list[Path]) -> str:
+    """The summary's ``figures`` line, printed once the figures are written."""
+    return f"figures   {', '.join(str(f) for f in figures)}"
 
 
 class _FromFirstTick:
@@ -385,5 +433,5 @@ def summary(result: Any, path: Path, figures: list[Path]) -> str:
     for warning in m.get("warnings", []):
         lines.append(f"warning   {warning}")
     if figures:
-        lines.append(f"figures   {', '.join(str(f) for f in figures)}")
+        lines.append(figures_line(figures))
     return "\n".join(line for line in lines if line)
