@@ -80,8 +80,21 @@ def _dump():
     with open(os.environ["COSIM_FIRST_RUN_LOG"], "w") as fh:
         json.dump(dict(log=_log, imports=_t1 - _t0), fh)
 
+def _forked():
+    # `cosim run` makes the run in a forked child (cli/_supervise.py), which leaves by
+    # os._exit: its compilations are logged apart, on the way out
+    first, exit_ = len(_log), os._exit
+
+    def _exit(code):
+        with open(os.environ["COSIM_FIRST_RUN_LOG"] + f".{os.getpid()}", "w") as fh:
+            json.dump(dict(log=_log[first:]), fh)
+        exit_(code)
+
+    os._exit = _exit
+
 import atexit
 atexit.register(_dump)
+os.register_at_fork(after_in_child=_forked)
 sys.argv = ["cosim", *sys.argv[1:]]
 from cosim.cli import main
 import cosim.cli.run, cosim.config.loader, cosim.core.master
@@ -115,6 +128,10 @@ def run_once(tree: Path, home: Path, diagram: str, log: Path) -> dict[str, objec
     if out.returncode != 0:
         raise SystemExit(f"the run failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    record = json.loads(log.read_text())
+    for child in sorted(log.parent.glob(log.name + ".*")):  # the forked run's, and any other
+        record["log"] += json.loads(child.read_text())["log"]
+        child.unlink()
     name = Path(diagram).stem
     with np.load(home / "out" / f"{name}.npz") as f:
         meta = json.loads(str(f["header"]))["metadata"]
@@ -124,7 +141,7 @@ def run_once(tree: Path, home: Path, diagram: str, log: Path) -> dict[str, objec
         setup=meta["setup_time_s"],
         run=meta["wall_time_s"],
         engine=meta["engine"],
-        **json.loads(log.read_text()),
+        **record,
     )
 
 

@@ -19,6 +19,16 @@ A fresh directory means every run compiles its loops again (about 30 s of a full
 two cores). ``COSIM_TEST_CACHE_DIR=DIR`` keeps them in ``DIR`` instead, between runs
 (never the user's cache unless they name it); whatever ``COSIM_CACHE_DIR`` the shell
 exports is ignored either way.
+
+The shipped kernels, compiled once
+----------------------------------
+On a cold tree (no numba cache in ``cosim/**/__pycache__``) every worker would compile
+the kernels its test files use, each on one core, and two workers often the same ones
+at once. So the controller of a whole-suite run with workers first sets up (runs
+nothing) every shipped diagram that needs no built FMU, its compilations spread over
+the cores (:mod:`cosim.core.warm`), before the workers start: they then load those
+kernels from the disk cache. On a warm tree it costs the loading, a few seconds.
+``COSIM_TEST_NO_WARM=1`` skips it.
 """
 
 from __future__ import annotations
@@ -67,6 +77,44 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     if len(args) == 1 and args[0].endswith(".py"):
         return 0
     return None
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In the controller of pytest-xdist workers running the whole suite, before they
+    start: compile the kernels of the shipped diagrams once (:func:`_warm_shipped_kernels`)."""
+    workers = getattr(config.option, "numprocesses", 0) or 0
+    whole = any(
+        Path(str(a).split("::")[0]).resolve() in (ROOT, ROOT / "tests") for a in config.args
+    )
+    if workers and whole and not hasattr(config, "workerinput") and not os.environ.get(_NO_WARM):
+        _warm_shipped_kernels()
+
+
+#: set (to anything) to skip the controller's warm-up
+_NO_WARM = "COSIM_TEST_NO_WARM"
+
+
+def _warm_shipped_kernels() -> None:
+    """The interpreted set-up of every shipped diagram that needs no built FMU, made in
+    this process with its compilations spread over the cores (cosim.core.warm): numba's
+    disk cache of the blocks' kernels (the tree's ``__pycache__``) and their wrappers (the
+    session's loop cache) is then full before the workers start, and two workers never
+    compile the same kernel, each on one core, at the same time. Nothing is run and
+    nothing asserted: a diagram that cannot be set up here is left to its tests."""
+    import warnings
+
+    from cosim.config import load_diagram
+    from cosim.core.master import Run
+
+    for path in sorted((ROOT / "models" / "diagrams").glob("*.toml")):
+        if "fmu" in path.stem:
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                Run(load_diagram(path), engine="interpreted").close()
+        except Exception:  # its tests report it
+            continue
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

@@ -30,6 +30,7 @@ the robot's sources.
 from __future__ import annotations
 
 import importlib
+import math
 from types import ModuleType
 from typing import Any, ClassVar
 
@@ -248,7 +249,7 @@ class ArmDynamics(KernelBlock):
         if not self.motors:
             return []
         slope = self.model.viscous + self.model.coulomb / self.model.coulomb_velocity
-        m_jj = np.diag(robot("dynamics").mass_matrix(self.model, self.q0, motors=True))
+        m_jj = mass_diagonal(self.model, self.q0)
         lam = slope / m_jj
         j = int(np.argmax(lam))
         if lam[j] * h < RK4_LIMIT:
@@ -277,6 +278,39 @@ class ArmDynamics(KernelBlock):
 
     def initial_state(self) -> Array:
         return np.concatenate([self.q0, self.qd0])
+
+
+def mass_diagonal(model: Any, q: Array) -> Array:
+    """The diagonal of the mass matrix ``M(q)`` with the armature ``N² Jm`` [kg m²], in
+    numpy: the joint inertias that :meth:`ArmDynamics.check_run` compares the friction
+    slope with before a run. (The robot's compiled ``mass_matrix`` gives the same to
+    rounding; numpy spares its compile, seconds of a first run's set-up, for one q.)
+
+    ``M_jj = Σ_{i >= j} m_i |z_j × (c_i − p_j)|² + z_jᵀ Iw_i z_j``, plus the armature:
+    joint ``j``'s unit rate moves every link outboard of it about the joint's world axis
+    ``z_j`` through ``p_j``; link ``i`` has mass ``m_i``, its centre of mass at ``c_i``
+    and inertia ``Iw_i`` about it (world axes), the frames from the forward kinematics
+    ``T_i = T_{i-1} pre_i Rz(q_i + offset_i) post_i``."""
+    kp = robot("dynamics").kernel_params(model, motors=True)
+    n = model.n
+    T = np.eye(4)
+    z, p, c, Iw = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3))
+    for i in range(n):
+        joint = T @ kp.pre[i]
+        z[i], p[i] = joint[:3, 2], joint[:3, 3]
+        theta = q[i] + kp.offset[i]
+        cos, sin = math.cos(theta), math.sin(theta)
+        rz = np.array([[cos, -sin, 0, 0], [sin, cos, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+        T = joint @ rz @ kp.post[i]
+        R = T[:3, :3]
+        c[i] = R @ kp.com[i] + T[:3, 3]
+        Iw[i] = R @ kp.inertia[i] @ R.T
+    out = np.array(kp.armature, dtype=np.float64)
+    for j in range(n):
+        lever = np.cross(z[j], c[j:] - p[j])
+        out[j] += np.sum(kp.mass[j:] * np.sum(lever * lever, axis=1))
+        out[j] += np.einsum("r,irs,s->", z[j], Iw[j:], z[j])
+    return out
 
 
 def _flag(block: str, key: str, value: Any) -> bool:

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.core import _tick, cache, ports
+from cosim.core import _tick, cache, ports, warm
 from cosim.core.argpack import KernelArgs
 from cosim.core.block import entry_point
 from cosim.core.diagram import Plan
@@ -415,6 +415,7 @@ def _interpreted_loop(
     its callable."""
     fn_code, code = interpreted_code(plan, jacobi, slopes, python_blocks)
     key_disk_caches([getattr(_tick, name) for name in _HELPERS])
+    warm.compile_all(_interpreted_jobs(code, helper_args, master))
     g: dict[str, Any] = {"__builtins__": __builtins__, "int64": np.int64}
     for name in _HELPERS:
         fn = getattr(_tick, name)
@@ -442,6 +443,38 @@ def _interpreted_loop(
     for i, fn in enumerate(sites):
         g[f"site_{i}"] = fn
     return types.FunctionType(fn_code, g, "run"), code
+
+
+def _interpreted_jobs(
+    code: LoopCode, helper_args: dict[str, tuple[Any, ...]], master: Any
+) -> list[warm.Job]:
+    """The compilations :func:`_interpreted_loop` makes, as jobs that
+    :func:`cosim.core.warm.compile_all` may spread over processes: every kernel block's
+    pack constructor and every kernel's wrapper, for the types of the block's arguments
+    (a pack's type is known without making it), and the master's helpers."""
+    import numba
+
+    from cosim.core.argpack import KernelArgsType
+
+    def job(name: str, fn: Any, args: tuple[Any, ...]) -> warm.Job:
+        sig = tuple(a if isinstance(a, numba.types.Type) else numba.typeof(a) for a in args)
+        return warm.Job(name, lambda: fn.compile(sig), (fn,), ((fn, sig),))
+
+    jobs = [job(name, getattr(_tick, name), args) for name, args in helper_args.items()]
+    jobs.append(job("check_record_packed", _tick.check_record_packed, (master, 0, True, 0)))
+    packs: dict[int, Any] = {}
+    for k in code.kernel_names.values():
+        block = code.kernel_blocks[k.block]
+        arguments = block.kernel_arguments()
+        if k.block not in packs:  # made beside the block's first kernel's wrapper
+            make = _wrapper_module(k.kernel, k.kind).make
+            jobs.append(job(f"the argument pack of {block.name}", make, arguments))
+            fields = zip(FIELDS, map(numba.typeof, arguments), strict=True)
+            packs[k.block] = KernelArgsType(list(fields))
+        A, call = packs[k.block], kernel_wrapper(k.kernel, k.kind)
+        args = {"adv": (0.0, 0.0, A), "grp": (0.0, A, np.int64(0))}.get(k.kind, (0.0, A))
+        jobs.append(job(f"{k.kind} of {block.name}", call, args))
+    return jobs
 
 
 # ---------------------------------------------------------------------------- batches

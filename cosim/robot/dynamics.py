@@ -249,7 +249,10 @@ def kernel_params(model: ArmModel, *, motors: bool = True) -> KernelParams:
     """
     e = _entry(model)
     pack = (e[0] if motors else e[1]).copy()
-    return KernelParams(*_k.unpack(pack, e[2]), pack)
+    # the views, by numpy: the compiled unpack would cost a second of compiling a run's
+    # set-up (a block's parameters) for what is slicing and reshaping
+    unpack = getattr(_k.unpack, "py_func", _k.unpack)
+    return KernelParams(*unpack(pack, e[2]), pack)
 
 
 # ----------------------------------------------------------------------- validation

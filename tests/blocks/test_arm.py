@@ -28,7 +28,7 @@ from cosim.blocks import (
     Sine,
     Sum,
 )
-from cosim.blocks.arm import pose_matrices, pose_positions
+from cosim.blocks.arm import mass_diagonal, pose_matrices, pose_positions
 from cosim.core.diagram import Diagram
 from cosim.core.master import Run, simulate
 from cosim.errors import ConfigError
@@ -353,6 +353,17 @@ def test_check_run_warns_when_a_step_does_not_resolve_the_friction() -> None:
     assert ArmDynamics("arm", model="ur5e_motors", q0=Q0, substeps=5).check_run(5e-3) == []
     assert arm.check_run(1e-3) == []
     assert ArmDynamics("arm", model="ur5e_motors", motors=False).check_run(5e-3) == []
+
+
+@pytest.mark.parametrize("arm", ["ur5e_motors", "ur5e_mdh"])
+def test_the_checks_mass_diagonal_is_the_crba_diagonal(arm: str) -> None:
+    """check_run's numpy joint inertias (a sum over the outboard links) equal the diagonal
+    of the robot's compiled composite-rigid-body mass matrix, payload and armature
+    included, at random poses."""
+    model = load_arm_model(arm)
+    for q in np.random.default_rng(7).uniform(-3.0, 3.0, (6, model.n)):
+        expected = np.diag(dyn.mass_matrix(model, q, motors=True))
+        np.testing.assert_allclose(mass_diagonal(model, q), expected, rtol=1e-11, atol=0.0)
 
 
 def test_cached_arm_loops_are_keyed_by_the_robot_sources() -> None:
