@@ -18,7 +18,10 @@ first one wrote. For each run it prints
 * numba's compilations: every ``Dispatcher.compile`` is timed (a hook installed in the child
   process, nothing else changed), with its exclusive CPU time (its own, less the functions
   it compiled on the way), inclusive time and signature count, and whether it was compiled
-  or loaded from numba's cache. A second run should compile nothing of the blocks' kernels.
+  or loaded from numba's cache, and the numba CPU time of each process: the CLI's (reading
+  and checking the diagram), its supervised child's (the run) and the compile helpers the
+  run's set-up forks (``cosim/core/warm.py``), which compile beside it. A second run
+  should compile nothing of the blocks' kernels.
 
 The target (issue 17): the first run spends <= 20 s in set-up on an idle 2-core machine.
 """
@@ -80,15 +83,18 @@ def _dump():
     with open(os.environ["COSIM_FIRST_RUN_LOG"], "w") as fh:
         json.dump(dict(log=_log, imports=_t1 - _t0), fh)
 
+_real_exit = os._exit
+
 def _forked():
-    # `cosim run` makes the run in a forked child (cli/_supervise.py), which leaves by
-    # os._exit: its compilations are logged apart, on the way out
-    first, exit_ = len(_log), os._exit
+    # `cosim run` makes the run in a forked child (cli/_supervise.py), whose set-up may
+    # fork compile helpers (core/warm.py); they leave by os._exit: each logs its own
+    # compilations apart, on the way out
+    first = len(_log)
 
     def _exit(code):
         with open(os.environ["COSIM_FIRST_RUN_LOG"] + f".{os.getpid()}", "w") as fh:
             json.dump(dict(log=_log[first:]), fh)
-        exit_(code)
+        _real_exit(code)
 
     os._exit = _exit
 
@@ -129,8 +135,11 @@ def run_once(tree: Path, home: Path, diagram: str, log: Path) -> dict[str, objec
         raise SystemExit(f"the run failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     record = json.loads(log.read_text())
-    for child in sorted(log.parent.glob(log.name + ".*")):  # the forked run's, and any other
-        record["log"] += json.loads(child.read_text())["log"]
+    record["processes"] = [sum(e["self_cpu"] for e in record["log"])]
+    for child in sorted(log.parent.glob(log.name + ".*")):  # the forked run's, its helpers'
+        entries = json.loads(child.read_text())["log"]
+        record["log"] += entries
+        record["processes"].append(sum(e["self_cpu"] for e in entries))
         child.unlink()
     name = Path(diagram).stem
     with np.load(home / "out" / f"{name}.npz") as f:
@@ -227,6 +236,12 @@ def main(argv: list[str] | None = None) -> int:
         "and the CLI's imports (numba, scipy.linalg); rest: the remainder (reading the diagram, "
         "building the blocks, the results file, the summary); numba CPU: Dispatcher.compile"
     )
+    for i, r in enumerate(results):
+        each = ", ".join(f"{c:.1f} s" for c in r["processes"])  # type: ignore[attr-defined]
+        print(
+            f"run {i + 1}: numba CPU per process (the CLI, its supervised run, the run's "
+            f"compile helpers): {each}"
+        )
     first = by_function(results[0]["log"])  # type: ignore[arg-type]
     print(f"\nfirst run, numba per function (top {args.top} by exclusive CPU):")
     print(
