@@ -103,13 +103,13 @@ def _warm_shipped_kernels() -> None:
     nothing asserted: a diagram that cannot be set up here is left to its tests."""
     import warnings
 
-    from cosim.config import load_diagram
-    from cosim.core.master import Run
-
     for path in sorted((ROOT / "models" / "diagrams").glob("*.toml")):
         if "fmu" in path.stem:
             continue
         try:
+            from cosim.config import load_diagram
+            from cosim.core.master import Run
+
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 Run(load_diagram(path), engine="interpreted").close()
