@@ -18,7 +18,10 @@ first one wrote. For each run it prints
 * numba's compilations: every ``Dispatcher.compile`` is timed (a hook installed in the child
   process, nothing else changed), with its exclusive CPU time (its own, less the functions
   it compiled on the way), inclusive time and signature count, and whether it was compiled
-  or loaded from numba's cache. A second run should compile nothing of the blocks' kernels.
+  or loaded from numba's cache, and the numba CPU time of each process: the CLI's (reading
+  and checking the diagram), its supervised child's (the run) and the compile helpers the
+  run's set-up forks (``cosim/core/warm.py``), which compile beside it. A second run
+  should compile nothing of the blocks' kernels.
 
 The target (issue 17): the first run spends <= 20 s in set-up on an idle 2-core machine.
 """
@@ -80,8 +83,24 @@ def _dump():
     with open(os.environ["COSIM_FIRST_RUN_LOG"], "w") as fh:
         json.dump(dict(log=_log, imports=_t1 - _t0), fh)
 
+_real_exit = os._exit
+
+def _forked():
+    # `cosim run` makes the run in a forked child (cli/_supervise.py), whose set-up may
+    # fork compile helpers (core/warm.py); they leave by os._exit: each logs its own
+    # compilations apart, on the way out
+    first = len(_log)
+
+    def _exit(code):
+        with open(os.environ["COSIM_FIRST_RUN_LOG"] + f".{os.getpid()}", "w") as fh:
+            json.dump(dict(log=_log[first:]), fh)
+        _real_exit(code)
+
+    os._exit = _exit
+
 import atexit
 atexit.register(_dump)
+os.register_at_fork(after_in_child=_forked)
 sys.argv = ["cosim", *sys.argv[1:]]
 from cosim.cli import main
 import cosim.cli.run, cosim.config.loader, cosim.core.master
@@ -115,6 +134,13 @@ def run_once(tree: Path, home: Path, diagram: str, log: Path) -> dict[str, objec
     if out.returncode != 0:
         raise SystemExit(f"the run failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    record = json.loads(log.read_text())
+    record["processes"] = [sum(e["self_cpu"] for e in record["log"])]
+    for child in sorted(log.parent.glob(log.name + ".*")):  # the forked run's, its helpers'
+        entries = json.loads(child.read_text())["log"]
+        record["log"] += entries
+        record["processes"].append(sum(e["self_cpu"] for e in entries))
+        child.unlink()
     name = Path(diagram).stem
     with np.load(home / "out" / f"{name}.npz") as f:
         meta = json.loads(str(f["header"]))["metadata"]
@@ -124,7 +150,7 @@ def run_once(tree: Path, home: Path, diagram: str, log: Path) -> dict[str, objec
         setup=meta["setup_time_s"],
         run=meta["wall_time_s"],
         engine=meta["engine"],
-        **json.loads(log.read_text()),
+        **record,
     )
 
 
@@ -210,6 +236,12 @@ def main(argv: list[str] | None = None) -> int:
         "and the CLI's imports (numba, scipy.linalg); rest: the remainder (reading the diagram, "
         "building the blocks, the results file, the summary); numba CPU: Dispatcher.compile"
     )
+    for i, r in enumerate(results):
+        each = ", ".join(f"{c:.1f} s" for c in r["processes"])  # type: ignore[attr-defined]
+        print(
+            f"run {i + 1}: numba CPU per process (the CLI, its supervised run, the run's "
+            f"compile helpers): {each}"
+        )
     first = by_function(results[0]["log"])  # type: ignore[arg-type]
     print(f"\nfirst run, numba per function (top {args.top} by exclusive CPU):")
     print(
