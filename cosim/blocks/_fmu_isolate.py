@@ -31,14 +31,17 @@ reset, terminate, free) and Get/SetFMUstate for checkpoints go through a control
 (pickled messages) in the same handshake.
 
 **Failures.** The child dies (a signal, or an exit): the parent's read ends, the child is
-reaped and the call fails with ``the isolated FMU crashed with SIGSEGV in fmi2DoStep``
+reaped and the call fails with ``(FMU, isolated) crashed with SIGSEGV in fmi2DoStep``
 (or ``exited (code 0)``); a call that does not answer within the block's ``timeout``
 (``cosim run --unit-timeout S`` gives it to isolated blocks without one) kills the child
 and fails with ``did not return from fmi2DoStep within 1 s: stopped``. Ctrl-C while the
 parent waits interrupts the run as usual (the child ignores SIGINT and is killed: its
-state is no longer known). The error is :class:`IsolatedFMUError`, which the master
-reports as any block's exception (``block 'f' raised IsolatedFMUError in advance: ... at
-tick 50 (t = 0.5 s); 50 samples kept``). After a crash the block's next run starts a new
+state is no longer known). The error is :class:`IsolatedFMULost`, a
+:class:`~cosim.core.block.BlockFailure`: the master puts its words after the block's
+name (``block 'f' (FMU, isolated) crashed with SIGSEGV in fmi2DoStep at tick 50 (t =
+0.5 s); 51 samples kept``). An FMU call that fails without a crash is an
+:class:`IsolatedFMUError` with the FMU's own message. After a crash the block's next run
+starts a new
 child. The FMU's request to end the simulation (fmi2Discard with fmi2Terminated, FMI 3.0
 ``terminateSimulation``) ends the run normally there, as in process: the block raises
 :class:`~cosim.core.block.StopRequest`, the Python blocks' twin of a kernel's stop.
@@ -72,7 +75,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.core.block import Block, OutputGroup, StopRequest
+from cosim.core.block import Block, BlockFailure, OutputGroup, StopRequest
 from cosim.errors import ConfigError, InputError, SimulationError
 
 #: requests: output group g is byte g; these are the others
@@ -96,9 +99,20 @@ ISOLATED_MARGIN = 2.0
 _FOLDER_PREFIX = "cosim-fmu-pid"
 
 
+#: how a lost isolated FMU is named after its block's name
+WHO = "(FMU, isolated)"
+
+
 class IsolatedFMUError(RuntimeError):
     """An isolated FMU's process crashed, exited, did not answer in time, or a call
     failed (the message names the FMU call; the master adds the block and the tick)."""
+
+
+class IsolatedFMULost(IsolatedFMUError, BlockFailure):  # noqa: N818 - see BlockFailure
+    """The isolated FMU's process crashed, exited or hung in an FMU call: the message
+    reads after the block's name (``block 'f' (FMU, isolated) crashed with SIGSEGV in
+    fmi2DoStep at tick 50 (t = 0.5 s)``), the words a supervised run uses for an FMU in
+    process."""
 
 
 def _signal_name(code: int) -> str:
@@ -518,11 +532,11 @@ class IsolatedFMU(Block):
         try:
             if timeout is not None and not child._poll.poll(max(1, int(timeout * 1000))):
                 self._lost(child)
-                raise IsolatedFMUError(
-                    f"the isolated FMU did not return from {what} within {timeout:g} s: stopped"
+                raise IsolatedFMULost(
+                    f"{WHO} did not return from {what} within {timeout:g} s: stopped"
                 )
             answer = os.read(child.answer, 1)
-        except IsolatedFMUError:
+        except IsolatedFMULost:
             raise
         except BaseException:  # Ctrl-C while waiting: the child's state is unknown
             self._lost(child)
@@ -539,7 +553,7 @@ class IsolatedFMU(Block):
             how = f"exited (code {code})"
         else:  # pragma: no cover - closed its pipe yet lived on: killed
             how = "closed its answer pipe (killed)"
-        raise IsolatedFMUError(f"the isolated FMU {how} in {what}")
+        raise IsolatedFMULost(f"{WHO} {how} in {what}")
 
     def _request(
         self,
@@ -551,7 +565,7 @@ class IsolatedFMU(Block):
         """A control request to the child, its result (its error raised typed here)."""
         child = self._child
         if child is None:
-            raise IsolatedFMUError(f"the isolated FMU's process is not running ({what})")
+            raise IsolatedFMULost(f"{WHO}: its process is not running ({what})")
         payload = args[0] if method == "setup" else args
         with contextlib.suppress(OSError):  # a child gone: the wait below says how
             child.control.send((method, payload))
@@ -612,7 +626,7 @@ class IsolatedFMU(Block):
         """Output group ``group`` computed by the child (see the module docstring)."""
         child = self._child
         if child is None:
-            raise IsolatedFMUError("the isolated FMU's process is not running")
+            raise IsolatedFMULost(f"{WHO}: its process is not running")
         shared = child.shared
         shared[0] = t
         ports = self.in_ports
@@ -630,7 +644,7 @@ class IsolatedFMU(Block):
         """The FMU's step over ``[t, t + h]``, made by the child."""
         child = self._child
         if child is None:
-            raise IsolatedFMUError("the isolated FMU's process is not running")
+            raise IsolatedFMULost(f"{WHO}: its process is not running")
         shared = child.shared
         shared[0] = t
         shared[1] = h

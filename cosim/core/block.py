@@ -549,6 +549,14 @@ class StopRequest(Exception):  # noqa: N818 - a request, not an error
     the reason the run's ``metadata["stopped"]`` records."""
 
 
+class BlockFailure(RuntimeError):  # noqa: N818 - the block's account, read as words
+    """A block's own complete account of how it failed, read after its name: the master
+    reports ``block 'f' <message> at tick k (t = …)`` rather than ``block 'f' raised
+    <type> in <phase>: <message>`` (an isolated FMU's process that crashed: ``(FMU,
+    isolated) crashed with SIGSEGV in fmi2DoStep``, as a supervised run says of an FMU in
+    process)."""
+
+
 KernelFn = Callable[..., None]
 
 

@@ -87,6 +87,7 @@ from cosim.core import _tick
 from cosim.core.block import (
     EXTRAPOLATIONS,
     Block,
+    BlockFailure,
     KernelBlock,
     Port,
     StopRequest,
@@ -744,9 +745,7 @@ class Run:
         except CosimError:
             raise
         except Exception as exc:
-            raise SimulationError(
-                self._at(0, f"block '{block.name}' raised {type(exc).__name__} in {phase}: {exc}")
-            ) from exc
+            raise SimulationError(self._at(0, _failure(block, exc, phase))) from exc
 
     def _choose_engine(self, engine: Engine) -> Literal["interpreted", "compiled"]:
         self.engine_reason = "asked for" if engine != "auto" else "auto: no kernel blocks"
@@ -862,11 +861,7 @@ class Run:
             except CosimError:
                 raise
             except Exception as exc:
-                raise SimulationError(
-                    self._at(
-                        0, f"block '{block.name}' raised {type(exc).__name__} in {phase}: {exc}"
-                    )
-                ) from exc
+                raise SimulationError(self._at(0, _failure(block, exc, phase))) from exc
 
     # ------------------------------------------------------------------ observers
 
@@ -1086,7 +1081,7 @@ class Run:
             raise SimulationError(
                 self._at(
                     int(st[S_TICK]),
-                    f"block '{block.name}' raised {type(exc).__name__} in {phase}: {exc}",
+                    _failure(block, exc, phase),
                 )
             ) from exc
         self._sync()
@@ -1470,3 +1465,11 @@ def _short(x: float) -> str:
     if not e:
         return text
     return f"{mantissa}e{int(exponent)}"
+
+
+def _failure(block: Any, exc: BaseException, phase: str) -> str:
+    """How a block's exception reads in the run's error: its own words after its name for
+    a :class:`~cosim.core.block.BlockFailure`, else the exception's type and the phase."""
+    if isinstance(exc, BlockFailure):
+        return f"block '{block.name}' {exc}"
+    return f"block '{block.name}' raised {type(exc).__name__} in {phase}: {exc}"

@@ -98,7 +98,9 @@ def processes() -> int:
 def compile_all(jobs: Sequence[Job]) -> None:
     """Run every job's ``compile`` in this process, in order, having had helper processes
     compile a share of the missing ones into numba's disk cache first (see the module
-    docstring). An error of a job is raised by its compile here, as without helpers."""
+    docstring). A job that does not compile is left as it is: the set-up binds its
+    function to the dispatcher, whose first call raises the error where the run names
+    the block and the phase (as it does without this pre-pass)."""
     n = processes()
     cold = [j for j in jobs if not _cached(j)] if n > 1 else []
     if len(cold) >= 2:
@@ -106,12 +108,18 @@ def compile_all(jobs: Sequence[Job]) -> None:
         helpers = [_fork(share) for share in shares[1:] if share]
         try:
             for job in shares[0]:
-                job.compile()
+                _attempt(job)
             _wait(helpers)
         finally:
             for pid, _ in helpers:
                 _reap(pid)
     for job in jobs:  # compiled above, or loaded now from a helper's cache entries
+        _attempt(job)
+
+
+def _attempt(job: Job) -> None:
+    """``job.compile()``; its compile error is the set-up's to raise in its place."""
+    with contextlib.suppress(Exception):
         job.compile()
 
 

@@ -607,11 +607,14 @@ def test_results_survive_pickle_and_a_process_boundary(complete):
 
     r = _make(3, complete=complete, error=None if complete else "stopped at t = 0.1 s")
     back = pickle.loads(pickle.dumps(r))
-    assert np.array_equal(back.time, r.time) and np.array_equal(back.data, r.data)
-    assert dict(back.signals) == dict(r.signals) and dict(back.units) == dict(r.units)
+    assert np.array_equal(back.time, r.time)
+    assert np.array_equal(back.data, r.data)
+    assert dict(back.signals) == dict(r.signals)
+    assert dict(back.units) == dict(r.units)
     assert dict(back.metadata) == dict(r.metadata)
     assert (back.complete, back.error) == (r.complete, r.error)
     assert not back.data.flags.writeable
     with multiprocessing.get_context("spawn").Pool(1) as pool:
         echoed = pool.apply(pickle.loads, (pickle.dumps(r),))
-    assert np.array_equal(echoed["arm.q"], r["arm.q"]) and echoed.error == r.error
+    assert np.array_equal(echoed["arm.q"], r["arm.q"])
+    assert echoed.error == r.error

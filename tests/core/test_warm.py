@@ -116,14 +116,20 @@ def test_jobs_with_a_common_callee_share_a_process(tmp_path: Path, two_processes
     assert m.uses_shared_b(1.0) == 16.0
 
 
-def test_a_job_that_fails_raises_here_as_without_helpers(
+def test_a_job_that_fails_is_left_to_the_call_that_names_its_block(
     tmp_path: Path, two_processes: None
 ) -> None:
+    """The pre-pass swallows a compile error: the others are compiled all the same, and
+    the failing function raises at its own first call (where a run blames its block, as
+    tests/core/test_master.py's untypable kernel checks in both engines)."""
     m = _module(tmp_path, "warm_bad", SOURCE + "\n\n@njit(cache=True)\ndef bad(x):\n"
                 "    return undefined_name(x)\n")  # fmt: skip
     jobs = [_job(m.bad, numba.float64), *(_job(getattr(m, f"f{i}"), ARRAY) for i in range(3))]
+    warm.compile_all(jobs)
+    assert all(len(getattr(m, f"f{i}").signatures) == 1 for i in range(3))
+    assert not m.bad.signatures
     with pytest.raises(numba.core.errors.TypingError, match="undefined_name"):
-        warm.compile_all(jobs)
+        m.bad(1.0)
 
 
 def test_a_hung_helper_is_killed_and_its_share_compiled_here(

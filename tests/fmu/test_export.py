@@ -470,9 +470,9 @@ def test_the_help_example_exports_in_a_fresh_process(tmp_path: Path) -> None:
 
     out = tmp_path / "drives.fmu"
     root = Path(__file__).resolve().parents[2]
+    command = ["fmu", "export", "servo", "--diagram", str(QUINTIC), "-o", str(out)]
     done = subprocess.run(
-        [sys.executable, "-m", "cosim", "fmu", "export", "servo"]
-        + ["--diagram", str(QUINTIC), "-o", str(out)],
+        [sys.executable, "-m", "cosim", *command],
         capture_output=True,
         text=True,
         cwd=tmp_path,

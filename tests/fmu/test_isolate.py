@@ -311,10 +311,10 @@ def _assert_prefix(result: Results, normal: Results) -> None:
 @pytest.mark.parametrize(
     ("kind", "said"),
     [
-        (SEGV, "the isolated FMU crashed with SIGSEGV in fmi2DoStep"),
-        (ABORT, "the isolated FMU crashed with SIGABRT in fmi2DoStep"),
-        (EXIT, "the isolated FMU exited (code 0) in fmi2DoStep"),
-        (HANG, "the isolated FMU did not return from fmi2DoStep within 0.5 s: stopped"),
+        (SEGV, "(FMU, isolated) crashed with SIGSEGV in fmi2DoStep"),
+        (ABORT, "(FMU, isolated) crashed with SIGABRT in fmi2DoStep"),
+        (EXIT, "(FMU, isolated) exited (code 0) in fmi2DoStep"),
+        (HANG, "(FMU, isolated) did not return from fmi2DoStep within 0.5 s: stopped"),
     ],
 )
 def test_a_crash_or_hang_of_an_isolated_fmu_fails_its_block_only(
@@ -326,10 +326,7 @@ def test_a_crash_or_hang_of_an_isolated_fmu_fails_its_block_only(
     with pytest.raises(SimulationError) as info:
         simulate(d, t_end=1.0, dt=0.01, engine=engine)
     message = str(info.value)
-    assert message == (
-        f"block 'f' raised IsolatedFMUError in advance: {said} at tick 50 (t = 0.5 s); "
-        "51 samples kept"
-    )
+    assert message == (f"block 'f' {said} at tick 50 (t = 0.5 s); 51 samples kept")
     _assert_prefix(info.value.result, normal)
     assert not _children()  # reaped, and killed when it hung
     # the block runs again: a new child (which fails the same way)
@@ -458,12 +455,12 @@ def _cli(path: Path, out: Path, *extra: str) -> subprocess.CompletedProcess[str]
 @pytest.mark.parametrize(
     ("kind", "extra", "said"),
     [
-        (SEGV, ("--no-supervise",), "the isolated FMU crashed with SIGSEGV in fmi2DoStep"),
-        (EXIT, ("--no-supervise",), "the isolated FMU exited (code 0) in fmi2DoStep"),
+        (SEGV, ("--no-supervise",), "(FMU, isolated) crashed with SIGSEGV in fmi2DoStep"),
+        (EXIT, ("--no-supervise",), "(FMU, isolated) exited (code 0) in fmi2DoStep"),
         (
             HANG,
             ("--unit-timeout", "1"),  # supervised: the block's bound names the call first
-            "the isolated FMU did not return from fmi2DoStep within 1 s: stopped",
+            "(FMU, isolated) did not return from fmi2DoStep within 1 s: stopped",
         ),
     ],
 )
@@ -480,10 +477,9 @@ def test_cosim_run_reports_the_isolated_block_and_keeps_the_results(
     done = _cli(path, tmp_path, *extra)
     assert done.returncode == 1, done.stderr
     errors = [ln for ln in done.stderr.splitlines() if ln.startswith("cosim: error:")]
-    assert errors == [
-        f"cosim: error: block 'f' raised IsolatedFMUError in advance: {said} at tick 50 "
-        "(t = 0.5 s); 51 samples kept"
-    ], done.stderr
+    assert errors == [f"cosim: error: block 'f' {said} at tick 50 (t = 0.5 s); 51 samples kept"], (
+        done.stderr
+    )
     assert "Traceback" not in done.stderr
     result = Results.load(tmp_path / "hostile.npz")
     m = len(result)
