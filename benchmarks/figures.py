@@ -3,6 +3,18 @@
 Run from the repository root (about a minute on 2 cores; never run by the tests)::
 
     python benchmarks/figures.py [--repeats 3]
+    python benchmarks/figures.py --commands [--baseline /work/main]   # several minutes
+
+Part 0 (``--commands``, only that part) -- the two commands as a new user runs them, in
+fresh processes: ``cosim figures`` and ``cosim animate`` (161 frames of arm_quintic),
+each in a fresh copy of ``cosim/`` and ``models/`` without any ``__pycache__`` (numba's
+cache files live there) with an empty ``HOME`` (matplotlib's font cache is built again)
+and ``COSIM_CACHE_DIR``: the first run is cold, the second warm (the caches the first
+one wrote). Each row gives the process's wall and CPU time (user + system, children
+included: the figures' worker processes too; on a shared machine judge by CPU), and
+for ``cosim figures`` the time of every figure as the command prints it (a worker's wall
+time). ``--baseline TREE`` measures another checkout (say the main branch) the same way,
+back to back, and prints the ratios. Targets (issue 19): figures <= 40 s, animate <= 10 s.
 
 Part 1 -- each registered figure at full sample counts: drawing (the computation and
 the artists, ``maker(context)``) and writing a 150 dpi PNG (matplotlib lays the figure
@@ -23,6 +35,11 @@ from __future__ import annotations
 
 import argparse
 import io
+import os
+import re
+import resource
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -72,10 +89,106 @@ def _draw_and_write(make: Callable[[], object], repeats: int, warmup: int = 1) -
     return draw, save
 
 
+def _fresh_copy(tree: Path, dest: Path) -> None:
+    """``cosim/`` and ``models/`` of ``tree``, without compiled files of any kind."""
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc")
+    for part in ("cosim", "models"):
+        shutil.copytree(tree / part, dest / part, ignore=ignore)
+
+
+def _command(tree: Path, home: Path, argv: list[str]) -> tuple[float, float, str]:
+    """Wall and CPU time (children included) of ``python -m cosim ARGV`` in ``tree``
+    with ``home`` as HOME and cache, and its output."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME", "MPLCONFIGDIR")}  # fmt: skip
+    env.update(HOME=str(home), COSIM_CACHE_DIR=str(home / "cosim-cache"), PYTHONPATH=str(tree))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "cosim", *argv], cwd=tree, env=env,
+                         capture_output=True, text=True)  # fmt: skip
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if out.returncode != 0:
+        raise SystemExit(f"cosim {' '.join(argv)} failed ({out.returncode}) in {tree}:\n"
+                         f"{out.stdout}\n{out.stderr}")  # fmt: skip
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return wall, cpu, out.stdout
+
+
+_WROTE = re.compile(r"^wrote \S*?([A-Za-z0-9_]+)\.png\s+\(([0-9.]+) s\)", re.M)
+
+
+def commands(trees: dict[str, Path]) -> None:
+    """Part 0: ``cosim figures`` and ``cosim animate``, cold then warm, per tree."""
+    print(f"Part 0: the commands in fresh copies with empty caches; {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+    rows, split, totals = [], {}, {}
+    with tempfile.TemporaryDirectory(prefix="cosim-figures-") as tmp_:
+        tmp = Path(tmp_)
+        # the run animated, made once by this tree in a cache of its own
+        run_home = tmp / "run"
+        run_home.mkdir()
+        _command(ROOT, run_home, ["run", str(ROOT / "models/diagrams/arm_quintic.toml"),
+                                  "--no-plot", "--out", str(run_home)])  # fmt: skip
+        npz = run_home / "arm_quintic.npz"
+        for label, tree in trees.items():
+            for what in ("figures", "animate"):
+                work = tmp / f"{label}-{what}"
+                clone, home = work / "clone", work / "home"
+                home.mkdir(parents=True)
+                _fresh_copy(tree, clone)
+                if what == "figures":
+                    argv = ["figures", "--out", str(home / "figures")]
+                else:
+                    argv = ["animate", str(npz), "-o", str(home / "arm.gif")]
+                for state in ("cold", "warm"):
+                    wall, cpu, out = _command(clone, home, argv)
+                    totals[label, what, state] = (wall, cpu)
+                    rows.append([label, f"cosim {what}", state, f"{wall:.1f} s", f"{cpu:.1f} s"])
+                    if what == "figures":
+                        split[label, state] = {m[1]: float(m[2]) for m in _WROTE.finditer(out)}
+                shutil.rmtree(work, ignore_errors=True)
+    print(table(["tree", "command", "caches", "wall", "CPU"], rows))
+    labels = list(trees)
+    if len(labels) == 2:
+        a, b = labels
+        print(f"\nratios {a} / {b} (CPU; wall in brackets):")
+        for what in ("figures", "animate"):
+            for state in ("cold", "warm"):
+                wa, ca = totals[a, what, state]
+                wb, cb = totals[b, what, state]
+                print(f"  cosim {what:<8} {state}: {ca / cb:.2f} ({wa / wb:.2f})")
+    names = list(FIGURES)
+    heads = [f"{label} {state}" for label in labels for state in ("cold", "warm")]
+    body = [[n, *(f"{split[label, state].get(n, float('nan')):.2f} s" for label in labels
+                  for state in ("cold", "warm"))] for n in names]  # fmt: skip
+    print("\nper figure, as `cosim figures` prints it (drawing + writing, a worker's wall time):")
+    print(table(["figure", *heads], body))
+    print("targets (issue 19): cosim figures <= 40 s, cosim animate (161 frames) <= 10 s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--commands",
+        action="store_true",
+        help="part 0 only: the two commands, cold and warm, in fresh copies",
+    )
+    parser.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        metavar="TREE",
+        help="with --commands: also measure this checkout (e.g. /work/main)",
+    )
     args = parser.parse_args()
+    if args.commands:
+        trees = {"this tree": ROOT}
+        if args.baseline is not None:
+            trees["baseline"] = args.baseline.resolve()
+        commands(trees)
+        return
     arm = Arm.load("ur5e")
     ctx = FigureContext(arm)
 
