@@ -145,11 +145,18 @@ def arm_motion(
         raise InputError("results: no samples to animate")
     q_all = _joint_signal(arm, results, signal, "signal")
     idx, lapse = frame_indices(results.time, fps, max_frames)
-    tcp = arm.fk(q_all)[:, :3, 3]
+    # the flange is the last of Arm.frames: the one kernel the arm's drawing needs too
+    # (Arm.fk would compile a second one on a new user's first animation)
+    tcp = _flange_path(arm, q_all)
     ref = None
     if reference is not None:
-        ref = arm.fk(_joint_signal(arm, results, reference, "reference"))[:, :3, 3]
+        ref = _flange_path(arm, _joint_signal(arm, results, reference, "reference"))
     return ArmMotion(results.time[idx], q_all[idx], tcp, idx, ref, lapse)
+
+
+def _flange_path(arm: Arm, q: Array) -> Array:
+    """(N, 3) flange positions at ``q`` (N, n): the origin of the last link frame."""
+    return np.ascontiguousarray(chain_points(arm, q)[:, -1])
 
 
 def _joint_signal(arm: Arm, results: Results, name: str, what: str) -> Array:

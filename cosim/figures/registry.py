@@ -308,9 +308,21 @@ def _draw_one(
     return DrawnFigure(name, path, time.perf_counter() - t0)
 
 
-#: Figures that take far longer than the rest (a sweep of 200 runs), started first when
-#: the set is drawn on several processes, so that the others fill the other workers.
-_LONGEST_FIRST: tuple[str, ...] = ("monte_carlo", "anti_windup", "sweep_kp")
+#: The order the figures are handed to the workers when the set is drawn on several
+#: processes. The 200-run Monte Carlo (the longest by far) goes first, to one worker;
+#: the other draws the kinematics and the servo figures meanwhile, whose kernels the
+#: Monte Carlo does not use, and comes to the arm runs of figure 8 last, when the first
+#: worker has compiled the arm's, the PID's and the drive's kernels into numba's cache
+#: (two processes compiling one kernel at the same time both pay for it: seconds on a
+#: new user's first run). Figures that share a run (the memoised servo design, the arm
+#: runs) follow each other. A figure not named here goes last, in registry order.
+_ORDER: tuple[str, ...] = (
+    "monte_carlo",
+    "arm_poses", "workspace", "cartesian_line", "ik_convergence", "ik_verification",
+    "optimal_ik", "joint_trajectories",
+    "servo_step", "servo_bode", "anti_windup", "sweep_kp", "gain_sweep",
+    "arm_tracking", "arm_tracking_error", "arm_torques", "arm_feedforward", "arm_tcp_path",
+)  # fmt: skip
 
 
 def draw_figures(
@@ -327,8 +339,8 @@ def draw_figures(
 
     ``progress`` is called with each figure as soon as it is written. ``jobs > 1`` draws
     them on that many worker processes (each figure is seeded, so the files are the same
-    as drawn one after the other), the longest first. Returns them in registry order,
-    each with its drawing + writing time.
+    as drawn one after the other), in the order of :data:`_ORDER` (the longest first).
+    Returns them in registry order, each with its drawing + writing time.
     """
     if format not in style.FORMATS:
         raise InputError(f"format {format!r}: expected one of {', '.join(style.FORMATS)}")
@@ -346,9 +358,11 @@ def draw_figures(
         return [drawn[name] for name in names]
     import concurrent.futures as cf
 
-    order = sorted(names, key=lambda n: _LONGEST_FIRST.index(n) if n in _LONGEST_FIRST
-                   else len(_LONGEST_FIRST))  # fmt: skip
-    with cf.ProcessPoolExecutor(min(jobs, len(names)), mp_context=_pool_context()) as pool:
+    order = sorted(names, key=lambda n: _ORDER.index(n) if n in _ORDER else len(_ORDER))
+    context_ = _pool_context()
+    if context_.get_start_method() == "fork":
+        _import_for_workers()
+    with cf.ProcessPoolExecutor(min(jobs, len(names)), mp_context=context_) as pool:
         futures = [pool.submit(_draw_one, n, context, out_dir, format, dpi) for n in order]
         try:
             for future in cf.as_completed(futures):
@@ -361,6 +375,18 @@ def draw_figures(
                 future.cancel()
             raise
     return [drawn[name] for name in names]
+
+
+def _import_for_workers() -> None:
+    """Import what every figure draws with before the workers are forked, so that they
+    inherit it instead of importing it each: matplotlib with its Agg canvas and 3D
+    axes, and matplotlib's font list (read from its cache, or on a new user's first run
+    built once here rather than once per worker)."""
+    import importlib
+
+    for name in ("matplotlib.figure", "matplotlib.backends.backend_agg",
+                 "matplotlib.font_manager", "mpl_toolkits.mplot3d"):  # fmt: skip
+        importlib.import_module(name)  # (font_manager reads or builds the list on import)
 
 
 def _pool_context() -> Any:
