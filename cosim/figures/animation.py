@@ -312,9 +312,10 @@ def _write_gif(anim: ArmAnimation, path: Path, dpi: int) -> None:
             anim.draw(f)
             for a in anim.moving:
                 fig.draw_artist(a)
-            w, h = canvas.get_width_height()
-            images.append(Image.frombuffer("RGBA", (w, h), bytes(canvas.buffer_rgba()),
-                                           "raw", "RGBA", 0, 1).convert("RGB"))  # fmt: skip
+            # RGB straight from the canvas's RGBA bytes (the alpha dropped, as convert("RGB")
+            # does): one copy instead of a copy, an RGBA image and its conversion
+            images.append(Image.frombytes("RGB", canvas.get_width_height(),
+                                          canvas.buffer_rgba(), "raw", "RGBX"))  # fmt: skip
     finally:
         for a in anim.moving:
             a.set_animated(False)
