@@ -145,6 +145,8 @@ def commands(trees: dict[str, Path]) -> None:
                     wall, cpu, out = _command(clone, home, argv)
                     totals[label, what, state] = (wall, cpu)
                     rows.append([label, f"cosim {what}", state, f"{wall:.1f} s", f"{cpu:.1f} s"])
+                    print(f"  {label}: cosim {what} {state}: {wall:.1f} s wall, {cpu:.1f} s CPU "
+                          f"(load average {os.getloadavg()[0]:.1f})", flush=True)  # fmt: skip
                     if what == "figures":
                         split[label, state] = {m[1]: float(m[2]) for m in _WROTE.finditer(out)}
                 shutil.rmtree(work, ignore_errors=True)
