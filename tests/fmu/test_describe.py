@@ -4,7 +4,9 @@ errors for what is not a usable FMU."""
 from __future__ import annotations
 
 import math
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 
 import fmpy
@@ -210,3 +212,74 @@ def test_a_value_reference_outside_uint32_is_one_line_naming_the_variable(
         f"{bad}: modelDescription.xml: variable '{name}' has valueReference {vr}, "
         "not an unsigned 32-bit integer (0 .. 4294967295)"
     )
+
+
+def _deflated_zeros(n_mib: int) -> tuple[bytes, int]:
+    """A raw deflate stream of ``n_mib`` MiB of zeros and its CRC-32, made without
+    compressing them all: a full flush leaves the compressor as new, so every MiB after it
+    compresses to the same bytes (about 1 kB), repeated."""
+    mib = bytes(1 << 20)
+    co = zlib.compressobj(9, zlib.DEFLATED, -15)
+    block = co.compress(mib) + co.flush(zlib.Z_FULL_FLUSH)
+    again = co.compress(mib) + co.flush(zlib.Z_FULL_FLUSH)
+    assert again == block  # the premise: each MiB compresses the same after a full flush
+    stream = block * n_mib + co.flush(zlib.Z_FINISH)
+    crc, big = 0, bytes(1 << 26)
+    for _ in range(n_mib // 64):
+        crc = zlib.crc32(big, crc)
+    return stream, crc
+
+
+def _zip_with(src: Path, dst: Path, name: str, stream: bytes, crc: int, size: int) -> None:
+    """``src``'s members and one more, ``name``, whose deflate ``stream`` is written as it
+    is (the zip format by hand: local headers, central directory, end record)."""
+    members = []
+    with zipfile.ZipFile(src) as zin:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            co = zlib.compressobj(6, zlib.DEFLATED, -15)
+            members.append(
+                (item.filename, co.compress(data) + co.flush(), zlib.crc32(data), len(data))
+            )
+    members.append((name, stream, crc, size))
+    out, central = bytearray(), bytearray()
+    for filename, body, c, n in members:
+        raw = filename.encode()
+        offset = len(out)
+        out += struct.pack("<IHHHHHIIIHH", 0x04034B50, 20, 0, 8, 0, 0x21, c, len(body), n,
+                           len(raw), 0) + raw + body  # fmt: skip
+        central += struct.pack("<IHHHHHHIIIHHHHHII", 0x02014B50, 20, 20, 0, 8, 0, 0x21, c,
+                               len(body), n, len(raw), 0, 0, 0, 0, 0, offset) + raw  # fmt: skip
+    end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, len(members), len(members), len(central),
+                      len(out), 0)  # fmt: skip
+    dst.write_bytes(bytes(out + central + end))
+
+
+def test_a_2_mb_archive_that_unpacks_to_2_gib_is_refused_before_inflating(
+    fmus: dict[str, Path], tmp_path: Path
+) -> None:
+    """The zip bomb as found: an FMU of about 2 MB with a member of 2 GiB of zeros, a valid
+    archive (zipfile reads its first bytes back). Refused in one line, by name, before a
+    byte is inflated, by ``describe`` and by the FMU block's extraction alike."""
+    stream, crc = _deflated_zeros(2048)
+    bomb = tmp_path / "bomb.fmu"
+    _zip_with(fmus["servo"], bomb, "resources/zeros.bin", stream, crc, 2 << 30)
+    assert 1 << 20 < bomb.stat().st_size < 3 << 20
+    with zipfile.ZipFile(bomb) as zf:
+        info = zf.getinfo("resources/zeros.bin")
+        assert info.file_size == 2 << 30
+        with zf.open(info) as member:
+            assert member.read(1 << 20) == bytes(1 << 20)
+    ratio = info.file_size / info.compress_size
+    expected = (
+        f"{bomb}: member 'resources/zeros.bin' would unpack {info.compress_size} bytes to "
+        f"{2 << 30} (ratio {ratio:.0f} > 100, COSIM_FMU_MAX_RATIO): refused as a zip bomb"
+    )
+    with pytest.raises(ConfigError) as err:
+        describe(bomb)
+    assert str(err.value) == expected
+    from cosim.blocks.fmu import FMU
+
+    with pytest.raises(ConfigError) as err:
+        FMU("f", path=str(bomb)).open()
+    assert expected in str(err.value)
