@@ -115,7 +115,7 @@ def _command(tree: Path, home: Path, argv: list[str]) -> tuple[float, float, str
     return wall, cpu, out.stdout
 
 
-_WROTE = re.compile(r"^wrote \S*?([A-Za-z0-9_]+)\.png\s+\(([0-9.]+) s\)", re.M)
+_WROTE = re.compile(r"^wrote .*?([A-Za-z0-9_]+)\.png\s+\(([0-9.]+) s\)", re.M)
 
 
 def commands(trees: dict[str, Path]) -> None:

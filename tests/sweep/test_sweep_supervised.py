@@ -151,21 +151,21 @@ def test_crashing_and_hanging_runs_are_failed_rows_and_the_good_ones_are_kept(
 def test_on_dask_crashing_and_hanging_runs_are_failed_rows_too(
     diagram: Path, tmp_path: Path
 ) -> None:
-    """20 runs with a crash of each kind and a hang on a Dask LocalCluster of 2 with a 3 s
-    unit timeout: each Dask worker runs its tasks supervised, so the hang is stopped and
-    every bad run is a failed row with the reason the local pool gives; the good rows
-    equal the serial sweep's."""
+    """The pool's 100 runs (a crash of each kind and a hang among them) on a Dask
+    LocalCluster of 2 with a 3 s unit timeout: each Dask worker runs its tasks supervised,
+    so the hang is stopped and every bad run is a failed row with the reason the local pool
+    gives; the 96 good rows equal the serial sweep's."""
     pytest.importorskip("distributed")
     from cosim.sweep.engines import DaskEngine
 
-    bad = {1: SEGV, 6: HANG, 11: ABORT, 16: EXIT}
-    p = _with_bad_runs(diagram, 5, bad)
+    bad = {5: SEGV, 30: HANG, 61: ABORT, 90: EXIT}
+    p = _with_bad_runs(diagram, 25, bad)
     engine = DaskEngine(local_workers=2, unit_timeout=3.0)
     try:
-        result = run_sweep(p, engine, out=tmp_path / "dask", chunk=3)
+        result = run_sweep(p, engine, out=tmp_path / "dask", chunk=7)
     finally:
         engine.shutdown()
-    _check_rows(p, result, bad, 20)
+    _check_rows(p, result, bad, 100)
     # the rows name the Dask workers' processes, not the pools' children
     workers = {r.worker for r in result.rows}
     assert 1 <= len(workers) <= 2
