@@ -624,40 +624,37 @@ class IsolatedFMU(Block):
 
     def group_outputs(self, group: OutputGroup, k: int, t: float) -> None:
         """Output group ``group`` computed by the child (see the module docstring)."""
-        child = self._child
-        if child is None:
-            raise IsolatedFMULost(f"{WHO}: its process is not running")
-        shared = child.shared
-        shared[0] = t
-        ports = self.in_ports
-        for name, a, b in self._ins:
-            shared[a:b] = ports[name].value
-        with contextlib.suppress(OSError):  # a child gone: the wait says how
-            os.write(child.request, bytes([group.index]))
-        if not self._wait(child, self._outputs_call, self.timeout):
-            self._failed(child)
+        shared = self._exchange(group.index, self._outputs_call, t).shared
         outs = self.out_ports
         for name, a, b in self._outs[group.index]:
             outs[name].value[:] = shared[a:b]
 
     def advance(self, k: int, t: float, h: float) -> None:
         """The FMU's step over ``[t, t + h]``, made by the child."""
+        self._exchange(OP_ADVANCE, self._step_call, t, h)
+
+    def _exchange(self, op: int, what: str, t: float, h: float | None = None) -> _Child:
+        """One call of the child: the time (and the step ``h`` with the inputs' slopes, for
+        a step), the inputs into the shared buffer, the request ``op`` down the pipe, its
+        answer awaited; raises what the child said of a failed call."""
         child = self._child
         if child is None:
             raise IsolatedFMULost(f"{WHO}: its process is not running")
         shared = child.shared
         shared[0] = t
-        shared[1] = h
         ports = self.in_ports
         for name, a, b in self._ins:
             shared[a:b] = ports[name].value
-        if self.extrapolating:
-            for name, a, b in self._slopes:
-                shared[a:b] = ports[name].slope
-        with contextlib.suppress(OSError):
-            os.write(child.request, bytes([OP_ADVANCE]))
-        if not self._wait(child, self._step_call, self.timeout):
+        if h is not None:
+            shared[1] = h
+            if self.extrapolating:
+                for name, a, b in self._slopes:
+                    shared[a:b] = ports[name].slope
+        with contextlib.suppress(OSError):  # a child gone: the wait says how
+            os.write(child.request, bytes([op]))
+        if not self._wait(child, what, self.timeout):
             self._failed(child)
+        return child
 
     def _failed(self, child: _Child) -> None:
         """Raise what the child said of a failed call: the FMU's request to end the run
