@@ -78,7 +78,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
-from collections.abc import Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -589,18 +589,31 @@ class _Gen:
         if self.signatures is not None:  # the compiled loop: regrouped into runs
             keys = [self.node_key(s) for s in steps]
             parts = self.grouped(steps, keys, self.output_dependencies(steps))
+        self.emit_parts(parts, d, False, self.output_step)
+
+    def output_step(self, step: Any, d: int) -> None:
+        if isinstance(step, Loop):
+            self.loop_step(step, d)
+        else:
+            self.node_call(step, d)
+
+    def emit_parts(
+        self,
+        parts: list[tuple[list[Any], tuple[int, ...] | str]],
+        d: int,
+        advance: bool,
+        one: Callable[[Any, int], None],
+    ) -> None:
+        """Emit a phase's parts: a subsystem's segment (``counts`` its key), a run of like
+        calls (``counts`` its group sizes), else each call by ``one``."""
         for part, counts in parts:
             if isinstance(counts, str):
-                self.segment(part, counts, d, advance=False)
-                continue
-            if counts:
-                self.run(part, counts, d, advance=False)
-                continue
-            for step in part:
-                if isinstance(step, Loop):
-                    self.loop_step(step, d)
-                else:
-                    self.node_call(step, d)
+                self.segment(part, counts, d, advance=advance)
+            elif counts:
+                self.run(part, counts, d, advance=advance)
+            else:
+                for item in part:
+                    one(item, d)
 
     def advance_key(self, block: Block) -> Hashable | None:
         if not isinstance(block, KernelBlock):
@@ -616,15 +629,7 @@ class _Gen:
         if self.signatures is not None:
             keys = [self.advance_key(b) for b in blocks]
             parts = self.grouped(blocks, keys, [set() for _ in blocks])
-        for part, counts in parts:
-            if isinstance(counts, str):
-                self.segment(part, counts, d, advance=True)
-                continue
-            if counts:
-                self.run(part, counts, d, advance=True)
-                continue
-            for block in part:
-                self.advance_call(block, d)
+        self.emit_parts(parts, d, True, self.advance_call)
         return bool(blocks)
 
     def advance_call(self, block: Block, d: int) -> None:
