@@ -76,6 +76,7 @@ from typing import Any
 import numpy as np
 
 from cosim.core.block import Block, BlockFailure, OutputGroup, StopRequest
+from cosim.core.callmark import signal_name
 from cosim.errors import ConfigError, InputError, SimulationError
 
 #: requests: output group g is byte g; these are the others
@@ -113,13 +114,6 @@ class IsolatedFMULost(IsolatedFMUError, BlockFailure):  # noqa: N818 - see Block
     reads after the block's name (``block 'f' (FMU, isolated) crashed with SIGSEGV in
     fmi2DoStep at tick 50 (t = 0.5 s)``), the words a supervised run uses for an FMU in
     process."""
-
-
-def _signal_name(code: int) -> str:
-    try:
-        return signal.Signals(-code).name
-    except ValueError:
-        return f"signal {-code}"
 
 
 def _die_with_parent() -> None:
@@ -548,7 +542,7 @@ class IsolatedFMU(Block):
         code = child.reap(EXIT_WAIT)
         self._lost(child)
         if code is not None and code < 0:
-            how = f"crashed with {_signal_name(code)}"
+            how = f"crashed with {signal_name(code)}"
         elif code is not None:
             how = f"exited (code {code})"
         else:  # pragma: no cover - closed its pipe yet lived on: killed

@@ -52,6 +52,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from cosim.core.callmark import signal_name
 from cosim.core.observe import Observer
 
 #: seconds between the parent's looks at the child
@@ -179,13 +180,6 @@ def unit_timeout(option: float | None, settings: Any) -> tuple[float | None, str
     return value, "simulation.unit_timeout"
 
 
-def _signal_name(code: int) -> str:
-    try:
-        return signal.Signals(-code).name
-    except ValueError:
-        return f"signal {-code}"
-
-
 def supervise(
     work: Callable[[Committer], int],
     record: Path,
@@ -283,11 +277,11 @@ def supervise(
     elif killed is not None:
         reason = killed
     elif mark.in_call and code < 0:
-        reason = mark.said(f"crashed with {_signal_name(code)}")
+        reason = mark.said(f"crashed with {signal_name(code)}")
     elif mark.in_call:
         reason = mark.said(f"ended the process (exit code {code})")
     elif code < 0:
-        reason = f"the run crashed with {_signal_name(code)} {{where}}"
+        reason = f"the run crashed with {signal_name(code)} {{where}}"
     else:
         reason = f"the run's process exited (code {code}) without finishing, {{where}}"
     return _salvage(record, reason, save, stopping or EXIT_FAILED_RUN)

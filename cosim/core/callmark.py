@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 import mmap
+import signal
 from dataclasses import dataclass
 from typing import Any
 
@@ -210,3 +211,12 @@ class Watch:
     def in_call(self) -> bool:
         """Whether the last look saw a call under way."""
         return self._seen is not None
+
+
+def signal_name(code: int) -> str:
+    """The name of the signal that ended a process with the (negative) exit code ``code``
+    as :mod:`multiprocessing` and :mod:`subprocess` report it: ``SIGSEGV`` for -11."""
+    try:
+        return signal.Signals(-code).name
+    except ValueError:
+        return f"signal {-code}"

@@ -46,6 +46,8 @@ from dataclasses import dataclass, field
 from dataclasses import replace as dc_replace
 from typing import Any
 
+from cosim.core.callmark import signal_name
+
 #: seconds between the supervisor's looks at the workers (and at the timeouts)
 POLL = 0.05
 #: seconds between a worker's heartbeats
@@ -160,13 +162,6 @@ class _Worker:
     task: _Task | None = None
     current: int | None = None  # the run index it works on
     killed: str | None = None  # why the supervisor killed it
-
-
-def _signal_name(code: int) -> str:
-    try:
-        return signal.Signals(-code).name
-    except ValueError:
-        return f"signal {-code}"
 
 
 class LocalPool:
@@ -432,12 +427,12 @@ class LocalPool:
             if worker.killed is not None:
                 reason = worker.killed
             elif mark.in_call and code is not None and code < 0:
-                reason = mark.said(f"crashed with {_signal_name(code)}", "", "").rstrip()
+                reason = mark.said(f"crashed with {signal_name(code)}", "", "").rstrip()
             elif mark.in_call:
                 reason = mark.said(f"ended its worker process (exit code {code})", "", "")
                 reason = reason.rstrip()
             elif code is not None and code < 0:
-                reason = f"the worker process died with {_signal_name(code)} during the run"
+                reason = f"the worker process died with {signal_name(code)} during the run"
             else:
                 reason = (
                     f"the worker process exited (code {code}) during the run, without its result"
