@@ -76,7 +76,7 @@ from typing import Any
 import numpy as np
 
 from cosim.core.block import Block, BlockFailure, OutputGroup, StopRequest
-from cosim.core.callmark import signal_name
+from cosim.core.callmark import die_with_parent, signal_name
 from cosim.errors import ConfigError, InputError, SimulationError
 
 #: requests: output group g is byte g; these are the others
@@ -114,17 +114,6 @@ class IsolatedFMULost(IsolatedFMUError, BlockFailure):  # noqa: N818 - see Block
     reads after the block's name (``block 'f' (FMU, isolated) crashed with SIGSEGV in
     fmi2DoStep at tick 50 (t = 0.5 s)``), the words a supervised run uses for an FMU in
     process."""
-
-
-def _die_with_parent() -> None:
-    """SIGKILL this process when its parent ends (Linux; elsewhere the pipe's EOF)."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 def _alone() -> bool:
@@ -266,7 +255,7 @@ def _child(request: int, answer: int, control_fd: int, shared_fd: int, size: int
         import faulthandler
 
         faulthandler.disable()  # the parent reports a crash, in one line
-        _die_with_parent()
+        die_with_parent()
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         mapping = mmap.mmap(shared_fd, size)

@@ -52,7 +52,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from cosim.core.callmark import signal_name
+from cosim.core.callmark import die_with_parent, signal_name
 from cosim.core.observe import Observer
 
 #: seconds between the parent's looks at the child
@@ -133,10 +133,9 @@ def _child(
 
     from cosim.core import callmark
     from cosim.errors import CosimError, SimulationError, printable
-    from cosim.sweep.pool import _die_with_parent
 
     faulthandler.disable()  # the parent reports a crash, in one line
-    _die_with_parent()
+    die_with_parent()
     callmark.install(marker)
     with contextlib.suppress(OSError):
         os.setpgid(0, 0)  # Ctrl-C at a terminal reaches the parent, which passes it on

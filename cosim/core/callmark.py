@@ -21,6 +21,10 @@ The marker of a process is :func:`installed` (set once by the supervised process
 :func:`install`): it describes the process itself, as its pid does, which is why it is
 the one process-wide setting here. A process without one runs its units unmarked (their
 kernels write into a scratch of their own).
+
+Beside the marker, the two things every supervisor (the run's, the sweep pool's, an
+isolated FMU's) needs of the process it watches: :func:`die_with_parent` and
+:func:`signal_name`.
 """
 
 from __future__ import annotations
@@ -220,3 +224,16 @@ def signal_name(code: int) -> str:
         return signal.Signals(-code).name
     except ValueError:
         return f"signal {-code}"
+
+
+def die_with_parent() -> None:
+    """Ask the kernel to SIGKILL this process when its parent ends (Linux's
+    ``PR_SET_PDEATHSIG``; elsewhere the supervisor's pipe reaching EOF ends it)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        pr_set_pdeathsig = 1
+        libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux
+        pass

@@ -38,7 +38,6 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing as mp
 import os
-import signal
 import threading
 import time
 from collections import deque
@@ -46,7 +45,7 @@ from dataclasses import dataclass, field
 from dataclasses import replace as dc_replace
 from typing import Any
 
-from cosim.core.callmark import signal_name
+from cosim.core.callmark import die_with_parent, signal_name
 
 #: seconds between the supervisor's looks at the workers (and at the timeouts)
 POLL = 0.05
@@ -72,18 +71,6 @@ def _numba_threads() -> bool:
     return True
 
 
-def _die_with_parent() -> None:
-    """Ask the kernel to SIGKILL this process when its parent ends (Linux only)."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        pr_set_pdeathsig = 1
-        libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: the pipe's EOF ends the worker
-        pass
-
-
 def _pulse(beat: Any) -> None:
     """The worker's heartbeat: while this thread gets the GIL, the worker's interpreter is
     alive. Code that holds the GIL without end — an FMU that never returns from doStep,
@@ -105,7 +92,7 @@ def _worker_main(conn: Any, beat: Any, parent: int, marker: Any = None) -> None:
 
     callmark.install(marker)
     faulthandler.disable()  # a crash is reported by the parent, in one line
-    _die_with_parent()  # the parent: the pool's process (fork), or its forkserver
+    die_with_parent()  # the parent: the pool's process (fork), or its forkserver
     if parent and os.getppid() != parent:  # forked, and the pool died before prctl
         os._exit(1)
     runner.worker_init()
