@@ -33,9 +33,12 @@ kernels from the disk cache. On a warm tree it costs the loading, a few seconds.
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
+import subprocess
 import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -141,3 +144,37 @@ def ur5e_path() -> Path:
 @pytest.fixture(scope="session")
 def ur5e_mdh_path() -> Path:
     return ARMS / "ur5e_mdh.toml"
+
+
+def _fill(path: Path) -> int:
+    """Write zeros to ``path`` until the disk refuses; the refusal's errno."""
+    with path.open("wb", buffering=0) as f:
+        while True:
+            try:
+                f.write(b"\0" * 4096)
+            except OSError as exc:
+                return exc.errno or 0
+
+
+@pytest.fixture
+def full_tmpfs() -> Iterator[Callable[[Path], Path]]:
+    """``mount(folder)``: a 64 kB tmpfs mounted at ``folder`` (made), filled until no space
+    is left, unmounted after the test; the test is skipped where mounting is not allowed."""
+    mounted: list[Path] = []
+
+    def mount(folder: Path) -> Path:
+        folder.mkdir(parents=True, exist_ok=True)
+        done = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)], capture_output=True
+        )
+        if done.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+        mounted.append(folder)
+        assert _fill(folder / "filler") == errno.ENOSPC
+        return folder
+
+    try:
+        yield mount
+    finally:
+        for folder in reversed(mounted):
+            subprocess.run(["umount", str(folder)], check=True)

@@ -7,8 +7,7 @@ is not allowed (not root, no CAP_SYS_ADMIN) the tests are skipped.
 from __future__ import annotations
 
 import errno
-import subprocess
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -19,31 +18,10 @@ from cosim.errors import OutputError
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _fill(path: Path) -> int:
-    """Write zeros to ``path`` until the disk refuses; the refusal's errno."""
-    with path.open("wb", buffering=0) as f:
-        while True:
-            try:
-                f.write(b"\0" * 4096)
-            except OSError as exc:
-                return exc.errno or 0
-
-
 @pytest.fixture
-def full_disk(tmp_path: Path) -> Iterator[Path]:
+def full_disk(tmp_path: Path, full_tmpfs: Callable[[Path], Path]) -> Path:
     """A mounted tmpfs of 64 kB with no space left on it."""
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)], capture_output=True
-    )
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    try:
-        assert _fill(mnt / "filler") == errno.ENOSPC
-        yield mnt
-    finally:
-        subprocess.run(["umount", str(mnt)], check=True)
+    return full_tmpfs(tmp_path / "disk")
 
 
 def test_results_that_do_not_fit_name_their_file(

@@ -11,8 +11,7 @@ the ``results`` line, and the results file stays.
 from __future__ import annotations
 
 import errno
-import subprocess
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -149,33 +148,13 @@ def test_a_figure_that_does_not_fit_comes_after_the_results_line(
     assert np.all(np.isfinite(r.data))
 
 
-def _fill(path: Path) -> int:
-    """Write zeros to ``path`` until the disk refuses; the refusal's errno."""
-    with path.open("wb", buffering=0) as f:
-        while True:
-            try:
-                f.write(b"\0" * 4096)
-            except OSError as exc:
-                return exc.errno or 0
-
-
 @pytest.fixture
-def full_figure_dir(tmp_path: Path) -> Iterator[Path]:
+def full_figure_dir(tmp_path: Path, full_tmpfs: Callable[[Path], Path]) -> Path:
     """OUT with a full 64 kB tmpfs mounted as OUT/servo_tf, the figures' directory (the
     results go to OUT, which has room); skipped where mounting is not allowed."""
     out = tmp_path / "out"
-    figures = out / "servo_tf"
-    figures.mkdir(parents=True)
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(figures)], capture_output=True
-    )
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    try:
-        assert _fill(figures / "filler") == errno.ENOSPC
-        yield out
-    finally:
-        subprocess.run(["umount", str(figures)], check=True)
+    full_tmpfs(out / "servo_tf")
+    return out
 
 
 def test_a_full_disk_for_the_figures_keeps_the_results(
