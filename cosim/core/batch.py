@@ -1,14 +1,25 @@
-"""Batched ensembles: B variants of one diagram in one compiled simulation.
+"""Batched ensembles: B contexts of one diagram, computed in one compiled call.
 
 A sweep over parameter values of kernel blocks does not need B diagrams, B plans and B
 calls of the compiled loop from Python: the structure is the same, only the numbers in
-the blocks' parameter tuples ``P`` and initial states differ. :func:`simulate_batch`
-takes the diagram and, per member, the blocks that differ (built with the member's
-parameters); it stacks every block's ``P`` and ``x`` along a leading batch axis, gives
-every member its own signal, slope, loop and record buffers, and runs one generated
-function that loops over the members (in parallel threads, ``numba.prange``) and calls
-the diagram's compiled tick loop for each — the very function a single run calls, with
-the member's views, so each member's results equal its single run bit for bit.
+the blocks' parameter tuples ``P`` and their states differ. A :class:`Batch` is B
+contexts (:class:`~cosim.core.context.Context`) of one plan whose buffers are rows of
+stacked arrays (:class:`~cosim.core.context.ContextStack`): every block's ``P`` and
+``x`` along a leading batch axis, and every member's own signal, slope, loop and record
+buffers. One generated function loops over the members (in parallel threads,
+``numba.prange``) and calls the diagram's compiled tick loop for each -- the very
+function a single run calls, with the member's rows -- so each member's results equal
+its single run bit for bit.
+
+A batch is stepped like a run (``batch.step(ticks)``, ``batch.run_until(t)``), its
+members checkpointed together (``batch.save_state()`` / ``batch.restore(snapshot)``:
+a restored batch replays bit for bit), and any member taken out as a
+:class:`~cosim.core.master.Run` of its own (``batch.member(b)``: a copy of its context,
+saved, forked or continued alone, bit-identical to the single run with the member's
+blocks). A batch can also start from a run's present: ``run.fork_batch(variants)``
+(:meth:`Batch.from_run`), B members from its tick, states and records so far, each with
+its own blocks -- "from this checkpoint, try 8 gains". :func:`simulate_batch` is a
+batch from start to finish.
 
 A member may replace any kernel block by another instance of the same type whose ports
 (names, widths, feedthrough), kernels and parameter-tuple types are the same as the
@@ -16,19 +27,31 @@ template's (a different gain, mass, payload; not a different width or method); a
 else is an InputError naming the block, and the caller (the sweep) runs those members
 one by one. A member that fails (a nan, a loop that does not converge) stops alone: its
 Results are marked incomplete with the reason, the others run on.
+
+**Kernel blocks only.** A member's state must be its ``P`` and ``x``: a Python block
+(its state in attributes) or an FMU block (its state in the FMU instance,
+``batchable = False``) cannot be stacked, and a batch of a diagram with one is an
+InputError naming those blocks. The fall-back is explicit: a sweep runs such diagrams
+run by run (``cosim.sweep``), and from a run, ``run.fork(replace=...)`` once per
+member gives the same members as separate runs.
 """
 
 from __future__ import annotations
 
+import copy
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import TracebackType
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from cosim.core import _tick
 from cosim.core.block import Block, KernelBlock
-from cosim.core.diagram import Diagram
+from cosim.core.context import Context, ContextStack
+from cosim.core.diagram import Diagram, Plan
 from cosim.core.loopgen import (
     S_DETAIL,
     S_PHASE,
@@ -38,9 +61,12 @@ from cosim.core.loopgen import (
     STATUS_BLOCK,
     STATUS_LOOP,
 )
-from cosim.core.master import Run, RunSpec
+from cosim.core.master import Run, RunSpec, Snapshot
 from cosim.core.results import Results
 from cosim.errors import CosimError, InputError, SimulationError
+
+#: ticks per call of the batch function (between progress reports)
+CHUNK = 65536
 
 Variant = Mapping[str, Block]
 
@@ -146,6 +172,29 @@ def _prepare_member(
     return P, x0
 
 
+def _leaves_of(value: Any) -> list[Any]:
+    """The array and number leaves of a (nested) parameter tuple, in field order."""
+    if isinstance(value, tuple):
+        return [leaf for v in value for leaf in _leaves_of(v)]
+    return [value]
+
+
+def _refuse_unbatchable(plan: Plan, hint: str = "") -> None:
+    """InputError naming the blocks whose state is not ``P`` and ``x`` (see the module
+    docstring: kernel blocks only)."""
+    python = [b.name for b in plan.order if not isinstance(b, KernelBlock)]
+    if python:
+        raise InputError(
+            f"a batch runs kernel blocks only; these blocks are Python: {', '.join(python)}" + hint
+        )
+    external = [b.name for b in plan.order if not getattr(b, "batchable", True)]
+    if external:
+        raise InputError(
+            "a batch stacks the blocks' parameters and states; these blocks keep their "
+            f"state outside them (an FMU instance): {', '.join(external)}" + hint
+        )
+
+
 def simulate_batch(
     diagram: Diagram,
     variants: Sequence[Variant],
@@ -161,7 +210,8 @@ def simulate_batch(
     parallel: bool = True,
     progress: Callable[[int, int], None] | None = None,
 ) -> BatchResults:
-    """Run ``len(variants)`` members of ``diagram`` in one compiled simulation.
+    """Run ``len(variants)`` members of ``diagram`` in one compiled simulation, from start
+    to finish (a :class:`Batch` stepped to its end).
 
     Parameters
     ----------
@@ -188,45 +238,149 @@ def simulate_batch(
         A member that cannot be batched (names the block), a non-kernel block, a
         recording that does not fit in memory.
     """
-    if not variants:
-        raise InputError("a batch needs at least one member")
-    # the template run: validates everything, binds the template's ports and kernels
-    run = Run(
+    batch = Batch(
         diagram,
+        variants,
         t_end,
         dt,
         scheme,
         t0=t0,
         record=record,
         decimation=decimation,
-        engine="interpreted",
         extrapolation=extrapolation,
         algebraic_loops=algebraic_loops,
+        parallel=parallel,
+        progress=progress,
     )
-    try:
-        return _Batch(run, variants, parallel).execute(progress)
-    finally:
-        run._terminate()
+    with batch:
+        batch.step()
+        return batch.results()
 
 
-class _Batch:
-    def __init__(self, run: Run, variants: Sequence[Variant], parallel: bool):
-        self.run, self.parallel = run, parallel
+@dataclass
+class BatchSnapshot:
+    """A checkpoint of a :class:`Batch` (see :meth:`Batch.save_state`): copies of every
+    member's buffers, states and parameter arrays; it restores only into the batch that
+    saved it."""
+
+    k: int  # the batch's next tick
+    arrays: dict[str, NDArray[Any]] = field(repr=False)
+    states: list[NDArray[np.float64]] = field(repr=False)
+    params: list[NDArray[Any]] = field(repr=False)
+    batch: object = field(default=None, repr=False, compare=False)  # its Batch's token
+
+
+class Batch:
+    """B members of one diagram, each a context of its own, computed in one compiled call.
+
+    Constructing it validates the settings and every member (the template run), stacks
+    the members' parameters and states and makes their contexts; ``step(ticks)`` and
+    ``run_until(t)`` compute every live member; ``results()`` is what was recorded so far
+    (:class:`BatchResults`); ``member(b)`` is member ``b`` as a :class:`Run` of its own;
+    ``save_state()`` / ``restore(snapshot)`` checkpoint and roll back every member;
+    ``close()`` ends it (also the end of a ``with`` block). :meth:`from_run` (or
+    ``run.fork_batch``) starts the members from a run's present.
+
+    Parameters
+    ----------
+    diagram, variants, t_end, dt, scheme, t0, record, decimation, extrapolation,
+    algebraic_loops, parallel, progress
+        As for :func:`simulate_batch`.
+
+    >>> batch = Batch(diagram, [{"pid": pid} for pid in gains])
+    >>> batch.step(300)                    # every member to t = 0.3 s
+    >>> snap = batch.save_state()
+    >>> alone = batch.member(2)            # member 2 as a Run, continued on its own
+    >>> batch.step().results()[2]          # equals alone.step().results(), bit for bit
+    """
+
+    def __init__(
+        self,
+        diagram: Diagram,
+        variants: Sequence[Variant],
+        t_end: float | None = None,
+        dt: float | None = None,
+        scheme: str | None = None,
+        *,
+        t0: float | None = None,
+        record: list[str] | None = None,
+        decimation: int | None = None,
+        extrapolation: str | None = None,
+        algebraic_loops: str | None = None,
+        parallel: bool = True,
+        progress: Callable[[int, int], None] | None = None,
+    ):
+        if not variants:
+            raise InputError("a batch needs at least one member")
+        # the template run: validates everything, binds the template's ports and kernels
+        template = Run(
+            diagram,
+            t_end,
+            dt,
+            scheme,
+            t0=t0,
+            record=record,
+            decimation=decimation,
+            engine="interpreted",
+            extrapolation=extrapolation,
+            algebraic_loops=algebraic_loops,
+        )
+        try:
+            self._set_up(template, variants, parallel, progress)
+        except BaseException:
+            template._terminate()
+            raise
+
+    @classmethod
+    def from_run(
+        cls,
+        run: Run,
+        variants: Sequence[Variant],
+        *,
+        parallel: bool = True,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> Batch:
+        """A batch whose members start from ``run``'s present: its tick, every block's
+        state, the solvers' and slopes' memory and the records so far; member ``b``
+        with the blocks of ``variants[b]`` (the rules of :func:`simulate_batch`). Member
+        ``b`` equals ``run.fork(replace=variants[b])`` stepped alone, bit for bit; ``run``
+        is not changed."""
+        if run._closed or run.failure is not None:
+            raise InputError("the run is closed (terminated): it cannot be forked")
+        if not variants:
+            raise InputError("a batch needs at least one member")
+        _refuse_unbatchable(
+            run.plan, "; fork the run once per member instead (run.fork(replace=...))"
+        )
+        snapshot = run.save_state()
+        template = Run(run.diagram, **run._options, engine="interpreted")
+        template.replaced = list(run.replaced)
+        batch = cls.__new__(cls)
+        try:
+            batch._set_up(template, variants, parallel, progress)
+            batch._start_from(run, snapshot)
+        except BaseException:
+            template._terminate()
+            raise
+        return batch
+
+    # ------------------------------------------------------------------ set-up
+
+    def _set_up(
+        self,
+        run: Run,
+        variants: Sequence[Variant],
+        parallel: bool,
+        progress: Callable[[int, int], None] | None,
+    ) -> None:
+        self.template = run
+        self.parallel, self.progress = parallel, progress
         plan, spec = run.plan, run.spec
-        python = [b.name for b in plan.order if not isinstance(b, KernelBlock)]
-        if python:
-            raise InputError(
-                f"a batch runs kernel blocks only; these blocks are Python: {', '.join(python)}"
-            )
-        external = [b.name for b in plan.order if not getattr(b, "batchable", True)]
-        if external:
-            raise InputError(
-                "a batch stacks the blocks' parameters and states; these blocks keep their "
-                f"state outside them (an FMU instance): {', '.join(external)}"
-            )
+        _refuse_unbatchable(plan)
+        self.plan, self.spec = plan, spec
         B = len(variants)
-        self.B = B
-        self.variants = variants
+        self.size = B
+        self.variants = [dict(v) for v in variants]
         known = run.diagram.blocks
         for v in variants:
             for name in v:
@@ -245,22 +399,23 @@ class _Batch:
                 "N-th tick"
             )
         self.blocks: list[KernelBlock] = [b for b in plan.order if isinstance(b, KernelBlock)]
+        #: per kernel block (plan order): its stacked P, x and x0 (leading axis: members)
         self.P: list[Any] = []
-        self.X: list[Any] = []
+        self.X: list[NDArray[np.float64]] = []
+        X0: list[NDArray[np.float64]] = []
         # every member's run checks (check_run), as its single run has them: per block
         checks = {b.name: b.check_run(spec.dt) for b in self.blocks}
         self.warnings = [dict(checks) for _ in variants]
         for block in self.blocks:
             h = block.rate * spec.dt
             members_P, members_x = [], []
+            args = run.ctx.kernel[block]
             for i, v in enumerate(variants):
                 other = v.get(block.name)
-                args = run.ctx.kernel[block]
                 if other is None or other is block:
                     # the template's own P: stacking copies it, so every member still has
                     # its own scratch (no kernel_params per member)
-                    P = args.P
-                    x0 = args.x0
+                    P, x0 = args.P, args.x0
                 else:
                     _check_variant(block, other)
                     _check_extrapolation(block, other, spec)
@@ -275,57 +430,150 @@ class _Batch:
                 members_P.append(P)
                 members_x.append(x0)
             self.P.append(_stack(members_P))
-            self.X.append(np.ascontiguousarray(np.stack(members_x)))
-        # per-member buffers of the master (the same layout as the template run's)
-        self.ST = np.zeros((B, 6), dtype=np.int64)
-        self.SIG = np.zeros((B, plan.width))
-        self.SRC = np.zeros((B, plan.width)) if run.jacobi else self.SIG
-        self.DSIG = np.zeros((B, plan.width))
-        self.DU = np.zeros((B, plan.in_width))
-        self.UPREV = np.zeros((B, plan.in_width))
-        self.TEAR = np.zeros((B, plan.tear_width))
-        self.REC = np.empty((B, rows, run.cols.size))
-        self.GROW = np.tile(run.grow, (B, 1))
-        slopes = run.slopes
-        self.PRIMED = np.zeros((B, 0 if slopes is None else slopes.primed.size), dtype=np.int64)
-        self.loops = [_stack([w] * B) for w in run.loops]
+            X0.append(np.ascontiguousarray(np.stack(members_x)))
+            self.X.append(X0[-1].copy())  # a run starts at x0 (initialize)
+        #: the members' buffers, stacked; and every member's context (views of its rows)
+        self.stack = ContextStack(run.ctx, B)
+        self.contexts: list[Context] = [
+            self.stack.member(
+                b,
+                {
+                    blk: (_member(P, b), X[b], x0[b])
+                    for blk, P, X, x0 in zip(self.blocks, self.P, self.X, X0, strict=True)
+                },
+            )
+            for b in range(B)
+        ]
+        self.k = 0  # the batch's next tick (a failed member stays at its failure)
+        self.wall = 0.0  # the batch's ticks' wall time
+        self.base_wall = 0.0  # a forked batch: its run's wall time before the fork
+        self.start = 0  # the tick the members started from (a fork's)
+        self._fn: Callable[..., Any] | None = None
+        self._lent = False  # results hold views of the record
+        self._closed = False
+        self._token = object()
 
-    def execute(self, progress: Callable[[int, int], None] | None) -> BatchResults:
-        from cosim.core import compiled
+    def _start_from(self, run: Run, snapshot: Snapshot) -> None:
+        """Every member takes ``run``'s present (``snapshot``, its records so far)."""
+        k, m = snapshot.k, snapshot.m
+        for ctx in self.contexts:
+            ctx.set_buffers(snapshot.buffers)
+            for block in self.blocks:
+                state = snapshot.states.get(block.name)
+                if state is not None:
+                    ctx.kernel[block].x[:] = state
+            ctx.rec[:m] = run.ctx.rec[:m]
+            ctx.st[S_TICK], ctx.st[S_RECORDS] = k, m
+            ctx.k, ctx.m = k, m
+        self.k = self.start = k
+        self.base_wall = run.wall
 
-        run, spec = self.run, self.run.spec
-        fn = compiled.batch_loop(
-            run.plan, run.jacobi, run.slopes is not None, self.P, self.parallel
-        )
+    # ------------------------------------------------------------------ stepping
+
+    def __len__(self) -> int:
+        return self.size
+
+    @property
+    def done(self) -> bool:
+        """Whether every tick (k = 0 .. n) was computed (for every member still live)."""
+        return self.k > self.spec.n
+
+    @property
+    def t(self) -> float:
+        """The time of the next tick to compute."""
+        return self.spec.t0 + self.k * self.spec.dt
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise InputError("the batch is closed; start a new Batch")
+
+    def _function(self) -> Callable[..., Any]:
+        """The compiled batch function and its arguments after the master's."""
+        if self._fn is None:
+            from cosim.core import compiled
+
+            run = self.template
+            self._fn = compiled.batch_loop(
+                run.plan, run.jacobi, run.slopes is not None, self.P, self.parallel
+            )
+        return self._fn
+
+    def _arguments(self) -> list[Any]:
+        """The batch function's block arguments: the leaves of the stacked P, the stacked
+        states, the loops' stacked work (see :func:`cosim.core.compiled.batch_loop`)."""
+        args: list[Any] = []
+        for P in self.P:
+            args += _leaves_of(P)
+        args += self.X
+        for fields in self.stack.loops:
+            args += list(fields)
+        return args
+
+    def step(self, ticks: int | None = None) -> Batch:
+        """Compute the next ``ticks`` ticks of every live member (default: to the end);
+        returns the batch. A member that fails stops there, alone (``results()``)."""
+        self._check_open()
+        if ticks is not None and (
+            isinstance(ticks, bool) or not isinstance(ticks, (int, np.integer)) or ticks < 0
+        ):
+            raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
+        spec, stack = self.spec, self.stack
+        stop = spec.n + 1 if ticks is None else min(self.k + int(ticks), spec.n + 1)
+        if self.k >= stop:
+            return self
+        fn = self._function()
+        run = self.template
         slopes = run.slopes
         SL = (
             (np.zeros((0, 6), np.int64), np.zeros(0)) if slopes is None else (slopes.spec, slopes.h)
         )
-        args: list[Any] = []
-        for P in self.P:
-            args += compiled._leaves(P)
-        args += self.X
-        for w in self.loops:
-            args += list(w)[1:]
+        args = self._arguments()
         wall = time.perf_counter()
-        k = 0
-        n = spec.n
-        while k <= n:
-            k1 = min(k + 65536, n + 1)
-            fn(
-                k, k1, n, spec.t0, spec.dt, spec.decimation, self.ST, self.SIG, self.SRC,
-                self.DSIG, self.REC, run.cols, run.all_columns, self.GROW, SL[0], SL[1],
-                self.DU, self.UPREV, self.PRIMED, self.TEAR, *args,
-            )  # fmt: skip
-            k = k1
-            if progress is not None:
-                progress(min(k, n), n)
-        wall = time.perf_counter() - wall
-        errors = [self._error(b) for b in range(self.B)]
-        return BatchResults(self, errors, wall)
+        try:
+            while self.k < stop:
+                k0, k1 = self.k, min(self.k + CHUNK, stop)
+                fn(
+                    k0, k1, spec.n, spec.t0, spec.dt, spec.decimation, stack.st, stack.sig,
+                    stack.src, stack.dsig, stack.rec, run.cols, run.all_columns, stack.grow,
+                    SL[0], SL[1], stack.du, stack.uprev, stack.primed, stack.tear, *args,
+                )  # fmt: skip
+                self.k = k1
+                self._sync()
+                if self.progress is not None:
+                    self.progress(min(self.k, spec.n), spec.n)
+        finally:
+            self.wall += time.perf_counter() - wall
+        return self
 
-    def _error(self, b: int) -> str | None:
-        run, st = self.run, self.ST[b]
+    def run_until(self, t: float) -> Batch:
+        """Compute every tick before time ``t`` (afterwards ``batch.t`` is the first tick
+        time at or after ``t``, or the end); returns the batch."""
+        if (
+            isinstance(t, bool)
+            or not isinstance(t, (int, float, np.floating))
+            or not (math.isfinite(t))
+        ):
+            raise InputError(f"t must be a finite time [s], got {t!r}")
+        spec = self.spec
+        steps = (float(t) - spec.t0) / spec.dt
+        k = round(steps)
+        if abs(steps - k) > 1e-9 * max(1.0, abs(steps)):
+            k = math.ceil(steps)
+        return self.step(max(0, min(k, spec.n + 1) - self.k))
+
+    def _sync(self) -> None:
+        """Every member's position from its row of ``st`` (a failed member's: its
+        failure's tick)."""
+        for ctx in self.contexts:
+            ctx.k = int(ctx.st[S_TICK])
+            ctx.m = int(ctx.st[S_RECORDS])
+
+    # ------------------------------------------------------------------ failures
+
+    def error(self, b: int) -> str | None:
+        """Why member ``b`` stopped (the text its single run's SimulationError has), or
+        None while it runs on."""
+        run, st = self.template, self.contexts[b].st
         if st[S_STATUS] == 0:
             return None
         k, m = int(st[S_TICK]), int(st[S_RECORDS])
@@ -338,18 +586,19 @@ class _Batch:
         else:
             port, channel = run.plan.port_at(int(st[S_DETAIL]))
             index = f"[{channel}]" if (port.width or 1) > 1 else ""
-            value = self.SIG[b, int(st[S_DETAIL])]
+            value = self.contexts[b].sig[int(st[S_DETAIL])]
             what = f"block '{port.block.name}' output '{port.name}{index}' is {value}"
         return f"{what} at tick {k} (t = {t:.9g} s); {m} samples kept"
 
     def _block_failure(self, b: int, index: int, phase: int) -> str:
         """The single run's text for member ``b``'s block ``index`` (of ``plan.order``):
         its ``failure_message()`` read with the member's own ``P``."""
-        template = self.blocks[index]
+        template = self.plan.order[index]
+        assert isinstance(template, KernelBlock)
         block = self.variants[b].get(template.name) or template
         assert isinstance(block, KernelBlock)
         saved = block.current_kernel_arguments()
-        block.use_kernel_arguments(saved._replace(P=_member(self.P[index], b)))
+        block.use_kernel_arguments(self.contexts[b].kernel[template])
         try:
             detail = block.failure_message()
         except Exception as exc:  # the message must not hide the failure
@@ -360,29 +609,171 @@ class _Batch:
             f"block '{template.name}' failed in {'outputs' if phase == 0 else 'advance'}: {detail}"
         )
 
+    # ------------------------------------------------------------------ results, members
+
+    def results(self) -> BatchResults:
+        """What every member recorded so far (a view of this moment: step on and call it
+        again for more)."""
+        self._lent = True
+        return BatchResults(self)
+
+    def _index(self, b: int) -> int:
+        if isinstance(b, bool) or not isinstance(b, (int, np.integer)):
+            raise InputError(f"a member is an index, got {b!r}")
+        if not -self.size <= b < self.size:
+            raise IndexError(f"member {b} of a batch of {self.size}")
+        return int(b) % self.size
+
+    def member(
+        self,
+        b: int,
+        *,
+        engine: str = "auto",
+        observers: Sequence[Any] = (),
+        chunk_seconds: float | None = None,
+    ) -> Run:
+        """Member ``b`` as a live :class:`Run` of its own: the template's diagram with the
+        member's blocks, its context a copy of the member's (tick, states, records so
+        far). It can be stepped, saved, forked and closed like any run, and equals the
+        single run with the member's blocks, bit for bit; the batch is not changed.
+
+        Raises InputError when the member stopped at a failure (its results say why).
+        """
+        self._check_open()
+        b = self._index(b)
+        error = self.error(b)
+        if error is not None:
+            raise InputError(f"member {b} stopped at a failure and cannot continue: {error}")
+        ctx, run = self.contexts[b], self.template
+        replace = {
+            name: blk for name, blk in self.variants[b].items()
+            if blk is not run.diagram.blocks.get(name)
+        }  # fmt: skip
+        child = Run(
+            run.diagram,
+            **run._options,
+            engine=engine,  # type: ignore[arg-type]
+            replace=replace or None,
+            chunk_seconds=chunk_seconds,
+        )
+        child.replaced = sorted({*run.replaced, *child.replaced})
+        states = {blk.name: ctx.kernel[blk].x.copy() for blk in self.blocks if blk.has_state}
+        try:
+            child._adopt(self.plan, ctx, Snapshot(ctx.k, ctx.m, ctx.buffers(), states), replace)
+        except BaseException:
+            child._terminate()
+            raise
+        child.wall = self.base_wall + self.wall / self.size
+        for obs in observers:
+            child.observe(obs)
+        return child
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def _param_arrays(self) -> list[NDArray[Any]]:
+        """The array leaves of the stacked P (scratch and status; numbers are constant)."""
+        return [a for P in self.P for a in _leaves_of(P) if isinstance(a, np.ndarray)]
+
+    def save_state(self) -> BatchSnapshot:
+        """A checkpoint of every member: copies of the stacked buffers (each member's
+        position and failure status among them), states and parameter arrays."""
+        self._check_open()
+        return BatchSnapshot(
+            self.k,
+            {name: a.copy() for name, a in self.stack.arrays().items()},
+            [x.copy() for x in self.X],
+            [a.copy() for a in self._param_arrays()],
+            self._token,
+        )
+
+    def restore(self, snapshot: BatchSnapshot) -> Batch:
+        """Roll every member back to ``snapshot`` (of this batch; a member that failed
+        since runs again); the records after it are discarded. A restored batch replays
+        bit for bit."""
+        self._check_open()
+        if snapshot.batch is not self._token:
+            raise InputError(
+                "the snapshot was saved by another batch: restore it in the batch that saved it"
+            )
+        for name, a in self.stack.arrays().items():
+            a[...] = snapshot.arrays[name]
+        for x, saved in zip(self.X, snapshot.states, strict=True):
+            x[...] = saved
+        for a, saved in zip(self._param_arrays(), snapshot.params, strict=True):
+            a[...] = saved
+        if self._lent:  # the replay rewrites rows that results handed out before show
+            self.stack.rec = self.stack.rec.copy()
+            for b, ctx in enumerate(self.contexts):
+                ctx.rec = self.stack.rec[b]
+            self._lent = False
+        self.k = snapshot.k
+        self._sync()
+        return self
+
+    # ------------------------------------------------------------------ the end
+
+    def close(self) -> None:
+        """End the batch (its template run's blocks are terminated); the members' Runs
+        made by :meth:`member` live on."""
+        if self._closed:
+            return
+        self._closed = True
+        failure = self.template._terminate()
+        if failure is not None:
+            raise failure
+
+    def __enter__(self) -> Batch:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc is None:
+            self.close()
+        else:
+            self._closed = True
+            self.template._terminate()
+
+
+def _frozen(ctx: Context) -> Context:
+    """A shallow copy of a member's context that keeps what its results read as it is now
+    (position, growth watch, loop statistics; the record rows so far are append-only)."""
+    out = copy.copy(ctx)
+    out.grow = ctx.grow.copy()
+    out.loops = [w._replace(ist=w.ist.copy(), fst=w.fst.copy()) for w in ctx.loops]
+    return out
+
 
 class BatchResults:
     """The results of a batch: one member's :class:`Results` by index, or a signal of
     every member at once for vectorised metrics.
 
-    ``batch.time`` (N,), ``batch.signal("arm.q")`` (B, N, 6) — a failed member's rows
-    after its failure are not meaningful: ``batch.samples[b]`` rows are (``batch.complete``
-    and ``batch.errors`` say which) — and ``batch[b]`` the member's Results, made on
-    demand.
+    ``batch.time`` (N,), ``batch.signal("arm.q")`` (B, N, 6) -- a member's rows past
+    ``batch.samples[b]`` (a failed member's, or a batch stepped part of the way) are not
+    meaningful; ``batch.complete`` and ``batch.errors`` say which -- and ``batch[b]`` the
+    member's Results, made on demand, as the batch was when the results were taken.
     """
 
-    def __init__(self, batch: _Batch, errors: list[str | None], wall: float):
-        self._batch, self.errors, self.wall = batch, errors, wall
-        run = batch.run
-        spec = run.spec
-        self.samples = np.array([int(st[S_RECORDS]) for st in batch.ST])
-        self.time = spec.t0 + np.arange(batch.REC.shape[1]) * spec.decimation * spec.dt
+    def __init__(self, batch: Batch):
+        self._batch = batch
+        self.wall = batch.wall
+        B, spec, run = batch.size, batch.spec, batch.template
+        self.errors: list[str | None] = [batch.error(b) for b in range(B)]
+        self._contexts = [_frozen(c) for c in batch.contexts]
+        self._rec = batch.stack.rec
+        self.samples = np.array([c.m for c in self._contexts])
+        self.time = spec.t0 + np.arange(self._rec.shape[1]) * spec.decimation * spec.dt
         self.names = {name: (off, w) for name, off, w in run.recording.names}
         self.units = dict(run.recording.units)
-        self.complete = [e is None for e in errors]
+        self.complete = [
+            e is None and c.k > spec.n for e, c in zip(self.errors, self._contexts, strict=True)
+        ]
 
     def __len__(self) -> int:
-        return self._batch.B
+        return self._batch.size
 
     def signal(self, name: str) -> np.ndarray:
         """Every member's recorded ``"block.port"``: (B, N, width), read-only."""
@@ -394,33 +785,39 @@ class BatchResults:
                 f"{', '.join(self.names)}"
             )
         off, w = self.names[name]
-        view = self._batch.REC[:, :, off : off + w]
+        view = self._rec[:, :, off : off + w]
         view.flags.writeable = False
         return view
 
     def __getitem__(self, b: int) -> Results:
-        batch, run = self._batch, self._batch.run
-        if not -batch.B <= b < batch.B:
-            raise IndexError(f"member {b} of a batch of {batch.B}")
-        b %= batch.B
+        batch = self._batch
+        b = batch._index(b)
         error = self.errors[b]
-        run.rec, run.m = batch.REC[b], int(self.samples[b])
-        run.k = run.spec.n + 1 if error is None else int(batch.ST[b, S_TICK])
-        run.grow = batch.GROW[b]
-        run.loops = [_tick.LoopWork(*(f[b] for f in w)) for w in batch.loops]
-        run.wall = self.wall / batch.B
+        # the template run read through member b's context: its results are the member's
+        run = batch.template
+        saved = (run.ctx, run.failure, run.warnings, run.wall)
+        run.ctx = self._contexts[b]
         run.failure = None if error is None else SimulationError(error)
         run.warnings = [w for ws in batch.warnings[b].values() for w in ws]
-        result = run.results()
+        run.wall = batch.base_wall + self.wall / batch.size
+        try:
+            result = run.results()
+        finally:
+            run.ctx, run.failure, run.warnings, run.wall = saved
         meta = dict(result.metadata)
         meta["engine"] = "batch"
-        meta["batch"] = {"member": b, "size": batch.B, "parallel": batch.parallel}
+        meta["batch"] = {"member": b, "size": batch.size, "parallel": batch.parallel}
+        if batch.start:
+            meta["batch"]["forked_at_tick"] = batch.start
+        meta["replaced"] = sorted({*run.replaced, *(
+            n for n, blk in batch.variants[b].items() if blk is not run.diagram.blocks.get(n)
+        )})  # fmt: skip
         return Results(
             result.time,
             result.data,
             self.names,
             units=self.units,
             metadata=meta,
-            complete=error is None,
-            error=error,
+            complete=result.complete,
+            error=result.error,
         )

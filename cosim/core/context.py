@@ -27,7 +27,7 @@ tick, and the compiled loop takes this context's arrays as its arguments.
 from __future__ import annotations
 
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -58,20 +58,28 @@ class Context:
         The growth watch's threshold.
     """
 
-    def __init__(self, plan: Plan, n_records: int, cols: NDArray[np.intp], growth_limit: float):
+    def __init__(
+        self,
+        plan: Plan,
+        n_records: int,
+        cols: NDArray[np.intp],
+        growth_limit: float,
+        storage: Mapping[str, Any] | None = None,
+    ):
         self.plan = plan
         self.order: list[Block] = list(plan.order)
-        self.sig = np.zeros(plan.width)
+        given = storage or {}
+        self.sig = given.get("sig", np.zeros(plan.width))
         self.src = self.sig  # the Jacobi scheme gives its inputs a buffer of their own
-        self.dsig = np.zeros(plan.width)
-        self.du = np.zeros(plan.in_width)
-        self.uprev = np.zeros(plan.in_width)
-        self.tear = np.zeros(plan.tear_width)
+        self.dsig = given.get("dsig", np.zeros(plan.width))
+        self.du = given.get("du", np.zeros(plan.in_width))
+        self.uprev = given.get("uprev", np.zeros(plan.in_width))
+        self.tear = given.get("tear", np.zeros(plan.tear_width))
         self.cols = cols
         self.all_columns = bool(np.array_equal(cols, np.arange(plan.width)))
-        self.rec = np.empty((n_records, cols.size))
-        self.grow = np.array([growth_limit, 0.0, -1.0, -1.0, -1.0])
-        self.st = np.zeros(6, dtype=np.int64)
+        self.rec = given.get("rec", np.empty((n_records, cols.size)))
+        self.grow = given.get("grow", np.array([growth_limit, 0.0, -1.0, -1.0, -1.0]))
+        self.st = given.get("st", np.zeros(6, dtype=np.int64))
         self.slopes: _tick.Slopes | None = None
         self.loops: list[_tick.LoopWork] = []
         self.k = 0  # the next tick to compute
@@ -107,32 +115,19 @@ class Context:
             self.src = np.zeros(plan.width)
         rows: list[list[int]] = []
         steps: list[float] = []
-        views: list[tuple[Port, Array, Array, Array]] = []
-        empty = self.dsig[:0]
+        self.views = self._port_views()
         for block in self.order:
-            for port in block.out_ports.values():
-                o = plan.out_offset[port]
-                assert port.width is not None
-                dvalue = self.dsig[o : o + port.width] if port.derivative else empty
-                views.append((port, self.sig[o : o + port.width], empty, dvalue))
             slopes = extrapolating(block)
-            for port in block.in_ports.values():
-                col, width = plan.source[port]
-                tear = plan.tear_offset.get(port)
-                if tear is not None:
-                    value = self.tear[tear : tear + width]
-                else:
-                    value = self.src[col : col + width]
-                off = plan.in_offset[port]
-                views.append((port, value, self.du[off : off + width], empty))
-                if slopes:
+            if slopes:
+                for port in block.in_ports.values():
+                    col, width = plan.source[port]
+                    off = plan.in_offset[port]
                     src_port, _ = plan.port_at(col)
                     exact = src_port.derivative and block.rate % src_port.block.rate == 0
                     rows.append([col, width, off, block.rate, int(exact), col])
                     steps.append(block.rate * dt)
             if isinstance(block, KernelBlock) or hasattr(block, "extrapolating"):
                 block.extrapolating = slopes  # (a Python block may ask: an isolated FMU)
-        self.views = views
         if rows:
             self.slopes = _tick.Slopes(
                 np.array(rows, dtype=np.int64).reshape(-1, 6),
@@ -165,6 +160,28 @@ class Context:
                     block, "setup", lambda b=block, h=h: b.make_kernel_arguments(h)
                 )
                 block.use_kernel_arguments(self.kernel[block])
+
+    def _port_views(self) -> list[tuple[Port, Array, Array, Array]]:
+        """Every port's ``(value, slope, dvalue)`` views of this context's buffers."""
+        plan = self.plan
+        views: list[tuple[Port, Array, Array, Array]] = []
+        empty = self.dsig[:0]
+        for block in self.order:
+            for port in block.out_ports.values():
+                o = plan.out_offset[port]
+                assert port.width is not None
+                dvalue = self.dsig[o : o + port.width] if port.derivative else empty
+                views.append((port, self.sig[o : o + port.width], empty, dvalue))
+            for port in block.in_ports.values():
+                col, width = plan.source[port]
+                tear = plan.tear_offset.get(port)
+                if tear is not None:
+                    value = self.tear[tear : tear + width]
+                else:
+                    value = self.src[col : col + width]
+                off = plan.in_offset[port]
+                views.append((port, value, self.du[off : off + width], empty))
+        return views
 
     # ------------------------------------------------------------------ activation
 
@@ -233,3 +250,107 @@ class Context:
         for i, w in enumerate(self.loops):
             w.guess[:] = buffers[f"loop{i}.guess"]
             w.ist[:] = buffers[f"loop{i}.ist"]
+
+
+class ContextStack:
+    """The buffers of ``size`` contexts of one plan, stacked along a leading axis: the
+    storage of a batch (:mod:`cosim.core.batch`).
+
+    Row ``b`` of every array is member ``b``'s; :meth:`member` makes member ``b``'s
+    :class:`Context`, whose buffers are views of its rows. So one compiled call computes
+    every member (it takes the stacked arrays and hands each member its rows), and each
+    member is still a context of its own: its buffers can be copied
+    (:meth:`Context.buffers`) into a run, saved and put back.
+
+    Parameters
+    ----------
+    template
+        A bound context of the plan (a run's, before its first tick): the layout, the
+        slope table, the loop solvers' settings and the first growth watch of every
+        member.
+    size
+        The number of members.
+    """
+
+    def __init__(self, template: Context, size: int):
+        plan = template.plan
+        B = size
+        self.template, self.size = template, size
+        self.jacobi = template.src is not template.sig
+        self.st = np.zeros((B, 6), dtype=np.int64)
+        self.sig = np.zeros((B, plan.width))
+        self.src = np.zeros((B, plan.width)) if self.jacobi else self.sig
+        self.dsig = np.zeros((B, plan.width))
+        self.du = np.zeros((B, plan.in_width))
+        self.uprev = np.zeros((B, plan.in_width))
+        self.tear = np.zeros((B, plan.tear_width))
+        self.rec = np.empty((B, *template.rec.shape))
+        self.grow = np.tile(template.grow, (B, 1))
+        slopes = template.slopes
+        self.primed = np.zeros((B, 0 if slopes is None else slopes.primed.size), dtype=np.int64)
+        #: per algebraic loop, its solver's work arrays but the torn inputs
+        #: (``LoopWork[1:]``), stacked
+        self.loops: list[tuple[NDArray[Any], ...]] = [
+            tuple(np.ascontiguousarray(np.stack([f] * B)) for f in w[1:]) for w in template.loops
+        ]
+
+    def member(self, b: int, kernel: Mapping[Block, tuple[Any, Array, Array]]) -> Context:
+        """Member ``b``'s context: views of row ``b`` of every array; ``kernel`` gives
+        every kernel block's ``(P, x, x0)`` in it (views of the stacked ones)."""
+        t = self.template
+        plan = t.plan
+        storage = {
+            "sig": self.sig[b],
+            "dsig": self.dsig[b],
+            "du": self.du[b],
+            "uprev": self.uprev[b],
+            "tear": self.tear[b],
+            "rec": self.rec[b],
+            "grow": self.grow[b],
+            "st": self.st[b],
+        }
+        ctx = Context(plan, t.rec.shape[0], t.cols, 0.0, storage=storage)
+        if self.jacobi:
+            ctx.src = self.src[b]
+        ctx.views = ctx._port_views()
+        if t.slopes is not None:
+            ctx.slopes = t.slopes._replace(du=ctx.du, uprev=ctx.uprev, primed=self.primed[b])
+        for loop, fields in zip(plan.loops, self.loops, strict=True):
+            start = plan.tear_offset[loop.tears[0]]
+            tear = ctx.tear[start : start + loop.width]
+            ctx.loops.append(_tick.LoopWork(tear, *(f[b] for f in fields)))
+        views = {port: (value, slope, dvalue) for port, value, slope, dvalue in ctx.views}
+        for block, (P, x, x0) in kernel.items():
+            assert isinstance(block, KernelBlock)
+            In, Out, Der = block.port_tuples()
+            ins = [views[p] for p in block.in_ports.values()]
+            ctx.kernel[block] = KernelArguments(
+                P,
+                x,
+                x0,
+                In(*(v[0] for v in ins)),
+                In(*(v[1] for v in ins)),
+                Out(*(views[p][0] for p in block.out_ports.values())),
+                Der(*(views[block.out_ports[n]][2] for n in Der._fields)),
+            )
+        return ctx
+
+    def arrays(self) -> dict[str, NDArray[Any]]:
+        """Every stacked array a checkpoint of the members needs, by name (the record is
+        append-only: not among them)."""
+        out: dict[str, NDArray[Any]] = {
+            "st": self.st,
+            "sig": self.sig,
+            "dsig": self.dsig,
+            "du": self.du,
+            "uprev": self.uprev,
+            "tear": self.tear,
+            "grow": self.grow,
+            "primed": self.primed,
+        }
+        if self.jacobi:
+            out["src"] = self.src
+        for j, fields in enumerate(self.loops):
+            for i, f in enumerate(fields):
+                out[f"loop{j}.{i}"] = f
+        return out

@@ -1243,17 +1243,36 @@ class Run:
         )
         child.replaced = sorted({*self.replaced, *child.replaced})
         try:
-            child._adopt(self, snapshot, replace)
+            child._adopt(self.plan, self.ctx, snapshot, replace)
         except BaseException:
             child._terminate()
             raise
+        child.wall = self.wall
         for obs in observers:
             child.observe(obs)
         return child
 
-    def _adopt(self, parent: Run, snapshot: Snapshot, replace: Any) -> None:
-        """Take ``parent``'s present (``snapshot``, its records so far) as this run's."""
-        mine, theirs = self.plan, parent.plan
+    def fork_batch(
+        self,
+        variants: Sequence[Mapping[str, Block]],
+        *,
+        parallel: bool = True,
+        progress: Progress | None = None,
+    ) -> Any:
+        """A :class:`~cosim.core.batch.Batch` of ``len(variants)`` members that start from
+        this run's present (its tick, states and records so far), each with its own
+        replaced blocks (``{block name: block}``, the rules of
+        :func:`~cosim.core.batch.simulate_batch`); this run is not changed. "From this
+        checkpoint, try 8 gains": every member equals ``self.fork(replace=variant)``
+        stepped alone, bit for bit."""
+        from cosim.core.batch import Batch
+
+        return Batch.from_run(self, variants, parallel=parallel, progress=progress)
+
+    def _adopt(self, theirs: Plan, source: Context, snapshot: Snapshot, replace: Any) -> None:
+        """Take the present of ``source`` (a context of plan ``theirs``: ``snapshot``, its
+        records so far) as this run's."""
+        mine = self.plan
         names = sorted(replace.keys() if hasattr(replace, "keys") else
                        (b.name for b in replace or ()))  # fmt: skip
         same = (
@@ -1262,9 +1281,9 @@ class Run:
             and mine.tear_width == theirs.tear_width
             and sorted((p.path, o) for p, o in mine.out_offset.items())
             == sorted((p.path, o) for p, o in theirs.out_offset.items())
-            and np.array_equal(self.cols, parent.cols)
-            and (self.slopes is None) == (parent.slopes is None)
-            and (self.slopes is None or np.array_equal(self.slopes.spec, parent.slopes.spec))
+            and np.array_equal(self.cols, source.cols)
+            and (self.slopes is None) == (source.slopes is None)
+            and (self.slopes is None or np.array_equal(self.slopes.spec, source.slopes.spec))
         )
         if not same:
             raise InputError(
@@ -1276,8 +1295,7 @@ class Run:
             self._put(Snapshot(snapshot.k, snapshot.m, snapshot.buffers, snapshot.states))
         except InputError as exc:
             raise InputError(f"fork: {exc}") from None
-        self.ctx.rec[: snapshot.m] = parent.ctx.rec[: snapshot.m]
-        self.wall = parent.wall
+        self.ctx.rec[: snapshot.m] = source.rec[: snapshot.m]
 
     # ------------------------------------------------------------------ the end
 
