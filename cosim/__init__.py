@@ -29,6 +29,8 @@ _LAZY = {
     "ArmModel": "cosim.robot.model",
     "Payload": "cosim.robot.model",
     "simulate": "cosim.core.master",
+    "Run": "cosim.core.master",
+    "Batch": "cosim.core.batch",
     "Results": "cosim.core.results",
     "Diagram": "cosim.core.diagram",
     "Block": "cosim.core.block",
