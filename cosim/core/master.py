@@ -49,7 +49,8 @@ the run is long enough to repay the compilation, or its loop is already cached
 
 A :class:`Run` is one run that can be stepped (``run.step(n)``), checkpointed
 (``run.save_state()``), rolled back (``run.restore(snapshot)``: a restored run replays
-bit for bit) and forked (``run.fork()``). Everything a run changes lives in its
+bit for bit) and forked (``run.fork()``; ``run.fork_batch(variants)``: B members from
+its present, :mod:`cosim.core.batch`). Everything a run changes lives in its
 :class:`~cosim.core.context.Context`, so runs of one diagram can be alive at once and
 stepped interleaved, each equal to itself alone. Observers
 (:mod:`cosim.core.observe`) are called once per chunk of ticks with a read-only view of
@@ -585,7 +586,8 @@ class Run:
     runs of one diagram can be alive and stepped interleaved), picks the engine and
     initialises every block; ``step(ticks)`` runs ticks; ``save_state()`` /
     ``restore(snapshot)`` checkpoint and roll back (a restored run replays bit for bit);
-    ``fork()`` branches a new run from the present; ``results()`` is what was recorded;
+    ``fork()`` branches a new run from the present (``fork_batch(variants)``: a batch of
+    them); ``results()`` is what was recorded;
     ``close()`` terminates the blocks (also the end of a ``with`` block). Arguments as for
     :func:`simulate`, and:
 
