@@ -16,9 +16,9 @@ members checkpointed together (``batch.save_state()`` / ``batch.restore(snapshot
 a restored batch replays bit for bit), and any member taken out as a
 :class:`~cosim.core.master.Run` of its own (``batch.member(b)``: a copy of its context,
 saved, forked or continued alone, bit-identical to the single run with the member's
-blocks). A batch can also start from a run's present: ``run.fork_batch(variants)``
-(:meth:`Batch.from_run`), B members from its tick, states and records so far, each with
-its own blocks -- "from this checkpoint, try 8 gains". :func:`simulate_batch` is a
+blocks). A batch can also start from a run's present: ``Batch.from_run(run, variants)``,
+B members from its tick, states and records so far, each with its own blocks -- "from
+this checkpoint, try 8 gains". :func:`simulate_batch` is a
 batch from start to finish.
 
 A member may replace any kernel block by another instance of the same type whose ports
@@ -278,8 +278,8 @@ class Batch:
     ``run_until(t)`` compute every live member; ``results()`` is what was recorded so far
     (:class:`BatchResults`); ``member(b)`` is member ``b`` as a :class:`Run` of its own;
     ``save_state()`` / ``restore(snapshot)`` checkpoint and roll back every member;
-    ``close()`` ends it (also the end of a ``with`` block). :meth:`from_run` (or
-    ``run.fork_batch``) starts the members from a run's present.
+    ``close()`` ends it (also the end of a ``with`` block). :meth:`from_run` starts the
+    members from a run's present.
 
     Parameters
     ----------

@@ -49,8 +49,8 @@ the run is long enough to repay the compilation, or its loop is already cached
 
 A :class:`Run` is one run that can be stepped (``run.step(n)``), checkpointed
 (``run.save_state()``), rolled back (``run.restore(snapshot)``: a restored run replays
-bit for bit) and forked (``run.fork()``; ``run.fork_batch(variants)``: B members from
-its present, :mod:`cosim.core.batch`). Everything a run changes lives in its
+bit for bit) and forked (``run.fork()``; ``Batch.from_run(run, variants)``: B members
+from its present, :mod:`cosim.core.batch`). Everything a run changes lives in its
 :class:`~cosim.core.context.Context`, so runs of one diagram can be alive at once and
 stepped interleaved, each equal to itself alone. Observers
 (:mod:`cosim.core.observe`) are called once per chunk of ticks with a read-only view of
@@ -586,7 +586,7 @@ class Run:
     runs of one diagram can be alive and stepped interleaved), picks the engine and
     initialises every block; ``step(ticks)`` runs ticks; ``save_state()`` /
     ``restore(snapshot)`` checkpoint and roll back (a restored run replays bit for bit);
-    ``fork()`` branches a new run from the present (``fork_batch(variants)``: a batch of
+    ``fork()`` branches a new run from the present (``Batch.from_run``: a batch of
     them); ``results()`` is what was recorded;
     ``close()`` terminates the blocks (also the end of a ``with`` block). Arguments as for
     :func:`simulate`, and:
@@ -1253,23 +1253,6 @@ class Run:
         for obs in observers:
             child.observe(obs)
         return child
-
-    def fork_batch(
-        self,
-        variants: Sequence[Mapping[str, Block]],
-        *,
-        parallel: bool = True,
-        progress: Progress | None = None,
-    ) -> Any:
-        """A :class:`~cosim.core.batch.Batch` of ``len(variants)`` members that start from
-        this run's present (its tick, states and records so far), each with its own
-        replaced blocks (``{block name: block}``, the rules of
-        :func:`~cosim.core.batch.simulate_batch`); this run is not changed. "From this
-        checkpoint, try 8 gains": every member equals ``self.fork(replace=variant)``
-        stepped alone, bit for bit."""
-        from cosim.core.batch import Batch
-
-        return Batch.from_run(self, variants, parallel=parallel, progress=progress)
 
     def _adopt(self, theirs: Plan, source: Context, snapshot: Snapshot, replace: Any) -> None:
         """Take the present of ``source`` (a context of plan ``theirs``: ``snapshot``, its

@@ -132,14 +132,14 @@ def test_a_member_taken_out_as_a_run_continues_as_its_run_alone(
         r.close()
 
 
-def test_fork_batch_at_a_checkpoint_equals_single_forks_of_the_run() -> None:
+def test_a_batch_from_a_run_at_a_checkpoint_equals_single_forks_of_the_run() -> None:
     """From a run at t = 0.3 s, a batch of four gains: each member equals the run forked
     alone with that gain and stepped to the end, bit for bit (the records before the fork
     are the run's); the run itself is not changed and continues as its run alone."""
     gains = GAINS[::3]
     parent = Run(load_diagram(SERVO), engine="compiled").step(300)
     assert parent.t == pytest.approx(0.3, abs=1e-12)
-    batch = parent.fork_batch([{"pid": _pid(kp)} for kp in gains] + [{}])
+    batch = Batch.from_run(parent, [{"pid": _pid(kp)} for kp in gains] + [{}])
     assert batch.k == 300
     assert batch.start == 300
     batch.step()
@@ -230,25 +230,25 @@ def test_arm_quintic_members_with_payloads_equal_their_runs_alone() -> None:
 
 
 def test_a_bad_variant_is_refused_naming_the_block() -> None:
-    """fork_batch takes the variants of simulate_batch: same types and widths."""
+    """Batch.from_run takes the variants of simulate_batch: same types and widths."""
     parent = Run(load_diagram(SERVO), engine="interpreted").step(10)
     with pytest.raises(InputError) as info:
-        parent.fork_batch([{}, {"pid": Gain("pid", k=2.0)}])
+        Batch.from_run(parent, [{}, {"pid": Gain("pid", k=2.0)}])
     assert str(info.value) == (
         "block 'pid': a member replaces PID by Gain; a batch varies parameters, not types"
     )
     with pytest.raises(InputError, match=r"^a batch member replaces unknown block 'nope'$"):
-        parent.fork_batch([{"nope": Gain("nope")}])
+        Batch.from_run(parent, [{"nope": Gain("nope")}])
     with pytest.raises(InputError, match=r"^block 'pid': a member changes the width of port"):
-        parent.fork_batch([{"pid": load_diagram(SERVO, {"pid.kp": [1.0, 2.0]})["pid"]}])
+        Batch.from_run(parent, [{"pid": load_diagram(SERVO, {"pid.kp": [1.0, 2.0]})["pid"]}])
     with pytest.raises(InputError, match=r"^a batch needs at least one member$"):
-        parent.fork_batch([])
+        Batch.from_run(parent, [])
     # the run is not changed by the refusals
     parent.step()
     np.testing.assert_array_equal(parent.results().data, _alone(SERVO, {}))
     parent.close()
     with pytest.raises(InputError, match="cannot be forked"):
-        parent.fork_batch([{}])
+        Batch.from_run(parent, [{}])
 
 
 class _Accumulate(Block):
@@ -278,7 +278,7 @@ def test_a_run_with_a_python_block_refuses_a_batch_and_says_the_way_out() -> Non
     d.connect("r.y -> acc.u")
     run = Run(d, engine="interpreted").step(8)
     with pytest.raises(InputError) as info:
-        run.fork_batch([{}, {}])
+        Batch.from_run(run, [{}, {}])
     assert str(info.value) == (
         "a batch runs kernel blocks only; these blocks are Python: acc; fork the run once "
         "per member instead (run.fork(replace=...))"
@@ -292,7 +292,7 @@ def test_a_run_with_an_fmu_refuses_a_batch_and_says_the_way_out() -> None:
     with load_diagram(SERVO_FMU) as d:
         run = Run(d, engine="interpreted").step(8)
         with pytest.raises(InputError) as info:
-            run.fork_batch([{}, {}])
+            Batch.from_run(run, [{}, {}])
         assert str(info.value) == (
             "a batch stacks the blocks' parameters and states; these blocks keep their "
             "state outside them (an FMU instance): servo; fork the run once per member "
