@@ -109,6 +109,26 @@ def _member(stacked: Any, b: int) -> Any:
     return stacked[b]
 
 
+def _members(stacked: Any, size: int) -> list[Any]:
+    """Every member's value of ``stacked`` (:func:`_member` of each ``b``, made at once:
+    a sweep's batch has hundreds of members)."""
+    if isinstance(stacked, tuple):
+        parts = [_members(v, size) for v in stacked]
+        if hasattr(stacked, "_fields"):
+            cls = type(stacked)
+            return (
+                [cls(*fields) for fields in zip(*parts, strict=True)]
+                if parts
+                else [cls() for _ in range(size)]
+            )
+        return (
+            [tuple(fields) for fields in zip(*parts, strict=True)]
+            if parts
+            else [() for _ in range(size)]
+        )
+    return list(stacked)
+
+
 def _check_variant(template: Block, block: Block) -> None:
     name = template.name
     if type(block) is not type(template):
@@ -170,13 +190,6 @@ def _prepare_member(
     if x0.shape != args.x0.shape:
         raise InputError(f"block '{template.name}': a member changes the size of its state")
     return P, x0
-
-
-def _leaves_of(value: Any) -> list[Any]:
-    """The array and number leaves of a (nested) parameter tuple, in field order."""
-    if isinstance(value, tuple):
-        return [leaf for v in value for leaf in _leaves_of(v)]
-    return [value]
 
 
 def _refuse_unbatchable(plan: Plan, hint: str = "") -> None:
@@ -281,11 +294,7 @@ class Batch:
     ``close()`` ends it (also the end of a ``with`` block). :meth:`from_run` starts the
     members from a run's present.
 
-    Parameters
-    ----------
-    diagram, variants, t_end, dt, scheme, t0, record, decimation, extrapolation,
-    algebraic_loops, parallel, progress
-        As for :func:`simulate_batch`.
+    The arguments are those of :func:`simulate_batch`.
 
     >>> batch = Batch(diagram, [{"pid": pid} for pid in gains])
     >>> batch.step(300)                    # every member to t = 0.3 s
@@ -434,12 +443,13 @@ class Batch:
             self.X.append(X0[-1].copy())  # a run starts at x0 (initialize)
         #: the members' buffers, stacked; and every member's context (views of its rows)
         self.stack = ContextStack(run.ctx, B)
+        members_P = [_members(P, B) for P in self.P]
         self.contexts: list[Context] = [
             self.stack.member(
                 b,
                 {
-                    blk: (_member(P, b), X[b], x0[b])
-                    for blk, P, X, x0 in zip(self.blocks, self.P, self.X, X0, strict=True)
+                    blk: (Ps[b], X[b], x0[b])
+                    for blk, Ps, X, x0 in zip(self.blocks, members_P, self.X, X0, strict=True)
                 },
             )
             for b in range(B)
@@ -501,9 +511,11 @@ class Batch:
     def _arguments(self) -> list[Any]:
         """The batch function's block arguments: the leaves of the stacked P, the stacked
         states, the loops' stacked work (see :func:`cosim.core.compiled.batch_loop`)."""
+        from cosim.core import compiled
+
         args: list[Any] = []
         for P in self.P:
-            args += _leaves_of(P)
+            args += compiled._leaves(P)
         args += self.X
         for fields in self.stack.loops:
             args += list(fields)
@@ -672,7 +684,9 @@ class Batch:
 
     def _param_arrays(self) -> list[NDArray[Any]]:
         """The array leaves of the stacked P (scratch and status; numbers are constant)."""
-        return [a for P in self.P for a in _leaves_of(P) if isinstance(a, np.ndarray)]
+        from cosim.core import compiled
+
+        return [a for P in self.P for a in compiled._leaves(P) if isinstance(a, np.ndarray)]
 
     def save_state(self) -> BatchSnapshot:
         """A checkpoint of every member: copies of the stacked buffers (each member's

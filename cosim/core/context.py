@@ -43,6 +43,32 @@ if TYPE_CHECKING:
 Array = NDArray[np.float64]
 
 
+def _view_layout(plan: Plan) -> list[tuple[Port, str, int, int, int | None, bool]]:
+    """Where every port's views are, once per plan: ``(port, buffer, lo, hi, slope
+    offset or None, whether it has a derivative view)``; an output's value is in ``sig``
+    (its derivative in ``dsig`` at the same columns), an input's in ``src`` or, torn by a
+    loop, in ``tear`` (its slope in ``du``)."""
+    known = plan.memo.get("context view layout")
+    if known is not None:
+        return known  # type: ignore[no-any-return]
+    layout: list[tuple[Port, str, int, int, int | None, bool]] = []
+    for block in plan.order:
+        for port in block.out_ports.values():
+            o = plan.out_offset[port]
+            assert port.width is not None
+            layout.append((port, "sig", o, o + port.width, None, port.derivative))
+        for port in block.in_ports.values():
+            col, width = plan.source[port]
+            tear = plan.tear_offset.get(port)
+            off = plan.in_offset[port]
+            if tear is not None:
+                layout.append((port, "tear", tear, tear + width, off, False))
+            else:
+                layout.append((port, "src", col, col + width, off, False))
+    plan.memo["context view layout"] = layout
+    return layout
+
+
 class Context:
     """The state of one run of a plan (see the module docstring).
 
@@ -56,6 +82,10 @@ class Context:
         The signal column of every record column.
     growth_limit
         The growth watch's threshold.
+    storage
+        The buffers to use instead of new ones (``sig``, ``dsig``, ``du``, ``uprev``,
+        ``tear``, ``rec``, ``grow``, ``st`` and ``all_columns``): a batch member's rows of
+        a :class:`ContextStack`.
     """
 
     def __init__(
@@ -68,18 +98,29 @@ class Context:
     ):
         self.plan = plan
         self.order: list[Block] = list(plan.order)
-        given = storage or {}
-        self.sig = given.get("sig", np.zeros(plan.width))
+        if storage is None:
+            storage = {
+                "sig": np.zeros(plan.width),
+                "dsig": np.zeros(plan.width),
+                "du": np.zeros(plan.in_width),
+                "uprev": np.zeros(plan.in_width),
+                "tear": np.zeros(plan.tear_width),
+                "rec": np.empty((n_records, cols.size)),
+                "grow": np.array([growth_limit, 0.0, -1.0, -1.0, -1.0]),
+                "st": np.zeros(6, dtype=np.int64),
+                "all_columns": bool(np.array_equal(cols, np.arange(plan.width))),
+            }
+        self.sig = storage["sig"]
         self.src = self.sig  # the Jacobi scheme gives its inputs a buffer of their own
-        self.dsig = given.get("dsig", np.zeros(plan.width))
-        self.du = given.get("du", np.zeros(plan.in_width))
-        self.uprev = given.get("uprev", np.zeros(plan.in_width))
-        self.tear = given.get("tear", np.zeros(plan.tear_width))
+        self.dsig = storage["dsig"]
+        self.du = storage["du"]
+        self.uprev = storage["uprev"]
+        self.tear = storage["tear"]
         self.cols = cols
-        self.all_columns = bool(np.array_equal(cols, np.arange(plan.width)))
-        self.rec = given.get("rec", np.empty((n_records, cols.size)))
-        self.grow = given.get("grow", np.array([growth_limit, 0.0, -1.0, -1.0, -1.0]))
-        self.st = given.get("st", np.zeros(6, dtype=np.int64))
+        self.all_columns: bool = storage["all_columns"]
+        self.rec = storage["rec"]
+        self.grow = storage["grow"]
+        self.st = storage["st"]
         self.slopes: _tick.Slopes | None = None
         self.loops: list[_tick.LoopWork] = []
         self.k = 0  # the next tick to compute
@@ -163,25 +204,18 @@ class Context:
 
     def _port_views(self) -> list[tuple[Port, Array, Array, Array]]:
         """Every port's ``(value, slope, dvalue)`` views of this context's buffers."""
-        plan = self.plan
-        views: list[tuple[Port, Array, Array, Array]] = []
-        empty = self.dsig[:0]
-        for block in self.order:
-            for port in block.out_ports.values():
-                o = plan.out_offset[port]
-                assert port.width is not None
-                dvalue = self.dsig[o : o + port.width] if port.derivative else empty
-                views.append((port, self.sig[o : o + port.width], empty, dvalue))
-            for port in block.in_ports.values():
-                col, width = plan.source[port]
-                tear = plan.tear_offset.get(port)
-                if tear is not None:
-                    value = self.tear[tear : tear + width]
-                else:
-                    value = self.src[col : col + width]
-                off = plan.in_offset[port]
-                views.append((port, value, self.du[off : off + width], empty))
-        return views
+        buffers = {"sig": self.sig, "src": self.src, "tear": self.tear}
+        du, dsig = self.du, self.dsig
+        empty = dsig[:0]
+        return [
+            (
+                port,
+                buffers[kind][lo:hi],
+                empty if slope is None else du[slope : slope + hi - lo],
+                empty if not dvalue else dsig[lo:hi],
+            )
+            for port, kind, lo, hi, slope, dvalue in _view_layout(self.plan)
+        ]
 
     # ------------------------------------------------------------------ activation
 
@@ -276,6 +310,8 @@ class ContextStack:
         plan = template.plan
         B = size
         self.template, self.size = template, size
+        #: per kernel block: its port tuples' classes and its ports (found once)
+        self._tuples: dict[Block, tuple[Any, ...]] = {}
         self.jacobi = template.src is not template.sig
         self.st = np.zeros((B, 6), dtype=np.int64)
         self.sig = np.zeros((B, plan.width))
@@ -308,6 +344,7 @@ class ContextStack:
             "rec": self.rec[b],
             "grow": self.grow[b],
             "st": self.st[b],
+            "all_columns": t.all_columns,
         }
         ctx = Context(plan, t.rec.shape[0], t.cols, 0.0, storage=storage)
         if self.jacobi:
@@ -319,19 +356,23 @@ class ContextStack:
             start = plan.tear_offset[loop.tears[0]]
             tear = ctx.tear[start : start + loop.width]
             ctx.loops.append(_tick.LoopWork(tear, *(f[b] for f in fields)))
-        views = {port: (value, slope, dvalue) for port, value, slope, dvalue in ctx.views}
+        views = {v[0]: v for v in ctx.views}
         for block, (P, x, x0) in kernel.items():
-            assert isinstance(block, KernelBlock)
-            In, Out, Der = block.port_tuples()
-            ins = [views[p] for p in block.in_ports.values()]
+            tuples = self._tuples.get(block)
+            if tuples is None:
+                assert isinstance(block, KernelBlock)
+                ins, outs = tuple(block.in_ports.values()), tuple(block.out_ports.values())
+                ders = tuple(p for p in outs if p.derivative)
+                tuples = self._tuples[block] = (*block.port_tuples(), ins, outs, ders)
+            In, Out, Der, ins, outs, ders = tuples
             ctx.kernel[block] = KernelArguments(
                 P,
                 x,
                 x0,
-                In(*(v[0] for v in ins)),
-                In(*(v[1] for v in ins)),
-                Out(*(views[p][0] for p in block.out_ports.values())),
-                Der(*(views[block.out_ports[n]][2] for n in Der._fields)),
+                In(*(views[p][1] for p in ins)),
+                In(*(views[p][2] for p in ins)),
+                Out(*(views[p][1] for p in outs)),
+                Der(*(views[p][3] for p in ders)),
             )
         return ctx
 
