@@ -5,12 +5,13 @@ made on its own (the reference: the single-run engines, through another code pat
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cosim.blocks import Gain, Ramp
+from cosim.blocks import Gain, Integrator, Ramp, Sine, Step, Sum, TransferFunction
 from cosim.config import load_diagram
 from cosim.core.batch import Batch, simulate_batch
 from cosim.core.block import Block
@@ -164,6 +165,65 @@ def test_a_batch_from_a_run_at_a_checkpoint_equals_single_forks_of_the_run() -> 
     # the gains took effect after the fork: the members part there
     theta = res.signal("servo.theta")
     assert np.max(np.abs(theta[0, 300:] - theta[-1, 300:])) > 1e-4
+
+
+def _loop(g: float) -> Diagram:
+    """An algebraic loop solved every tick (y = r / (1 + g)) and an extrapolating
+    integrator: a fork must carry the solver's last solution and the slopes' memory."""
+    d = Diagram(
+        settings=Settings(t_end=0.5, dt=0.01, algebraic_loops="solve", extrapolation="linear")
+    )
+    d.add(Sine("r"), Sum("s", signs="+-"), Gain("g", k=g), Integrator("i"))
+    d.connect("r.y -> s.u1").connect("s.y -> g.u").connect("g.y -> s.u2").connect("s.y -> i.u")
+    return d
+
+
+def _jacobi(gain: float) -> Diagram:
+    """A servo loop under the Jacobi scheme (the inputs have a buffer of their own)."""
+    d = Diagram(settings=Settings(t_end=0.5, dt=0.002, scheme="jacobi"))
+    d.add(
+        Step("ref", time=0.02),
+        Sum("err", signs="+-"),
+        TransferFunction("ctl", num=[2.0, 10.0], den=[0.01, 1.0]),
+        Gain("k", k=gain),
+        TransferFunction("plant", num=[1.0], den=[0.05, 1.0, 0.0]),
+        Integrator("ie", extrapolation="linear"),
+    )
+    for c in ("ref.y -> err.u1", "plant.y -> err.u2", "err.y -> ctl.u", "ctl.y -> k.u",
+              "k.y -> plant.u", "err.y -> ie.u"):  # fmt: skip
+        d.connect(c)
+    return d
+
+
+@pytest.mark.parametrize(
+    ("make", "block", "values", "at"),
+    [(_loop, "g", [0.5, 2.0, 4.0], 20), (_jacobi, "k", [0.5, 1.0, 2.0], 90)],
+    ids=["loop-and-slopes", "jacobi"],
+)
+def test_a_batch_from_a_run_carries_the_solver_slopes_and_jacobi_inputs(
+    make: Callable[[float], Diagram], block: str, values: list[float], at: int
+) -> None:
+    """From a run part of the way, each member equals the run forked alone with the
+    member's block: the loop solver's warm start, the slopes' previous inputs and the
+    Jacobi inputs' own buffer came along."""
+    parent = Run(make(values[0]), engine="interpreted").step(at)
+    variants = [{block: make(v)[block]} for v in values]
+    with Batch.from_run(parent, variants, parallel=False) as batch:
+        res = batch.step().results()
+    for b, v in enumerate(values):
+        fork = parent.fork(replace={block: make(v)[block]}).step()
+        assert np.array_equal(res[b].data, fork.results().data), f"member {b}"
+        fork.close()
+    parent.close()
+    assert res.complete == [True] * len(values)
+    if make is _loop:  # the loop is solved in every member after the fork: y = r / (1 + g)
+        for b, g in enumerate(values):
+            np.testing.assert_allclose(
+                res[b]["s.y"][at:, 0], res[b]["r.y"][at:, 0] / (1 + g), rtol=1e-12, atol=1e-15
+            )
+    # the members share the run's records up to the fork, and part after it
+    np.testing.assert_array_equal(res[0].data[:at], res[len(values) - 1].data[:at])
+    assert not np.array_equal(res[0].data[at:], res[len(values) - 1].data[at:])
 
 
 def test_save_and_restore_of_a_batch_replays_bit_for_bit_a_failed_member_included(
