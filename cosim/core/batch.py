@@ -562,7 +562,7 @@ class Batch:
         time at or after ``t``, or the end); returns the batch."""
         if (
             isinstance(t, bool)
-            or not isinstance(t, (int, float, np.floating))
+            or not isinstance(t, (int, float, np.integer, np.floating))
             or not (math.isfinite(t))
         ):
             raise InputError(f"t must be a finite time [s], got {t!r}")
