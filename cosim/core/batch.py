@@ -292,7 +292,9 @@ class Batch:
     (:class:`BatchResults`); ``member(b)`` is member ``b`` as a :class:`Run` of its own;
     ``save_state()`` / ``restore(snapshot)`` checkpoint and roll back every member;
     ``close()`` ends it (also the end of a ``with`` block). :meth:`from_run` starts the
-    members from a run's present.
+    members from a run's present. ``batch.contexts[b]`` is member ``b``'s
+    :class:`~cosim.core.context.Context` (views of its rows of ``batch.stack``; its
+    kernel arguments keyed by the template's blocks, with the member's own ``P``).
 
     The arguments are those of :func:`simulate_batch`.
 
