@@ -258,10 +258,10 @@ class _Loop:
         #: seconds the calls so far spent compiling (or loading from numba's cache) the
         #: loop, before running it: the master reports them apart from the run
         self.compile_seconds = 0.0
-        #: per run, where each member's call is (``st[S_NODE]``), repetition by position
+        #: per run, where each member's call is (``st[S_NODE]``)
         self.bases = tuple(_run_nodes(r) for r in code.runs)
-        #: per segment, where each of its calls is
-        self.segment_nodes = tuple(np.array(g.nodes, dtype=np.int64) for g in code.segments)
+        #: per segment, per part, where each of its calls is
+        self.segment_nodes = tuple(tuple(map(_run_nodes, g.parts)) for g in code.segments)
         self._flat: tuple[Any, ...] = ()
         self._runs: dict[str, Any] = {}
 
@@ -320,33 +320,48 @@ class _Loop:
         return out
 
 
-def _run_packs(run: Run, flat: tuple[Any, ...]) -> tuple[Any, ...]:
-    """The argument packs of ``run``'s members nested as its loop reads them
-    (:meth:`Run.layout`), each made by the compiled, cached constructor beside its group's
-    kernel's wrapper."""
-    makes = [_wrapper_module(kernel, kind).make for kernel, kind in run.makers]
-    which = [i for _ in range(len(run.members) // sum(run.counts)) for i, c in
-             enumerate(run.counts) for _ in range(c)]  # fmt: skip
+def _run_packs(run: Run, flat: tuple[Any, ...]) -> Any:
+    """The argument packs of ``run``'s members as its loop reads them (:class:`Run`): a
+    call alone its pack, a run a typed list of packs, a pattern a tuple of one typed list
+    per group; each pack made by the compiled, cached constructor beside its group's
+    kernel's wrapper, each list by the cached helpers of :func:`_lists_module`."""
     n = len(FIELDS)
-    packs = [makes[w](*flat[b * n : b * n + n]) for w, b in zip(which, run.members, strict=True)]
-    return run.layout(packs)
+    args = [flat[b * n : b * n + n] for b in run.members]
+    if run.period == 0:
+        kernel, kind = run.makers[0]
+        return _wrapper_module(kernel, kind).make(*args[0])
+    lists = []
+    for (kernel, kind), group in zip(run.makers, run.groups(args), strict=True):
+        make = _wrapper_module(kernel, kind).make
+        lists.append(_typed_list(kernel, [make(*a) for a in group]))
+    return lists[0] if run.period == 1 else tuple(lists)
+
+
+def _typed_list(kernel: Any, packs: list[Any]) -> Any:
+    """A ``numba.typed.List`` of ``packs`` (one type), made by the helpers cached beside
+    ``kernel``'s wrapper: a list's type does not carry its length, so one compilation of
+    a loop serves runs of any length."""
+    helpers = _lists_module(kernel)
+    out = helpers.listed(packs[0])
+    for pack in packs[1:]:
+        helpers.extend(out, pack)
+    return out
 
 
 def _segment_packs(segment: Segment, flat: tuple[Any, ...]) -> tuple[Any, ...]:
-    """The tuple of the argument packs of ``segment``'s members."""
-    n = len(FIELDS)
-    return tuple(
-        _wrapper_module(kernel, kind).make(*flat[b * n : b * n + n])
-        for (kernel, kind), b in zip(segment.makers, segment.members, strict=True)
-    )
+    """The tuple of ``segment``'s parts' packs (:func:`_run_packs`)."""
+    return tuple(_run_packs(part, flat) for part in segment.parts)
 
 
-def _run_nodes(run: Run) -> tuple[Any, ...]:
-    """Where each of ``run``'s calls is (``st[S_NODE]``), as its loop reads it: per group,
-    an int64 array of (repetition, call)."""
+def _run_nodes(run: Run) -> Any:
+    """Where each of ``run``'s calls is (``st[S_NODE]``), as its loop reads it: a call
+    alone an int64, a run an int64 array, a pattern per group an int64 array
+    (repetition, call)."""
     nodes = np.array(run.nodes, dtype=np.int64)
+    if run.period == 0:
+        return nodes[0]
     if run.period == 1:
-        return (nodes.reshape(1, -1),)
+        return nodes
     per = nodes.reshape(-1, sum(run.counts))
     firsts = np.cumsum((0, *run.counts))
     return tuple(np.ascontiguousarray(per[:, firsts[i] : firsts[i + 1]]) for i in range(run.period))
@@ -396,6 +411,42 @@ def kernel_pack(kernel: Any, kind: str, arguments: tuple[Any, ...]) -> Any:
 
 
 _modules: dict[str, Any] = {}
+
+
+def _lists_module(kernel: Any) -> Any:
+    """The module of ``listed(A)`` (a new typed list holding pack ``A``) and ``extend(L,
+    A)`` for the packs of ``kernel``'s blocks and for lists of them: generated once per
+    kernel beside its wrappers (a ``wrap_*`` entry of the cache) and cached by numba
+    under the same fingerprint, so that only the kernel's own types enter its index."""
+    py = getattr(kernel, "py_func", None)
+    if py is None:
+        raise TypeError(f"kernel {kernel!r} is not a numba @njit function")
+    module, qualname = py.__module__, py.__qualname__
+    key = f"{module}:{qualname}:lists"
+    mod = _modules.get(key)
+    if mod is not None:
+        return mod
+    roots = [kernel, KernelArgs]
+    print_ = fingerprint(roots)
+    key_disk_caches(roots)
+    cached = print_.complete
+    text = (
+        f'"""Generated by cosim.core.compiled: typed lists of the argument packs of '
+        f'{module}.{qualname}\'s blocks (the compiled loop\'s runs)."""\n'
+        f"# the code it calls, by source:\n{print_.stamps()}\n"
+        "from numba import njit\n"
+        "from numba.typed.listobject import new_list\n\n\n"
+        f"@njit(cache={cached})\ndef listed(A):\n"
+        "    out = new_list(A)  # a list of A's type\n"
+        "    out.append(A)\n"
+        "    return out\n\n\n"
+        f"@njit(cache={cached})\ndef extend(out, A):\n"
+        "    out.append(A)\n"
+    )
+    digest = hashlib.sha256(text.encode()).hexdigest()[:20]
+    mod = _import_generated(cache_dir() / f"wrap_{digest}.py", text, f"cosim_wrap_{digest}")
+    _modules[key] = mod
+    return mod
 
 
 def _wrapper_module(kernel: Any, kind: str) -> Any:

@@ -139,17 +139,21 @@ class KernelRef:
 
 @dataclass(frozen=True)
 class Run:
-    """Like calls made by one loop over a tuple of argument packs (see the module
-    docstring). ``period`` 1: ``counts[0]`` calls of the same kernels, a tuple of one pack
-    per call. ``period`` p > 1: a pattern of p groups of like calls (group i:
-    ``counts[i]`` calls of ``calls[i]``) repeated; a tuple, per repetition, of p tuples of
-    packs."""
+    """Like calls made by one loop over typed lists of argument packs (see the module
+    docstring). ``period`` 1: ``counts[0]`` calls of the same kernels, one list of a pack
+    per call. ``period`` p > 1: a pattern of p groups of like calls (group i: ``counts[i]``
+    calls of ``calls[i]``) repeated; a tuple of one list per group, of the group's packs
+    of every repetition in call order. ``period`` 0 (a segment's call made alone): one
+    call, its pack itself. A list's numba type does not carry its length: runs that differ
+    in length only have the same type, and the loop is compiled once for them."""
 
-    name: str  # the tuple's argument name
+    name: str  # the argument's (or a segment's part's) name in the source
     members: tuple[int, ...]  # indices in kernel_blocks, in call order
     calls: tuple[tuple[tuple[Any, str], ...], ...]  # per group: its (kernel, kind) calls
-    counts: tuple[int, ...]  # per group: its calls per repetition
+    counts: tuple[int, ...]  # per group: its calls per repetition (a call alone: ())
     nodes: tuple[int, ...]  # st[S_NODE] of each member's call (advance: -1 - order index)
+    classes: tuple[str, ...] = ()  # per group: the blocks' class (the kernels' names)
+    rates: tuple[int, ...] = ()  # per group: the blocks' rate
 
     @property
     def period(self) -> int:
@@ -160,38 +164,42 @@ class Run:
         """Per group, the first kernel called (its wrapper module makes the packs)."""
         return tuple(c[0] for c in self.calls)
 
-    def layout(self, values: list[Any]) -> tuple[Any, ...]:
-        """``values`` (one per member, in call order) nested as the loop reads them:
-        ``(v, ...)`` for a run of one group, else per repetition per group."""
-        if self.period == 1:
-            return tuple(values)
-        reps: list[tuple[Any, ...]] = []
+    def groups(self, values: list[Any]) -> list[list[Any]]:
+        """``values`` (one per member, in call order) per group, each in call order: a
+        pattern's group i holds its calls of every repetition."""
+        if self.period <= 1:
+            return [list(values)]
+        out: list[list[Any]] = [[] for _ in self.counts]
         i = 0
         while i < len(values):
-            groups = []
-            for c in self.counts:
-                groups.append(tuple(values[i : i + c]))
+            for g, c in enumerate(self.counts):
+                out[g] += values[i : i + c]
                 i += c
-            reps.append(tuple(groups))
-        return tuple(reps)
+        return out
 
 
 @dataclass(frozen=True)
 class Segment:
     """Consecutive calls of one subsystem's blocks, made by a function of their own
     (``source``, module-level names: ``segment`` and its kernels) that the loop calls as
-    ``name(t, dt, k, st, arg, SB[i])``: ``arg`` the tuple of the members' argument packs,
-    ``SB[i]`` where each call is (``st[S_NODE]``). The source names no block, no parameter
-    value and no wiring (the packs carry them): subsystems of the same structure share it,
-    and numba caches it apart from the loops that call it."""
+    ``name(t, dt, k, st, arg, SB[i])``: ``arg`` the tuple of its parts' packs (a call
+    alone: its pack; a run of like calls: the run's typed lists, :class:`Run`), ``SB[i]``
+    where each call is (``st[S_NODE]``), per part. The source names no block, no parameter
+    value, no wiring and no count of like blocks (the packs carry them): subsystems of the
+    same structure share it, whatever the length of their runs, and numba caches it apart
+    from the loops that call it."""
 
     name: str  # the function's local name in the loop
     arg: str  # the loop's argument holding the packs
     members: tuple[int, ...]  # indices in kernel_blocks, in call order
-    makers: tuple[tuple[Any, str], ...]  # per member: its first (kernel, kind)
-    nodes: tuple[int, ...]  # st[S_NODE] of each call (advance: -1 - order index)
+    parts: tuple[Run, ...]  # its calls alone (period 0) and runs, in call order
     source: str  # the segment function
     kernels: dict[str, KernelRef]  # its local names -> kernels
+
+    @property
+    def nodes(self) -> tuple[int, ...]:
+        """``st[S_NODE]`` of each call, in call order (advance: -1 - order index)."""
+        return tuple(n for p in self.parts for n in p.nodes)
 
 
 @dataclass
@@ -451,52 +459,32 @@ class _Gen:
                     deps[i].update(c for c in set(owner[col : col + width]) if c != i)
         return deps
 
-    def run(self, items: list[Any], counts: tuple[int, ...], d: int, advance: bool) -> None:
-        """One loop over the argument packs of the blocks of ``items`` (``counts``: the
-        calls of each group of the pattern; see :class:`Run`)."""
-        blocks = [s.block if isinstance(s, Node) else s for s in items]
+    def make_run(self, name: str, items: list[Any], counts: tuple[int, ...], advance: bool) -> Run:
+        """The :class:`Run` of ``items`` (``counts``: the calls of each group of the
+        pattern; ``()``: one call alone, in a segment)."""
+        blocks = [_block(s) for s in items]
         members = tuple(self.karg[id(b)] for b in blocks)
-        firsts = [sum(counts[:i]) for i in range(len(counts))]  # each group's first item
+        firsts = [sum(counts[:i]) for i in range(len(counts))] or [0]  # each group's first
         if advance:
             calls = [((blocks[f].kernels()[2], "adv"),) for f in firsts]
             nodes = tuple(-1 - self.order_index[id(b)] for b in blocks)
         else:
             calls = [tuple(self.output_calls(items[f].block, items[f])) for f in firsts]
             nodes = tuple(self.node_index[id(s)] for s in items)
-        classes = [type(blocks[f]).__name__ for f in firsts]
-        r = len(self.runs)
-        name = f"run{r}_{'_'.join(dict.fromkeys(classes))}"
-        self.runs.append(Run(name, members, tuple(calls), counts, nodes))
-        self.node = nodes[0]
-        # no block names here: a diagram whose runs differ in length only reuses the loop
-        if len(counts) == 1:
-            d = self.due(blocks[0], d)
-            self.emit(d, f"for j in range(len({name})):  # a run of {classes[0]} blocks")
-            self.emit(d + 1, f"A = {name}[j]")
-            self.mark(d + 1, "node", f"RB[{r}][0][0, j]")
-            self.run_calls(calls[0], classes[0], members[0], blocks[0].rate, d + 1, advance)
-            return
-        what = ", ".join(classes)
-        self.emit(d, f"for j in range(len({name})):  # a pattern of ({what}) blocks, repeated")
-        self.emit(d + 1, f"R = {name}[j]")
-        for i, f in enumerate(firsts):
-            dd = self.due(blocks[f], d + 1)
-            self.emit(dd, f"for q in range(len(R[{i}])):")
-            self.emit(dd + 1, f"A = R[{i}][q]")
-            self.mark(dd + 1, "node", f"RB[{r}][{i}][j, q]")
-            self.run_calls(calls[i], classes[i], members[f], blocks[f].rate, dd + 1, advance)
+        classes = tuple(type(blocks[f]).__name__ for f in firsts)
+        rates = tuple(blocks[f].rate for f in firsts)
+        return Run(name, members, tuple(calls), counts, nodes, classes, rates)
 
-    def run_calls(
-        self, calls: tuple[tuple[Any, str], ...], cls: str, b: int, rate: int, d: int, advance: bool
-    ) -> None:
-        """The kernel calls of a run's member ``A`` (named after its class)."""
-        for fn, kind in calls:
-            local = self.kernel(fn, kind, cls, b)
-            if advance:
-                h = f"{rate}.0 * dt" if rate > 1 else "dt"
-                self.emit(d, f"{local}(t, {h}, A.P, A.x, A.u, A.du)")
-            else:
-                self.emit(d, f"{local}(t, A.P, A.x, A.u, A.y, A.dy)")
+    def run(self, items: list[Any], counts: tuple[int, ...], d: int, advance: bool) -> None:
+        """One loop over the typed lists of the argument packs of the blocks of
+        ``items`` (``counts``: the calls of each group of the pattern; see :class:`Run`)."""
+        r = len(self.runs)
+        classes = [type(_block(items[sum(counts[:i])])).__name__ for i in range(len(counts))]
+        run = self.make_run(f"run{r}_{'_'.join(dict.fromkeys(classes))}", items, counts, advance)
+        self.runs.append(run)
+        self.node = run.nodes[0]
+        # no block names here: a diagram whose runs differ in length only reuses the loop
+        run_lines(run, run.name, f"RB[{r}]", "A", advance, self.kernel, self.emit, d)
 
     def grouped(
         self, items: list[Any], keys: list[Hashable | None], deps: list[set[int]]
@@ -538,49 +526,38 @@ class _Gen:
         return out
 
     def segment(self, items: list[Any], sub: str, d: int, advance: bool) -> None:
-        """A call of the segment function of ``items`` (see :class:`Segment`)."""
-        blocks = [_block(it) for it in items]
-        members = tuple(self.karg[id(b)] for b in blocks)
+        """A call of the segment function of ``items`` (see :class:`Segment`): its like
+        calls made as runs (:func:`patterns`), the others one by one."""
+        keys = [self.advance_key(it) if advance else self.node_key(it) for it in items]
         lines = ["def segment(t, dt, k, st, A, RB):"]
         kernels: dict[str, KernelRef] = {}
-        makers = []
-        nodes = []
-        for i, (item, block) in enumerate(zip(items, blocks, strict=True)):
-            dd = 1
-            if block.rate > 1:
-                lines.append(f"    if k % {block.rate} == 0:")
-                dd = 2
-            ind = "    " * dd
-            lines.append(f"{ind}st[S_NODE] = RB[{i}]")
-            lines.append(f"{ind}B = A[{i}]")
-            if advance:
-                calls = [(block.kernels()[2], "adv")]
-                nodes.append(-1 - self.order_index[id(block)])
-            else:
-                calls = self.output_calls(block, item)
-                nodes.append(self.node_index[id(item)])
-            makers.append(calls[0])
-            for fn, kind in calls:
-                py = fn.py_func
-                ref = f"{py.__module__}:{py.__qualname__}"
-                local, n = f"{kind}_{type(block).__name__}", 1
-                while local in kernels and kernels[local].ref != ref:
-                    n += 1
-                    local = f"{kind}_{type(block).__name__}_{n}"
-                kernels.setdefault(local, KernelRef(fn, ref, kind, members[i]))
-                if advance:
-                    h = f"{block.rate}.0 * dt" if block.rate > 1 else "dt"
-                    lines.append(f"{ind}{local}(t, {h}, B.P, B.x, B.u, B.du)")
-                else:
-                    lines.append(f"{ind}{local}(t, B.P, B.x, B.u, B.y, B.dy)")
+
+        def local(fn: Any, kind: str, cls: str, b: int) -> str:
+            py = fn.py_func
+            ref = f"{py.__module__}:{py.__qualname__}"
+            name, n = f"{kind}_{cls}", 1
+            while name in kernels and kernels[name].ref != ref:
+                n += 1
+                name = f"{kind}_{cls}_{n}"
+            kernels.setdefault(name, KernelRef(fn, ref, kind, b))
+            return name
+
+        def emit(depth: int, text: str) -> None:
+            lines.append("    " * depth + text)
+
+        parts = []
+        for start, length, counts in patterns(keys, RUN_MIN):
+            i = len(parts)
+            part = self.make_run(f"A[{i}]", items[start : start + length], counts, advance)
+            parts.append(part)
+            run_lines(part, part.name, f"RB[{i}]", "B", advance, local, emit, 1)
+        members = tuple(m for p in parts for m in p.members)
         n = len(self.segments)
         name, arg = f"seg{n}_{sub}", f"blocks{n}_{sub}"
         self.segments.append(
-            Segment(
-                name, arg, members, tuple(makers), tuple(nodes), "\n".join(lines) + "\n", kernels
-            )
+            Segment(name, arg, members, tuple(parts), "\n".join(lines) + "\n", kernels)
         )
-        self.node = nodes[0]
+        self.node = parts[0].nodes[0]
         what = "advance" if advance else "outputs"
         self.emit(d, f"{name}(t, dt, k, st, {arg}, SB[{n}])  # subsystem {sub}: {what}")
 
@@ -729,8 +706,9 @@ def regroup(
 ) -> list[int]:
     """An order of the items ``0 .. len(keys) - 1`` that respects ``deps`` (item i after
     every item of ``deps[i]``) and brings items together: after an item of group G (not
-    None: a subsystem) the next is the first ready item of group G, if any; else after an
-    item of key K the first ready item of key K, if any; else the first ready item. Items of key
+    None: a subsystem) and key K the next is the first ready item of group G and key K,
+    else of group G, if any; else after an item of key K the first ready item of key K,
+    if any; else the first ready item. Items of key
     None (called on their own: Python blocks, FMUs, algebraic loops) keep their order
     among themselves. Items whose order is free are independent computations, so the
     results do not depend on the order chosen, to the bit."""
@@ -748,6 +726,7 @@ def regroup(
     ready: list[int] = []
     by_key: dict[Hashable, list[int]] = {}
     by_group: dict[Hashable, list[int]] = {}
+    by_group_key: dict[tuple[Hashable, Hashable], list[int]] = {}
     done = [False] * n
     groups = groups or [None] * n
 
@@ -757,6 +736,8 @@ def regroup(
             heapq.heappush(by_key.setdefault(keys[i], []), i)
         if groups[i] is not None:
             heapq.heappush(by_group.setdefault(groups[i], []), i)
+            if keys[i] is not None:
+                heapq.heappush(by_group_key.setdefault((groups[i], keys[i]), []), i)
 
     def first(heap: list[int] | None) -> int:
         while heap and done[heap[0]]:
@@ -770,7 +751,11 @@ def regroup(
     last: Hashable | None = None
     last_group: Hashable | None = None
     while ready:
-        pick = first(by_group.get(last_group)) if last_group is not None else -1
+        pick = -1
+        if last_group is not None:  # within a group, like items together too
+            pick = first(by_group_key.get((last_group, last)))
+            if pick < 0:
+                pick = first(by_group.get(last_group))
         if pick < 0 and last is not None:
             pick = first(by_key.get(last))
         if pick < 0:
@@ -831,6 +816,63 @@ def patterns(keys: list[Hashable | None], min_calls: int) -> list[tuple[int, int
         out.append((start, calls, counts))
         g += p * r
     return out
+
+
+def run_lines(
+    run: Run,
+    packs: str,
+    where: str,
+    var: str,
+    advance: bool,
+    name: Callable[[Any, str, str, int], str],
+    emit: Callable[[int, str], None],
+    d: int,
+) -> None:
+    """Emit the calls of ``run`` at depth ``d``: ``packs`` the expression of its packs
+    (:class:`Run`), ``where`` of its calls' ``st[S_NODE]`` (a call alone: an int64; a run:
+    an int64 array; a pattern: per group an array (repetition, call)), ``var`` the pack's
+    local name; ``name(kernel, kind, class, block)`` the local name of a kernel."""
+
+    def due(g: int, depth: int) -> int:
+        if run.rates[g] > 1:
+            emit(depth, f"if k % {run.rates[g]} == 0:")
+            return depth + 1
+        return depth
+
+    def calls(g: int, b: int, depth: int) -> None:
+        for fn, kind in run.calls[g]:
+            local = name(fn, kind, run.classes[g], b)
+            if advance:
+                h = f"{run.rates[g]}.0 * dt" if run.rates[g] > 1 else "dt"
+                emit(depth, f"{local}(t, {h}, {var}.P, {var}.x, {var}.u, {var}.du)")
+            else:
+                emit(depth, f"{local}(t, {var}.P, {var}.x, {var}.u, {var}.y, {var}.dy)")
+
+    if run.period == 0:  # a call alone
+        d = due(0, d)
+        emit(d, f"st[S_NODE] = {where}")
+        emit(d, f"{var} = {packs}")
+        calls(0, run.members[0], d)
+        return
+    if run.period == 1:
+        d = due(0, d)
+        emit(d, f"for j, {var} in enumerate({packs}):  # a run of {run.classes[0]} blocks")
+        emit(d + 1, f"st[S_NODE] = {where}[j]")
+        calls(0, run.members[0], d + 1)
+        return
+    # a pattern: one iterator per group, advanced by the group's calls of each repetition
+    for g in range(run.period):
+        emit(d, f"I{g} = iter({packs}[{g}])")
+    what = ", ".join(run.classes)
+    emit(d, f"for j in range(len({where}[0])):  # a pattern of ({what}) blocks, repeated")
+    first = 0
+    for g, count in enumerate(run.counts):
+        dd = due(g, d + 1)
+        emit(dd, f"for q in range({where}[{g}].shape[1]):")
+        emit(dd + 1, f"{var} = next(I{g})")
+        emit(dd + 1, f"st[S_NODE] = {where}[{g}][j, q]")
+        calls(g, run.members[first], dd + 1)
+        first += count
 
 
 def _block(item: Any) -> Block:

@@ -41,8 +41,8 @@ def source(d: Diagram) -> str:
 def test_a_chain_is_one_run_whose_source_does_not_depend_on_its_length() -> None:
     five, eight = source(integrators(5)), source(integrators(8))
     assert five == eight
-    assert "for j in range(len(run0_Integrator)):" in five  # the outputs
-    assert "for j in range(len(run1_Integrator)):" in five  # the advance
+    assert "for j, A in enumerate(run0_Integrator):" in five  # the outputs
+    assert "for j, A in enumerate(run1_Integrator):" in five  # the advance
     assert "i3" not in five  # no member is named: the run is data
 
 
