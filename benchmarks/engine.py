@@ -37,7 +37,9 @@ dispatcher, and of the same compiled function called directly (``entry_point``).
 Part 5 — the first compiled run in fresh processes (a fresh ``COSIM_CACHE_DIR``): the
 single-joint loop, Gain chains of 10 and 100 blocks, a second diagram of the same block
 types and a chain of another length in the 100-chain's cache, two interleaved Gain/Sum
-chains of 200 blocks (one loop over a repeated pattern), against issue 17's targets
+chains of 200 blocks (one loop over a repeated pattern) and then of 120 in its cache, a
+subsystem of 50 gains (one run in its segment) and then of 37 in its cache, against issue
+17's targets
 (100-chain <= 3x the 10-chain and <= 5 s; a second diagram <= 1 s), judged by CPU time
 (wall beside it: the machine may be shared), with the master's set-up and loop
 compile/load times; and numba's one-off start-up alone, which the first function loaded
@@ -45,6 +47,11 @@ from numba's cache in any process pays — ``BaseContext.refresh()``: importing 
 typing and lowering registries (``numba.np.arraymath``'s BLAS check imports
 ``scipy.linalg``) — and which is most of a second diagram's first run. ``--compile-scaling``
 runs only this part.
+
+Per tick — the compiled loop's CPU time per tick, warm, on servo_step, arm_quintic and a
+50-Gain chain (issue 17: within 10 % of the code before; run it on both trees in one
+sitting, e.g. ``PYTHONPATH=<other tree> python benchmarks/engine.py --per-tick``).
+``--per-tick`` runs only this part; the full benchmark prints it last.
 
 Targets (issue 5): engine <= 3x the inline loop, >= 50x faster than bdsim, <= 2 µs per
 block per tick. Every time printed is a median of repeated runs in this one process. The
@@ -704,6 +711,21 @@ def no_loop_diagram() -> Diagram:
     return d
 
 
+def gains_subsystem(n_gains: int) -> Diagram:
+    """``Constant -> sub -> out``: a subsystem ``sub`` of ``n_gains`` chained Gain blocks
+    (its segment makes them one run), a Gain after it."""
+    inner = Diagram("gains")
+    inner.add(*(Gain(f"b{i}", k=1.0) for i in range(n_gains)))
+    for i in range(1, n_gains):
+        inner.connect(f"b{i - 1}.y -> b{i}.u")
+    d = Diagram(f"subsystem-{n_gains}", settings=Settings(t_end=T_END, dt=DT))
+    d.add(Constant("c", value=1.0), Gain("out", k=2.0))
+    d.add_subsystem("sub", inner, inputs={"u": "b0.u"}, outputs={"y": f"b{n_gains - 1}.y"})
+    d.connect("c.y -> sub.u")
+    d.connect("sub.y -> out.u")
+    return d
+
+
 class Part3:
     """Mixed diagrams (a Python block in the compiled loop) and algebraic-loop ticks."""
 
@@ -803,6 +825,8 @@ def _compile_child(kind: str) -> None:
         d = single_joint_loop()
     elif kind.startswith("pairs"):
         d = interleaved_chains(int(kind[5:]))
+    elif kind.startswith("sub"):
+        d = gains_subsystem(int(kind[3:]))
     else:
         n, _, other = kind.partition("-")
         d = chain(int(n))
@@ -836,6 +860,9 @@ SCALING: tuple[tuple[str, str, str], ...] = (
     ("then: 100 other gains, same cache (a second diagram)", "100-other", "100"),
     ("then: 37 gains, same cache (another run length)", "37", "100"),
     ("two interleaved Gain/Sum chains, 50 pairs each (200 blocks)", "pairs50", "pairs"),
+    ("then: 30 pairs each, same cache (another pattern length)", "pairs30", "pairs"),
+    ("a subsystem of 50 Gain blocks", "sub50", "sub"),
+    ("then: a subsystem of 37 Gain blocks, same cache", "sub37", "sub"),
     ("numba's start-up alone (its target context's refresh), a fresh process", "numba", "100"),
 )
 
@@ -868,7 +895,7 @@ def compile_scaling_targets(times: dict[str, dict[str, float]]) -> list[list[str
     ten, hundred = times[SCALING[1][0]], times[SCALING[2][0]]
     second = times[SCALING[3][0]]
 
-    numba = times[SCALING[6][0]]
+    numba = times[SCALING[-1][0]]
 
     def both(t: dict[str, float]) -> str:
         return f"{fmt_time(t['cpu'])} CPU ({fmt_time(t['first'])} wall)"
@@ -881,6 +908,9 @@ def compile_scaling_targets(times: dict[str, dict[str, float]]) -> list[list[str
         ["100-Gain chain, first compile", both(hundred), "<= 5 s", _verdict(hundred["cpu"] <= 5)],
         ["a second diagram of compiled block types", both(second), "<= 1 s",
          _verdict(second["cpu"] <= 1)],
+        *([label.removeprefix("then: "), both(times[label]), "<= 1 s",
+           _verdict(times[label]["cpu"] <= 1)]
+          for label, _, _ in SCALING[4:] if label.startswith("then: ")),
         ["  of which numba's one-off start-up", f"{fmt_time(numba['cpu'])} CPU", "", ""],
     ]  # fmt: skip
 
@@ -902,6 +932,47 @@ def compile_scaling_report(times: dict[str, dict[str, float]]) -> str:
                   compile_scaling_targets(times)),
         ]
     )  # fmt: skip
+
+
+#: the shipped diagrams whose compiled loop's cost per tick issue 17 pins (and a chain of
+#: gains, whose 50 blocks are one run)
+PER_TICK = ("servo_step", "arm_quintic")
+
+
+def per_tick_costs(repeats: int) -> dict[str, float]:
+    """Best CPU time per tick of a warm compiled run's stepping (set-up excluded) of
+    :data:`PER_TICK` and of a 50-Gain chain."""
+    from pathlib import Path
+
+    from cosim.config import load_diagram
+    from cosim.core.master import Run
+
+    models = Path(__file__).resolve().parents[1] / "models" / "diagrams"
+    diagrams = {name: load_diagram(models / f"{name}.toml") for name in PER_TICK}
+    diagrams["Gain chain, 50 blocks (a run)"] = chain(50)
+    out = {}
+    for name, d in diagrams.items():
+        Run(d, engine="compiled").step().close()  # compile or load
+        best = float("inf")
+        for _ in range(repeats):
+            run = Run(d, engine="compiled")
+            t = time.process_time()
+            run.step()
+            best = min(best, (time.process_time() - t) / (run.spec.n + 1))
+            run.close()
+        out[name] = best
+    return out
+
+
+def per_tick_report(costs: dict[str, float]) -> str:
+    rows = [[name, fmt_time(t)] for name, t in costs.items()]
+    return "\n".join(
+        [
+            "PER TICK — the compiled loop's CPU time per tick, warm (best of the repeats); "
+            "issue 17: within 10 % of the code before (run this on both trees, one sitting)",
+            table(["diagram", "CPU per tick"], rows),
+        ]
+    )
 
 
 def summary(
@@ -1045,6 +1116,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--compile-scaling", action="store_true", help="only part 5: first compiles"
     )
+    parser.add_argument(
+        "--per-tick", action="store_true", help="only the compiled loop's cost per tick"
+    )
     args = parser.parse_args(argv)
     if args.child:
         _child()
@@ -1052,8 +1126,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.compile_child:
         _compile_child(args.compile_child)
         return 0
-    if args.compile_scaling:
-        print(compile_scaling_report(compile_scaling()))
+    if args.compile_scaling or args.per_tick:
+        if args.compile_scaling:
+            print(compile_scaling_report(compile_scaling()), end="\n\n")
+        if args.per_tick:
+            print(per_tick_report(per_tick_costs(args.repeats)))
         return 0
     import numba
 
@@ -1077,7 +1154,8 @@ def main(argv: list[str] | None = None) -> int:
     print(p3.report(), end="\n\n")
     scaling = compile_scaling()
     print(compile_scaling_report(scaling), end="\n\n")
-    print(summary(p1, p2, compile_rows, p3, scaling))
+    print(summary(p1, p2, compile_rows, p3, scaling), end="\n\n")
+    print(per_tick_report(per_tick_costs(args.repeats)))
     took = time.perf_counter() - wall
     print(f"\ncommand: {COMMAND}   (this run: {took:.0f} s, load {os.getloadavg()[0]:.2f} at end)")
     return 0

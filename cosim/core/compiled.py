@@ -247,9 +247,10 @@ _MASTER_ARGS = 16
 class _Loop:
     """Calls the compiled loop with the master's arguments: the master passes every kernel
     block's ``(P, x, u, du, y, dy)``; the loop takes those its kernels use and, for each
-    run, the tuple of its members' argument packs (made again only when the master
-    passes other arrays: a new run, a restored context). After the first call (the
-    compilation) it leaves the marker file of :func:`is_cached`."""
+    run and segment, its members' argument packs in typed lists (:func:`_run_packs`; made
+    again only when the master passes other arrays: a new run, a restored context), and
+    where each call is (``RB``, ``SB``, ``NB``). After the first call (the compilation)
+    it leaves the marker file of :func:`is_cached`."""
 
     def __init__(self, fn: Callable[..., Any], path: Path, code: LoopCode, cached: bool = True):
         # a loop numba does not cache leaves no marker: it is compiled again next time
@@ -262,6 +263,8 @@ class _Loop:
         self.bases = tuple(_run_nodes(r) for r in code.runs)
         #: per segment, per part, where each of its calls is
         self.segment_nodes = tuple(tuple(map(_run_nodes, g.parts)) for g in code.segments)
+        #: where the loop's calls alone are (a loop with runs or segments)
+        self.places = np.array(code.places or (), dtype=np.int64)
         self._flat: tuple[Any, ...] = ()
         self._runs: dict[str, Any] = {}
 
@@ -283,6 +286,8 @@ class _Loop:
             out.append(self.bases)
         if code.segments:
             out.append(self.segment_nodes)
+        if code.places is not None:
+            out.append(self.places)
         return tuple(out)
 
     def through(self, entry: Any) -> _Loop:

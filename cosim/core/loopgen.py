@@ -22,8 +22,9 @@ same, so the engines are bit-identical by construction. The loop's arguments::
 
     run(k0, k1, n, t0, dt, dec, st, sig, src, dsig, rec, cols, all_cols, grow, S, L,
         P_pid, x_pid, u_pid, y_pid, dy_pid, ...   the arguments each kernel block uses,
-        run0_Gain, ..., blocks0_axis, ..., RB, SB the runs and segments (below), where
-                                                  their calls are)
+        run0_Gain, ..., blocks0_axis, ..., RB, SB the runs' typed lists of packs and the
+                                                  segments' packs (below), where their
+                                                  calls are)
 
 named after the blocks (``out_pid`` is block ``pid``'s output kernel, ``adv_servo`` the
 advance kernel of ``servo``); only the arguments a block's kernels read are passed.
@@ -37,30 +38,48 @@ workspaces. The master passes every kernel block's ``(P, x, u, du, y, dy)`` in
 
 **Runs** (compiled loop only): like calls — the same kernels on arguments of the same
 types at the same rate (a chain of Gain blocks, a bank of PIDs) — are made by one loop
-over a tuple of the blocks' argument packs (:class:`~cosim.core.argpack.KernelArgs`)::
+over a typed list (``numba.typed.List``) of the blocks' argument packs
+(:class:`~cosim.core.argpack.KernelArgs`)::
 
-    for j in range(len(run0_Gain)):
-        A = run0_Gain[j]
-        st[S_NODE] = RB[0][0, j]
+    for j, A in enumerate(run0_Gain):  # a run of Gain blocks
+        st[S_NODE] = RB[0][j]
         out_Gain(t, A.P, A.x, A.u, A.y, A.dy)
 
 whatever the order the blocks were declared in: the calls the schedule leaves
 independent are first reordered so that like calls come together (:func:`regroup`; the
 order of independent computations changes no number), then cut (:func:`patterns`) into
 runs of at least :data:`RUN_MIN` like calls and repeated patterns of groups of like calls
-(Gain, Sum, Gain, Sum, ...: one loop whose body has a loop per group). The tuple is one
-argument whatever its length and the source names none of its members (where each call
-is, for error messages, is the data ``RB``): the loop's source, and so its compilation,
-grows with the block types, not the blocks, and a diagram whose runs have the same shape
-reuses the compiled loop (numba compiles the source once per tuple shape, which the
-tuple's type carries). Blocks that report failures or compute output groups by
-dependency (FMUs), Python blocks and algebraic loops are always called one by one, in
+(Gain, Sum, Gain, Sum, ...: one loop over the repetitions whose body has a loop per
+group, each group's packs one list, read in call order through an iterator)::
+
+    I0 = iter(run1_Gain_Sum[0])
+    I1 = iter(run1_Gain_Sum[1])
+    for j in range(len(RB[1][0])):  # a pattern of (Gain, Sum) blocks, repeated
+        for q in range(RB[1][0].shape[1]):
+            A = next(I0)
+            st[S_NODE] = RB[1][0][j, q]
+            out_Gain(t, A.P, A.x, A.u, A.y, A.dy)
+        for q in range(RB[1][1].shape[1]):
+            A = next(I1)
+            ...
+
+The source names no member and no count (where each call is, for error messages, is the
+data ``RB``, int64 arrays), and a list's numba type does not carry its length: the
+loop's source, its numba signature and so its compilation grow with the block types, not
+the blocks, and a diagram whose runs differ only in length calls the loop already
+compiled (in the process, and from numba's disk cache in another). A list is iterated,
+never indexed (``enumerate``, ``next``: the cost of a tuple's element, where indexing a
+typed list costs ten times more). Blocks that report failures or compute output groups
+by dependency (FMUs), Python blocks and algebraic loops are always called one by one, in
 their order, and nothing moves across a Python block's call.
 
 **Segments** (compiled loop only): consecutive calls of one subsystem's blocks
 (:func:`cosim.core.subsystem.subsystem_of`) are made by a function of their own
 (:class:`Segment`), whose source is the subsystem's structure only and which numba caches
-apart from the loops that call it (:mod:`cosim.core.compiled`).
+apart from the loops that call it (:mod:`cosim.core.compiled`). Within a subsystem the
+regrouping brings like calls together too, and the segment makes them as runs (the same
+loops, over its argument ``A[i]``): its source, and so its cache entry, does not depend
+on how many like blocks the subsystem has.
 
 **Kernel blocks that can fail** (an FMU whose C function returns an error status) set
 ``reports_failures``: their ``P`` has a field ``status``, an int64 array whose element 0 a
@@ -214,10 +233,15 @@ class LoopCode:
     #: interpreted mode: line number of the source -> (node, phase) of that line
     where: dict[int, tuple[int, int]] = field(default_factory=dict)
     #: the loop's arguments after ``L``: ``(block, field)`` (indices in kernel_blocks and
-    #: FIELDS) of a block argument, or a run's name (then ``RB``, when there are runs)
+    #: FIELDS) of a block argument, or a run's or segment's name (then ``RB``, ``SB`` and
+    #: ``NB``, when there are runs or segments)
     arguments: list[tuple[int, int] | str] = field(default_factory=list)
     runs: list[Run] = field(default_factory=list)
     segments: list[Segment] = field(default_factory=list)
+    #: a loop with runs or segments: where its calls alone are (``st[S_NODE]``, a failing
+    #: block's ``st[S_DETAIL]``), the int64 array ``NB`` it takes last; literals in the
+    #: source would change with the length of any run before them (None: literals)
+    places: list[int] | None = None
 
 
 def block_index(plan: Plan) -> dict[int, int]:
@@ -240,8 +264,10 @@ def loop_source(
     ``signatures``: the types of every kernel block's arguments, by block id (compiled
     loop: blocks of equal signatures may form runs); None: no runs.
     """
-    g = _Gen(plan, compiled, jacobi, slopes, python_blocks, signatures)
-    return g.code()
+    code = _Gen(plan, compiled, jacobi, slopes, python_blocks, signatures).code()
+    if code.runs or code.segments:  # where its calls alone are: data too (see LoopCode.places)
+        code = _Gen(plan, compiled, jacobi, slopes, python_blocks, signatures, True).code()
+    return code
 
 
 class _Gen:
@@ -253,8 +279,12 @@ class _Gen:
         slopes: bool,
         python_blocks: set[int],
         signatures: Mapping[int, Hashable] | None,
+        places: bool = False,
     ):
         self.plan, self.compiled, self.jacobi, self.slopes = plan, compiled, jacobi, slopes
+        #: where the calls alone are (``st[S_NODE]``, a failing block's ``st[S_DETAIL]``),
+        #: as the loop's data ``NB`` rather than literals (None: literals)
+        self.places: list[int] | None = [] if places else None
         self.python = python_blocks
         self.signatures = signatures if compiled else None
         self.lines: list[str] = []
@@ -291,7 +321,18 @@ class _Gen:
                 self.phase = value
         if self.compiled:
             index = {"node": "S_NODE", "phase": "S_PHASE"}[field_]
+            if field_ == "node" and isinstance(value, int):
+                value = self.place(value)
             self.emit(depth, f"st[{index}] = {value}")
+
+    def place(self, value: int) -> str:
+        """``value`` (a node or a block's index) as the loop reads it: the literal, or an
+        element of ``NB`` (a loop with runs: its source then does not depend on how many
+        calls its runs make before this one)."""
+        if self.places is None:
+            return str(value)
+        self.places.append(value)
+        return f"NB[{len(self.places) - 1}]"
 
     def due(self, block: Block, depth: int) -> int:
         if block.rate > 1:
@@ -361,7 +402,7 @@ class _Gen:
                 self.emit(depth, f"if {self.operands(b, ('P',))}.status[0] != 0:")
             else:  # the status array itself (bound by the interpreted loop)
                 self.emit(depth, f"if status_{block.name}[0] != 0:")
-            self.fail(depth + 1, STATUS_BLOCK, str(self.order_index[id(block)]))
+            self.fail(depth + 1, STATUS_BLOCK, self.place(self.order_index[id(block)]))
 
     def call_python(self, block: Block, node: int, phase: str, n: Node | None, d: int) -> None:
         code = len(self.sites)
@@ -670,6 +711,7 @@ class _Gen:
             arguments += [r.name for r in self.runs] + [g.arg for g in self.segments]
             names += [r.name for r in self.runs] + [g.arg for g in self.segments]
             names += (["RB"] if self.runs else []) + (["SB"] if self.segments else [])
+            names += ["NB"] if self.places is not None else []
         args = "k0, k1, n, t0, dt, dec, st, sig, src, dsig, rec, cols, all_cols, grow, S, L"
         if self.compiled:
             args += "".join(f", {a}" for a in names)
@@ -694,6 +736,7 @@ class _Gen:
             arguments=arguments,
             runs=self.runs,
             segments=self.segments,
+            places=self.places,
         )
 
 

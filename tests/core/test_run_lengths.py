@@ -14,17 +14,21 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
+from numba import njit
 
 from cosim.blocks.continuous import Integrator
 from cosim.blocks.math import Gain, Sum
 from cosim.blocks.sources import Constant, Sine
 from cosim.core import compiled
+from cosim.core.block import Block, KernelBlock
 from cosim.core.diagram import Diagram, Settings
 from cosim.core.loopgen import RUN_MIN
 from cosim.core.master import Run, simulate
+from cosim.errors import SimulationError
 
 ROOT = Path(__file__).resolve().parents[2]
 DT = 2.0**-8
@@ -38,13 +42,17 @@ def gain(j: int) -> float:
     return 1.0 + j / 64
 
 
-def chain(n: int) -> Diagram:
-    """``Constant(1.5) -> Gain(k0) -> ... -> Gain(k{n-1})``."""
+def chain(n: int, end: Block | None = None) -> Diagram:
+    """``Constant(1.5) -> Gain(k0) -> ... -> Gain(k{n-1}) -> end``, ``end`` (default: a
+    Sum subtracting the constant) a block called alone after the run."""
     d = Diagram(f"chain-{n}", settings=SETTINGS)
     d.add(Constant("c", value=1.5), *(Gain(f"g{j}", k=gain(j)) for j in range(n)))
+    d.add(end or Sum("end", signs="+-"))
     d.connect("c.y -> g0.u")
     for j in range(1, n):
         d.connect(f"g{j - 1}.y -> g{j}.u")
+    d.connect(f"g{n - 1}.y -> end.u1")
+    d.connect("c.y -> end.u2")
     return d
 
 
@@ -102,6 +110,47 @@ def test_a_chain_equals_the_product_of_its_gains() -> None:
         v = gain(j) * v  # the Gain kernel's y = k u, in the chain's order
         np.testing.assert_array_equal(r[f"g{j}.y"][:, 0], np.full(TICKS + 1, v))
     assert v > 1.5 * 2**10  # the product of 37 gains of 1 + j/64
+    np.testing.assert_array_equal(r["end.y"][:, 0], (0.0 + 1.0 * v) + -1.0 * 1.5)
+
+
+class LimitP(NamedTuple):
+    limit: float
+
+
+@njit(cache=True)
+def _limit_out(t, P, x, u, y, dy):  # type: ignore[no-untyped-def]
+    if abs(u.u1[0]) > P.limit:
+        raise ValueError("input beyond the limit")
+    y.y[0] = u.u1[0]
+
+
+class Limited(KernelBlock):
+    """``y = u1`` (``u2`` unread); its kernel raises once ``|u1|`` passes ``limit``."""
+
+    output_kernel = _limit_out
+
+    def __init__(self, name: str, *, limit: float):
+        super().__init__(name)
+        self.limit = limit
+        self.declare_input("u1", 1)
+        self.declare_input("u2", 1)
+        self.declare_output("y", 1, feedthrough=True)
+
+    def kernel_params(self, h: float) -> Any:
+        return LimitP(self.limit)
+
+
+@pytest.mark.parametrize("n", [10, 37])
+def test_a_block_failing_after_a_run_is_named_whatever_the_runs_length(n: int) -> None:
+    """Where a call alone is comes from the loop's data (its source has no literal that
+    the run's length would move): the failing block is named in both engines."""
+    messages = []
+    for engine in ("interpreted", "compiled"):
+        with pytest.raises(SimulationError) as info:
+            simulate(chain(n, Limited("end", limit=1.0)), engine=engine)
+        messages.append(str(info.value))
+    assert "block 'end' raised ValueError in outputs" in messages[0]
+    assert messages[0] == messages[1]
 
 
 CHILD = r"""
