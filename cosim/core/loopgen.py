@@ -64,12 +64,14 @@ group, each group's packs one list, read in call order through an iterator)::
             ...
 
 The source names no member and no count (where each call is, for error messages, is the
-data ``RB``, int64 arrays), and a list's numba type does not carry its length: the
-loop's source, its numba signature and so its compilation grow with the block types, not
-the blocks, and a diagram whose runs differ only in length calls the loop already
-compiled (in the process, and from numba's disk cache in another). A list is iterated,
-never indexed (``enumerate``, ``next``: the cost of a tuple's element, where indexing a
-typed list costs ten times more). Blocks that report failures or compute output groups
+data ``RB``, int64 arrays; in a loop with runs or segments, where each call alone is too,
+``st[S_NODE] = NB[i]``, as a literal would move with the length of a run before it), and
+a list's numba type does not carry its length: the loop's source, its numba signature
+and so its compilation grow with the block types, not the blocks, and a diagram whose
+runs differ only in length calls the loop already compiled (in the process, and from
+numba's disk cache in another). A list is iterated, never indexed (``enumerate``,
+``next``: the cost of a tuple's element, where indexing a typed list costs ten times
+more). Blocks that report failures or compute output groups
 by dependency (FMUs), Python blocks and algebraic loops are always called one by one, in
 their order, and nothing moves across a Python block's call.
 
