@@ -274,3 +274,27 @@ def test_a_subsystem_of_many_like_blocks_equals_them_inlined_bit_for_bit() -> No
         v = gain(j) * v
         np.testing.assert_array_equal(ref[f"sub__g{j}.y"][:, 0], v)
     assert np.ptp(ref["out.y"]) > 0.0
+
+
+def test_live_runs_of_a_chain_interleaved_and_restored_equal_their_runs_alone() -> None:
+    """Each run's typed lists hold its own context's packs: two live runs with their own
+    gain stepped in turn, one restored on the way, equal the runs made alone."""
+    d = chain(37)
+    ks = (0.5, 2.0)
+    runs = [Run(d, engine="compiled", replace=[Gain("g5", k=k)]) for k in ks]
+    for _ in range(3):
+        for run in runs:
+            run.step(5)
+    snap = runs[0].save_state()
+    runs[0].step(7)
+    runs[1].step(3)
+    runs[0].restore(snap)
+    for run in runs:
+        run.step()
+    for run, k in zip(runs, ks, strict=True):
+        alone = Run(chain(37), engine="compiled", replace=[Gain("g5", k=k)]).step()
+        np.testing.assert_array_equal(run.results().data, alone.results().data)
+        v = 1.5
+        for j in range(37):
+            v = (k if j == 5 else gain(j)) * v
+        np.testing.assert_array_equal(run.results()["g36.y"][:, 0], np.full(TICKS + 1, v))
