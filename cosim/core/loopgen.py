@@ -100,7 +100,7 @@ from __future__ import annotations
 import heapq
 import itertools
 from collections.abc import Callable, Hashable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from cosim.core.block import Block, KernelBlock
@@ -522,8 +522,8 @@ class _Gen:
         """One loop over the typed lists of the argument packs of the blocks of
         ``items`` (``counts``: the calls of each group of the pattern; see :class:`Run`)."""
         r = len(self.runs)
-        classes = [type(_block(items[sum(counts[:i])])).__name__ for i in range(len(counts))]
-        run = self.make_run(f"run{r}_{'_'.join(dict.fromkeys(classes))}", items, counts, advance)
+        run = self.make_run("", items, counts, advance)
+        run = replace(run, name=f"run{r}_{'_'.join(dict.fromkeys(run.classes))}")
         self.runs.append(run)
         self.node = run.nodes[0]
         # no block names here: a diagram whose runs differ in length only reuses the loop
