@@ -48,9 +48,10 @@ typing and lowering registries (``numba.np.arraymath``'s BLAS check imports
 ``scipy.linalg``) — and which is most of a second diagram's first run. ``--compile-scaling``
 runs only this part.
 
-Per tick — the compiled loop's CPU time per tick, warm, on servo_step, arm_quintic and a
-50-Gain chain (issue 17: within 10 % of the code before; run it on both trees in one
-sitting, e.g. ``PYTHONPATH=<other tree> python benchmarks/engine.py --per-tick``).
+Per tick — the compiled loop's CPU time per tick, warm, on servo_step, arm_quintic, a
+50-Gain chain (a run) and two interleaved Gain/Sum chains (a pattern); issue 17: within
+10 % of the code before (run it on both trees in one sitting, e.g.
+``PYTHONPATH=<other tree> python benchmarks/engine.py --per-tick``).
 ``--per-tick`` runs only this part; the full benchmark prints it last.
 
 Targets (issue 5): engine <= 3x the inline loop, >= 50x faster than bdsim, <= 2 µs per
@@ -934,14 +935,13 @@ def compile_scaling_report(times: dict[str, dict[str, float]]) -> str:
     )  # fmt: skip
 
 
-#: the shipped diagrams whose compiled loop's cost per tick issue 17 pins (and a chain of
-#: gains, whose 50 blocks are one run)
+#: the shipped diagrams whose compiled loop's cost per tick issue 17 pins
 PER_TICK = ("servo_step", "arm_quintic")
 
 
 def per_tick_costs(repeats: int) -> dict[str, float]:
     """Best CPU time per tick of a warm compiled run's stepping (set-up excluded) of
-    :data:`PER_TICK` and of a 50-Gain chain."""
+    :data:`PER_TICK`, of a 50-Gain chain and of two interleaved chains of 100 blocks."""
     from pathlib import Path
 
     from cosim.config import load_diagram
@@ -950,6 +950,7 @@ def per_tick_costs(repeats: int) -> dict[str, float]:
     models = Path(__file__).resolve().parents[1] / "models" / "diagrams"
     diagrams = {name: load_diagram(models / f"{name}.toml") for name in PER_TICK}
     diagrams["Gain chain, 50 blocks (a run)"] = chain(50)
+    diagrams["two interleaved Gain/Sum chains, 50 pairs each (a pattern)"] = interleaved_chains(50)
     out = {}
     for name, d in diagrams.items():
         Run(d, engine="compiled").step().close()  # compile or load

@@ -158,7 +158,7 @@ import json, sys
 sys.path.insert(0, sys.argv[2])
 import test_run_lengths as t
 from cosim.core.master import simulate
-make = {"chain": t.chain, "pairs": t.pairs}[sys.argv[1]]
+make = {"chain": t.chain, "pairs": t.pairs, "subsystem": t.with_subsystem}[sys.argv[1]]
 simulate(make(int(sys.argv[3])), engine="compiled")
 fn = t.the_loop(make(int(sys.argv[3]))).fn
 print(json.dumps([sum(fn.stats.cache_hits.values()), sum(fn.stats.cache_misses.values())]))
@@ -166,8 +166,9 @@ print(json.dumps([sum(fn.stats.cache_hits.values()), sum(fn.stats.cache_misses.v
 
 
 def loop_cache_counts(kind: str, n: int, cache: Path) -> tuple[int, int]:
-    """numba's cache hits and misses of the compiled loop of ``kind`` (n blocks, or
-    pairs), in a fresh process with the loop cache ``cache``."""
+    """numba's cache hits and misses of the compiled loop of ``kind`` (:func:`chain`,
+    :func:`pairs` or :func:`with_subsystem` of ``n``), in a fresh process with the loop
+    cache ``cache``."""
     env = {**os.environ, "COSIM_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
     proc = subprocess.run(
         [sys.executable, "-c", CHILD, kind, str(Path(__file__).parent), str(n)],
@@ -189,6 +190,9 @@ def test_a_fresh_process_loads_the_loop_of_another_length_from_the_disk_cache(
     assert loop_cache_counts("chain", 37, tmp_path) == (1, 0)  # another length: a hit
     assert loop_cache_counts("pairs", 5, tmp_path) == (0, 1)
     assert loop_cache_counts("pairs", 12, tmp_path) == (1, 0)
+    # a parent of a subsystem of other counts of like blocks: its segments and loop too
+    assert loop_cache_counts("subsystem", 6, tmp_path) == (0, 1)
+    assert loop_cache_counts("subsystem", 9, tmp_path) == (1, 0)
 
 
 # ---------------------------------------------------------------------------- subsystems
