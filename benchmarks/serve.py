@@ -15,10 +15,14 @@ tree) and driven by headless Chromium:
 2. **Slider move to updated plots** (servo_step: 1 s at 1 kHz, target p95 <= 100 ms;
    arm_quintic: 8 s at 1 kHz, six joints, target p95 <= 300 ms): a gain slider is moved
    ``--moves`` times; each latency is from the slider's input event to the page having
-   drawn every plot of the completed run of that value (``performance.now()`` in the
-   page). Beside it: the server-side run time (stepping; and the Run's set-up), the bytes
-   of the final traces frame and of everything received per move, the page's draw time,
-   and the CPU time per move of the server process and of the browser (user + sys).
+   drawn every plot on screen with the completed run of that value (``performance.now()``
+   in the page; the viewport is 1500 x 1000 px, the page as it opens: an arm's tracking
+   tab). Plots off screen (another tab, below the fold, a closed group) are not drawn by
+   a move: they are marked stale and drawn when they come into view, so the user never
+   sees an old run in them; "plots" is how many the final draw drew. Beside it: the
+   server-side run time (stepping; and the Run's set-up), the bytes of the final traces
+   frame and of everything received per move, the page's draw time, and the CPU time
+   per move of the server process and of the browser (user + sys).
 
 Servers bind 127.0.0.1 on a free port and are stopped at the end.
 """
@@ -58,7 +62,7 @@ MOVE = """async ([id, pos]) => {
     poll();
   });
   return [cosim.lastDraw - t0, cosim.progress.compute_s, cosim.progress.setup_s,
-          cosim.frames.live.bytes, cosim.drawMs, cosim.bytes - b0];
+          cosim.frames.live.bytes, cosim.drawMs, cosim.bytes - b0, cosim.drawnPlots ?? null];
 }"""
 # the page's moments as epoch seconds: its marks when it has them, else now
 PAINTED = """() => {
@@ -187,6 +191,7 @@ def slider_moves(ctx, srv: Serve, moves: int) -> dict[str, tuple]:
             statistics.median(s[4] / 1e3 for s in samples),
             statistics.median(s[3] for s in samples), statistics.median(s[5] for s in samples),
             cpu_srv, cpu_browser,
+            statistics.median(-1 if s[6] is None else s[6] for s in samples),
         )  # fmt: skip
         page.close()
     return rows
@@ -218,14 +223,16 @@ def report(label: str, starts: list, rows: dict, moves: int) -> None:
     print(f"slider move to updated plots, {moves} moves (ms; run = server-side stepping, "
           "setup = the Run's; cpu per move)")  # fmt: skip
     print(f"{'diagram':12} {'median':>7} {'p95':>7} {'target':>6} {'run':>6} {'setup':>6} "
-          f"{'draw':>6} {'frame':>9} {'per move':>9} {'cpu srv':>8} {'cpu page':>8}")  # fmt: skip
+          f"{'draw':>6} {'plots':>5} {'frame':>9} {'per move':>9} {'cpu srv':>8} "
+          f"{'cpu page':>8}")  # fmt: skip
     for name, r in rows.items():
-        med, q95, target, run, setup, draw, frame, total, cpu_srv, cpu_page = r
+        med, q95, target, run, setup, draw, frame, total, cpu_srv, cpu_page, plots = r
+        shown = "?" if plots < 0 else f"{plots:.0f}"  # a tree whose page does not count them
         ok = "ok" if q95 <= target else "MISSED"
         print(f"{name:12} {1e3 * med:7.1f} {1e3 * q95:7.1f} {1e3 * target:6.0f} "
-              f"{1e3 * run:6.1f} {1e3 * setup:6.1f} {1e3 * draw:6.1f} {frame / 1024:6.1f} kB "
-              f"{total / 1024:6.1f} kB {1e3 * cpu_srv:8.1f} {1e3 * cpu_page:8.1f}  "
-              f"{ok}")  # fmt: skip
+              f"{1e3 * run:6.1f} {1e3 * setup:6.1f} {1e3 * draw:6.1f} {shown:>5} "
+              f"{frame / 1024:6.1f} kB {total / 1024:6.1f} kB {1e3 * cpu_srv:8.1f} "
+              f"{1e3 * cpu_page:8.1f}  {ok}")  # fmt: skip
 
 
 def main() -> None:

@@ -351,6 +351,8 @@ def create_app(config: ServeConfig) -> Any:
         wake = asyncio.Event()
         #: when the page was sent a streamed frame it has not said it drew (0: none)
         unacked = [0.0]
+        #: the arm's frames being computed for the page (one at a time)
+        arm_task: list[asyncio.Task[None] | None] = [None]
 
         async def send(msg: Any) -> None:
             async with send_lock:
@@ -400,6 +402,17 @@ def create_app(config: ServeConfig) -> Any:
             # the previous run's traces: the page keeps the last complete run it drew
             await send({"type": "accepted", "gen": gen})
             wake.set()
+
+        async def send_arm() -> None:
+            try:
+                frame = await run_in_threadpool(page.arm_frames)
+                if frame is not None:
+                    await send(frame)
+            except CosimError as exc:
+                with contextlib.suppress(WebSocketDisconnect, RuntimeError):
+                    await send({"type": "invalid", "op": "arm", "key": "", "message": str(exc)})
+            except (WebSocketDisconnect, RuntimeError):  # the page went away meanwhile
+                pass
 
         async def handle(msg: dict[str, Any]) -> None:
             op, req = msg.get("op"), msg.get("req")
@@ -456,10 +469,9 @@ def create_app(config: ServeConfig) -> Any:
                 elif op == "save":
                     text = await run_in_threadpool(page.save_gains, msg.get("block"))
                     await send({"type": "saved", "req": req, "message": text})
-                elif op == "arm":
-                    frame = await run_in_threadpool(page.arm_frames)
-                    if frame is not None:
-                        await send(frame)
+                elif op == "arm":  # computed aside: the page's next edit is not held up
+                    if arm_task[0] is None or arm_task[0].done():
+                        arm_task[0] = asyncio.create_task(send_arm())
                 elif op == "drawn":  # the page drew the traces it was sent
                     unacked[0] = 0.0
                 elif op == "view":  # lazy plot groups opened or closed, the plots' width
@@ -498,9 +510,11 @@ def create_app(config: ServeConfig) -> Any:
         except (WebSocketDisconnect, RuntimeError):
             pass
         finally:
-            driver.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await driver
+            for task in (driver, arm_task[0]):
+                if task is not None:
+                    task.cancel()
+                    with contextlib.suppress(asyncio.CancelledError, Exception):
+                        await task
             pages.pop(sid, None)
             await run_in_threadpool(page.close)
 

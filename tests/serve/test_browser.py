@@ -106,6 +106,14 @@ def live_trace(page: object, plot: str, name: str) -> np.ndarray:
     return np.asarray(y, dtype=np.float64)
 
 
+def show_tab(page: object, group: str) -> None:
+    """Show the plot group ``group`` (its tab) and wait until its plot shows the page's
+    current generation (a plot off screen is drawn when it comes into view)."""
+    page.locator(f"#tab-{group}").click()  # type: ignore[attr-defined]
+    wait(page, f"!document.getElementById('plot-{group}').cosimStale && "
+               f"document.getElementById('plot-{group}').cosimGen === cosim.gen")  # fmt: skip
+
+
 def move_slider(page: object, slider_id: str, position: int) -> int:
     """Move a slider; returns the generation whose run it starts."""
     gen = page.evaluate("cosim.gen")  # type: ignore[attr-defined]
@@ -276,10 +284,11 @@ def test_arm_plots_have_a_panel_per_joint_error_in_mrad_and_torque_limits(
     page = open_page("arm_quintic.toml")
     ref = simulate(load_diagram(served / "arm_quintic.toml"))
     limits = load_arm_model(served.parent / "arms" / "ur5e_motors.toml").tau_max
-    for plot in ("plot-tracking", "plot-error", "plot-torques"):
-        axes = page.evaluate(f"Object.keys(document.getElementById('{plot}').layout)"
+    for group in ("tracking", "error", "torques"):
+        show_tab(page, group)
+        axes = page.evaluate(f"Object.keys(document.getElementById('plot-{group}').layout)"
                              ".filter(k => /^yaxis\\d*$/.test(k)).length")  # fmt: skip
-        assert axes == 6, plot
+        assert axes == 6, group
     # each joint's traces on its own panel (the axes of joint j: y, y2, ..., y6)
     for j in range(6):
         axis = "y" if j == 0 else f"y{j + 1}"
@@ -293,11 +302,7 @@ def test_arm_plots_have_a_panel_per_joint_error_in_mrad_and_torque_limits(
     # the error in mrad: every plotted value one of the run's (min/max per pixel column),
     # its peaks kept
     err = live_trace(page, "plot-error", "error[2]")
-    expected = ((ref["planner.q"][:, 2] - ref["arm.q"][:, 2]) * 1e3).astype(np.float32)
-    gap = np.abs(err[:, None] - expected[None, :]).min(axis=1)
-    assert gap.max() <= 1e-6 * np.abs(expected).max()
-    assert err.max() == pytest.approx(expected.max(), rel=1e-6)
-    assert err.min() == pytest.approx(expected.min(), rel=1e-6)
+    _plotted_values_are_the_runs(err, (ref["planner.q"][:, 2] - ref["arm.q"][:, 2]) * 1e3)
     shapes = page.evaluate("document.getElementById('plot-torques').layout.shapes"
                            ".filter(s => s.name === 'limit').map(s => [s.yref, s.y0])")  # fmt: skip
     for j in range(6):
@@ -320,6 +325,57 @@ def test_an_arm_run_streams_with_a_progress_bar(open_page) -> None:
     assert n <= 1600
 
 
+def _plotted_values_are_the_runs(plotted: np.ndarray, run: np.ndarray) -> None:
+    """Every plotted value is one of the run's (min/max per pixel column), its peaks kept."""
+    expected = run.astype(np.float32)
+    gap = np.abs(plotted[:, None] - expected[None, :]).min(axis=1)
+    assert gap.max() <= 1e-6 * np.abs(expected).max()
+    assert plotted.max() == pytest.approx(expected.max(), rel=1e-6)
+    assert plotted.min() == pytest.approx(expected.min(), rel=1e-6)
+
+
+def test_a_hidden_tab_is_drawn_with_the_latest_run_when_shown(open_page, served) -> None:
+    page = open_page("arm_quintic.toml")
+    page.locator("#block-pid").click()
+    assert page.locator("#plot-tracking").is_visible()
+    assert not page.locator("#plot-error").is_visible()
+    gen = move_slider(page, "slider-pid.kp-1", 430)
+    # a slider move draws only the plot on screen; the hidden one waits, marked stale
+    assert page.evaluate("document.getElementById('plot-tracking').cosimGen") == gen
+    assert page.evaluate("cosim.drawnPlots") == 1
+    assert page.evaluate("document.getElementById('plot-error').cosimStale")
+    assert page.evaluate("document.getElementById('plot-error').cosimGen") != gen
+    kp = [float(page.locator(f"[id='field-pid.kp-{j}']").input_value()) for j in range(6)]
+    ref = simulate(load_diagram(served / "arm_quintic.toml", {"pid.kp": kp}))
+    show_tab(page, "error")
+    assert page.locator("#plot-error").is_visible()
+    assert not page.locator("#plot-tracking").is_visible()
+    err = live_trace(page, "plot-error", "error[1]")
+    _plotted_values_are_the_runs(err, (ref["planner.q"][:, 1] - ref["arm.q"][:, 1]) * 1e3)
+    # the previous run, faded, is the one before the move (not the one drawn before it)
+    assert "previous error[1]" in page.evaluate(
+        "document.getElementById('plot-error').data.map(t => t.name)"
+    )
+
+
+def test_a_plot_scrolled_into_view_is_drawn_with_the_latest_run(open_page, served) -> None:
+    page = open_page("arm_quintic.toml")
+    page.locator("#block-pid").click()
+    page.locator("#tab-all").click()  # the groups stacked: the torques below the fold
+    page.evaluate("window.scrollTo(0, 0)")
+    gen = move_slider(page, "slider-pid.kp-2", 560)
+    assert page.evaluate("document.getElementById('plot-tracking').cosimGen") == gen
+    assert page.evaluate("document.getElementById('plot-torques').cosimStale")
+    kp = [float(page.locator(f"[id='field-pid.kp-{j}']").input_value()) for j in range(6)]
+    ref = simulate(load_diagram(served / "arm_quintic.toml", {"pid.kp": kp}))
+    page.locator("#plot-torques").scroll_into_view_if_needed()
+    wait(page, f"!document.getElementById('plot-torques').cosimStale && "
+               f"document.getElementById('plot-torques').cosimGen === {gen}")  # fmt: skip
+    tau = page.evaluate("cosim.diagram.plots.find(p => p.id === 'torques').series[2][0]")
+    name, channel = tau[:-3], int(tau[-2])
+    _plotted_values_are_the_runs(live_trace(page, "plot-torques", tau), ref[name][:, channel])
+
+
 def test_the_3d_scrubber_moves_the_cursor_on_every_plot(open_page) -> None:
     page = open_page("arm_quintic.toml")
     wait(page, "cosim.armFrame !== null")
@@ -327,10 +383,10 @@ def test_the_3d_scrubber_moves_the_cursor_on_every_plot(open_page) -> None:
     page.locator("#scrubber").fill("120")
     t = page.evaluate("cosim.armFrame.t[120]")
     assert page.evaluate("cosim.cursorT") == pytest.approx(t)
-    for plot in ("plot-tracking", "plot-error", "plot-torques"):
-        x0 = page.evaluate(
-            f"document.getElementById('{plot}').layout.shapes.find(s => s.name === 'cursor').x0"
-        )
+    for group in ("tracking", "error", "torques"):  # each drawn with the cursor when shown
+        show_tab(page, group)
+        x0 = page.evaluate(f"document.getElementById('plot-{group}').layout.shapes"
+                           ".find(s => s.name === 'cursor').x0")  # fmt: skip
         assert x0 == pytest.approx(t)
     assert page.locator("#arm-links").get_attribute("points") != before
     assert page.locator("#scrub-time").inner_text() == f"t = {t:.3f} s"

@@ -15,7 +15,7 @@ const state = {
   drawnGen: -1, draws: 0, lastDraw: null, bytes: 0, progress: null, cursorT: null,
   pending: null, inflight: false, tuning: null, tunePending: null, tuneInflight: false,
   checkpoints: [], armFrame: null, drawScheduled: false, drawMs: 0, messages: [], errors: [], progressLog: [],
-  lastComplete: null, armAsked: -1, marks: {},
+  lastComplete: null, armAsked: -1, marks: {}, tab: null, drawnPlots: 0, drawnFrame: null,
 };
 window.cosim = state;
 const arm = new ArmView($("arm3d"));
@@ -152,18 +152,24 @@ function onFrame(f) {
   }
   if (f.gen !== state.gen) return;  // a stale run: dropped
   state.frames.live = f;
-  if (f.complete) state.lastComplete = f;
-  // one draw per animation frame, of the newest traces: a slow draw skips frames, never queues
-  scheduleDraw();
+  if (f.complete) {
+    // a run's last traces are drawn now (one a run: nothing to coalesce); streamed ones
+    // once per animation frame, the newest: a slow draw skips frames, never queues
+    state.lastComplete = f;
+    drawLive();
+  } else {
+    scheduleDraw();
+  }
 }
 
 function drawLive() {
   state.drawScheduled = false;
   const f = state.frames.live;
-  if (!f || f.gen !== state.gen) return;
+  if (!f || f.gen !== state.gen || state.drawnFrame === f) return;
   if (!window.Plotly) { loadPlotly().then(() => scheduleDraw()); return; }
   const t0 = performance.now();
-  drawAll();
+  state.drawnPlots = drawAll();
+  state.drawnFrame = f;
   state.drawnGen = f.gen;
   state.drawnK = f.k;
   state.draws += 1;
@@ -207,6 +213,9 @@ function setupDiagram() {
     const div = document.createElement("div");
     div.className = "plot";
     div.id = `plot-${spec.id.replace(":", "-")}`;
+    div.dataset.group = spec.id;
+    div.cosimStale = false;
+    onScreenWatch.observe(div);
     if (spec.lazy) {
       const det = document.createElement("details");
       const sum = document.createElement("summary");
@@ -217,7 +226,7 @@ function setupDiagram() {
         const open = [...document.querySelectorAll("#plots details")]
           .filter((e) => e.open).map((e) => e.dataset.group);
         send({ op: "view", open });
-        if (det.open) drawAll();
+        if (det.open) drawStale();  // its traces, once the server sent them: drawLive
       });
       det.dataset.group = spec.id;
       plots.appendChild(det);
@@ -225,6 +234,7 @@ function setupDiagram() {
       plots.appendChild(div);
     }
   }
+  setupTabs(d.plots.filter((p) => !p.lazy).map((p) => p.id));
   const figs = $("figure-name");
   figs.replaceChildren();
   const names = d.arm ? ["joint_tracking", "tracking_error", "joint_torques", "tcp_path"] : [];
@@ -354,14 +364,82 @@ function flushEdits() {
   state.pending = null;
 }
 
+// ------------------------------------------------------------------ what is drawn
+
+// Only the plots on screen are drawn; the others are marked stale and drawn when they come
+// into view (scrolled to, their tab or their group opened): a slider move costs the draws
+// the user sees. Every plot records the generation it shows (cosimGen).
+function plotDiv(spec) { return document.getElementById(`plot-${spec.id.replace(":", "-")}`); }
+
+function onScreen(div) {
+  if (!div || !div.isConnected || div.hidden) return false;
+  const group = div.closest("details");
+  if (group && !group.open) return false;
+  const r = div.getBoundingClientRect();  // zero when hidden (another tab)
+  return r.width > 0 && r.height > 0 && r.bottom > 0 && r.top < innerHeight &&
+    r.right > 0 && r.left < innerWidth;
+}
+
+function drawOne(div, spec) {
+  drawPlot(div, spec, state.frames, state.cursorT);
+  div.cosimStale = false;
+  div.cosimGen = state.frames.live ? state.frames.live.gen : null;
+  div.cosimCursor = state.cursorT;
+}
+
+// Draw the plots on screen, mark the others stale; returns how many were drawn.
 function drawAll() {
+  if (!state.diagram || !window.Plotly) return 0;
+  let drawn = 0;
+  for (const spec of state.diagram.plots) {
+    const div = plotDiv(spec);
+    if (!div) continue;
+    if (onScreen(div)) { drawOne(div, spec); drawn += 1; } else div.cosimStale = true;
+  }
+  return drawn;
+}
+
+// Draw the stale plots that are on screen now.
+let staleScheduled = false;
+function drawStale() {
+  staleScheduled = false;
   if (!state.diagram || !window.Plotly) return;
   for (const spec of state.diagram.plots) {
-    const div = document.getElementById(`plot-${spec.id.replace(":", "-")}`);
-    if (!div) continue;
-    if (spec.lazy && !div.parentElement.open) continue;
-    drawPlot(div, spec, state.frames, state.cursorT);
+    const div = plotDiv(spec);
+    if (div && div.cosimStale && onScreen(div)) drawOne(div, spec);
   }
+}
+function scheduleStale() {
+  if (!staleScheduled) { staleScheduled = true; requestAnimationFrame(drawStale); }
+}
+const onScreenWatch = new IntersectionObserver((entries) => {
+  if (entries.some((e) => e.isIntersecting && e.target.cosimStale)) scheduleStale();
+});
+
+// The tabs of the figure groups (an arm's tracking, error, torques; "all" stacks them):
+// one group on screen at a time unless "all" is chosen.
+function setupTabs(groups) {
+  const bar = $("plot-tabs");
+  bar.replaceChildren();
+  bar.hidden = groups.length < 2;
+  if (groups.length < 2) { state.tab = null; return; }
+  for (const id of [...groups, "all"]) {
+    const b = document.createElement("button");
+    b.id = `tab-${id}`;
+    b.textContent = id;
+    b.onclick = () => showTab(id);
+    bar.appendChild(b);
+  }
+  showTab(groups[0]);
+}
+
+function showTab(id) {
+  state.tab = id;
+  for (const b of $("plot-tabs").children) b.classList.toggle("active", b.id === `tab-${id}`);
+  for (const div of document.querySelectorAll("#plots > .plot")) {
+    div.hidden = id !== "all" && div.dataset.group !== id;
+  }
+  drawStale();
 }
 
 // ------------------------------------------------------------------ run controls
@@ -478,7 +556,15 @@ function scrubTo(i) {
   state.cursorT = f.t[i];
   $("scrub-time").textContent = `t = ${f.t[i].toFixed(3)} s`;
   if (!window.Plotly) return;
-  for (const div of document.querySelectorAll("#plots .plot")) moveCursor(div, state.cursorT);
+  for (const div of document.querySelectorAll("#plots .plot")) {
+    if (!div.layout || div.cosimCursor === state.cursorT) continue;
+    if (onScreen(div)) {
+      moveCursor(div, state.cursorT);
+      div.cosimCursor = state.cursorT;
+    } else {
+      div.cosimStale = true;  // the cursor drawn with the plot when it comes into view
+    }
+  }
 }
 
 $("scrubber").addEventListener("input", () => scrubTo(Number($("scrubber").value)));
