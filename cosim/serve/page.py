@@ -38,6 +38,9 @@ from cosim.serve.traces import COLUMNS, decimate_channels, encode_frame
 MAX_CHECKPOINTS, MAX_PINNED, MAX_FORKS, MAX_ELEMENTS = 8, 4, 2, 64
 #: The pixel columns a page may ask its traces decimated to.
 MIN_COLUMNS, MAX_COLUMNS = 50, 4000
+#: The share of the page's plot width one panel of a per-joint figure draws in: two
+#: panels a row, 0.08 of the width between them (plots.js, ``drawPlot``).
+PANEL_SHARE = 0.5 - 0.08 / 2
 #: Units of common parameters (the block's own ``unit`` names its output).
 PARAM_UNITS = {
     "kp": "out/rad", "ki": "out/(rad s)", "kd": "out s/rad", "tf": "s", "time": "s",
@@ -609,11 +612,13 @@ class PageSession:
         return out
 
     def _columns(self) -> int:
-        """The pixel columns of the frames' traces: the page's plot width, half of it when
-        every plot drawn has its panels per joint (two side by side)."""
+        """The pixel columns of the frames' traces: the page's plot width, or one panel's
+        width when every plot drawn has its panels per joint (two side by side)."""
         shown = [p for p in self._plots() if not p.get("lazy") or p["id"] in self.open_groups]
         paneled = bool(shown) and all(len(p.get("panels") or ()) > 1 for p in shown)
-        return max(MIN_COLUMNS, self.columns // 2) if paneled else self.columns
+        if paneled:
+            return max(MIN_COLUMNS, int(self.columns * PANEL_SHARE))
+        return self.columns
 
     def _frame(self, live: LiveRun, *, slot: str, label: str = "") -> bytes:
         """The binary frame of ``live``'s records: the recorded columns the page's plots

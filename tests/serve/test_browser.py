@@ -320,9 +320,10 @@ def test_an_arm_run_streams_with_a_progress_bar(open_page) -> None:
     assert seen == sorted(seen)
     assert seen[-1] == 8000
     assert page.evaluate("document.getElementById('progress-bar').style.width") == "100%"
-    # decimated for the screen: at most two points per pixel column, the peaks kept
+    # decimated for the screen: about two points per pixel column of a panel, not more
     n = page.evaluate("cosim.frames.live.length")
-    assert n <= 1600
+    width = page.evaluate("document.getElementById('plot-tracking')._fullLayout.xaxis._length")
+    assert 1.8 * width <= n <= 2 * width + 2
 
 
 def _plotted_values_are_the_runs(plotted: np.ndarray, run: np.ndarray) -> None:

@@ -68,7 +68,7 @@ async function start() {
 }
 
 function connect(name) {
-  const columns = panelWidth($("plots"), {});  // the plots' width [px] (panels: half)
+  const columns = panelWidth($("plots"), {});  // the plots' width [px] (a panel's: the server's share)
   const url = withToken(`ws://${location.host}/ws?diagram=${encodeURIComponent(name)}&columns=${columns}`);
   const ws = new WebSocket(url);
   ws.binaryType = "arraybuffer";
