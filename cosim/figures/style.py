@@ -68,6 +68,9 @@ TALL = 6.0
 FORMATS: tuple[str, ...] = ("png", "pdf", "svg")
 #: Default raster resolution of :func:`save` [dpi].
 DPI = 150
+#: zlib level of the PNGs :func:`save` writes: the same pixels as matplotlib's default 6
+#: in two thirds of the time (30 against 45 ms a page), the file 6 % larger
+PNG_COMPRESSION = 3
 
 #: The rc settings every figure is drawn under.
 RC: dict[str, Any] = {
@@ -215,10 +218,68 @@ def save(
     check_int("dpi", dpi)
     import matplotlib as mpl
 
-    # A figure with a layout engine (constrained) already fits its page: one draw. A
-    # "tight" bounding box on top would draw it twice (once to measure, once to write).
-    # A figure placed by hand (no engine) is cropped to what it draws.
-    bbox = None if fig.get_layout_engine() is not None else "tight"
+    plain_tick_labels(fig)
+    engine = fig.get_layout_engine()
     with mpl.rc_context(rc()), writing(p):  # a full disk names the file
-        fig.savefig(p, format=fmt, dpi=dpi, bbox_inches=bbox)
+        if engine is None:  # placed by hand: cropped to what it draws
+            fig.savefig(p, format=fmt, dpi=dpi, bbox_inches="tight")
+        elif fmt != "png":  # a vector format: its own text metrics place the axes
+            fig.savefig(p, format=fmt, dpi=dpi, bbox_inches=None)
+        else:
+            _save_png_laid_out(fig, p, dpi)
     return p
+
+
+def _save_png_laid_out(fig: Figure, path: Path, dpi: int) -> None:
+    """Write a figure that has a layout engine (constrained) as PNG in one draw.
+
+    ``savefig`` runs the engine inside a whole draw with the output switched off, then
+    draws again to write. The engine alone, on the figure's Agg canvas at the file's dpi,
+    places every axes as that first draw does (the same pixels), then one draw writes the
+    file; the figure's dpi and engine are as they were afterwards."""
+    engine, figure_dpi = fig.get_layout_engine(), fig.get_dpi()
+    try:
+        fig.set_dpi(dpi)
+        engine.execute(fig)
+        fig.set_layout_engine(None)
+        fig.savefig(path, format="png", dpi=dpi, bbox_inches=None,
+                    pil_kwargs={"compress_level": PNG_COMPRESSION})  # fmt: skip
+    finally:
+        fig.set_layout_engine(engine)
+        fig.set_dpi(figure_dpi)
+
+
+def plain_tick_labels(fig: Figure) -> None:
+    """Draw the figure's numeric tick labels as plain text, not mathtext.
+
+    With ``axes.formatter.use_mathtext`` (:data:`RC`) matplotlib wraps every tick label
+    in ``$\\mathdefault{...}$`` and parses it with its mathtext parser, a fifth of the
+    time a figure takes to draw; the glyphs are the same font either way. Only the
+    axis's multiplier (``×10⁻³``, its offset text) needs mathtext, and keeps it. Applies
+    to the default :class:`~matplotlib.ticker.ScalarFormatter` of every axis, its
+    settings kept (a formatter of another class is left alone).
+    """
+    from matplotlib.ticker import ScalarFormatter
+
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis, getattr(ax, "zaxis", None)):
+            formatter = None if axis is None else axis.get_major_formatter()
+            if type(formatter) is ScalarFormatter and formatter.get_useMathText():
+                # the same object, every setting kept: only its tick labels change
+                formatter.__class__ = _plain_tick_formatter()
+
+
+@functools.cache
+def _plain_tick_formatter() -> type:
+    from matplotlib.ticker import ScalarFormatter
+
+    class PlainTickFormatter(ScalarFormatter):
+        """A mathtext ScalarFormatter whose tick labels are plain text."""
+
+        def __call__(self, x: float, pos: int | None = None) -> str:
+            text = super().__call__(x, pos)
+            if text.startswith("$\\mathdefault{") and text.endswith("}$"):
+                return text[len("$\\mathdefault{") : -2]
+            return text
+
+    return PlainTickFormatter
