@@ -175,6 +175,19 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def main(args: argparse.Namespace) -> int:
+    drawing = None
+    if not args.no_plot:  # matplotlib is imported there while this process works
+        from cosim.figures._process import DrawingProcess
+
+        drawing = DrawingProcess.start()
+    try:
+        return _main(args, drawing)
+    finally:
+        if drawing is not None:
+            drawing.close()
+
+
+def _main(args: argparse.Namespace, drawing: Any) -> int:
     from cosim.config import load_diagram
 
     diagram = load_diagram(args.diagram, overrides(args))
@@ -190,7 +203,7 @@ def main(args: argparse.Namespace) -> int:
     if not args.no_plot:
         output_dir(out / stem)  # the figures' directory, also before the run
     if args.no_supervise:
-        return execute(diagram, args, out, stem)
+        return execute(diagram, args, out, stem, drawing=drawing)
     from cosim.cli._supervise import supervise
 
     def save_partial(result: Any) -> None:
@@ -201,7 +214,7 @@ def main(args: argparse.Namespace) -> int:
         )
 
     return supervise(
-        lambda committer: execute(diagram, args, out, stem, committer),
+        lambda committer: execute(diagram, args, out, stem, committer, drawing),
         out / f"{stem}.record",
         save_partial,
         timeout + ISOLATED_MARGIN if isolated and timeout is not None else timeout,
@@ -210,10 +223,16 @@ def main(args: argparse.Namespace) -> int:
 
 
 def execute(
-    diagram: Any, args: argparse.Namespace, out: Path, stem: str, committer: Any = None
+    diagram: Any,
+    args: argparse.Namespace,
+    out: Path,
+    stem: str,
+    committer: Any = None,
+    drawing: Any = None,
 ) -> int:
     """The run, its results file, figures and summary, in this process (``committer``:
-    the observer that keeps its record file, when supervised).
+    the observer that keeps its record file, when supervised; ``drawing``: the
+    :class:`~cosim.figures._process.DrawingProcess` that draws the figures, else here).
 
     The results file and the summary come from an observer of the run
     (:class:`RunSummary`), at the run's end; the figures are drawn after it, so a figure
@@ -255,7 +274,7 @@ def execute(
         print(f"cosim: error: could not save the results: {report.save_error}", file=sys.stderr)
         raise failure from None
     if not args.no_plot and len(result) > 0:
-        figures = draw_run_figures(result, out / stem)  # OutputError: its own line, exit 2
+        figures = draw_run_figures(result, out / stem, drawing)  # OutputError: exit 2
         if figures:
             print(figures_line(figures))
     if failure is not None:
@@ -317,18 +336,52 @@ class _FromFirstTick:
         self.bar.start = time.perf_counter()
 
 
-def draw_run_figures(result: Any, directory: Path) -> list[Path]:
+def draw_run_figures(result: Any, directory: Path, drawing: Any = None) -> list[Path]:
     """The figures a run's signals call for: the tracking set for an arm diagram (reference
     vs actual per joint, the error, torques against their limits, the TCP path), the step
-    response with its metrics for a servo step, else every recorded signal by block."""
-    from cosim.figures.response import find_step_signals
+    response with its metrics for a servo step, else every recorded signal by block.
+
+    ``drawing``: a :class:`~cosim.figures._process.DrawingProcess` to draw them in (the
+    same files; what needs numba, the FK of the reference path, is computed here first);
+    drawn here when it is None or has ended."""
+    reference_path = _tcp_reference(result)
+    if drawing is not None:
+        from cosim.figures._process import ProcessGoneError
+
+        try:
+            return drawing.call(_draw, result, directory, reference_path)  # type: ignore[no-any-return]
+        except ProcessGoneError:
+            pass
+    return _draw(result, directory, reference_path)
+
+
+def _is_arm_run(result: Any) -> bool:
     from cosim.figures.tracking import REFERENCES
 
-    if "arm.q" in result.names and any(r in result.names for r in REFERENCES):
+    return "arm.q" in result.names and any(r in result.names for r in REFERENCES)
+
+
+def _tcp_reference(result: Any) -> Any:
+    """The reference TCP path of an arm run (its FK: numba), None for another run or
+    when the path figure will say what is missing itself."""
+    if not (_is_arm_run(result) and "arm.pose" in result.names):
+        return None
+    from cosim.figures.tracking import tcp_reference
+
+    try:
+        return tcp_reference(result)
+    except InputError:
+        return None
+
+
+def _draw(result: Any, directory: Path, reference_path: Any) -> list[Path]:
+    from cosim.figures.response import find_step_signals
+
+    if _is_arm_run(result):
         from cosim.figures.tracking import save_tracking_figures
         from cosim.sweep.engines import cores
 
-        return save_tracking_figures(result, directory, jobs=cores())
+        return save_tracking_figures(result, directory, jobs=cores(), reference_path=reference_path)
     step = find_step_signals(result)
     figures: list[Path] = []
     if step is not None:

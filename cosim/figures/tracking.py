@@ -39,9 +39,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosim.core.results import Results
-from cosim.errors import CosimError, InputError
+from cosim.errors import CosimError, InputError, OutputError
 from cosim.figures import style
 from cosim.figures._arm3d import set_equal_3d
+from cosim.figures._process import can_fork
 from cosim.figures.style import styled
 
 if TYPE_CHECKING:
@@ -480,7 +481,11 @@ def pose_positions(pose: ArrayLike) -> Array:
     return np.asarray(pose, dtype=np.float64).reshape(-1, 4, 4)[:, :3, 3]
 
 
-def _reference_positions(results: Results, reference: str | None) -> tuple[str, Array]:
+def tcp_reference(results: Results, reference: str | None = None) -> tuple[str, Array]:
+    """The reference flange path of a run, its name and positions ``(N, 3)`` [m]: the
+    recorded planned pose (:data:`REFERENCE_POSES`) when ``reference`` is None and the run
+    records one, else the FK of the reference joints (``"fk(planner.q)"``; numba's FK
+    kernel: a process that has numba started computes it for :func:`tcp_path`)."""
     for name in REFERENCE_POSES:
         if name in results and reference is None:
             return name, pose_positions(results[name])
@@ -491,7 +496,13 @@ def _reference_positions(results: Results, reference: str | None) -> tuple[str, 
 
 
 @styled
-def tcp_path(results: Results, reference: str | None = None, pose: str = "arm.pose") -> Figure:
+def tcp_path(
+    results: Results,
+    reference: str | None = None,
+    pose: str = "arm.pose",
+    *,
+    reference_path: tuple[str, ArrayLike] | None = None,
+) -> Figure:
     """The flange (TCP) path in 3D against its reference, and the distance between the
     two against time (a path error of a few mm does not show at the scale of the path).
 
@@ -502,6 +513,9 @@ def tcp_path(results: Results, reference: str | None = None, pose: str = "arm.po
         planned pose (:data:`REFERENCE_POSES`) or else the FK of :data:`REFERENCES`.
     pose
         The arm's pose signal (16 values, row-major 4x4).
+    reference_path
+        The reference's name and positions ``(N, 3)`` when computed beforehand
+        (:func:`tcp_reference`); default: computed here.
 
     Returns
     -------
@@ -513,7 +527,11 @@ def tcp_path(results: Results, reference: str | None = None, pose: str = "arm.po
     """
     act = _signal(results, pose, (), "pose")
     p = pose_positions(results[act])
-    ref_name, pr = _reference_positions(results, reference)
+    if reference_path is None:
+        reference_path = tcp_reference(results, reference)
+    ref_name, pr = reference_path[0], np.asarray(reference_path[1], dtype=np.float64)
+    if pr.shape != p.shape:
+        raise InputError(f"reference_path: expected positions of shape {p.shape}, got {pr.shape}")
     fig = style.figure(style.TEXT_WIDTH, 6.4)
     grid = fig.add_gridspec(2, 1, height_ratios=[3.0, 1.0])
     ax = fig.add_subplot(grid[0], projection="3d")
@@ -551,14 +569,26 @@ def _broadside(points: Array) -> float:
 
 
 def save_tracking_figures(
-    results: Results, out: str | os.PathLike[str], *, format: str = "png", jobs: int = 1
+    results: Results,
+    out: str | os.PathLike[str],
+    *,
+    format: str = "png",
+    jobs: int = 1,
+    reference_path: tuple[str, ArrayLike] | None = None,
 ) -> list[Path]:
     """Draw and write the tracking figures the run's signals allow: ``joint_tracking``,
     ``tracking_error`` (with a reference and ``arm.q``), ``joint_torques`` (with a torque
     signal), ``tcp_path`` (with ``arm.pose``); returns the files written (in ``out``).
 
     ``jobs > 1`` draws them on that many forked processes (the same files; drawn one
-    after the other when this process runs threads, which forking would not copy)."""
+    after the other when this process runs threads, which forking would not copy).
+    ``reference_path``: :func:`tcp_reference` of the run, computed beforehand (by a
+    process that has numba's FK kernel loaded; default: computed here).
+
+    A figure that fails does not keep the others from being written: each is drawn, then
+    the first failure is raised, naming its file (an :class:`~cosim.errors.OutputError`
+    names it already).
+    """
     style.check_int("jobs", jobs)
     directory = Path(out)
     directory.mkdir(parents=True, exist_ok=True)
@@ -571,30 +601,49 @@ def save_tracking_figures(
             r in results for r in REFERENCE_POSES)),
     }  # fmt: skip
     names = [name for name, ok in wanted.items() if ok]
-    if jobs > 1 and len(names) > 1 and _can_fork():
+    job = (results, directory, format, reference_path)
+    outcomes: dict[str, Path | BaseException] = {}
+    if jobs > 1 and len(names) > 1 and can_fork():
         import concurrent.futures as cf
         import multiprocessing as mp
 
         # the two slowest first, so that the workers finish together
         order = sorted(names, key=("tcp_path", "joint_tracking").__contains__, reverse=True)
         fork = mp.get_context("fork")
-        _warm_matplotlib()  # imported once here, not once in every worker
-        # the forked workers inherit the results (Results does not pickle, and need not)
-        _FORKED[:] = [results]
+        warm_matplotlib()  # imported once here, not once in every worker
+        # the forked workers inherit what they draw from (nothing crosses a pipe)
+        _FORKED[:] = [job]
         try:
             with cf.ProcessPoolExecutor(min(jobs, len(names)), mp_context=fork) as pool:
-                done = {n: pool.submit(_save_forked, n, directory, format) for n in order}
-                return [done[n].result() for n in names]
+                done = {n: pool.submit(_save_forked, n) for n in order}
+                for n in names:
+                    error = done[n].exception()
+                    outcomes[n] = done[n].result() if error is None else error
         finally:
             _FORKED.clear()
-    return [_save_one(name, results, directory, format) for name in names]
+    else:
+        for n in names:
+            try:
+                outcomes[n] = _save_one(n, *job)
+            except Exception as exc:  # raised below, once the others are written
+                outcomes[n] = exc
+    for n in names:
+        outcome = outcomes[n]
+        if isinstance(outcome, OutputError):
+            raise outcome
+        if isinstance(outcome, InputError):
+            raise InputError(f"{directory / f'{n}.{format}'}: {outcome}") from outcome
+        if isinstance(outcome, BaseException):
+            raise outcome
+    return [p for p in outcomes.values() if isinstance(p, Path)]
 
 
-def _warm_matplotlib() -> None:
+def warm_matplotlib() -> None:
     """Import what every tracking figure uses and load the style's font."""
     import matplotlib as mpl
     import matplotlib.backends.backend_agg
     import matplotlib.figure
+    import matplotlib.ticker
     import mpl_toolkits.mplot3d  # noqa: F401
     from matplotlib.font_manager import FontProperties, findfont, get_font
 
@@ -602,39 +651,29 @@ def _warm_matplotlib() -> None:
         get_font(findfont(FontProperties()))
 
 
-#: The results a forked worker of :func:`save_tracking_figures` draws (set only while
-#: its pool runs).
-_FORKED: list[Results] = []
+#: What a forked worker of :func:`save_tracking_figures` draws from (set only while its
+#: pool runs): the results, the directory, the format and the reference path.
+_FORKED: list[tuple[Results, Path, str, tuple[str, ArrayLike] | None]] = []
 
 
-def _save_forked(name: str, directory: Path, format: str) -> Path:
-    return _save_one(name, _FORKED[0], directory, format)
+def _save_forked(name: str) -> Path:
+    return _save_one(name, *_FORKED[0])
 
 
-def _save_one(name: str, results: Results, directory: Path, format: str) -> Path:
-    make = {"joint_tracking": joint_tracking, "tracking_error": tracking_error,
-            "joint_torques": joint_torques, "tcp_path": tcp_path}[name]  # fmt: skip
-    return style.save(make(results), directory / f"{name}.{format}")
-
-
-def _can_fork() -> bool:
-    """Whether forking copies this process whole: no other thread runs (numba's
-    parallel threads included), and the platform forks."""
-    import multiprocessing as mp
-    import sys
-    import threading
-
-    if threading.active_count() != 1 or "fork" not in mp.get_all_start_methods():
-        return False
-    if "numba" in sys.modules:
-        import numba
-
-        try:
-            numba.threading_layer()
-        except ValueError:  # not initialised: no threads
-            return True
-        return False
-    return True
+def _save_one(
+    name: str,
+    results: Results,
+    directory: Path,
+    format: str,
+    reference_path: tuple[str, ArrayLike] | None = None,
+) -> Path:
+    if name == "tcp_path":
+        fig = tcp_path(results, reference_path=reference_path)
+    else:
+        make = {"joint_tracking": joint_tracking, "tracking_error": tracking_error,
+                "joint_torques": joint_torques}[name]  # fmt: skip
+        fig = make(results)
+    return style.save(fig, directory / f"{name}.{format}")
 
 
 @styled
