@@ -2,7 +2,7 @@
 
 Run from the repository root (about a minute; never run by the tests)::
 
-    python benchmarks/startup.py            # --repeats N (default 7)
+    python benchmarks/startup.py            # --repeats N (default 7), --tree DIR (another checkout)
 
 Every row is the median wall time of N fresh processes, printed next to the floors of
 the same run (``python -c pass``, ``python -c "import numpy"``):
@@ -19,6 +19,12 @@ the same run (``python -c pass``, ``python -c "import numpy"``):
 Next to each median wall time is the median CPU time of the same processes (user +
 system, children included): on a shared machine the wall time includes waiting for a
 core, the CPU time does not.
+
+Every process runs with Python's bytecode cache on, in a private directory of the run
+(``PYTHONPYCACHEPREFIX``; the first, untimed process of a row fills it): an installed or
+once-imported cosim has its ``.pyc`` files, and a caller's ``PYTHONDONTWRITEBYTECODE``
+would otherwise have every process compile cosim's ~90 modules from source (0.3 s of CPU
+a run, more than cosim's own share of a second run).
 
 It also prints which heavy modules each command imported (scipy.signal, control,
 matplotlib, fmpy should not appear) and the top of ``python -X importtime`` for
@@ -95,13 +101,27 @@ def _loaded(code: str) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument(
+        "--tree",
+        type=Path,
+        help="measure another checkout (a baseline, e.g. the main branch's) in the same sitting",
+    )
     args = parser.parse_args(argv)
+    if args.tree is not None:
+        global ROOT, SERVO, MAIN
+        ROOT = args.tree.resolve()
+        SERVO = ROOT / "models" / "diagrams" / "servo_tf.toml"
+        MAIN = ROOT / "models" / "diagrams" / "arm_quintic.toml"
+        print(f"measuring the checkout {ROOT}")
     py = sys.executable
     n = args.repeats
     cli = [py, "-m", "cosim"]
     print(f"cosim start-up benchmark — {COMMAND}; load average {os.getloadavg()[0]:.2f}")
+    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        print("(PYTHONDONTWRITEBYTECODE is set here: the processes timed cache bytecode anyway)")
     with tempfile.TemporaryDirectory(prefix="cosim-startup-") as tmp:
-        env = {**os.environ, "COSIM_CACHE_DIR": os.path.join(tmp, "warm")}
+        base = _bytecode_cached(os.path.join(tmp, "pyc"))
+        env = {**base, "COSIM_CACHE_DIR": os.path.join(tmp, "warm")}
         subprocess.run(
             [*cli, "run", str(SERVO), "--no-plot", "--engine", "compiled", "--out", tmp],
             check=True,
@@ -110,14 +130,14 @@ def main(argv: list[str] | None = None) -> int:
             cwd=ROOT,
         )  # the loop in the cache
         rows = [
-            _row("python -c pass", [py, "-c", "pass"], n, ""),
-            _row('python -c "import numpy"', [py, "-c", "import numpy"], n, ""),
-            _row('python -c "import cosim"', [py, "-c", "import cosim"], n, "<= 0.3 s"),
-            _row("cosim --help", [*cli, "--help"], n, "<= 0.5 s"),
-            _row("cosim check servo_tf.toml", [*cli, "check", str(SERVO)], n, "<= 1 s"),
+            _row("python -c pass", [py, "-c", "pass"], n, "", base),
+            _row('python -c "import numpy"', [py, "-c", "import numpy"], n, "", base),
+            _row('python -c "import cosim"', [py, "-c", "import cosim"], n, "<= 0.3 s", base),
+            _row("cosim --help", [*cli, "--help"], n, "<= 0.5 s", base),
+            _row("cosim check servo_tf.toml", [*cli, "check", str(SERVO)], n, "<= 1 s", base),
             _row("cosim run servo_tf.toml --no-plot (loop cached)",
                  [*cli, "run", str(SERVO), "--no-plot", "--out", tmp], n, "<= 1.5 s", env),
-            _row("cosim check arm_quintic.toml", [*cli, "check", str(MAIN)], n, "<= 1 s"),
+            _row("cosim check arm_quintic.toml", [*cli, "check", str(MAIN)], n, "<= 1 s", base),
             # _median's first (untimed) run is the main job's first run in this cache
             _row("cosim run arm_quintic.toml --no-plot, second run",
                  [*cli, "run", str(MAIN), "--no-plot", "--out", tmp], n, "<= 1.5 s", env),
@@ -126,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         ]  # fmt: skip
         firsts, cached = [], []
         for i in range(min(n, 3)):
-            fresh = {**os.environ, "COSIM_CACHE_DIR": os.path.join(tmp, f"fresh{i}")}
+            fresh = {**base, "COSIM_CACHE_DIR": os.path.join(tmp, f"fresh{i}")}
             code = _SINGLE.format(bench=str(ROOT / "benchmarks"))
             out = subprocess.run([py, "-c", code], check=True, capture_output=True, text=True,
                                  env=fresh, cwd=ROOT)  # fmt: skip
@@ -175,6 +195,13 @@ def main(argv: list[str] | None = None) -> int:
     print(table(["module", "cumulative"], [[m, f"{us / 1e3:.0f} ms"] for us, m in costs[:10]]))
     print(f"\ncommand: {COMMAND}; load average {os.getloadavg()[0]:.2f} at the end")
     return 0
+
+
+def _bytecode_cached(prefix: str) -> dict[str, str]:
+    """This environment with Python's bytecode cache on, kept under ``prefix`` (so that
+    no tree measured gets ``__pycache__`` files written into it)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    return {**env, "PYTHONPYCACHEPREFIX": prefix}
 
 
 def _verdict(t: float, target: str) -> str:
