@@ -81,6 +81,42 @@ def test_a_bad_arm_or_out_is_answered_before_numba_is_imported(tmp_path: Path) -
     assert out["loaded"] == []
 
 
+def test_the_run_figures_are_drawn_without_numba(tmp_path: Path) -> None:
+    """cosim run's drawing process is forked before numba is imported and must not start
+    it (a second of CPU): drawing an arm run's figures, its reference TCP path given as
+    the run sends it, and the step and signal figures of a servo run import neither numba
+    nor scipy; matplotlib only where drawn."""
+    out = _fresh(
+        "import sys\nfrom pathlib import Path\nimport numpy as np\nimport cosim.cli.run as run\n"
+        "from cosim.core.results import Results\n"
+        "before = 'matplotlib' in sys.modules\n"
+        "t = np.linspace(0.0, 1.0, 51)\n"
+        "q = np.outer(np.sin(t), np.ones(6))\n"
+        "pose = np.tile(np.eye(4).ravel(), (51, 1))\n"
+        "pose[:, 3] = t\n"
+        "data = np.column_stack([q, q - 0.01, pose, 10.0 * q])\n"
+        "signals = {'planner.q': (0, 6), 'arm.q': (6, 6), 'arm.pose': (12, 16),\n"
+        "           'servo.tau': (28, 6)}\n"
+        "arm = Results(t, data, signals, metadata={'diagram': 'made_up'})\n"
+        "from cosim.figures.tracking import save_tracking_figures\n"
+        "path = ('fk(planner.q)', pose.reshape(51, 4, 4)[:, :3, 3] + 0.001)\n"
+        f"arm_files = save_tracking_figures(arm, {str(tmp_path / 'arm')!r}, reference_path=path)\n"
+        "y = 1.0 - np.exp(-5.0 * t)\n"
+        "servo = Results(t, np.column_stack([np.ones_like(t), y]),\n"
+        "                {'step.y': (0, 1), 'plant.y': (1, 1)}, metadata={'diagram': 'step'})\n"
+        f"servo_files = run._draw(servo, Path({str(tmp_path / 'servo')!r}), None)\n"
+        "result = {'before': before, 'files': [p.name for p in arm_files + servo_files],\n"
+        "          'numba': 'numba' in sys.modules, 'scipy': 'scipy' in sys.modules}"
+    )
+    assert out["before"] is False
+    tracking = ["joint_tracking.png", "tracking_error.png", "joint_torques.png", "tcp_path.png"]
+    assert out["files"][:4] == tracking
+    assert "signals.png" in out["files"]
+    assert out["numba"] is False
+    assert out["scipy"] is False
+    assert "matplotlib" in out["loaded"]
+
+
 @pytest.fixture(scope="module")
 def built() -> dict[str, Any]:
     """What building every shipped diagram loads (one fresh interpreter for both tests):

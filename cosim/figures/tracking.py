@@ -607,8 +607,9 @@ def save_tracking_figures(
         import concurrent.futures as cf
         import multiprocessing as mp
 
-        # the two slowest first, so that the workers finish together
-        order = sorted(names, key=("tcp_path", "joint_tracking").__contains__, reverse=True)
+        # the two slowest first, so that the workers finish together (the torques' and the
+        # joints' panels; the TCP path is the quickest once its reference is given)
+        order = sorted(names, key=("joint_torques", "joint_tracking").__contains__, reverse=True)
         fork = mp.get_context("fork")
         warm_matplotlib()  # imported once here, not once in every worker
         # the forked workers inherit what they draw from (nothing crosses a pipe)
