@@ -403,11 +403,9 @@ def _draw(result: Any, directory: Path, reference_path: Any) -> list[Path]:
 def loop_report(result: Any) -> str:
     """What the loop did, for the summary: per-joint tracking errors of an arm run, or
     the step metrics of a servo step (empty when the run is neither, or failed early)."""
-    from cosim.figures.tracking import REFERENCES
-
     if len(result) < 2:
         return ""
-    if "arm.q" in result.names and any(r in result.names for r in REFERENCES):
+    if _is_arm_run(result):
         from cosim.figures.tracking import tracking_summary
 
         return str(tracking_summary(result))
