@@ -302,3 +302,29 @@ def test_live_runs_of_a_chain_interleaved_and_restored_equal_their_runs_alone() 
         for j in range(37):
             v = (k if j == 5 else gain(j)) * v
         np.testing.assert_array_equal(run.results()["g36.y"][:, 0], np.full(TICKS + 1, v))
+
+
+@pytest.mark.parametrize("make", [chain, pairs], ids=["run", "pattern"])
+def test_a_batch_of_a_loop_with_runs_equals_its_single_runs(make) -> None:  # type: ignore[no-untyped-def]
+    """The batch function generates its loop without runs (every call alone, its member's
+    rows), the single compiled run's loop has a run (or pattern) of ten gains: the two
+    code paths give the same numbers, bit for bit, for every member's gains."""
+    from cosim.core.batch import Batch
+
+    n = 10
+    assert the_loop(make(n)).code.runs  # the single run's loop calls a run of typed lists
+    members = [{}, {"g3": -0.5}, {"g0": 2.0, f"g{n - 1}": 0.25}]  # gains other than gain(j)
+    variants = [{name: Gain(name, k=k) for name, k in m.items()} for m in members]
+    with Batch(make(n), variants, parallel=False) as batch:
+        res = batch.step().results()
+    assert res.complete == [True] * len(members)
+    for b, m in enumerate(members):
+        d = make(n)
+        for name, k in m.items():
+            d.replace(Gain(name, k=k))
+        alone = simulate(d, engine="compiled")
+        assert np.array_equal(res[b].data, alone.data), f"member {b}"
+    # the gains took effect: the last gain's output differs between the members
+    last = res.signal(f"g{n - 1}.y")
+    assert np.all(last[0, :, 0] != last[1, :, 0])
+    assert np.all(last[0, :, 0] != last[2, :, 0])
