@@ -351,8 +351,10 @@ def create_app(config: ServeConfig) -> Any:
         wake = asyncio.Event()
         #: when the page was sent a streamed frame it has not said it drew (0: none)
         unacked = [0.0]
-        #: the arm's frames being computed for the page (one at a time)
+        #: the arm's frames being computed for the page (one at a time), and whether the
+        #: page asked again meanwhile (for a newer run: the frames computed are stale)
         arm_task: list[asyncio.Task[None] | None] = [None]
+        arm_wanted = [False]
 
         async def send(msg: Any) -> None:
             async with send_lock:
@@ -404,15 +406,19 @@ def create_app(config: ServeConfig) -> Any:
             wake.set()
 
         async def send_arm() -> None:
-            try:
-                frame = await run_in_threadpool(page.arm_frames)
-                if frame is not None:
-                    await send(frame)
-            except CosimError as exc:
-                with contextlib.suppress(WebSocketDisconnect, RuntimeError):
-                    await send({"type": "invalid", "op": "arm", "key": "", "message": str(exc)})
-            except (WebSocketDisconnect, RuntimeError):  # the page went away meanwhile
-                pass
+            # a request that came while the last was computed is answered after it: the
+            # page asks once per run and drops frames of another run than its own
+            while arm_wanted[0]:
+                arm_wanted[0] = False
+                try:
+                    frame = await run_in_threadpool(page.arm_frames)
+                    if frame is not None:
+                        await send(frame)
+                except CosimError as exc:
+                    with contextlib.suppress(WebSocketDisconnect, RuntimeError):
+                        await send({"type": "invalid", "op": "arm", "key": "", "message": str(exc)})
+                except (WebSocketDisconnect, RuntimeError):  # the page went away meanwhile
+                    return
 
         async def handle(msg: dict[str, Any]) -> None:
             op, req = msg.get("op"), msg.get("req")
@@ -470,6 +476,7 @@ def create_app(config: ServeConfig) -> Any:
                     text = await run_in_threadpool(page.save_gains, msg.get("block"))
                     await send({"type": "saved", "req": req, "message": text})
                 elif op == "arm":  # computed aside: the page's next edit is not held up
+                    arm_wanted[0] = True
                     if arm_task[0] is None or arm_task[0].done():
                         arm_task[0] = asyncio.create_task(send_arm())
                 elif op == "drawn":  # the page drew the traces it was sent

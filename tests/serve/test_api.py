@@ -269,6 +269,52 @@ def test_the_arm_frames_are_sent_when_the_page_asks(root: Path) -> None:
         np.testing.assert_allclose(got, tcp, atol=1e-5)
 
 
+def test_an_arm_request_while_the_last_is_computed_gets_the_newer_runs_frames(
+    root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The page asks for the arm's frames once per run and drops another run's: a request
+    that arrives while the previous run's frames are computed is answered after them,
+    with the frames of the run the page shows."""
+    import threading
+    import time
+
+    from cosim.serve.page import PageSession
+
+    real, release, asked = PageSession.arm_frames, threading.Event(), threading.Event()
+
+    def held(self: PageSession, frames: int = 200) -> bytes | None:
+        frame = real(self, frames)
+        if not asked.is_set():  # the first run's frames are held until the test releases them
+            asked.set()
+            assert release.wait(60)
+        return frame
+
+    monkeypatch.setattr(PageSession, "arm_frames", held)
+    with client_of(root) as client, open_page(client, "arm_quintic.toml") as ws:
+        page = Page(ws)
+        first = page.json("accepted")["gen"]
+        page.settle(first)
+        page.send(op="arm")
+        assert asked.wait(60)
+        page.send(op="edit", changes={"pid.kp": ["1000", "2000", "1000", "100", "100", "100"]})
+        second = page.json("accepted")["gen"]
+        page.settle(second)
+        page.send(op="arm")  # while the first run's frames are still computed
+        page.send(op="pause")
+        page.json("paused")  # the server has read the request
+        release.set()
+        gens: list[int] = []
+        for _ in range(600):  # a round trip each, until the newer run's frames came
+            time.sleep(0.05)
+            page.send(op="pause")
+            while (m := page.recv()) and not (isinstance(m, dict) and m["type"] == "paused"):
+                if isinstance(m, bytes) and decode_frame(m)[0]["kind"] == "arm":
+                    gens.append(decode_frame(m)[0]["gen"])
+            if second in gens:
+                break
+    assert gens == [first, second]
+
+
 def test_plotly_is_served_gzipped_under_its_contents_name(root: Path) -> None:
     import gzip
     import time
