@@ -593,15 +593,13 @@ class Batch:
         k, m = int(st[S_TICK]), int(st[S_RECORDS])
         t = run.spec.t0 + k * run.spec.dt
         if st[S_STATUS] == STATUS_LOOP:
-            loop = run.plan.loops[int(st[S_DETAIL])]
-            what = f"algebraic loop {loop.cycle} did not converge"
+            index = int(st[S_DETAIL])
+            what = run._loop_failure(index, self.contexts[b].loops[index])
         elif st[S_STATUS] == STATUS_BLOCK:  # a kernel reported a failure in P.status
             what = self._block_failure(b, int(st[S_DETAIL]), int(st[S_PHASE]))
         else:
-            port, channel = run.plan.port_at(int(st[S_DETAIL]))
-            index = f"[{channel}]" if (port.width or 1) > 1 else ""
-            value = self.contexts[b].sig[int(st[S_DETAIL])]
-            what = f"block '{port.block.name}' output '{port.name}{index}' is {value}"
+            col = int(st[S_DETAIL])
+            what = run._non_finite_output(col, self.contexts[b].sig[col])
         return f"{what} at tick {k} (t = {t:.9g} s); {m} samples kept"
 
     def _block_failure(self, b: int, index: int, phase: int) -> str:

@@ -1354,11 +1354,14 @@ class Run:
         ``col`` is the first non-finite column; columns are laid out in execution order,
         so its block is the first in the plan to produce a nan/inf: where it started.
         """
+        raise SimulationError(self._at(k, self._non_finite_output(col, self.sig[col])))
+
+    def _non_finite_output(self, col: int, value: float) -> str:
+        """The output at signal column ``col`` and its ``value`` (this run's, or a batch
+        member's: the same words)."""
         port, channel = self.plan.port_at(col)
         index = f"[{channel}]" if (port.width or 1) > 1 else ""
-        raise SimulationError(
-            self._at(k, f"block '{port.block.name}' output '{port.name}{index}' is {self.sig[col]}")
-        )
+        return f"block '{port.block.name}' output '{port.name}{index}' is {value}"
 
     def _raise_block_failure(self, k: int, index: int) -> None:
         """Raise the SimulationError of a kernel block that reported a failure."""
@@ -1371,16 +1374,16 @@ class Run:
         raise SimulationError(self._at(k, f"block '{block.name}' failed in {phase}: {what}"))
 
     def _raise_loop(self, k: int, index: int) -> None:
-        loop, work = self.plan.loops[index], self.loops[index]
+        raise SimulationError(self._at(k, self._loop_failure(index, self.loops[index])))
+
+    def _loop_failure(self, index: int, work: _tick.LoopWork) -> str:
+        """What algebraic loop ``index`` did not do, from its solver's ``work`` (this run's,
+        or a batch member's: the same words)."""
         residual = float(work.fst[_tick.F_RESIDUAL])
-        raise SimulationError(
-            self._at(
-                k,
-                f"algebraic loop {loop.cycle} did not converge: residual {residual:.3g} after "
-                f"{int(work.ist[_tick.I_ITER])} iterations (loop_tolerance "
-                f"{self.spec.loop_tolerance:g}, loop_max_iterations "
-                f"{self.spec.loop_max_iterations})",
-            )
+        return (
+            f"algebraic loop {self.plan.loops[index].cycle} did not converge: residual "
+            f"{residual:.3g} after {int(work.ist[_tick.I_ITER])} iterations (loop_tolerance "
+            f"{self.spec.loop_tolerance:g}, loop_max_iterations {self.spec.loop_max_iterations})"
         )
 
     def growth_warning(self) -> str | None:

@@ -263,8 +263,21 @@ def test_save_and_restore_of_a_batch_replays_bit_for_bit_a_failed_member_include
         np.testing.assert_array_equal(first[b].data, data[b])
     np.testing.assert_array_equal(data[0], servo_alone[GAINS[0]])
     np.testing.assert_array_equal(data[2], servo_alone[GAINS[9]])
-    with pytest.raises(InputError, match="saved by another batch"):
-        Batch(load_diagram(SERVO), [{}]).restore(snap)
+    with Batch(load_diagram(SERVO), [{}]) as other, pytest.raises(InputError, match="another"):
+        other.restore(snap)
+
+
+def test_a_member_whose_loop_does_not_converge_says_what_its_single_run_says() -> None:
+    """y = r - g y has no solution for g = -1 (r != 0): that member stops at tick 1 with
+    the words of its single run's SimulationError (the residual and the iterations), the
+    other runs on to its end."""
+    with pytest.raises(SimulationError) as single:
+        simulate(_loop(-1.0), engine="compiled")
+    res = simulate_batch(_loop(0.5), [{}, {"g": Gain("g", k=-1.0)}], parallel=False)
+    assert res.errors == [None, str(single.value)]
+    assert "did not converge: residual" in str(single.value)
+    assert res.complete == [True, False]
+    np.testing.assert_array_equal(res[1].data, single.value.result.data)
 
 
 def test_arm_quintic_members_with_payloads_equal_their_runs_alone() -> None:
