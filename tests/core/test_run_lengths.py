@@ -80,14 +80,14 @@ def the_loop(d: Diagram) -> compiled._Loop:
 def test_runs_of_any_length_have_one_source() -> None:
     sources = set()
     for n in (RUN_MIN, 10, 37):
-        run = Run(chain(n), engine="interpreted")
-        code, _, path = compiled.compiled_code(run.plan, False, False, set())
+        with Run(chain(n), engine="interpreted") as run:
+            code, _, path = compiled.compiled_code(run.plan, False, False, set())
         sources.add((code.source, path.name))
         (r,) = code.runs
         assert len(r.members) == n
     assert len(sources) == 1  # one source, one file of the disk cache
-    short = Run(chain(RUN_MIN - 1), engine="interpreted")  # too short for a run
-    assert not compiled.compiled_code(short.plan, False, False, set())[0].runs
+    with Run(chain(RUN_MIN - 1), engine="interpreted") as short:  # too short for a run
+        assert not compiled.compiled_code(short.plan, False, False, set())[0].runs
 
 
 @pytest.mark.parametrize("make", [chain, pairs], ids=["run", "pattern"])
@@ -247,8 +247,8 @@ def inlined(n: int) -> Diagram:
 
 
 def segments(d: Diagram) -> list[compiled.Segment]:
-    run = Run(d, engine="interpreted")
-    return compiled.compiled_code(run.plan, False, False, set())[0].segments
+    with Run(d, engine="interpreted") as run:
+        return compiled.compiled_code(run.plan, False, False, set())[0].segments
 
 
 def test_like_blocks_in_a_subsystem_are_runs_of_its_segment() -> None:
@@ -296,8 +296,10 @@ def test_live_runs_of_a_chain_interleaved_and_restored_equal_their_runs_alone() 
     for run in runs:
         run.step()
     for run, k in zip(runs, ks, strict=True):
-        alone = Run(chain(37), engine="compiled", replace=[Gain("g5", k=k)]).step()
-        np.testing.assert_array_equal(run.results().data, alone.results().data)
+        with Run(chain(37), engine="compiled", replace=[Gain("g5", k=k)]) as alone:
+            expected = alone.step().results().data
+        with run:
+            np.testing.assert_array_equal(run.results().data, expected)
         v = 1.5
         for j in range(37):
             v = (k if j == 5 else gain(j)) * v
