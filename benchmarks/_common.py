@@ -7,7 +7,8 @@
 also take the median of something the run reports about itself). On a shared machine the
 CPU time is the steadier of the two: it does not count the time the process waits for a
 core. ``table(headers, rows)`` formats a plain-text
-table; ``fmt_time`` prints a duration with a unit that suits it. Machines are noisy
+table; ``fmt_time`` prints a duration with a unit that suits it; ``per_tick_cpu(diagram,
+repeats)`` is a warm compiled run's best CPU time per tick. Machines are noisy
 (medians on 2 shared cores vary by ±30 %): compare numbers taken in one process run.
 
 Use from a script in this folder with ``from _common import measure, table`` (the
@@ -101,3 +102,19 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 
     rule = "  ".join("-" * w for w in widths)
     return "\n".join([line(cells[0]), rule, *(line(r) for r in cells[1:])])
+
+
+def per_tick_cpu(diagram: Any, repeats: int) -> float:
+    """Best CPU time per tick [s] of a warm compiled run's stepping of ``diagram`` (set-up
+    excluded): its loop compiled or loaded by a first run, then ``repeats`` fresh runs."""
+    from cosim.core.master import Run
+
+    Run(diagram, engine="compiled").step().close()  # compile or load
+    best = float("inf")
+    for _ in range(repeats):
+        run = Run(diagram, engine="compiled")
+        t = time.process_time()
+        run.step()
+        best = min(best, (time.process_time() - t) / (run.spec.n + 1))
+        run.close()
+    return best

@@ -35,19 +35,11 @@ DIAGRAMS = {"servo_step": "servo_step.toml", "arm_quintic": "arm_quintic.toml"}
 
 def _per_tick(path: Path, repeats: int) -> float:
     """Best CPU time per tick of a warm compiled run's stepping (set-up excluded)."""
-    from cosim.config import load_diagram
-    from cosim.core.master import Run
+    from _common import per_tick_cpu
 
-    d = load_diagram(path)
-    Run(d, engine="compiled").step().close()  # compile or load
-    best = float("inf")
-    for _ in range(repeats):
-        run = Run(d, engine="compiled")
-        t = time.process_time()
-        run.step()
-        best = min(best, (time.process_time() - t) / (run.spec.n + 1))
-        run.close()
-    return best
+    from cosim.config import load_diagram
+
+    return per_tick_cpu(load_diagram(path), repeats)
 
 
 def _child(repeats: int) -> None:

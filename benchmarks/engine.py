@@ -74,7 +74,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from _common import Timing, fmt_time, measure, median, table
+from _common import Timing, fmt_time, measure, median, per_tick_cpu, table
 from numpy.typing import NDArray
 
 from cosim.blocks.continuous import TransferFunction
@@ -945,24 +945,12 @@ def per_tick_costs(repeats: int) -> dict[str, float]:
     from pathlib import Path
 
     from cosim.config import load_diagram
-    from cosim.core.master import Run
 
     models = Path(__file__).resolve().parents[1] / "models" / "diagrams"
     diagrams = {name: load_diagram(models / f"{name}.toml") for name in PER_TICK}
     diagrams["Gain chain, 50 blocks (a run)"] = chain(50)
     diagrams["two interleaved Gain/Sum chains, 50 pairs each (a pattern)"] = interleaved_chains(50)
-    out = {}
-    for name, d in diagrams.items():
-        Run(d, engine="compiled").step().close()  # compile or load
-        best = float("inf")
-        for _ in range(repeats):
-            run = Run(d, engine="compiled")
-            t = time.process_time()
-            run.step()
-            best = min(best, (time.process_time() - t) / (run.spec.n + 1))
-            run.close()
-        out[name] = best
-    return out
+    return {name: per_tick_cpu(d, repeats) for name, d in diagrams.items()}
 
 
 def per_tick_report(costs: dict[str, float]) -> str:
