@@ -440,7 +440,10 @@ class Batch:
                         ) from None
                 members_P.append(P)
                 members_x.append(x0)
-            self.P.append(_stack(members_P))
+            try:
+                self.P.append(_stack(members_P))
+            except InputError as exc:  # a parameter numba's batch cannot stack: name it
+                raise InputError(f"block '{block.name}': {exc}") from None
             X0.append(np.ascontiguousarray(np.stack(members_x)))
             self.X.append(X0[-1].copy())  # a run starts at x0 (initialize)
         #: the members' buffers, stacked; and every member's context (views of its rows)
@@ -500,7 +503,7 @@ class Batch:
             raise InputError("the batch is closed; start a new Batch")
 
     def _function(self) -> Callable[..., Any]:
-        """The compiled batch function and its arguments after the master's."""
+        """The compiled batch function (generated and loaded at the first step)."""
         if self._fn is None:
             from cosim.core import compiled
 

@@ -7,14 +7,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
+from numba import njit
 
 from cosim.blocks import Gain, Integrator, Ramp, Sine, Step, Sum, TransferFunction
 from cosim.config import load_diagram
 from cosim.core.batch import Batch, simulate_batch
-from cosim.core.block import Block
+from cosim.core.block import Block, KernelBlock
 from cosim.core.context import Context
 from cosim.core.diagram import Diagram, Settings
 from cosim.core.master import Run, simulate
@@ -375,3 +377,36 @@ def test_a_run_with_an_fmu_refuses_a_batch_and_says_the_way_out() -> None:
         assert fork.k == 8
         fork.close()
         run.close()
+
+
+class _LabelP(NamedTuple):
+    label: str
+    k: float
+
+
+@njit(cache=True)
+def _label_out(t, P, x, u, y, dy):  # type: ignore[no-untyped-def]
+    y.y[0] = P.k * u.u[0]
+
+
+class _Labelled(KernelBlock):
+    """``y = k u``, its parameters carrying a text (numba takes it; a batch cannot stack
+    it)."""
+
+    output_kernel = _label_out
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.declare_input("u", 1)
+        self.declare_output("y", 1, feedthrough=True)
+
+    def kernel_params(self, h: float) -> Any:
+        return _LabelP("gain", 2.0)
+
+
+def test_a_parameter_a_batch_cannot_stack_is_refused_naming_the_block() -> None:
+    d = Diagram(settings=Settings(t_end=0.1, dt=0.01)).add(Ramp("r"), _Labelled("lab"))
+    d.connect("r.y -> lab.u")
+    with pytest.raises(InputError) as info:
+        Batch(d, [{}, {}])
+    assert str(info.value) == "block 'lab': cannot batch a parameter of type str"
