@@ -7,9 +7,11 @@ contexts (:class:`~cosim.core.context.Context`) of one plan whose buffers are ro
 stacked arrays (:class:`~cosim.core.context.ContextStack`): every block's ``P`` and
 ``x`` along a leading batch axis, and every member's own signal, slope, loop and record
 buffers. One generated function loops over the members (in parallel threads,
-``numba.prange``) and calls the diagram's compiled tick loop for each -- the very
-function a single run calls, with the member's rows -- so each member's results equal
-its single run bit for bit.
+``numba.prange``) and calls the diagram's compiled tick loop for each, with the member's
+rows -- the single run's loop generated without runs (every kernel call alone, its
+arguments built from the member's rows; the single run calls like kernels as runs over
+typed lists, the same kernels on the same numbers, in the same order) -- so each
+member's results equal its single run bit for bit.
 
 A batch is stepped like a run (``batch.step(ticks)``, ``batch.run_until(t)``), its
 members checkpointed together (``batch.save_state()`` / ``batch.restore(snapshot)``:
