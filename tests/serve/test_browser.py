@@ -353,10 +353,11 @@ def test_a_hidden_tab_is_drawn_with_the_latest_run_when_shown(open_page, served)
     assert not page.locator("#plot-tracking").is_visible()
     err = live_trace(page, "plot-error", "error[1]")
     _plotted_values_are_the_runs(err, (ref["planner.q"][:, 1] - ref["arm.q"][:, 1]) * 1e3)
-    # the previous run, faded, is the one before the move (not the one drawn before it)
-    assert "previous error[1]" in page.evaluate(
-        "document.getElementById('plot-error').data.map(t => t.name)"
-    )
+    # the previous run, faded, is the one before the move (the diagram's own gains), though
+    # this plot was hidden while that run was drawn
+    before = simulate(load_diagram(served / "arm_quintic.toml"))
+    prev = live_trace(page, "plot-error", "previous error[1]")
+    _plotted_values_are_the_runs(prev, (before["planner.q"][:, 1] - before["arm.q"][:, 1]) * 1e3)
 
 
 def test_a_plot_scrolled_into_view_is_drawn_with_the_latest_run(open_page, served) -> None:
