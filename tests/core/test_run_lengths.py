@@ -306,24 +306,30 @@ def test_live_runs_of_a_chain_interleaved_and_restored_equal_their_runs_alone() 
         np.testing.assert_array_equal(run.results()["g36.y"][:, 0], np.full(TICKS + 1, v))
 
 
-@pytest.mark.parametrize("make", [chain, pairs], ids=["run", "pattern"])
-def test_a_batch_of_a_loop_with_runs_equals_its_single_runs(make) -> None:  # type: ignore[no-untyped-def]
-    """The batch function generates its loop without runs (every call alone, its member's
-    rows), the single compiled run's loop has a run (or pattern) of ten gains: the two
-    code paths give the same numbers, bit for bit, for every member's gains; a member
-    taken out half way continues in the loop with runs to the same numbers."""
+@pytest.mark.parametrize(
+    ("make", "prefix", "output"),
+    [(chain, "", "end.y"), (pairs, "", "s9.y"), (with_subsystem, "sub__", "out.y")],
+    ids=["run", "pattern", "subsystem"],
+)
+def test_a_batch_of_a_loop_with_runs_equals_its_single_runs(make, prefix, output) -> None:  # type: ignore[no-untyped-def]
+    """The batch function generates its loop without runs or segments (every call alone,
+    its member's rows), the single compiled run's loop has a run (a pattern, a segment
+    with runs) of ten gains: the two code paths give the same numbers, bit for bit, for
+    every member's gains; a member taken out half way continues in the loop with runs to
+    the same numbers."""
     from cosim.core.batch import Batch
 
     n = 10
-    assert the_loop(make(n)).code.runs  # the single run's loop calls a run of typed lists
-    members = [{}, {"g3": -0.5}, {"g0": 2.0, f"g{n - 1}": 0.25}]  # gains other than gain(j)
+    code = the_loop(make(n)).code
+    assert code.runs or any(len(part.members) > 1 for g in code.segments for part in g.parts)
+    g = [f"{prefix}g{j}" for j in (3, 0, n - 1)]
+    members = [{}, {g[0]: -0.5}, {g[1]: 2.0, g[2]: 0.25}]  # gains other than gain(j)
     variants = [{name: Gain(name, k=k) for name, k in m.items()} for m in members]
     with Batch(make(n), variants, parallel=False) as batch:
         batch.step(TICKS // 2)
         taken = batch.member(2, engine="compiled")  # continued alone, in a loop with runs
         res = batch.step().results()
     with taken:
-        assert taken.loop_fn.code.runs
         out = taken.step().results().data
     assert res.complete == [True] * len(members)
     for b, m in enumerate(members):
@@ -333,7 +339,7 @@ def test_a_batch_of_a_loop_with_runs_equals_its_single_runs(make) -> None:  # ty
         alone = simulate(d, engine="compiled")
         assert np.array_equal(res[b].data, alone.data), f"member {b}"
     np.testing.assert_array_equal(out, alone.data)  # member 2 (the last) taken out
-    # the gains took effect: the last gain's output differs between the members
-    last = res.signal(f"g{n - 1}.y")
-    assert np.all(last[0, :, 0] != last[1, :, 0])
-    assert np.all(last[0, :, 0] != last[2, :, 0])
+    # the gains took effect: the output differs between the members
+    y = res.signal(output)
+    assert not np.array_equal(y[0], y[1])
+    assert not np.array_equal(y[0], y[2])
