@@ -7,9 +7,11 @@ contexts (:class:`~cosim.core.context.Context`) of one plan whose buffers are ro
 stacked arrays (:class:`~cosim.core.context.ContextStack`): every block's ``P`` and
 ``x`` along a leading batch axis, and every member's own signal, slope, loop and record
 buffers. One generated function loops over the members (in parallel threads,
-``numba.prange``) and calls the diagram's compiled tick loop for each -- the very
-function a single run calls, with the member's rows -- so each member's results equal
-its single run bit for bit.
+``numba.prange``) and calls the diagram's compiled tick loop for each, with the member's
+rows -- the single run's loop generated without runs (every kernel call alone, its
+arguments built from the member's rows; the single run calls like kernels as runs over
+typed lists, the same kernels on the same numbers, in the same order) -- so each
+member's results equal its single run bit for bit.
 
 A batch is stepped like a run (``batch.step(ticks)``, ``batch.run_until(t)``), its
 members checkpointed together (``batch.save_state()`` / ``batch.restore(snapshot)``:
@@ -440,7 +442,10 @@ class Batch:
                         ) from None
                 members_P.append(P)
                 members_x.append(x0)
-            self.P.append(_stack(members_P))
+            try:
+                self.P.append(_stack(members_P))
+            except InputError as exc:  # a parameter numba's batch cannot stack: name it
+                raise InputError(f"block '{block.name}': {exc}") from None
             X0.append(np.ascontiguousarray(np.stack(members_x)))
             self.X.append(X0[-1].copy())  # a run starts at x0 (initialize)
         #: the members' buffers, stacked; and every member's context (views of its rows)
@@ -500,7 +505,7 @@ class Batch:
             raise InputError("the batch is closed; start a new Batch")
 
     def _function(self) -> Callable[..., Any]:
-        """The compiled batch function and its arguments after the master's."""
+        """The compiled batch function (generated and loaded at the first step)."""
         if self._fn is None:
             from cosim.core import compiled
 
@@ -593,15 +598,13 @@ class Batch:
         k, m = int(st[S_TICK]), int(st[S_RECORDS])
         t = run.spec.t0 + k * run.spec.dt
         if st[S_STATUS] == STATUS_LOOP:
-            loop = run.plan.loops[int(st[S_DETAIL])]
-            what = f"algebraic loop {loop.cycle} did not converge"
+            index = int(st[S_DETAIL])
+            what = run._loop_failure(index, self.contexts[b].loops[index])
         elif st[S_STATUS] == STATUS_BLOCK:  # a kernel reported a failure in P.status
             what = self._block_failure(b, int(st[S_DETAIL]), int(st[S_PHASE]))
         else:
-            port, channel = run.plan.port_at(int(st[S_DETAIL]))
-            index = f"[{channel}]" if (port.width or 1) > 1 else ""
-            value = self.contexts[b].sig[int(st[S_DETAIL])]
-            what = f"block '{port.block.name}' output '{port.name}{index}' is {value}"
+            col = int(st[S_DETAIL])
+            what = run._non_finite_output(col, self.contexts[b].sig[col])
         return f"{what} at tick {k} (t = {t:.9g} s); {m} samples kept"
 
     def _block_failure(self, b: int, index: int, phase: int) -> str:

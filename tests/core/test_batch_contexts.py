@@ -7,14 +7,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
+from numba import njit
 
 from cosim.blocks import Gain, Integrator, Ramp, Sine, Step, Sum, TransferFunction
 from cosim.config import load_diagram
 from cosim.core.batch import Batch, simulate_batch
-from cosim.core.block import Block
+from cosim.core.block import Block, KernelBlock
 from cosim.core.context import Context
 from cosim.core.diagram import Diagram, Settings
 from cosim.core.master import Run, simulate
@@ -263,8 +265,21 @@ def test_save_and_restore_of_a_batch_replays_bit_for_bit_a_failed_member_include
         np.testing.assert_array_equal(first[b].data, data[b])
     np.testing.assert_array_equal(data[0], servo_alone[GAINS[0]])
     np.testing.assert_array_equal(data[2], servo_alone[GAINS[9]])
-    with pytest.raises(InputError, match="saved by another batch"):
-        Batch(load_diagram(SERVO), [{}]).restore(snap)
+    with Batch(load_diagram(SERVO), [{}]) as other, pytest.raises(InputError, match="another"):
+        other.restore(snap)
+
+
+def test_a_member_whose_loop_does_not_converge_says_what_its_single_run_says() -> None:
+    """y = r - g y has no solution for g = -1 (r != 0): that member stops at tick 1 with
+    the words of its single run's SimulationError (the residual and the iterations), the
+    other runs on to its end."""
+    with pytest.raises(SimulationError) as single:
+        simulate(_loop(-1.0), engine="compiled")
+    res = simulate_batch(_loop(0.5), [{}, {"g": Gain("g", k=-1.0)}], parallel=False)
+    assert res.errors == [None, str(single.value)]
+    assert "did not converge: residual" in str(single.value)
+    assert res.complete == [True, False]
+    np.testing.assert_array_equal(res[1].data, single.value.result.data)
 
 
 def test_arm_quintic_members_with_payloads_equal_their_runs_alone() -> None:
@@ -362,3 +377,36 @@ def test_a_run_with_an_fmu_refuses_a_batch_and_says_the_way_out() -> None:
         assert fork.k == 8
         fork.close()
         run.close()
+
+
+class _LabelP(NamedTuple):
+    label: str
+    k: float
+
+
+@njit(cache=True)
+def _label_out(t, P, x, u, y, dy):  # type: ignore[no-untyped-def]
+    y.y[0] = P.k * u.u[0]
+
+
+class _Labelled(KernelBlock):
+    """``y = k u``, its parameters carrying a text (numba takes it; a batch cannot stack
+    it)."""
+
+    output_kernel = _label_out
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.declare_input("u", 1)
+        self.declare_output("y", 1, feedthrough=True)
+
+    def kernel_params(self, h: float) -> Any:
+        return _LabelP("gain", 2.0)
+
+
+def test_a_parameter_a_batch_cannot_stack_is_refused_naming_the_block() -> None:
+    d = Diagram(settings=Settings(t_end=0.1, dt=0.01)).add(Ramp("r"), _Labelled("lab"))
+    d.connect("r.y -> lab.u")
+    with pytest.raises(InputError) as info:
+        Batch(d, [{}, {}])
+    assert str(info.value) == "block 'lab': cannot batch a parameter of type str"

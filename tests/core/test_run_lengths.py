@@ -80,14 +80,14 @@ def the_loop(d: Diagram) -> compiled._Loop:
 def test_runs_of_any_length_have_one_source() -> None:
     sources = set()
     for n in (RUN_MIN, 10, 37):
-        run = Run(chain(n), engine="interpreted")
-        code, _, path = compiled.compiled_code(run.plan, False, False, set())
+        with Run(chain(n), engine="interpreted") as run:
+            code, _, path = compiled.compiled_code(run.plan, False, False, set())
         sources.add((code.source, path.name))
         (r,) = code.runs
         assert len(r.members) == n
     assert len(sources) == 1  # one source, one file of the disk cache
-    short = Run(chain(RUN_MIN - 1), engine="interpreted")  # too short for a run
-    assert not compiled.compiled_code(short.plan, False, False, set())[0].runs
+    with Run(chain(RUN_MIN - 1), engine="interpreted") as short:  # too short for a run
+        assert not compiled.compiled_code(short.plan, False, False, set())[0].runs
 
 
 @pytest.mark.parametrize("make", [chain, pairs], ids=["run", "pattern"])
@@ -247,8 +247,8 @@ def inlined(n: int) -> Diagram:
 
 
 def segments(d: Diagram) -> list[compiled.Segment]:
-    run = Run(d, engine="interpreted")
-    return compiled.compiled_code(run.plan, False, False, set())[0].segments
+    with Run(d, engine="interpreted") as run:
+        return compiled.compiled_code(run.plan, False, False, set())[0].segments
 
 
 def test_like_blocks_in_a_subsystem_are_runs_of_its_segment() -> None:
@@ -296,9 +296,50 @@ def test_live_runs_of_a_chain_interleaved_and_restored_equal_their_runs_alone() 
     for run in runs:
         run.step()
     for run, k in zip(runs, ks, strict=True):
-        alone = Run(chain(37), engine="compiled", replace=[Gain("g5", k=k)]).step()
-        np.testing.assert_array_equal(run.results().data, alone.results().data)
+        with Run(chain(37), engine="compiled", replace=[Gain("g5", k=k)]) as alone:
+            expected = alone.step().results().data
+        with run:
+            np.testing.assert_array_equal(run.results().data, expected)
         v = 1.5
         for j in range(37):
             v = (k if j == 5 else gain(j)) * v
         np.testing.assert_array_equal(run.results()["g36.y"][:, 0], np.full(TICKS + 1, v))
+
+
+@pytest.mark.parametrize(
+    ("make", "prefix", "output"),
+    [(chain, "", "end.y"), (pairs, "", "s9.y"), (with_subsystem, "sub__", "out.y")],
+    ids=["run", "pattern", "subsystem"],
+)
+def test_a_batch_of_a_loop_with_runs_equals_its_single_runs(make, prefix, output) -> None:  # type: ignore[no-untyped-def]
+    """The batch function generates its loop without runs or segments (every call alone,
+    its member's rows), the single compiled run's loop has a run (a pattern, a segment
+    with runs) of ten gains: the two code paths give the same numbers, bit for bit, for
+    every member's gains; a member taken out half way continues in the loop with runs to
+    the same numbers."""
+    from cosim.core.batch import Batch
+
+    n = 10
+    code = the_loop(make(n)).code
+    assert code.runs or any(len(part.members) > 1 for g in code.segments for part in g.parts)
+    g = [f"{prefix}g{j}" for j in (3, 0, n - 1)]
+    members = [{}, {g[0]: -0.5}, {g[1]: 2.0, g[2]: 0.25}]  # gains other than gain(j)
+    variants = [{name: Gain(name, k=k) for name, k in m.items()} for m in members]
+    with Batch(make(n), variants, parallel=False) as batch:
+        batch.step(TICKS // 2)
+        taken = batch.member(2, engine="compiled")  # continued alone, in a loop with runs
+        res = batch.step().results()
+    with taken:
+        out = taken.step().results().data
+    assert res.complete == [True] * len(members)
+    for b, m in enumerate(members):
+        d = make(n)
+        for name, k in m.items():
+            d.replace(Gain(name, k=k))
+        alone = simulate(d, engine="compiled")
+        assert np.array_equal(res[b].data, alone.data), f"member {b}"
+    np.testing.assert_array_equal(out, alone.data)  # member 2 (the last) taken out
+    # the gains took effect: the output differs between the members
+    y = res.signal(output)
+    assert not np.array_equal(y[0], y[1])
+    assert not np.array_equal(y[0], y[2])
