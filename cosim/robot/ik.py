@@ -442,15 +442,21 @@ def dls_kernel(
     best_E = np.inf
     best_status, best_p, best_o = _NONFINITE, np.inf, np.inf
     total = 0
-    h = 0
+    # h is typed int64 from its first use: a literal 0 would compile _dls_attempt once
+    # more, for Literal[int](0)
+    h = np.int64(0)
     attempts = 0
-    start = np.empty(n)  # one buffer, so _dls_attempt is compiled for one array type
+    # one buffer of each, so that _dls_attempt is compiled for one set of array types
+    # whatever the caller's arrays are (read-only or writable limits and seeds)
+    start = np.empty(n)
+    q_min = limits[0].copy()
+    q_max = limits[1].copy()
     for s in range(S):
         attempts += 1
         for j in range(n):
             start[j] = q0[j] if s == 0 else starts[s - 1, j]
-        status, it, pe, oe, E = _dls_attempt(chain, limits[0], limits[1], Tt, start, tol_p,
-                                             tol_o, max_iter, w, floor, max_step, q, hist,
+        status, it, pe, oe, E = _dls_attempt(chain, q_min, q_max, Tt, start, tol_p, tol_o,
+                                             max_iter, w, floor, max_step, q, hist,
                                              h)  # fmt: skip
         total += it
         h += it + 1
@@ -466,14 +472,18 @@ def dls_kernel(
 
 class _Context:
     """Per-model arrays of :func:`ik`, derived once: the chain, the limits (2, n) and the
-    restart seeds per (count, seed)."""
+    restart seeds per (count, seed).
+
+    The limits and the seeds are writable arrays that only :func:`dls_kernel` sees (it
+    reads them): the Cartesian tracker (:mod:`cosim.robot.trajectory._cartesian`) passes
+    writable arrays too, and numba compiles a kernel once per set of argument types,
+    read-only or not. :func:`restart_configurations` hands out read-only views."""
 
     __slots__ = ("chain", "limits", "starts")
 
     def __init__(self, model: ArmModel):
         self.chain = chain_arrays(model)
         self.limits = np.stack([model.q_min, model.q_max])
-        self.limits.setflags(write=False)
         self.starts: dict[tuple[int, int], Array] = {}
 
 
@@ -498,7 +508,9 @@ def restart_configurations(model: ArmModel, restarts: int, seed: int) -> Array:
     n, s = integer(restarts, "restarts"), integer(seed, "seed")
     if n < 0 or s < 0:
         raise InputError(f"restarts, seed: must be >= 0, got {n}, {s}")
-    return _restart_draw(model, _context(model), n, s)
+    view = _restart_draw(model, _context(model), n, s).view()
+    view.setflags(write=False)
+    return view
 
 
 def _restart_draw(model: ArmModel, ctx: _Context, restarts: int, seed: int) -> Array:
@@ -509,7 +521,6 @@ def _restart_draw(model: ArmModel, ctx: _Context, restarts: int, seed: int) -> A
         lo = np.maximum(model.q_min, -np.pi)
         hi = np.minimum(model.q_max, np.pi)
         starts = np.random.default_rng(seed).uniform(lo, hi, size=(int(restarts), model.n))
-        starts.setflags(write=False)
         cache[key] = starts
     return starts
 
@@ -578,6 +589,8 @@ def ik(
     q0a = np.ascontiguousarray(floats(q0, "q0"))
     if q0a.shape != (model.n,):
         raise InputError(f"q0: expected shape ({model.n},), got {q0a.shape}")
+    if not (Tt.flags.writeable and q0a.flags.writeable):  # one kernel signature (_Context)
+        Tt, q0a = Tt.copy(), q0a.copy()
     tol_p, tol_o, w, floor, step = (
         tol_position, tol_orientation, orientation_weight, damping_floor, max_step
     )  # fmt: skip
