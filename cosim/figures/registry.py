@@ -308,21 +308,33 @@ def _draw_one(
     return DrawnFigure(name, path, time.perf_counter() - t0)
 
 
-#: The order the figures are handed to the workers when the set is drawn on several
-#: processes. The 200-run Monte Carlo (the longest by far) goes first, to one worker;
-#: the other draws the kinematics and the servo figures meanwhile, whose kernels the
-#: Monte Carlo does not use, and comes to the arm runs of figure 8 last, when the first
-#: worker has compiled the arm's, the PID's and the drive's kernels into numba's cache
-#: (two processes compiling one kernel at the same time both pay for it: seconds on a
-#: new user's first run). Figures that share a run (the memoised servo design, the arm
-#: runs) follow each other. A figure not named here goes last, in registry order.
-_ORDER: tuple[str, ...] = (
-    "monte_carlo",
-    "arm_poses", "workspace", "cartesian_line", "ik_convergence", "ik_verification",
-    "optimal_ik", "joint_trajectories",
-    "servo_step", "servo_bode", "anti_windup", "sweep_kp", "gain_sweep",
-    "arm_tracking", "arm_tracking_error", "arm_torques", "arm_feedforward", "arm_tcp_path",
+#: The figures drawn one after the other by one worker process when the set is drawn
+#: on several: each chain's figures compile the same numba kernels (or share a
+#: memoised run), which two processes compiling at the same time would both pay for
+#: (seconds each on a new user's first run, when nothing is in numba's disk cache).
+#: The chains go to the workers longest first, each to the next free worker: the
+#: 200-run Monte Carlo with the other arm_quintic figures (the arm's, the PID's and
+#: the drive's kernels, the wrappers and the run); the kinematics and IK figures (the
+#: chain's FK, Jacobian and DLS kernels); the servo figures (the memoised servo design,
+#: the servo_step diagram's kernels, the batched sweeps' loop); and last the two
+#: feed-forward arm runs, when the first chain has put the arm's kernels into numba's
+#: cache. A selected figure in no chain is a chain of its own, after these.
+_CHAINS: tuple[tuple[str, ...], ...] = (
+    ("monte_carlo", "arm_tracking", "arm_tracking_error", "arm_torques"),
+    ("arm_poses", "workspace", "cartesian_line", "ik_convergence", "ik_verification",
+     "optimal_ik", "joint_trajectories"),
+    ("servo_step", "servo_bode", "anti_windup", "sweep_kp", "gain_sweep"),
+    ("arm_feedforward", "arm_tcp_path"),
 )  # fmt: skip
+
+
+def _chains(names: Sequence[str]) -> list[tuple[str, ...]]:
+    """The chains of :data:`_CHAINS` restricted to ``names`` (empty ones dropped), then
+    every name in no chain as a chain of its own."""
+    wanted = set(names)
+    chains = [c for c in (tuple(n for n in chain if n in wanted) for chain in _CHAINS) if c]
+    chained = {n for chain in _CHAINS for n in chain}
+    return chains + [(n,) for n in names if n not in chained]
 
 
 def draw_figures(
@@ -338,8 +350,8 @@ def draw_figures(
     """Draw the figures (all, or those named in ``only``) and write ``out/<name>.<format>``.
 
     ``progress`` is called with each figure as soon as it is written. ``jobs > 1`` draws
-    them on that many worker processes (each figure is seeded, so the files are the same
-    as drawn one after the other), in the order of :data:`_ORDER` (the longest first).
+    them on up to that many worker processes, a chain of :data:`_CHAINS` per task (each
+    figure is seeded, so the files are the same as drawn one after the other).
     Returns them in registry order, each with its drawing + writing time.
     """
     if format not in style.FORMATS:
@@ -349,8 +361,9 @@ def draw_figures(
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     names = [m.name for m in makers]
+    chains = _chains(names)
     drawn: dict[str, DrawnFigure] = {}
-    if jobs == 1 or len(names) == 1:
+    if jobs == 1 or len(chains) == 1:
         for name in names:
             drawn[name] = item = _draw_one(name, context, out_dir, format, dpi)
             if progress is not None:
@@ -358,23 +371,58 @@ def draw_figures(
         return [drawn[name] for name in names]
     import concurrent.futures as cf
 
-    order = sorted(names, key=lambda n: _ORDER.index(n) if n in _ORDER else len(_ORDER))
     context_ = _pool_context()
     if context_.get_start_method() == "fork":
         _import_for_workers()
-    with cf.ProcessPoolExecutor(min(jobs, len(names)), mp_context=context_) as pool:
-        futures = [pool.submit(_draw_one, n, context, out_dir, format, dpi) for n in order]
+    written = context_.SimpleQueue()  # each figure as a worker writes it
+
+    def report() -> None:
+        while not written.empty():
+            item = written.get()
+            if progress is not None:
+                progress(item)
+
+    workers = min(jobs, len(chains))
+    with cf.ProcessPoolExecutor(workers, mp_context=context_, initializer=_Worker.start,
+                                initargs=(written,)) as pool:  # fmt: skip
+        futures = [pool.submit(_draw_chain, c, context, out_dir, format, dpi) for c in chains]
+        pending = set(futures)
         try:
-            for future in cf.as_completed(futures):
-                item = future.result()
-                drawn[item.name] = item
-                if progress is not None:
-                    progress(item)
+            while pending:
+                done, pending = cf.wait(pending, timeout=0.05, return_when=cf.FIRST_COMPLETED)
+                report()
+                for future in done:
+                    drawn.update((item.name, item) for item in future.result())
+            report()
         except BaseException:  # a figure failed, or Ctrl-C: do not draw the rest
             for future in futures:
                 future.cancel()
             raise
     return [drawn[name] for name in names]
+
+
+class _Worker:
+    """What a worker process of :func:`draw_figures` holds: the queue it puts each figure
+    on as soon as it is written (set once, by the pool's initializer, in the worker)."""
+
+    written: Any = None
+
+    @staticmethod
+    def start(written: Any) -> None:
+        _Worker.written = written
+
+
+def _draw_chain(
+    names: Sequence[str], context: FigureContext, out_dir: Path, format: str, dpi: int
+) -> list[DrawnFigure]:
+    """Draw one chain of figures, in order, in a worker (each reported as it is written)."""
+    drawn = []
+    for name in names:
+        item = _draw_one(name, context, out_dir, format, dpi)
+        if _Worker.written is not None:
+            _Worker.written.put(item)
+        drawn.append(item)
+    return drawn
 
 
 def _import_for_workers() -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from cosim.errors import InputError
-from cosim.figures.registry import FIGURES, FigureContext, draw_figures, select
+from cosim.figures.registry import FIGURES, FigureContext, _chains, draw_figures, select
 from cosim.robot.arm import Arm
 
 
@@ -29,14 +29,16 @@ def test_selected_figures_are_written_in_registry_order(arm: Arm, tmp_path: Path
 
 
 def test_two_processes_write_the_files_one_writes(arm: Arm, tmp_path: Path) -> None:
-    names = ["joint_trajectories", "arm_poses", "ik_verification"]
+    # two chains (the kinematics', the servo's): one worker process each
+    names = ["joint_trajectories", "servo_bode", "arm_poses"]
+    assert len(_chains(names)) == 2
     ctx = FigureContext(arm, quick=True)
     one = draw_figures(ctx, tmp_path / "one", "png", names, dpi=40)
     seen: list = []
     two = draw_figures(ctx, tmp_path / "two", "png", names, dpi=40, jobs=2,
                        progress=seen.append)  # fmt: skip
     assert [d.name for d in two] == [d.name for d in one] == [
-        "arm_poses", "joint_trajectories", "ik_verification"]  # fmt: skip
+        "arm_poses", "joint_trajectories", "servo_bode"]  # fmt: skip
     assert sorted(d.name for d in seen) == sorted(names)  # each reported as it is written
     for a, b in zip(one, two, strict=True):
         assert b.path == tmp_path / "two" / f"{b.name}.png"
@@ -75,3 +77,15 @@ def test_quick_context_takes_a_tenth() -> None:
     assert ctx.samples(2000) == 200
     assert ctx.samples(50) == 20
     assert FigureContext(Arm.load("ur5e")).samples(2000) == 2000
+
+
+def test_every_figure_is_in_one_chain_and_a_selection_keeps_the_chains() -> None:
+    """The worker processes draw a chain each (figures that compile the same kernels):
+    every figure of the set is in exactly one."""
+    flat = [n for c in _chains(list(FIGURES)) for n in c]
+    assert sorted(flat) == sorted(FIGURES)
+    assert len(flat) == len(set(flat))
+    # a selection: the chains restricted to it, empty ones dropped, in chain order
+    assert _chains(["arm_torques", "gain_sweep", "monte_carlo", "workspace"]) == [
+        ("monte_carlo", "arm_torques"), ("workspace",), ("gain_sweep",)
+    ]  # fmt: skip
