@@ -4,6 +4,7 @@ Run from the repository root (about a minute on 2 cores; never run by the tests)
 
     python benchmarks/figures.py [--repeats 3]
     python benchmarks/figures.py --commands [--baseline /work/main]   # several minutes
+    python benchmarks/figures.py --commands --only figures [--baseline /work/main]
 
 Part 0 (``--commands``, only that part) -- the two commands as a new user runs them, in
 fresh processes: ``cosim figures`` and ``cosim animate`` (161 frames of arm_quintic),
@@ -118,8 +119,9 @@ def _command(tree: Path, home: Path, argv: list[str]) -> tuple[float, float, str
 _WROTE = re.compile(r"^wrote .*?([A-Za-z0-9_]+)\.png\s+\(([0-9.]+) s\)", re.M)
 
 
-def commands(trees: dict[str, Path]) -> None:
-    """Part 0: ``cosim figures`` and ``cosim animate``, cold then warm, per tree."""
+def commands(trees: dict[str, Path], whats: tuple[str, ...] = ("figures", "animate")) -> None:
+    """Part 0: ``cosim figures`` and ``cosim animate`` (or one of them), cold then warm,
+    per tree."""
     print(f"Part 0: the commands in fresh copies with empty caches; {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f}")  # fmt: skip
     rows, split, totals = [], {}, {}
@@ -128,11 +130,12 @@ def commands(trees: dict[str, Path]) -> None:
         # the run animated, made once by this tree in a cache of its own
         run_home = tmp / "run"
         run_home.mkdir()
-        _command(ROOT, run_home, ["run", str(ROOT / "models/diagrams/arm_quintic.toml"),
-                                  "--no-plot", "--out", str(run_home)])  # fmt: skip
+        if "animate" in whats:
+            _command(ROOT, run_home, ["run", str(ROOT / "models/diagrams/arm_quintic.toml"),
+                                      "--no-plot", "--out", str(run_home)])  # fmt: skip
         npz = run_home / "arm_quintic.npz"
         for label, tree in trees.items():
-            for what in ("figures", "animate"):
+            for what in whats:
                 work = tmp / f"{label}-{what}"
                 clone, home = work / "clone", work / "home"
                 home.mkdir(parents=True)
@@ -155,11 +158,13 @@ def commands(trees: dict[str, Path]) -> None:
     if len(labels) == 2:
         a, b = labels
         print(f"\nratios {a} / {b} (CPU; wall in brackets):")
-        for what in ("figures", "animate"):
+        for what in whats:
             for state in ("cold", "warm"):
                 wa, ca = totals[a, what, state]
                 wb, cb = totals[b, what, state]
                 print(f"  cosim {what:<8} {state}: {ca / cb:.2f} ({wa / wb:.2f})")
+    if "figures" not in whats:
+        return
     names = list(FIGURES)
     heads = [f"{label} {state}" for label in labels for state in ("cold", "warm")]
     body = [[n, *(f"{split[label, state].get(n, float('nan')):.2f} s" for label in labels
@@ -184,12 +189,18 @@ def main() -> None:
         metavar="TREE",
         help="with --commands: also measure this checkout (e.g. /work/main)",
     )
+    parser.add_argument(
+        "--only",
+        choices=("figures", "animate"),
+        default=None,
+        help="with --commands: measure only this command",
+    )
     args = parser.parse_args()
     if args.commands:
         trees = {"this tree": ROOT}
         if args.baseline is not None:
             trees["baseline"] = args.baseline.resolve()
-        commands(trees)
+        commands(trees, (args.only,) if args.only else ("figures", "animate"))
         return
     arm = Arm.load("ur5e")
     ctx = FigureContext(arm)
