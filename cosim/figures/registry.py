@@ -313,18 +313,18 @@ def _draw_one(
 #: memoised run), which two processes compiling at the same time would both pay for
 #: (seconds each on a new user's first run, when nothing is in numba's disk cache).
 #: The chains go to the workers longest first, each to the next free worker: the
-#: 200-run Monte Carlo with the other arm_quintic figures (the arm's, the PID's and
-#: the drive's kernels, the wrappers and the run); the kinematics and IK figures (the
-#: chain's FK, Jacobian and DLS kernels); the servo figures (the memoised servo design,
-#: the servo_step diagram's kernels, the batched sweeps' loop); and last the two
-#: feed-forward arm runs, when the first chain has put the arm's kernels into numba's
+#: 200-run Monte Carlo of arm_quintic (its blocks' kernels, their wrappers, the batched
+#: loop); the kinematics and IK figures (FK, Jacobian and DLS kernels); the servo
+#: figures (the memoised servo design, the servo_step diagram's kernels, the batched
+#: sweeps' loop); and last the arm runs of figure 8 (the memoised arm_quintic run, the
+#: feed-forward's kernels), when the Monte Carlo has put the arm's kernels into numba's
 #: cache. A selected figure in no chain is a chain of its own, after these.
 _CHAINS: tuple[tuple[str, ...], ...] = (
-    ("monte_carlo", "arm_tracking", "arm_tracking_error", "arm_torques"),
+    ("monte_carlo",),
     ("arm_poses", "workspace", "cartesian_line", "ik_convergence", "ik_verification",
      "optimal_ik", "joint_trajectories"),
     ("servo_step", "servo_bode", "anti_windup", "sweep_kp", "gain_sweep"),
-    ("arm_feedforward", "arm_tcp_path"),
+    ("arm_tracking", "arm_tracking_error", "arm_torques", "arm_feedforward", "arm_tcp_path"),
 )  # fmt: skip
 
 
@@ -375,6 +375,7 @@ def draw_figures(
     if context_.get_start_method() == "fork":
         _import_for_workers()
     written = context_.SimpleQueue()  # each figure as a worker writes it
+    stop = context_.Event()  # set when a figure failed (or Ctrl-C): chains end there
 
     def report() -> None:
         while not written.empty():
@@ -384,7 +385,7 @@ def draw_figures(
 
     workers = min(jobs, len(chains))
     with cf.ProcessPoolExecutor(workers, mp_context=context_, initializer=_Worker.start,
-                                initargs=(written,)) as pool:  # fmt: skip
+                                initargs=(written, stop)) as pool:  # fmt: skip
         futures = [pool.submit(_draw_chain, c, context, out_dir, format, dpi) for c in chains]
         pending = set(futures)
         try:
@@ -395,6 +396,7 @@ def draw_figures(
                     drawn.update((item.name, item) for item in future.result())
             report()
         except BaseException:  # a figure failed, or Ctrl-C: do not draw the rest
+            stop.set()
             for future in futures:
                 future.cancel()
             raise
@@ -402,14 +404,17 @@ def draw_figures(
 
 
 class _Worker:
-    """What a worker process of :func:`draw_figures` holds: the queue it puts each figure
-    on as soon as it is written (set once, by the pool's initializer, in the worker)."""
+    """What a worker process of :func:`draw_figures` holds (set once, by the pool's
+    initializer, in the worker): the queue it puts each figure on as soon as it is
+    written, and the event that says the set failed (its chain ends after the figure
+    it is drawing)."""
 
     written: Any = None
+    stop: Any = None
 
     @staticmethod
-    def start(written: Any) -> None:
-        _Worker.written = written
+    def start(written: Any, stop: Any) -> None:
+        _Worker.written, _Worker.stop = written, stop
 
 
 def _draw_chain(
@@ -418,6 +423,8 @@ def _draw_chain(
     """Draw one chain of figures, in order, in a worker (each reported as it is written)."""
     drawn = []
     for name in names:
+        if _Worker.stop is not None and _Worker.stop.is_set():
+            break
         item = _draw_one(name, context, out_dir, format, dpi)
         if _Worker.written is not None:
             _Worker.written.put(item)

@@ -86,6 +86,6 @@ def test_every_figure_is_in_one_chain_and_a_selection_keeps_the_chains() -> None
     assert sorted(flat) == sorted(FIGURES)
     assert len(flat) == len(set(flat))
     # a selection: the chains restricted to it, empty ones dropped, in chain order
-    assert _chains(["arm_torques", "gain_sweep", "monte_carlo", "workspace"]) == [
-        ("monte_carlo", "arm_torques"), ("workspace",), ("gain_sweep",)
+    assert _chains(["arm_torques", "gain_sweep", "arm_tracking", "workspace"]) == [
+        ("workspace",), ("gain_sweep",), ("arm_tracking", "arm_torques")
     ]  # fmt: skip
