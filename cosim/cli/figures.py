@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--dpi", type=count, default=DPI,
                    help="resolution of png files (default: %(default)s)")  # fmt: skip
     p.add_argument("--jobs", type=count, default=None, metavar="N",
-                   help="draw on N processes (default: one per core)")  # fmt: skip
+                   help="draw on up to N processes, one per chain of figures that compile "
+                   "the same kernels (default: one per core)")  # fmt: skip
     p.add_argument("--quick", action="store_true",
                    help="a tenth of the samples (a fast draft of the set)")  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the figures and exit")
