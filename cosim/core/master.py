@@ -49,7 +49,8 @@ the run is long enough to repay the compilation, or its loop is already cached
 
 A :class:`Run` is one run that can be stepped (``run.step(n)``), checkpointed
 (``run.save_state()``), rolled back (``run.restore(snapshot)``: a restored run replays
-bit for bit) and forked (``run.fork()``). Everything a run changes lives in its
+bit for bit) and forked (``run.fork()``; ``Batch.from_run(run, variants)``: B members
+from its present, :mod:`cosim.core.batch`). Everything a run changes lives in its
 :class:`~cosim.core.context.Context`, so runs of one diagram can be alive at once and
 stepped interleaved, each equal to itself alone. Observers
 (:mod:`cosim.core.observe`) are called once per chunk of ticks with a read-only view of
@@ -585,7 +586,8 @@ class Run:
     runs of one diagram can be alive and stepped interleaved), picks the engine and
     initialises every block; ``step(ticks)`` runs ticks; ``save_state()`` /
     ``restore(snapshot)`` checkpoint and roll back (a restored run replays bit for bit);
-    ``fork()`` branches a new run from the present; ``results()`` is what was recorded;
+    ``fork()`` branches a new run from the present (``Batch.from_run``: a batch of
+    them); ``results()`` is what was recorded;
     ``close()`` terminates the blocks (also the end of a ``with`` block). Arguments as for
     :func:`simulate`, and:
 
@@ -1243,17 +1245,19 @@ class Run:
         )
         child.replaced = sorted({*self.replaced, *child.replaced})
         try:
-            child._adopt(self, snapshot, replace)
+            child._adopt(self.plan, self.ctx, snapshot, replace)
         except BaseException:
             child._terminate()
             raise
+        child.wall = self.wall
         for obs in observers:
             child.observe(obs)
         return child
 
-    def _adopt(self, parent: Run, snapshot: Snapshot, replace: Any) -> None:
-        """Take ``parent``'s present (``snapshot``, its records so far) as this run's."""
-        mine, theirs = self.plan, parent.plan
+    def _adopt(self, theirs: Plan, source: Context, snapshot: Snapshot, replace: Any) -> None:
+        """Take the present of ``source`` (a context of plan ``theirs``: ``snapshot``, its
+        records so far) as this run's."""
+        mine = self.plan
         names = sorted(replace.keys() if hasattr(replace, "keys") else
                        (b.name for b in replace or ()))  # fmt: skip
         same = (
@@ -1262,9 +1266,9 @@ class Run:
             and mine.tear_width == theirs.tear_width
             and sorted((p.path, o) for p, o in mine.out_offset.items())
             == sorted((p.path, o) for p, o in theirs.out_offset.items())
-            and np.array_equal(self.cols, parent.cols)
-            and (self.slopes is None) == (parent.slopes is None)
-            and (self.slopes is None or np.array_equal(self.slopes.spec, parent.slopes.spec))
+            and np.array_equal(self.cols, source.cols)
+            and (self.slopes is None) == (source.slopes is None)
+            and (self.slopes is None or np.array_equal(self.slopes.spec, source.slopes.spec))
         )
         if not same:
             raise InputError(
@@ -1276,8 +1280,7 @@ class Run:
             self._put(Snapshot(snapshot.k, snapshot.m, snapshot.buffers, snapshot.states))
         except InputError as exc:
             raise InputError(f"fork: {exc}") from None
-        self.ctx.rec[: snapshot.m] = parent.ctx.rec[: snapshot.m]
-        self.wall = parent.wall
+        self.ctx.rec[: snapshot.m] = source.rec[: snapshot.m]
 
     # ------------------------------------------------------------------ the end
 
