@@ -82,6 +82,49 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     return None
 
 
+#: The test files that take longest (measured cold on 2 cores, longest first): they are
+#: handed to the pytest-xdist workers first, the many short files after them, so both
+#: workers stay busy to the end instead of one finishing a long file alone. (xdist's own
+#: order, by number of tests per file, sent files of a few long tests last; pyproject's
+#: ``--no-loadscope-reorder`` keeps this order.) A file not listed runs after these, in
+#: collection order; a listed file that is gone is ignored.
+LONG_POLES = (
+    "tests/serve/test_browser.py",
+    "tests/core/test_batch.py",
+    "tests/integration/test_diagrams.py",
+    "tests/cli/test_supervised_run.py",
+    "tests/blocks/test_fmu_block.py",
+    "tests/blocks/test_engines.py",
+    "tests/fmu/test_isolate.py",
+    "tests/sweep/test_sweep_supervised.py",
+    "tests/cli/test_figures_cli.py",
+    "tests/sweep/test_sweep_runs.py",
+    "tests/cli/test_sweep_cli.py",
+    "tests/blocks/test_registry.py",
+    "tests/core/test_cache_repair.py",
+    "tests/figures/test_tracking_figures.py",
+    "tests/core/test_fingerprint.py",
+    "tests/figures/test_figure_registry.py",
+    "tests/fmu/test_export.py",
+    "tests/core/test_semantics.py",
+    "tests/robot/test_dynamics.py",
+    "tests/core/test_segments.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The files of :data:`LONG_POLES` first, in its order; every file's tests stay in
+    their order."""
+    rank = {name: i for i, name in enumerate(LONG_POLES)}
+    position = {id(item): i for i, item in enumerate(items)}
+    items.sort(
+        key=lambda item: (
+            rank.get(item.nodeid.split("::")[0], len(rank)),
+            position[id(item)],
+        )
+    )
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """In the controller of pytest-xdist workers running the whole suite, before they
     start: compile the kernels of the shipped diagrams once (:func:`_warm_shipped_kernels`)."""
