@@ -180,6 +180,33 @@ def loop_cache() -> Path:
 
 
 @pytest.fixture(scope="session")
+def shipped_fmus(loop_cache: Path) -> dict[str, Path]:
+    """name -> .fmu (FMI 2.0) for every FMU of fmus/, plus ``name_fmi3`` (FMI 3.0) for
+    those with an FMI 3.0 description, built once for the whole test session (compiler
+    warnings are errors here: every shipped FMU compiles clean with -Wall -Wextra).
+
+    They are built into the session's shared folder (beside the loop cache) under a file
+    lock: the first pytest-xdist worker to get here compiles them, the other finds them
+    up to date (:func:`cosim.fmu.build.build` rebuilds only an archive older than its
+    sources), so gcc runs once per FMU, not once per worker and test module. Tests
+    only read these files (an edited copy goes to the test's own ``tmp_path``)."""
+    import fcntl
+    import warnings
+
+    from cosim.fmu.build import available, build
+
+    out = loop_cache / "test-fmus"
+    out.mkdir(exist_ok=True)
+    with (loop_cache / "test-fmus.lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file is closed
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a BuildWarning fails the session
+            built = {name: build(name, out, 2) for name in available(2)}
+            built.update({f"{name}_fmi3": build(name, out, 3) for name in available(3)})
+    return built
+
+
+@pytest.fixture(scope="session")
 def ur5e_path() -> Path:
     return ARMS / "ur5e.toml"
 

@@ -24,7 +24,6 @@ from cosim.config import loads_diagram
 from cosim.core.diagram import Diagram
 from cosim.core.master import Run, simulate
 from cosim.errors import ConfigError, DiagramError, InputError, SimulationError
-from cosim.fmu.build import available, build
 from tests.fmu._master import run as fmu2slave_run
 
 DT = 2.0**-10  # exact binary step: t_k = k dt exactly, in our master and in fmpy's
@@ -32,16 +31,9 @@ ENGINES = ("interpreted", "compiled")
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("fmus")
-
-
-@pytest.fixture(scope="module")
-def fmus(fmu_dir: Path) -> dict[str, Path]:
-    out = fmu_dir
-    built = {name: build(name, out, 2) for name in available(2)}
-    built["servo_fmi3"] = build("servo", out, 3)
-    return built
+def fmus(shipped_fmus: dict[str, Path]) -> dict[str, Path]:
+    """The FMI 2.0 builds of every FMU, and the FMI 3.0 builds (built once per session)."""
+    return shipped_fmus
 
 
 def _rezip(src: Path, dst: Path, *, drop: str = "", edit: tuple[str, str] | None = None) -> Path:
@@ -593,13 +585,13 @@ def test_a_termination_request_ends_the_run_normally_where_fmpy_ends_it(
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_fmi3s_terminate_simulation_ends_the_run_as_fmi2s_terminated(
-    fmu_dir: Path, fmus: dict[str, Path], engine: str
+    fmus: dict[str, Path], engine: str
 ) -> None:
     """The FMI 3.0 build of faulty returns fmi3Discard with terminateSimulation at
     t_fail: the run ends there normally, with the FMI 2.0 build's samples (which equal
     fmpy's, above)."""
     runs = []
-    for path in (fmus["faulty"], build("faulty", fmu_dir, 3)):
+    for path in (fmus["faulty"], fmus["faulty_fmi3"]):
         d = Diagram("faulty").add(
             Constant("c", value=2.0), FMU("f", path=str(path), parameters={"t_fail": 0.375})
         )

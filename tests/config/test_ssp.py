@@ -17,7 +17,6 @@ from cosim.cli import main as cli
 from cosim.config import load_diagram, loads_diagram
 from cosim.core.master import simulate
 from cosim.errors import ConfigError
-from cosim.fmu.build import build
 
 DT = 2.0**-10
 HEAD = """<?xml version="1.0" encoding="UTF-8"?>
@@ -120,9 +119,8 @@ def ssd(
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    out = tmp_path_factory.mktemp("fmus")
-    return {name: build(name, out, 2) for name in ("servo", "feedthrough")}
+def fmus(shipped_fmus: dict[str, Path]) -> dict[str, Path]:
+    return {name: shipped_fmus[name] for name in ("servo", "feedthrough")}
 
 
 @pytest.fixture(scope="module")
