@@ -24,11 +24,12 @@ The shipped kernels, compiled once
 ----------------------------------
 On a cold tree (no numba cache in ``cosim/**/__pycache__``) every worker would compile
 the kernels its test files use, each on one core, and two workers often the same ones
-at once. So the controller of a whole-suite run with workers first sets up (runs
-nothing) every shipped diagram that needs no built FMU, its compilations spread over
-the cores (:mod:`cosim.core.warm`), before the workers start: they then load those
-kernels from the disk cache. On a warm tree it costs the loading, a few seconds.
-``COSIM_TEST_NO_WARM=1`` skips it.
+at once. So the controller of a whole-suite run with workers first has every shipped
+diagram that needs no built FMU set up (nothing run), its compilations spread over the
+cores (:mod:`cosim.core.warm`), in a process of its own (``tests/_warm.py``) while the
+workers start and collect, and hands out the first test when it has ended: the workers
+then load those kernels from the disk cache. On a warm tree it costs the loading, a
+few seconds. ``COSIM_TEST_NO_WARM=1`` skips it.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import errno
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -126,46 +128,65 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """In the controller of pytest-xdist workers running the whole suite, before they
-    start: compile the kernels of the shipped diagrams once (:func:`_warm_shipped_kernels`)."""
+    """In the controller of pytest-xdist workers running the whole suite: start the
+    warm-up (:func:`_start_warm_up`); the workers start and collect beside it."""
     workers = getattr(config.option, "numprocesses", 0) or 0
     whole = any(
         Path(str(a).split("::")[0]).resolve() in (ROOT, ROOT / "tests") for a in config.args
     )
     if workers and whole and not hasattr(config, "workerinput") and not os.environ.get(_NO_WARM):
-        _warm_shipped_kernels()
+        config.stash[_WARM_UP] = _start_warm_up()
 
 
 #: set (to anything) to skip the controller's warm-up
 _NO_WARM = "COSIM_TEST_NO_WARM"
+#: the controller's warm-up process, while it may still run
+_WARM_UP = pytest.StashKey[subprocess.Popen[bytes]]()
 
 
-def _warm_shipped_kernels() -> None:
-    """The interpreted set-up of every shipped diagram that needs no built FMU, made in
-    this process with its compilations spread over the cores (cosim.core.warm): numba's
-    disk cache of the blocks' kernels (the tree's ``__pycache__``) and their wrappers (the
-    session's loop cache) is then full before the workers start, and two workers never
-    compile the same kernel, each on one core, at the same time. Nothing is run and
-    nothing asserted: a diagram that cannot be set up here is left to its tests."""
-    import warnings
+def _start_warm_up() -> subprocess.Popen[bytes]:
+    """``tests/_warm.py`` in a process of its own: it compiles the kernels of the shipped
+    diagrams once, on every core, into the caches the workers load from (see there).
 
-    for path in sorted((ROOT / "models" / "diagrams").glob("*.toml")):
-        if "fmu" in path.stem:
-            continue
-        try:
-            from cosim.config import load_diagram
-            from cosim.core.master import Run
+    It runs while the workers start and collect the tests (about 10 s of a core each),
+    and they run no test before it has ended (:func:`pytest_xdist_node_collection_finished`
+    waits for it): the workers' start-up no longer waits for the warm-up, nor the warm-up
+    for them. The child imports the ``cosim`` this session imports (found, not imported
+    here) and inherits the session's ``COSIM_CACHE_DIR``."""
+    import importlib.util
 
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                Run(load_diagram(path), engine="interpreted").close()
-        except Exception:  # its tests report it
-            continue
+    spec = importlib.util.find_spec("cosim")
+    home = Path(spec.origin).parents[1] if spec and spec.origin else ROOT
+    return subprocess.Popen(
+        [sys.executable, str(Path(__file__).with_name("_warm.py")), str(home)],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def _end_warm_up(config: pytest.Config, stop: bool = False) -> None:
+    """Wait for the warm-up process to end (``stop``: end it first)."""
+    warm = config.stash.get(_WARM_UP, None)
+    if warm is None:
+        return
+    if stop and warm.poll() is None:
+        warm.terminate()
+    warm.wait()
+    del config.stash[_WARM_UP]
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_node_collection_finished(node: object, ids: list[str]) -> None:
+    """The controller hands out no test before the warm-up has ended (pytest-xdist calls
+    this when a worker has collected, before it schedules)."""
+    _end_warm_up(node.config)  # type: ignore[attr-defined]
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
     """Remove the session's loop cache once, at the very end, in the process that made
     it (the xdist controller, after every worker has finished; or the only process)."""
+    _end_warm_up(config, stop=True)  # a session that ended before scheduling
     if _OWNED:
         shutil.rmtree(LOOP_CACHE, ignore_errors=True)
 
