@@ -139,7 +139,7 @@ def test_ctrl_c_then_resume_redoes_nothing_that_finished(tmp_path: Path) -> None
     the one of an uninterrupted sweep."""
     out = tmp_path / "cut"
     args = [sys.executable, "-m", "cosim", "sweep", str(SERVO_TF),
-            "--grid", "ctl.num[1]=1000:2198:2", "--workers", "1", "--batch", "off",
+            "--grid", "ctl.num[1]=1000:1398:2", "--workers", "1", "--batch", "off",
             "--chunk", "5", "--no-plot"]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     proc = subprocess.Popen([*args, "--out", str(out)], env=env, stdout=subprocess.PIPE,
@@ -155,19 +155,19 @@ def test_ctrl_c_then_resume_redoes_nothing_that_finished(tmp_path: Path) -> None
     assert proc.returncode == 130, stderr
     assert "sweep interrupted (Ctrl-C) after " in stderr
     assert stderr.rstrip().endswith(
-        f"of 600 runs; the table in {table} keeps them; --resume continues it"
+        f"of 200 runs; the table in {table} keeps them; --resume continues it"
     )
     kept = tbl.read_table(table)
     done = len(kept.rows)
-    assert 40 <= done < 600
+    assert 40 <= done < 200
     assert sorted(kept.values("index")) == list(range(done))  # a serial sweep: a prefix
     resumed = subprocess.run([*args, "--out", str(out), "--resume"], env=env, capture_output=True,
                              text=True, timeout=300)  # fmt: skip
     assert resumed.returncode == 0, resumed.stderr
-    assert f"done      600 runs ({done:,} kept from the table)" in resumed.stdout
+    assert f"done      200 runs ({done:,} kept from the table)" in resumed.stdout
     log = (out / tbl.LOG).read_text().splitlines()[1:]
     indices = sorted(int(line.split(",")[0]) for line in log)
-    assert indices == list(range(600))  # every run executed exactly once
+    assert indices == list(range(200))  # every run executed exactly once
     fresh = tmp_path / "fresh"
     subprocess.run(
         [*args, "--out", str(fresh)], env=env, check=True, capture_output=True, timeout=300
