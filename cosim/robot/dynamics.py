@@ -582,11 +582,13 @@ def integrate_rk4(
     P = e[0] if motors else e[1]
     Q = np.empty((int(steps) + 1, n))
     QD = np.empty((int(steps) + 1, n))
+    # private, writable, contiguous copies: the one array type rk4_run is compiled for (a
+    # caller's read-only array, e.g. a row of a Results table, compiled it a second time)
     st, k = _k.rk4_run(
         P,
-        np.ascontiguousarray(q0),
-        np.ascontiguousarray(qd0),
-        np.ascontiguousarray(tau),
+        np.array(q0, order="C"),
+        np.array(qd0, order="C"),
+        np.array(tau, order="C"),
         _gravity(gravity),
         h,
         int(steps),
