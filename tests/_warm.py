@@ -3,8 +3,10 @@
     python tests/_warm.py HOME
 
 ``HOME`` is the folder holding the ``cosim`` package the test session imports (put first
-on ``sys.path``). The interpreted set-up of every shipped diagram that needs no built FMU
-is made, its compilations spread over the cores (cosim.core.warm): numba's disk cache of
+on ``sys.path``). The interpreted set-up of every shipped diagram is made (the FMUs the
+FMU diagrams name are built on demand, as their tests build them; their kernels are
+needed by several test files, which the workers would otherwise compile each at once),
+its compilations spread over the cores (cosim.core.warm): numba's disk cache of
 the blocks' kernels (the tree's ``__pycache__``) and of their wrappers (the session's loop
 cache, ``COSIM_CACHE_DIR`` inherited from the session) is then full before the workers
 run their first test, and two workers never compile the same kernel, each on one core,
@@ -26,8 +28,6 @@ def main() -> None:
     from cosim.core.master import Run
 
     for path in sorted(DIAGRAMS.glob("*.toml")):
-        if "fmu" in path.stem:
-            continue
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")

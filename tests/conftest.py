@@ -25,7 +25,7 @@ The shipped kernels, compiled once
 On a cold tree (no numba cache in ``cosim/**/__pycache__``) every worker would compile
 the kernels its test files use, each on one core, and two workers often the same ones
 at once. So the controller of a whole-suite run with workers first has every shipped
-diagram that needs no built FMU set up (nothing run), its compilations spread over the
+diagram set up (nothing run; the FMUs they name built), its compilations spread over the
 cores (:mod:`cosim.core.warm`), in a process of its own (``tests/_warm.py``) while the
 workers start and collect, and hands out the first test when it has ended: the workers
 then load those kernels from the disk cache. On a warm tree it costs the loading, a
