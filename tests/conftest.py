@@ -24,11 +24,12 @@ The shipped kernels, compiled once
 ----------------------------------
 On a cold tree (no numba cache in ``cosim/**/__pycache__``) every worker would compile
 the kernels its test files use, each on one core, and two workers often the same ones
-at once. So the controller of a whole-suite run with workers first sets up (runs
-nothing) every shipped diagram that needs no built FMU, its compilations spread over
-the cores (:mod:`cosim.core.warm`), before the workers start: they then load those
-kernels from the disk cache. On a warm tree it costs the loading, a few seconds.
-``COSIM_TEST_NO_WARM=1`` skips it.
+at once. So the controller of a whole-suite run with workers first has every shipped
+diagram set up (nothing run; the FMUs they name built), its compilations spread over the
+cores (:mod:`cosim.core.warm`), in a process of its own (``tests/_warm.py``) while the
+workers start and collect, and hands out the first test when it has ended: the workers
+then load those kernels from the disk cache. On a warm tree it costs the loading, a
+few seconds. ``COSIM_TEST_NO_WARM=1`` skips it.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import errno
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -82,47 +84,109 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     return None
 
 
+#: The test files that take longest (measured cold on 2 cores, longest first): they are
+#: handed to the pytest-xdist workers first, the many short files after them, so both
+#: workers stay busy to the end instead of one finishing a long file alone. (xdist's own
+#: order, by number of tests per file, sent files of a few long tests last; pyproject's
+#: ``--no-loadscope-reorder`` keeps this order.) A file not listed runs after these, in
+#: collection order; a listed file that is gone is ignored.
+LONG_POLES = (
+    "tests/serve/test_browser.py",
+    "tests/core/test_batch.py",
+    "tests/integration/test_diagrams.py",
+    "tests/cli/test_supervised_run.py",
+    "tests/blocks/test_fmu_block.py",
+    "tests/blocks/test_engines.py",
+    "tests/fmu/test_isolate.py",
+    "tests/sweep/test_sweep_supervised.py",
+    "tests/cli/test_figures_cli.py",
+    "tests/sweep/test_sweep_runs.py",
+    "tests/cli/test_sweep_cli.py",
+    "tests/blocks/test_registry.py",
+    "tests/core/test_cache_repair.py",
+    "tests/figures/test_tracking_figures.py",
+    "tests/core/test_fingerprint.py",
+    "tests/figures/test_figure_registry.py",
+    "tests/fmu/test_export.py",
+    "tests/core/test_semantics.py",
+    "tests/robot/test_dynamics.py",
+    "tests/core/test_segments.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The files of :data:`LONG_POLES` first, in its order; every file's tests stay in
+    their order."""
+    rank = {name: i for i, name in enumerate(LONG_POLES)}
+    position = {id(item): i for i, item in enumerate(items)}
+    items.sort(
+        key=lambda item: (
+            rank.get(item.nodeid.split("::")[0], len(rank)),
+            position[id(item)],
+        )
+    )
+
+
 def pytest_configure(config: pytest.Config) -> None:
-    """In the controller of pytest-xdist workers running the whole suite, before they
-    start: compile the kernels of the shipped diagrams once (:func:`_warm_shipped_kernels`)."""
+    """In the controller of pytest-xdist workers running the whole suite: start the
+    warm-up (:func:`_start_warm_up`); the workers start and collect beside it."""
     workers = getattr(config.option, "numprocesses", 0) or 0
     whole = any(
         Path(str(a).split("::")[0]).resolve() in (ROOT, ROOT / "tests") for a in config.args
     )
     if workers and whole and not hasattr(config, "workerinput") and not os.environ.get(_NO_WARM):
-        _warm_shipped_kernels()
+        config.stash[_WARM_UP] = _start_warm_up()
 
 
 #: set (to anything) to skip the controller's warm-up
 _NO_WARM = "COSIM_TEST_NO_WARM"
+#: the controller's warm-up process, while it may still run
+_WARM_UP = pytest.StashKey[subprocess.Popen[bytes]]()
 
 
-def _warm_shipped_kernels() -> None:
-    """The interpreted set-up of every shipped diagram that needs no built FMU, made in
-    this process with its compilations spread over the cores (cosim.core.warm): numba's
-    disk cache of the blocks' kernels (the tree's ``__pycache__``) and their wrappers (the
-    session's loop cache) is then full before the workers start, and two workers never
-    compile the same kernel, each on one core, at the same time. Nothing is run and
-    nothing asserted: a diagram that cannot be set up here is left to its tests."""
-    import warnings
+def _start_warm_up() -> subprocess.Popen[bytes]:
+    """``tests/_warm.py`` in a process of its own: it compiles the kernels of the shipped
+    diagrams once, on every core, into the caches the workers load from (see there).
 
-    for path in sorted((ROOT / "models" / "diagrams").glob("*.toml")):
-        if "fmu" in path.stem:
-            continue
-        try:
-            from cosim.config import load_diagram
-            from cosim.core.master import Run
+    It runs while the workers start and collect the tests (about 10 s of a core each),
+    and they run no test before it has ended (:func:`pytest_xdist_node_collection_finished`
+    waits for it): the workers' start-up no longer waits for the warm-up, nor the warm-up
+    for them. The child imports the ``cosim`` this session imports (found, not imported
+    here) and inherits the session's ``COSIM_CACHE_DIR``."""
+    import importlib.util
 
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                Run(load_diagram(path), engine="interpreted").close()
-        except Exception:  # its tests report it
-            continue
+    spec = importlib.util.find_spec("cosim")
+    home = Path(spec.origin).parents[1] if spec and spec.origin else ROOT
+    return subprocess.Popen(
+        [sys.executable, str(Path(__file__).with_name("_warm.py")), str(home)],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def _end_warm_up(config: pytest.Config, stop: bool = False) -> None:
+    """Wait for the warm-up process to end (``stop``: end it first)."""
+    warm = config.stash.get(_WARM_UP, None)
+    if warm is None:
+        return
+    if stop and warm.poll() is None:
+        warm.terminate()
+    warm.wait()
+    del config.stash[_WARM_UP]
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_node_collection_finished(node: object, ids: list[str]) -> None:
+    """The controller hands out no test before the warm-up has ended (pytest-xdist calls
+    this when a worker has collected, before it schedules)."""
+    _end_warm_up(node.config)  # type: ignore[attr-defined]
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
     """Remove the session's loop cache once, at the very end, in the process that made
     it (the xdist controller, after every worker has finished; or the only process)."""
+    _end_warm_up(config, stop=True)  # a session that ended before scheduling
     if _OWNED:
         shutil.rmtree(LOOP_CACHE, ignore_errors=True)
 
@@ -134,6 +198,33 @@ def loop_cache() -> Path:
     ``COSIM_TEST_CACHE_DIR``."""
     assert os.environ["COSIM_CACHE_DIR"] == str(LOOP_CACHE)
     return LOOP_CACHE
+
+
+@pytest.fixture(scope="session")
+def shipped_fmus(loop_cache: Path) -> dict[str, Path]:
+    """name -> .fmu (FMI 2.0) for every FMU of fmus/, plus ``name_fmi3`` (FMI 3.0) for
+    those with an FMI 3.0 description, built once for the whole test session (compiler
+    warnings are errors here: every shipped FMU compiles clean with -Wall -Wextra).
+
+    They are built into the session's shared folder (beside the loop cache) under a file
+    lock: the first pytest-xdist worker to get here compiles them, the other finds them
+    up to date (:func:`cosim.fmu.build.build` rebuilds only an archive older than its
+    sources), so gcc runs once per FMU, not once per worker and test module. Tests
+    only read these files (an edited copy goes to the test's own ``tmp_path``)."""
+    import fcntl
+    import warnings
+
+    from cosim.fmu.build import available, build
+
+    out = loop_cache / "test-fmus"
+    out.mkdir(exist_ok=True)
+    with (loop_cache / "test-fmus.lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file is closed
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a BuildWarning fails the session
+            built = {name: build(name, out, 2) for name in available(2)}
+            built.update({f"{name}_fmi3": build(name, out, 3) for name in available(3)})
+    return built
 
 
 @pytest.fixture(scope="session")
