@@ -110,7 +110,7 @@ def _serve(conn: Any, parents_end: Any) -> None:
 
     die_with_parent()
     with contextlib.suppress(Exception):  # a broken install fails in the call, named
-        from cosim.figures.tracking import warm_matplotlib
+        from cosim.figures.style import warm_matplotlib
 
         warm_matplotlib()
     while True:

@@ -283,3 +283,17 @@ def _plain_tick_formatter() -> type:
             return text
 
     return PlainTickFormatter
+
+
+def warm_matplotlib() -> None:
+    """Import what every tracking figure uses and load the style's font (a drawing
+    process does it before it is asked for a figure)."""
+    import matplotlib as mpl
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure
+    import matplotlib.ticker
+    import mpl_toolkits.mplot3d  # noqa: F401
+    from matplotlib.font_manager import FontProperties, findfont, get_font
+
+    with mpl.rc_context(rc()):
+        get_font(findfont(FontProperties()))

@@ -611,7 +611,7 @@ def save_tracking_figures(
         # joints' panels; the TCP path is the quickest once its reference is given)
         order = sorted(names, key=("joint_torques", "joint_tracking").__contains__, reverse=True)
         fork = mp.get_context("fork")
-        warm_matplotlib()  # imported once here, not once in every worker
+        style.warm_matplotlib()  # imported once here, not once in every worker
         # the forked workers inherit what they draw from (nothing crosses a pipe)
         _FORKED[:] = [job]
         try:
@@ -637,19 +637,6 @@ def save_tracking_figures(
         if isinstance(outcome, BaseException):
             raise outcome
     return [p for p in outcomes.values() if isinstance(p, Path)]
-
-
-def warm_matplotlib() -> None:
-    """Import what every tracking figure uses and load the style's font."""
-    import matplotlib as mpl
-    import matplotlib.backends.backend_agg
-    import matplotlib.figure
-    import matplotlib.ticker
-    import mpl_toolkits.mplot3d  # noqa: F401
-    from matplotlib.font_manager import FontProperties, findfont, get_font
-
-    with mpl.rc_context(style.rc()):
-        get_font(findfont(FontProperties()))
 
 
 #: What a forked worker of :func:`save_tracking_figures` draws from (set only while its
