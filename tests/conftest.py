@@ -76,12 +76,19 @@ os.environ["COSIM_CACHE_DIR"] = str(LOOP_CACHE)
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     """``-n auto`` (the suite's default, pyproject's addopts) on one test file or test
-    runs in this process: workers would only add their start-up. Otherwise xdist's own
-    choice (one worker per CPU; ``PYTEST_XDIST_AUTO_NUM_WORKERS`` overrides it)."""
+    runs in this process: workers would only add their start-up. Otherwise one worker
+    more than the CPUs this process may use: many tests wait rather than compute
+    (subprocesses starting, FMU hangs and unit timeouts waited out, the SIGINT test,
+    Dask's scheduler, chromium), and the extra worker computes meanwhile. Measured cold
+    on 2 cores: 2 workers kept the cores 64 % busy (9:01), 3 workers 86 % (7:08)
+    (``PYTEST_XDIST_AUTO_NUM_WORKERS`` overrides it, as in xdist)."""
     args = [str(a).split("::")[0] for a in config.args]
     if len(args) == 1 and args[0].endswith(".py"):
         return 0
-    return None
+    given = os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS")
+    if given:
+        return int(given)
+    return len(os.sched_getaffinity(0)) + 1
 
 
 #: The test files that take longest (measured cold on 2 cores, longest first): they are
