@@ -8,7 +8,6 @@ the value the page shows, python-control's ``stability_margins`` of a plant buil
 
 from __future__ import annotations
 
-import json
 import math
 import re
 import time
@@ -445,6 +444,3 @@ def test_screenshots_of_each_view(open_page, tmp_path) -> None:
         data = (folder / f"serve_{name}.png").read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n"
         assert len(data) > 5000
-
-
-del json
