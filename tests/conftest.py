@@ -91,6 +91,12 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     return len(os.sched_getaffinity(0)) + 1
 
 
+#: Test files that must be their worker's first: the drawing process ``cosim run`` forks
+#: is only started from a process that runs no other thread, and a worker that has run a
+#: parallel batch (numba's thread pool) runs threads until it ends; these files' tests
+#: would be skipped there. Handed out first, each is a worker's first file.
+FIRST = ("tests/figures/test_drawing_process.py",)
+
 #: The test files that take longest (measured cold on 2 cores, longest first): they are
 #: handed to the pytest-xdist workers first, the many short files after them, so both
 #: workers stay busy to the end instead of one finishing a long file alone. (xdist's own
@@ -122,9 +128,9 @@ LONG_POLES = (
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The files of :data:`LONG_POLES` first, in its order; every file's tests stay in
-    their order."""
-    rank = {name: i for i, name in enumerate(LONG_POLES)}
+    """The files of :data:`FIRST`, then of :data:`LONG_POLES`, in their order; every
+    file's tests stay in their order."""
+    rank = {name: i for i, name in enumerate(FIRST + LONG_POLES)}
     position = {id(item): i for i, item in enumerate(items)}
     items.sort(
         key=lambda item: (
