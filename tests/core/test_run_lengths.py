@@ -308,18 +308,19 @@ def test_live_runs_of_a_chain_interleaved_and_restored_equal_their_runs_alone() 
 
 @pytest.mark.parametrize(
     ("make", "prefix", "output"),
-    [(chain, "", "end.y"), (pairs, "", "s9.y"), (with_subsystem, "sub__", "out.y")],
+    [(chain, "", "end.y"), (pairs, "", "s{last}.y"), (with_subsystem, "sub__", "out.y")],
     ids=["run", "pattern", "subsystem"],
 )
 def test_a_batch_of_a_loop_with_runs_equals_its_single_runs(make, prefix, output) -> None:  # type: ignore[no-untyped-def]
     """The batch function generates its loop without runs or segments (every call alone,
     its member's rows), the single compiled run's loop has a run (a pattern, a segment
-    with runs) of ten gains: the two code paths give the same numbers, bit for bit, for
+    with runs) of five gains: the two code paths give the same numbers, bit for bit, for
     every member's gains; a member taken out half way continues in the loop with runs to
     the same numbers."""
     from cosim.core.batch import Batch
 
-    n = 10
+    n = RUN_MIN + 1  # the fewest like calls that make a run, and a gain more: each
+    # block the batch loop calls alone costs compile time
     code = the_loop(make(n)).code
     assert code.runs or any(len(part.members) > 1 for g in code.segments for part in g.parts)
     g = [f"{prefix}g{j}" for j in (3, 0, n - 1)]
@@ -340,6 +341,6 @@ def test_a_batch_of_a_loop_with_runs_equals_its_single_runs(make, prefix, output
         assert np.array_equal(res[b].data, alone.data), f"member {b}"
     np.testing.assert_array_equal(out, alone.data)  # member 2 (the last) taken out
     # the gains took effect: the output differs between the members
-    y = res.signal(output)
+    y = res.signal(output.format(last=n - 1))
     assert not np.array_equal(y[0], y[1])
     assert not np.array_equal(y[0], y[2])
