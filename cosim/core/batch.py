@@ -6,12 +6,13 @@ the blocks' parameter tuples ``P`` and their states differ. A :class:`Batch` is 
 contexts (:class:`~cosim.core.context.Context`) of one plan whose buffers are rows of
 stacked arrays (:class:`~cosim.core.context.ContextStack`): every block's ``P`` and
 ``x`` along a leading batch axis, and every member's own signal, slope, loop and record
-buffers. One generated function loops over the members (in parallel threads,
-``numba.prange``) and calls the diagram's compiled tick loop for each, with the member's
-rows -- the single run's loop generated without runs (every kernel call alone, its
-arguments built from the member's rows; the single run calls like kernels as runs over
-typed lists, the same kernels on the same numbers, in the same order) -- so each
-member's results equal its single run bit for bit.
+buffers. One generated function loops over a slice of the members (compiled without
+the GIL: a parallel batch runs a slice per core in threads, side by side) and calls the
+diagram's compiled tick loop for each, with the member's rows -- the single run's loop
+generated without runs (every kernel call alone, its arguments built from the member's
+rows; the single run calls like kernels as runs over typed lists, the same kernels on
+the same numbers, in the same order) -- so each member's results equal its single run
+bit for bit.
 
 A batch is stepped like a run (``batch.step(ticks)``, ``batch.run_until(t)``), its
 members checkpointed together (``batch.save_state()`` / ``batch.restore(snapshot)``:
@@ -41,9 +42,12 @@ member gives the same members as separate runs.
 from __future__ import annotations
 
 import copy
+import itertools
 import math
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
@@ -237,7 +241,8 @@ def simulate_batch(
     t_end, dt, scheme, t0, record, decimation, extrapolation, algebraic_loops
         As for :func:`~cosim.core.master.simulate`, the same for every member.
     parallel
-        Run members in parallel threads (``numba.prange``).
+        Run slices of the members side by side, a thread per core (the batch function
+        releases the GIL); the threads end with each step.
     progress
         ``progress(k, n)`` between chunks of ticks.
 
@@ -510,9 +515,7 @@ class Batch:
             from cosim.core import compiled
 
             run = self.template
-            self._fn = compiled.batch_loop(
-                run.plan, run.jacobi, run.slopes is not None, self.P, self.parallel
-            )
+            self._fn = compiled.batch_loop(run.plan, run.jacobi, run.slopes is not None, self.P)
         return self._fn
 
     def _arguments(self) -> list[Any]:
@@ -547,21 +550,34 @@ class Batch:
             (np.zeros((0, 6), np.int64), np.zeros(0)) if slopes is None else (slopes.spec, slopes.h)
         )
         args = self._arguments()
+        slices = _slices(self.size, _threads(self.size) if self.parallel else 1)
+        pool = ThreadPoolExecutor(len(slices)) if len(slices) > 1 else None
         wall = time.perf_counter()
         try:
             while self.k < stop:
                 k0, k1 = self.k, min(self.k + CHUNK, stop)
-                fn(
-                    k0, k1, spec.n, spec.t0, spec.dt, spec.decimation, stack.st, stack.sig,
-                    stack.src, stack.dsig, stack.rec, run.cols, run.all_columns, stack.grow,
-                    SL[0], SL[1], stack.du, stack.uprev, stack.primed, stack.tear, *args,
-                )  # fmt: skip
+
+                def compute(members: tuple[int, int], k0: int = k0, k1: int = k1) -> None:
+                    fn(
+                        k0, k1, spec.n, spec.t0, spec.dt, spec.decimation, stack.st,
+                        stack.sig, stack.src, stack.dsig, stack.rec, run.cols,
+                        run.all_columns, stack.grow, SL[0], SL[1], stack.du, stack.uprev,
+                        stack.primed, stack.tear, *args, *members,
+                    )  # fmt: skip
+
+                if pool is None:
+                    compute(slices[0])
+                else:  # the function releases the GIL: the slices are computed side by side
+                    for done in [pool.submit(compute, m) for m in slices]:
+                        done.result()
                 self.k = k1
                 self._sync()
                 if self.progress is not None:
                     self.progress(min(self.k, spec.n), spec.n)
         finally:
             self.wall += time.perf_counter() - wall
+            if pool is not None:
+                pool.shutdown()
         return self
 
     def run_until(self, t: float) -> Batch:
@@ -755,6 +771,18 @@ class Batch:
         else:
             self._closed = True
             self.template._terminate()
+
+
+def _threads(members: int) -> int:
+    """The threads a parallel batch of ``members`` runs in: one per core it may use."""
+    return max(1, min(members, len(os.sched_getaffinity(0))))
+
+
+def _slices(members: int, parts: int) -> list[tuple[int, int]]:
+    """``range(members)`` cut into ``parts`` contiguous slices ``(b0, b1)`` of sizes that
+    differ by one at most."""
+    edges = [members * i // parts for i in range(parts + 1)]
+    return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
 
 
 def _frozen(ctx: Context) -> Context:

@@ -640,7 +640,7 @@ def _leaves(value: Any) -> list[Any]:
 
 
 def _batch_source(
-    plan: Plan, jacobi: bool, slopes: bool, stacked_P: list[Any], parallel: bool
+    plan: Plan, jacobi: bool, slopes: bool, stacked_P: list[Any]
 ) -> tuple[str, LoopCode]:
     from cosim.core.block import KernelBlock
 
@@ -692,21 +692,22 @@ def _batch_source(
         imports.append(f"from {cls.__module__} import {cls.__qualname__} as {alias}")
     for name, alias in port_classes.items():
         imports.append(f"from cosim.core.ports import {name} as {alias}")
-    rng = "prange" if parallel else "range"
     args = [n for n, _ in leaves] + [f"XB{i}" for i in range(len(code.kernel_blocks))] + loop_args
     text = (
         single
         + "\n\n"
-        + "from numba import prange\n"
         + "from cosim.core._tick import LoopWork, Slopes\n"
         + "\n".join(imports)
         + "\n\n\n"
-        + f"@njit(cache={cacheable(code)}, parallel={parallel})\n"
+        # nogil: the batch computes members b0..b1-1 with the GIL released, so threads
+        # computing other slices run beside it (numba's parallel=True/prange would do the
+        # same at twice the compile: about 9 s more of CPU for the arm, cold)
+        + f"@njit(cache={cacheable(code)}, nogil=True)\n"
         + "def run_batch(k0, k1, n, t0, dt, dec, ST, SIG, SRC, DSIG, REC, cols, all_cols, GROW, "
         + "SLS, SLH, DU, UPREV, PRIMED, TEAR"
         + "".join(f", {a}" for a in args)
-        + "):\n"
-        + f"    for b in {rng}(ST.shape[0]):\n"
+        + ", b0, b1):\n"
+        + "    for b in range(b0, b1):\n"
         + "        if ST[b, 4] == 0:\n"
         + "            sig = SIG[b]\n"
         + "            src = SRC[b]\n"
@@ -725,13 +726,13 @@ def _batch_source(
     return text, code
 
 
-def batch_loop(
-    plan: Plan, jacobi: bool, slopes: bool, stacked_P: list[Any], parallel: bool
-) -> Callable[..., Any]:
+def batch_loop(plan: Plan, jacobi: bool, slopes: bool, stacked_P: list[Any]) -> Callable[..., Any]:
     """The compiled batch function of ``plan`` (see :mod:`cosim.core.batch`); its
     arguments after ``TEAR`` are the leaves of the stacked ``P`` (:func:`_leaves`), the
-    stacked states, then the loops' stacked work arrays."""
-    text, code = _batch_source(plan, jacobi, slopes, stacked_P, parallel)
+    stacked states, the loops' stacked work arrays, then ``b0, b1``: it computes members
+    ``b0`` to ``b1 - 1``, without the GIL (the batch runs slices of its members in threads
+    side by side)."""
+    text, code = _batch_source(plan, jacobi, slopes, stacked_P)
     digest = hashlib.sha256(text.encode()).hexdigest()[:20]
     path = cache_dir() / f"batch_{digest}.py"
     fn = _loaded.get(path.stem)

@@ -66,6 +66,38 @@ def test_an_empty_variant_is_the_template_and_serial_equals_parallel() -> None:
     assert np.array_equal(a[0].data, simulate(_servo(), engine="compiled").data)
 
 
+def test_the_member_slices_cover_every_member_once_in_order() -> None:
+    """A parallel batch computes contiguous slices of its members side by side: together
+    they are every member once, in order, and their sizes differ by one at most."""
+    from cosim.core.batch import _slices
+
+    for members in range(1, 30):
+        for parts in range(1, 6):
+            slices = _slices(members, parts)
+            assert [b for b0, b1 in slices for b in range(b0, b1)] == list(range(members))
+            sizes = [b1 - b0 for b0, b1 in slices]
+            assert len(slices) == min(parts, members)
+            assert max(sizes) - min(sizes) <= 1
+
+
+def test_a_parallel_batch_of_many_members_equals_its_serial_one_and_leaves_no_thread() -> None:
+    """Seven members on every core: the same numbers as one after another, and the
+    threads end with the step (so the process can still fork: the sweep pool, the drawing
+    process of ``cosim run``)."""
+    import threading
+
+    from cosim.figures._process import can_fork
+
+    variants = [{"k": Gain("k", k=0.5 + j)} for j in range(7)]
+    before, forks = threading.active_count(), can_fork()
+    a = simulate_batch(_servo(), variants, parallel=True)
+    assert threading.active_count() == before
+    assert can_fork() == forks  # numba's own thread pool (prange) would stay and forbid it
+    b = simulate_batch(_servo(), variants, parallel=False)
+    assert np.array_equal(a.signal("plant.y"), b.signal("plant.y"))
+    assert not np.array_equal(a[0]["plant.y"], a[6]["plant.y"])  # the gains took effect
+
+
 def test_a_failing_member_stops_alone() -> None:
     """Member 1's loop is unstable (a huge gain): it overflows to inf and stops with the
     message a single run gives; members 0 and 2 complete."""
