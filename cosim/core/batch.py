@@ -44,7 +44,6 @@ from __future__ import annotations
 import copy
 import itertools
 import math
-import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -775,7 +774,9 @@ class Batch:
 
 def _threads(members: int) -> int:
     """The threads a parallel batch of ``members`` runs in: one per core it may use."""
-    return max(1, min(members, len(os.sched_getaffinity(0))))
+    from cosim.core.warm import cores
+
+    return max(1, min(members, cores()))
 
 
 def _slices(members: int, parts: int) -> list[tuple[int, int]]:

@@ -88,11 +88,15 @@ def processes() -> int:
         if n < 1:
             raise ConfigError(f"{_ENV}: must be an integer >= 1, got {text!r}")
         return n
+    return max(1, min(cores(), MAX_PROCESSES))
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where the platform has one)."""
     try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, MAX_PROCESSES))
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # no affinity on macOS
+        return os.cpu_count() or 1
 
 
 def compile_all(jobs: Sequence[Job]) -> None:
