@@ -314,7 +314,7 @@ class RunSummary:
         except OSError as exc:
             self.save_error = exc
             return
-        print(summary(results, self.saved, []))
+        print(summary(results, self.saved))
         report = loop_report(results)
         if report:
             print(report)
@@ -451,8 +451,9 @@ def _setup_line(setup: float, compiling: float) -> str:
     return text
 
 
-def summary(result: Any, path: Path, figures: list[Path]) -> str:
-    """The one-screen summary printed after a run."""
+def summary(result: Any, path: Path) -> str:
+    """The one-screen summary printed after a run (its figures line comes once they are
+    written: :func:`figures_line`)."""
     m = result.metadata
     stopped = m.get("stopped")
     if result.complete and not stopped:
@@ -491,6 +492,4 @@ def summary(result: Any, path: Path, figures: list[Path]) -> str:
         )
     for warning in m.get("warnings", []):
         lines.append(f"warning   {warning}")
-    if figures:
-        lines.append(figures_line(figures))
     return "\n".join(line for line in lines if line)

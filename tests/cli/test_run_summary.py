@@ -70,7 +70,7 @@ def test_auto_says_why_it_does_not_compile(tmp_path: Path, monkeypatch) -> None:
     r = simulate(loads_diagram(text + '[blocks.j]\ntype = "Integrator"\n'), engine="auto")
     assert (r.metadata["engine"], r.metadata["engine_reason"]) == (
         "interpreted", "auto: too short to pay compiling its loop")  # fmt: skip
-    line = summary(r, Path("d.npz"), []).splitlines()[2]
+    line = summary(r, Path("d.npz")).splitlines()[2]
     assert line.endswith("interpreted engine (auto: too short to pay compiling its loop)")
 
 
@@ -82,14 +82,14 @@ def _result(**meta: float) -> Results:
 
 
 def test_the_summary_says_the_run_and_the_compile_apart() -> None:
-    lines = summary(_result(setup_time_s=0.2, compile_time_s=2.5), Path("d.npz"), []).splitlines()
+    lines = summary(_result(setup_time_s=0.2, compile_time_s=2.5), Path("d.npz")).splitlines()
     assert lines[2] == "scheme    gauss-seidel, dt = 0.001 s, 8000 ticks, compiled engine"
     assert lines[3] == "run       0.125 s wall for 8 s simulated (real-time factor 64)"
     assert lines[4] == (
         "set-up    0.20 s (binding the blocks, loading their kernels), "
         "compiling (or loading) the loop 2.50 s (cached for the next run)"
     )
-    quick = summary(_result(setup_time_s=0.2, compile_time_s=0.0), Path("d.npz"), [])
+    quick = summary(_result(setup_time_s=0.2, compile_time_s=0.0), Path("d.npz"))
     assert not any(line.startswith("set-up") for line in quick.splitlines())
 
 
