@@ -23,20 +23,7 @@ from cosim.cli.run import RunSummary
 from cosim.config import load_diagram
 from cosim.core.master import Run
 from cosim.core.results import Results
-
-ROOT = Path(__file__).resolve().parents[2]
-SERVO = ROOT / "models" / "diagrams" / "servo_tf.toml"
-BLOWUP = """
-connections = ["c.y -> i.u"]
-[simulation]
-t_end = 4.0
-dt = 1.0
-[blocks.c]
-type = "Constant"
-value = 1e308
-[blocks.i]
-type = "Integrator"
-"""
+from tests.cli.test_run_check import BLOWUP, ROOT, SERVO
 
 
 def test_the_summary_is_an_observer_of_a_run(

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from cosim.blocks import Gain, Integrator, Ramp, Sine, Step, Sum, TransferFunction
+from cosim.blocks import Gain, Integrator, Ramp, Sine, Sum
 from cosim.config import load_diagram
 from cosim.core.batch import Batch, simulate_batch
 from cosim.core.block import Block, KernelBlock
@@ -21,6 +21,8 @@ from cosim.core.context import Context
 from cosim.core.diagram import Diagram, Settings
 from cosim.core.master import Run, simulate
 from cosim.errors import InputError, SimulationError
+from tests.core.test_batch import _servo
+from tests.core.test_context import Accumulate
 
 ROOT = Path(__file__).resolve().parents[2]
 SERVO = ROOT / "models" / "diagrams" / "servo_step.toml"
@@ -182,19 +184,7 @@ def _loop(g: float) -> Diagram:
 
 def _jacobi(gain: float) -> Diagram:
     """A servo loop under the Jacobi scheme (the inputs have a buffer of their own)."""
-    d = Diagram(settings=Settings(t_end=0.5, dt=0.002, scheme="jacobi"))
-    d.add(
-        Step("ref", time=0.02),
-        Sum("err", signs="+-"),
-        TransferFunction("ctl", num=[2.0, 10.0], den=[0.01, 1.0]),
-        Gain("k", k=gain),
-        TransferFunction("plant", num=[1.0], den=[0.05, 1.0, 0.0]),
-        Integrator("ie", extrapolation="linear"),
-    )
-    for c in ("ref.y -> err.u1", "plant.y -> err.u2", "err.y -> ctl.u", "ctl.y -> k.u",
-              "k.y -> plant.u", "err.y -> ie.u"):  # fmt: skip
-        d.connect(c)
-    return d
+    return _servo(gain=gain, scheme="jacobi")
 
 
 @pytest.mark.parametrize(
@@ -326,30 +316,8 @@ def test_a_bad_variant_is_refused_naming_the_block() -> None:
         Batch.from_run(parent, [{}])
 
 
-class _Accumulate(Block):
-    """A Python block with its state in an attribute: y = s, s += h u."""
-
-    def __init__(self, name: str):
-        super().__init__(name)
-        self.u = self.declare_input("u", 1)
-        self.y = self.declare_output("y", 1)
-        self.s = 0.0
-
-    def outputs(self, k: int, t: float) -> None:
-        self.y.value[0] = self.s
-
-    def advance(self, k: int, t: float, h: float) -> None:
-        self.s += h * self.u.value[0]
-
-    def get_state(self) -> float:
-        return self.s
-
-    def set_state(self, state: float) -> None:
-        self.s = float(state)
-
-
 def test_a_run_with_a_python_block_refuses_a_batch_and_says_the_way_out() -> None:
-    d = Diagram(settings=Settings(t_end=1.0, dt=1.0 / 64)).add(Ramp("r"), _Accumulate("acc"))
+    d = Diagram(settings=Settings(t_end=1.0, dt=1.0 / 64)).add(Ramp("r"), Accumulate("acc"))
     d.connect("r.y -> acc.u")
     run = Run(d, engine="interpreted").step(8)
     with pytest.raises(InputError) as info:
