@@ -1,18 +1,19 @@
 """Batched ensembles: B contexts of one diagram, computed in one compiled call.
 
-A sweep over parameter values of kernel blocks does not need B diagrams, B plans and B
-calls of the compiled loop from Python: the structure is the same, only the numbers in
-the blocks' parameter tuples ``P`` and their states differ. A :class:`Batch` is B
-contexts (:class:`~cosim.core.context.Context`) of one plan whose buffers are rows of
-stacked arrays (:class:`~cosim.core.context.ContextStack`): every block's ``P`` and
-``x`` along a leading batch axis, and every member's own signal, slope, loop and record
-buffers. One generated function loops over a slice of the members (compiled without
-the GIL: a parallel batch runs a slice per core in threads, side by side) and calls the
-diagram's compiled tick loop for each, with the member's rows -- the single run's loop
-generated without runs (every kernel call alone, its arguments built from the member's
-rows; the single run calls like kernels as runs over typed lists, the same kernels on
-the same numbers, in the same order) -- so each member's results equal its single run
-bit for bit.
+A sweep over parameter values of kernel blocks does not need B diagrams and B plans:
+the structure is the same, only the numbers in the blocks' parameter tuples ``P`` and
+their states differ. A :class:`Batch` is B contexts
+(:class:`~cosim.core.context.Context`) of one plan whose buffers are rows of stacked
+arrays (:class:`~cosim.core.context.ContextStack`): every block's ``P`` and ``x`` along a
+leading batch axis, and every member's own signal, slope, loop and record buffers. Each
+member is computed by the single run's compiled loop (:func:`cosim.core.compiled.
+compiled_loop`, compiled once for the plan, or loaded from the disk cache a single run
+of the diagram wrote) called with the member's context -- the same function on the same
+numbers as the member's single run, so its results equal that run's bit for bit, and a
+batch compiles nothing a run of its diagram has not compiled already. The loop releases
+the GIL: a parallel batch runs a slice of the members per core in threads, side by side
+(one call per member and chunk of ticks: the calls' overhead, tens of microseconds,
+is nothing against a chunk's work).
 
 A batch is stepped like a run (``batch.step(ticks)``, ``batch.run_until(t)``), its
 members checkpointed together (``batch.save_state()`` / ``batch.restore(snapshot)``:
@@ -70,7 +71,7 @@ from cosim.core.master import Run, RunSpec, Snapshot
 from cosim.core.results import Results
 from cosim.errors import CosimError, InputError, SimulationError
 
-#: ticks per call of the batch function (between progress reports)
+#: ticks per call of the loop for each member (between progress reports)
 CHUNK = 65536
 
 Variant = Mapping[str, Block]
@@ -240,7 +241,7 @@ def simulate_batch(
     t_end, dt, scheme, t0, record, decimation, extrapolation, algebraic_loops
         As for :func:`~cosim.core.master.simulate`, the same for every member.
     parallel
-        Run slices of the members side by side, a thread per core (the batch function
+        Run slices of the members side by side, a thread per core (the compiled loop
         releases the GIL); the threads end with each step.
     progress
         ``progress(k, n)`` between chunks of ticks.
@@ -338,7 +339,7 @@ class Batch:
             t0=t0,
             record=record,
             decimation=decimation,
-            engine="interpreted",
+            engine="compiled",  # its loop computes the members (compiled at the first step)
             extrapolation=extrapolation,
             algebraic_loops=algebraic_loops,
         )
@@ -370,7 +371,7 @@ class Batch:
             run.plan, "; fork the run once per member instead (run.fork(replace=...))"
         )
         snapshot = run.save_state()
-        template = Run(run.diagram, **run._options, engine="interpreted")
+        template = Run(run.diagram, **run._options, engine="compiled")
         template.replaced = list(run.replaced)
         batch = cls.__new__(cls)
         try:
@@ -469,7 +470,7 @@ class Batch:
         self.wall = 0.0  # the batch's ticks' wall time
         self.base_wall = 0.0  # a forked batch: its run's wall time before the fork
         self.start = 0  # the tick the members started from (a fork's)
-        self._fn: Callable[..., Any] | None = None
+        self._loops: list[Any] | None = None  # per member, its caller of the loop
         self._lent = False  # results hold views of the record
         self._closed = False
         self._token = object()
@@ -508,27 +509,31 @@ class Batch:
         if self._closed:
             raise InputError("the batch is closed; start a new Batch")
 
-    def _function(self) -> Callable[..., Any]:
-        """The compiled batch function (generated and loaded at the first step)."""
-        if self._fn is None:
+    def _member_loops(self) -> list[Any]:
+        """Per member, a caller of the single run's compiled loop (each keeps its own
+        member's argument packs; generated and imported at the first step)."""
+        if self._loops is None:
             from cosim.core import compiled
 
             run = self.template
-            self._fn = compiled.batch_loop(run.plan, run.jacobi, run.slopes is not None, self.P)
-        return self._fn
+            loop, code = compiled.compiled_loop(run.plan, run.jacobi, run.slopes is not None, set())
+            self._kernel_blocks = code.kernel_blocks
+            self._loops = [loop.copy() for _ in range(self.size)]
+        return self._loops
 
-    def _arguments(self) -> list[Any]:
-        """The batch function's block arguments: the leaves of the stacked P, the stacked
-        states, the loops' stacked work (see :func:`cosim.core.compiled.batch_loop`)."""
-        from cosim.core import compiled
-
+    def _call(self, ctx: Context, k0: int, k1: int) -> tuple[Any, ...]:
+        """The loop's arguments for member context ``ctx``, ticks ``k0`` to ``k1 - 1``
+        (what the member's single run passes, :meth:`Run._chunk`)."""
+        spec, run = self.spec, self.template
         args: list[Any] = []
-        for P in self.P:
-            args += compiled._leaves(P)
-        args += self.X
-        for fields in self.stack.loops:
-            args += list(fields)
-        return args
+        for block in self._kernel_blocks:
+            a = ctx.kernel[block]
+            args.extend((a.P, a.x, a.u, a.du, a.y, a.dy))
+        return (
+            k0, k1, spec.n, spec.t0, spec.dt, spec.decimation, ctx.st, ctx.sig, ctx.src,
+            ctx.dsig, ctx.rec, run.cols, run.all_columns, ctx.grow,
+            () if ctx.slopes is None else ctx.slopes, tuple(ctx.loops), *args,
+        )  # fmt: skip
 
     def step(self, ticks: int | None = None) -> Batch:
         """Compute the next ``ticks`` ticks of every live member (default: to the end);
@@ -538,35 +543,32 @@ class Batch:
             isinstance(ticks, bool) or not isinstance(ticks, (int, np.integer)) or ticks < 0
         ):
             raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
-        spec, stack = self.spec, self.stack
+        spec = self.spec
         stop = spec.n + 1 if ticks is None else min(self.k + int(ticks), spec.n + 1)
         if self.k >= stop:
             return self
-        fn = self._function()
-        run = self.template
-        slopes = run.slopes
-        SL = (
-            (np.zeros((0, 6), np.int64), np.zeros(0)) if slopes is None else (slopes.spec, slopes.h)
-        )
-        args = self._arguments()
+        loops = self._member_loops()
+        contexts = self.contexts
         slices = _slices(self.size, _threads(self.size) if self.parallel else 1)
         pool = ThreadPoolExecutor(len(slices)) if len(slices) > 1 else None
         wall = time.perf_counter()
         try:
             while self.k < stop:
                 k0, k1 = self.k, min(self.k + CHUNK, stop)
+                live = [b for b in range(self.size) if contexts[b].st[S_STATUS] == 0]
+                if live and not loops[live[0]].compiled:
+                    # compiled here, before any thread: its kernels on every core first
+                    loops[live[0]].compile(self._call(contexts[live[0]], k0, k1))
 
                 def compute(members: tuple[int, int], k0: int = k0, k1: int = k1) -> None:
-                    fn(
-                        k0, k1, spec.n, spec.t0, spec.dt, spec.decimation, stack.st,
-                        stack.sig, stack.src, stack.dsig, stack.rec, run.cols,
-                        run.all_columns, stack.grow, SL[0], SL[1], stack.du, stack.uprev,
-                        stack.primed, stack.tear, *args, *members,
-                    )  # fmt: skip
+                    for b in range(*members):
+                        ctx = contexts[b]
+                        if ctx.st[S_STATUS] == 0:  # a failed member stays at its failure
+                            loops[b](*self._call(ctx, k0, k1))
 
                 if pool is None:
                     compute(slices[0])
-                else:  # the function releases the GIL: the slices are computed side by side
+                else:  # the loop releases the GIL: the slices are computed side by side
                     for done in [pool.submit(compute, m) for m in slices]:
                         done.result()
                 self.k = k1

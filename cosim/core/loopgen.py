@@ -71,9 +71,8 @@ and so its compilation grow with the block types, not the blocks, and a diagram 
 runs differ only in length calls the loop already compiled (in the process, and from
 numba's disk cache in another). A list is iterated, never indexed (``enumerate``,
 ``next``: the cost of a tuple's element, where indexing a typed list costs ten times
-more). Runs and segments are made for the single run's compiled loop (``signatures``
-given); the batch function's loop (:func:`cosim.core.compiled.batch_loop`) has neither:
-it builds every member's arguments call by call. Blocks that report failures or compute
+more). Runs and segments are made for the compiled loop (``signatures`` given; a batch
+calls the same loop for each of its members). Blocks that report failures or compute
 output groups
 by dependency (FMUs), Python blocks and algebraic loops are always called one by one, in
 their order, and nothing moves across a Python block's call.

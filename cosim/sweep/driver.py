@@ -9,7 +9,7 @@ runs (values and seeds: :mod:`cosim.sweep.spec`) and decides how they run:
   and every block of the diagram is a kernel block: B runs per
   :func:`~cosim.core.batch.simulate_batch` call, recording only the signals the metrics
   read; B is chosen so that a task's recordings take at most :data:`BATCH_MEMORY` bytes.
-  A probe batch of the first and last run is run first (it compiles the batch function
+  A probe batch of the first and last run is run first (it compiles the diagram's loop
   once, in this process, into the shared loop cache); if it refuses a member (the
   variant changes the structure, e.g. the order of a transfer function) the sweep runs
   per-run and says so.

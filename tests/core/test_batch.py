@@ -41,7 +41,7 @@ def test_every_member_equals_its_single_run(scheme: str) -> None:
         {"ctl": TransferFunction("ctl", num=[2.0, kp], den=[0.01, 1.0]), "k": Gain("k", k=g)}
         for kp, g in zip(kps, gains, strict=True)
     ]
-    # one scheme compiles the parallel loop, the other the serial one (each costs seconds)
+    # one scheme's members in parallel, the other's one after the other
     batch = simulate_batch(_servo(scheme=scheme), variants, parallel=scheme == "gauss-seidel")
     assert len(batch) == 3
     assert batch.complete == [True, True, True]
@@ -64,6 +64,23 @@ def test_an_empty_variant_is_the_template_and_serial_equals_parallel() -> None:
     b = simulate_batch(_servo(), variants, parallel=False)
     assert np.array_equal(a.signal("plant.y"), b.signal("plant.y"))
     assert np.array_equal(a[0].data, simulate(_servo(), engine="compiled").data)
+
+
+def test_a_batch_compiles_nothing_its_single_run_has_not_compiled() -> None:
+    """The members are computed by the single run's compiled loop: after a compiled run
+    of the diagram, a batch of it, serial or parallel, starts no numba compilation (a
+    batch function of its own would compile seconds of code)."""
+    from numba.core import event
+
+    simulate(_servo(), engine="compiled")  # compiles (or loads) the loop and its kernels
+    variants = [{"k": Gain("k", k=g)} for g in (0.5, 2.0, 3.0)]
+    with event.install_recorder("numba:compile") as recorder:
+        a = simulate_batch(_servo(), variants, parallel=True)
+        b = simulate_batch(_servo(), variants, parallel=False)
+    compiled = [e.data["dispatcher"].py_func.__qualname__ for _, e in recorder.buffer]
+    assert compiled == []
+    assert np.array_equal(a.signal("plant.y"), b.signal("plant.y"))
+    assert np.max(np.abs(a.signal("plant.y")[0] - a.signal("plant.y")[2])) > 0.05
 
 
 def test_the_member_slices_cover_every_member_once_in_order() -> None:
