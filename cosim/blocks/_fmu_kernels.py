@@ -62,6 +62,15 @@ from numpy.typing import NDArray
 
 # ---------------------------------------------------------------------------- layout
 
+# The numbers below are numpy int64s, not Python ints: numba types a global Python int as
+# a literal, and compiles a helper once for each literal it is called with (``_fail``
+# had 26 versions, ``_m`` one per header field), where an int64 gives one version.
+
+
+def _codes(start: int, stop: int) -> tuple[np.int64, ...]:
+    return tuple(np.int64(i) for i in range(start, stop))
+
+
 #: header fields of ``meta``
 (
     H_NINST,  # number of instances
@@ -92,14 +101,13 @@ from numpy.typing import NDArray
     H_ME_CIS,  # 1: call completedIntegratorStep after each integrator step
     H_MARK,  # address of the call marker (cosim.core.callmark; else the block's scratch)
     H_MCODE,  # the block's code base in the marker (a call's code: base + its role)
-) = range(28)
+) = _codes(0, 28)
 HEADER = 32
 #: a segment row: Real, Integer and Boolean counts, first variable index
 SEG = 4
 #: function roles (indices into the function addresses)
-F_GET_REAL, F_SET_REAL, F_GET_INT, F_SET_INT, F_GET_BOOL, F_SET_BOOL, F_SET_RDER, F_DO_STEP = range(
-    8
-)
+(F_GET_REAL, F_SET_REAL, F_GET_INT, F_SET_INT, F_GET_BOOL, F_SET_BOOL, F_SET_RDER,
+ F_DO_STEP) = _codes(0, 8)  # fmt: skip
 #: Model Exchange roles (cosim.blocks._fmu_me)
 (
     F_SET_TIME,
@@ -111,9 +119,9 @@ F_GET_REAL, F_SET_REAL, F_GET_INT, F_SET_INT, F_GET_BOOL, F_SET_BOOL, F_SET_RDER
     F_ENTER_EVENT,
     F_UPDATE,
     F_ENTER_CT,
-) = range(8, 17)
+) = _codes(8, 17)
 #: FMI 2.0 fmi2GetBooleanStatus (fmi2Terminated after a Discard)
-F_BOOL_STATUS = 17
+F_BOOL_STATUS = np.int64(17)
 ROLES = 18
 #: the C functions of each role, FMI 2.0 and FMI 3.0 (None: the version has none)
 FUNCTION_NAMES = {
@@ -210,13 +218,13 @@ def call_names(fmi: int, model_exchange: bool) -> tuple[str, ...]:
 #: the set role of each variable kind (REAL, INTEGER, BOOLEAN)
 SET_ROLE = (F_SET_REAL, F_SET_INT, F_SET_BOOL)
 #: float64 scratch: the failure time, FMI 3.0's last successful time, then the values
-R_FAIL_T, R_LAST, R_VALUES = 0, 1, 2
+R_FAIL_T, R_LAST, R_VALUES = _codes(0, 3)
 #: uint8 scratch: FMI 3.0 doStep's three flags, then Boolean values
-B_FLAGS, B_VALUES = 0, 3
+B_FLAGS, B_VALUES = np.int64(0), np.int64(3)
 #: status fields and failure kinds
-S_KIND, S_ROLE, S_FMI, S_INSTANCE, S_WARNINGS = range(5)
+S_KIND, S_ROLE, S_FMI, S_INSTANCE, S_WARNINGS = _codes(0, 5)
 STATUS_SIZE = 5
-FAIL_CALL, FAIL_FREED, FAIL_TERMINATE, FAIL_EVENTS = 1, 2, 3, 4
+FAIL_CALL, FAIL_FREED, FAIL_TERMINATE, FAIL_EVENTS = _codes(1, 5)
 #: variable kinds
 REAL, INTEGER, BOOLEAN = 0, 1, 2
 
@@ -384,13 +392,13 @@ def address_of(typingctx, array):  # type: ignore[no-untyped-def]
 # ---------------------------------------------------------------------------- kernels
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _m(m, i):  # type: ignore[no-untyped-def]
     """``meta[i]``, ``m`` the address of ``meta``."""
     return load_i64(m + 8 * i)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def to_int32(v):  # type: ignore[no-untyped-def]
     """A signal value for an Integer input: rounded to the nearest integer (ties away
     from zero), clamped to the int32 range; nan gives 0."""
@@ -404,7 +412,7 @@ def to_int32(v):  # type: ignore[no-untyped-def]
     return np.int32(r if v >= 0.0 else -r)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mark(m, role, t):  # type: ignore[no-untyped-def]
     """The call of ``role`` at ``t`` begins (the call marker, see
     :mod:`cosim.core.callmark`: the counter, the call's code, its time)."""
@@ -414,7 +422,7 @@ def mark(m, role, t):  # type: ignore[no-untyped-def]
     store_f64(mk + 16, t)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def unmark(m):  # type: ignore[no-untyped-def]
     """The call returned."""
     store_i64(_m(m, H_MARK) + 8, np.int64(0))
@@ -429,7 +437,7 @@ def _fail(m, st, kind, role, fmi_status, i, t):  # type: ignore[no-untyped-def]
     store_f64(_m(m, H_RBUF) + 8 * R_FAIL_T, t)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _ok(m, st, s, role, i, t):  # type: ignore[no-untyped-def]
     """Whether an FMI call's status lets the run go on (OK, or Warning: counted)."""
     if s == 0:
@@ -441,7 +449,7 @@ def _ok(m, st, s, role, i, t):  # type: ignore[no-untyped-def]
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _call_array(m, role, inst, vr, n, values, t):  # type: ignore[no-untyped-def]
     fn = _m(m, _m(m, H_FN) + role)
     mark(m, role, t)
@@ -453,7 +461,7 @@ def _call_array(m, role, inst, vr, n, values, t):  # type: ignore[no-untyped-def
     return s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _remember(m, slot, bits):  # type: ignore[no-untyped-def]
     """Whether input ``slot`` (instance-major) must be set to ``bits``; remembers them."""
     cache, valid = _m(m, H_CACHE) + 8 * slot, _m(m, H_VALID) + 8 * slot
@@ -464,7 +472,7 @@ def _remember(m, slot, bits):  # type: ignore[no-untyped-def]
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _set_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
     """Set the inputs of input segment ``seg`` of instance ``i``; False on a failure."""
     row = _m(m, H_INSEG) + SEG * seg
@@ -513,7 +521,7 @@ def _set_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _get_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
     """Get the outputs of output segment ``seg`` of instance ``i``; False on a failure."""
     row = _m(m, H_OUTSEG) + SEG * seg
@@ -547,7 +555,7 @@ def _get_segment(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _set_derivatives(m, st, seg, i, inst, t):  # type: ignore[no-untyped-def]
     """fmi2SetRealInputDerivatives (order 1) of the Real inputs of segment ``seg``."""
     row = _m(m, H_INSEG) + SEG * seg
@@ -606,7 +614,7 @@ def fmu_advance(t, h, P, x, u, du):  # type: ignore[no-untyped-def]
 
 
 #: fmi2StatusKind fmi2Terminated
-_FMI2_TERMINATED = 3
+_FMI2_TERMINATED = np.int64(3)
 
 
 @njit(cache=True)

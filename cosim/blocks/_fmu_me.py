@@ -35,6 +35,7 @@ z) is a float64 array whose address is ``meta[H_ME_BUF]``; its layout is ``O_*``
 
 from __future__ import annotations
 
+import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
@@ -78,18 +79,18 @@ from cosim.blocks._fmu_kernels import (
 )
 
 #: solvers (``meta[H_ME_SOLVER]``)
-RK4, EULER = 0, 1
+RK4, EULER = np.int64(0), np.int64(1)  # int64s, not literals (see _fmu_kernels)
 SOLVERS = {"rk4": RK4, "euler": EULER}
 #: event updates allowed per event before the iteration is a failure
-MAX_ITERATIONS = 100
+MAX_ITERATIONS = np.int64(100)
 #: events allowed per instance and block step
-MAX_EVENTS = 10000
+MAX_EVENTS = np.int64(10000)
 #: per-instance scratch (float64 offsets): next time event defined and its time, the
 #: event tolerance [s], the event info (8 values: 64 bytes of the FMI structures), then
 #: x, the step's end, a trial point, a stage state, k1..k4 (nx each), z at the step's
 #: start, at its end and at a trial point (nz each)
-O_NEXT_DEFINED, O_NEXT, O_TOL, O_INFO = 0, 1, 2, 3
-O_STATES = 12
+O_NEXT_DEFINED, O_NEXT, O_TOL, O_INFO = (np.int64(i) for i in range(4))
+O_STATES = np.int64(12)
 
 
 def stride(nx: int, nz: int) -> int:
@@ -193,12 +194,12 @@ def call_v6p(typingctx, fn, inst, p1, p2, p3, p4, p5, p6):  # type: ignore[no-un
 # ---------------------------------------------------------------------------- helpers
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _f(m, role):  # type: ignore[no-untyped-def]
     return _m(m, _m(m, H_FN) + role)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _at(b, offset):  # type: ignore[no-untyped-def]
     """The address of float64 ``offset`` of the instance scratch at ``b``."""
     return b + 8 * offset
