@@ -201,7 +201,7 @@ _world_call = njit(cache=True)(_world.py_func)
 # -------------------------------------------------------------------------- RNEA core
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rnea_core(
     pre: Array,
     post: Array,
@@ -335,7 +335,7 @@ def _rnea_core(
         out[i] = tau + armature[i] * qdd[i] + _friction(viscous[i], coulomb[i], cvel[i], qd[i])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _crba_core(mass: Array, armature: Array, z: Array, p: Array, c: Array, Iw: Array,
                M: Array) -> None:  # fmt: skip
     """Composite-rigid-body mass matrix on precomputed kinematics (module docstring)."""
@@ -383,7 +383,7 @@ def _crba_core(mass: Array, armature: Array, z: Array, p: Array, c: Array, Iw: A
 # ----------------------------------------------------------------- velocity products
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _coriolis_core(mass: Array, z: Array, p: Array, c: Array, Iw: Array, qd: Array,
                    out: Array) -> None:  # fmt: skip
     """Christoffel Coriolis matrix on world kinematics (formula: :func:`coriolis_kernel`)."""
@@ -469,7 +469,7 @@ def _coriolis_core(mass: Array, z: Array, p: Array, c: Array, Iw: Array, qd: Arr
                 )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _energy_core(mass: Array, armature: Array, z: Array, p: Array, c: Array, Iw: Array,
                  qd: Array, gravity: Array, out: Array) -> None:  # fmt: skip
     """Kinetic and potential energy on world kinematics (formula: :func:`energy_kernel`)."""
@@ -509,6 +509,12 @@ def _energy_core(mass: Array, armature: Array, z: Array, p: Array, c: Array, Iw:
 # plain-array kernels all reach it through these loops. The building blocks above are
 # inlined into the loops (no per-joint call overhead) and the loops are not inlined into
 # their callers (each is compiled once, which keeps the cold-start compile time short).
+# The four cores (_rnea_core, _crba_core, _coriolis_core, _energy_core) are plain calls,
+# compiled once and shared by every loop and the arm block's kernels: numba's
+# inline="always" re-typed a copy of them in each (cold, _fd_loop compiled in 5.4 s
+# instead of 1.7 s, test_dynamics' kernels in 31 s instead of 22 s), for ~0.1 us a call
+# (benchmarks/dynamics.py: forward dynamics 1.41 against 1.29 us, batched inverse dynamics
+# 0.78 against 0.69 us a sample; arm_quintic's tick 12.4 against 12.3 us).
 #
 # Scratch: a few stacked allocations per loop call, indexed on their first axis (integer
 # indexing is free; reshaped views of one flat buffer cost ~25 ns each).
