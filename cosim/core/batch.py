@@ -1,4 +1,4 @@
-"""Batched ensembles: B contexts of one diagram, computed in one compiled call.
+"""Batched ensembles: B contexts of one diagram, each computed by its compiled loop.
 
 A sweep over parameter values of kernel blocks does not need B diagrams and B plans:
 the structure is the same, only the numbers in the blocks' parameter tuples ``P`` and
@@ -291,7 +291,7 @@ class BatchSnapshot:
 
 
 class Batch:
-    """B members of one diagram, each a context of its own, computed in one compiled call.
+    """B members of one diagram, each a context of its own, computed by its compiled loop.
 
     Constructing it validates the settings and every member (the template run), stacks
     the members' parameters and states and makes their contexts; ``step(ticks)`` and
@@ -471,6 +471,7 @@ class Batch:
         self.base_wall = 0.0  # a forked batch: its run's wall time before the fork
         self.start = 0  # the tick the members started from (a fork's)
         self._loops: list[Any] | None = None  # per member, its caller of the loop
+        self._kernel_blocks: Sequence[Block] = ()  # the loop's kernel blocks, in its order
         self._lent = False  # results hold views of the record
         self._closed = False
         self._token = object()

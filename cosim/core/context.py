@@ -291,10 +291,11 @@ class ContextStack:
     storage of a batch (:mod:`cosim.core.batch`).
 
     Row ``b`` of every array is member ``b``'s; :meth:`member` makes member ``b``'s
-    :class:`Context`, whose buffers are views of its rows. So one compiled call computes
-    every member (it takes the stacked arrays and hands each member its rows), and each
-    member is still a context of its own: its buffers can be copied
-    (:meth:`Context.buffers`) into a run, saved and put back.
+    :class:`Context`, whose buffers are views of its rows. So the diagram's compiled loop
+    computes each member on its rows, as it computes a single run on its context's, the
+    whole batch is checkpointed by copying the stacked arrays, and each member is still a
+    context of its own: its buffers can be copied (:meth:`Context.buffers`) into a run,
+    saved and put back.
 
     Parameters
     ----------
