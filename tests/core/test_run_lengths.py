@@ -155,23 +155,26 @@ def test_a_block_failing_after_a_run_is_named_whatever_the_runs_length(n: int) -
 
 CHILD = r"""
 import json, sys
-sys.path.insert(0, sys.argv[2])
+sys.path.insert(0, sys.argv[1])
 import test_run_lengths as t
 from cosim.core.master import simulate
-make = {"chain": t.chain, "pairs": t.pairs, "subsystem": t.with_subsystem}[sys.argv[1]]
-simulate(make(int(sys.argv[3])), engine="compiled")
-fn = t.the_loop(make(int(sys.argv[3]))).fn
-print(json.dumps([sum(fn.stats.cache_hits.values()), sum(fn.stats.cache_misses.values())]))
+counts = []
+for kind, n in json.loads(sys.argv[2]):
+    make = {"chain": t.chain, "pairs": t.pairs, "subsystem": t.with_subsystem}[kind]
+    simulate(make(n), engine="compiled")
+    fn = t.the_loop(make(n)).fn
+    counts.append([sum(fn.stats.cache_hits.values()), sum(fn.stats.cache_misses.values())])
+print(json.dumps(counts))
 """
 
 
-def loop_cache_counts(kind: str, n: int, cache: Path) -> tuple[int, int]:
-    """numba's cache hits and misses of the compiled loop of ``kind`` (:func:`chain`,
-    :func:`pairs` or :func:`with_subsystem` of ``n``), in a fresh process with the loop
-    cache ``cache``."""
+def loop_cache_counts(loops: list[tuple[str, int]], cache: Path) -> list[tuple[int, int]]:
+    """numba's cache hits and misses of the compiled loop of each ``(kind, n)`` (kind
+    :func:`chain`, :func:`pairs` or :func:`with_subsystem`), run one after the other in
+    one fresh process with the loop cache ``cache`` (each is a loop of its own)."""
     env = {**os.environ, "COSIM_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
     proc = subprocess.run(
-        [sys.executable, "-c", CHILD, kind, str(Path(__file__).parent), str(n)],
+        [sys.executable, "-c", CHILD, str(Path(__file__).parent), json.dumps(loops)],
         env=env,
         capture_output=True,
         text=True,
@@ -179,20 +182,19 @@ def loop_cache_counts(kind: str, n: int, cache: Path) -> tuple[int, int]:
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
-    hits, misses = json.loads(proc.stdout.strip().splitlines()[-1])
-    return hits, misses
+    return [tuple(c) for c in json.loads(proc.stdout.strip().splitlines()[-1])]
 
 
 def test_a_fresh_process_loads_the_loop_of_another_length_from_the_disk_cache(
     tmp_path: Path,
 ) -> None:
-    assert loop_cache_counts("chain", 10, tmp_path) == (0, 1)  # compiled: a miss
-    assert loop_cache_counts("chain", 37, tmp_path) == (1, 0)  # another length: a hit
-    assert loop_cache_counts("pairs", 5, tmp_path) == (0, 1)
-    assert loop_cache_counts("pairs", 12, tmp_path) == (1, 0)
-    # a parent of a subsystem of other counts of like blocks: its segments and loop too
-    assert loop_cache_counts("subsystem", 6, tmp_path) == (0, 1)
-    assert loop_cache_counts("subsystem", 9, tmp_path) == (1, 0)
+    # a chain, a pattern of pairs, and the parent of a subsystem of like blocks (its
+    # segments and loop too): compiled in a fresh process (a miss each) ...
+    first = loop_cache_counts([("chain", 10), ("pairs", 5), ("subsystem", 6)], tmp_path)
+    assert first == [(0, 1), (0, 1), (0, 1)]
+    # ... and in another, each of another length (or count of like blocks): a hit each
+    second = loop_cache_counts([("chain", 37), ("pairs", 12), ("subsystem", 9)], tmp_path)
+    assert second == [(1, 0), (1, 0), (1, 0)]
 
 
 # ---------------------------------------------------------------------------- subsystems
