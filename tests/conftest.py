@@ -49,6 +49,15 @@ ROOT = Path(__file__).resolve().parents[1]
 ARMS = ROOT / "models" / "arms"
 GOLDEN = Path(__file__).resolve().parent / "golden"
 
+# Python's bytecode cache is written even where the environment turns it off
+# (PYTHONDONTWRITEBYTECODE). The suite starts about sixty Python processes: the xdist
+# workers, the warm-up, the CLI runs, the fresh processes of the cache tests. Without the
+# cache, each of them compiles cosim's modules, and pytest's rewritten test modules, from
+# source again: about 30 s of CPU in a cold run on 2 cores. The variable is removed here,
+# in the controller, before its workers start, so they and every subprocess inherit that.
+if os.environ.pop("PYTHONDONTWRITEBYTECODE", None) is not None:
+    sys.dont_write_bytecode = False
+
 
 #: Set by the session that made the loop cache, for its pytest-xdist workers: they inherit
 #: the environment, and must share that one directory, not make one each.
