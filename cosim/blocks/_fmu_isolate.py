@@ -65,7 +65,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 import weakref
 from collections.abc import Sequence
@@ -77,6 +76,7 @@ import numpy as np
 
 from cosim.core.block import Block, BlockFailure, OutputGroup, StopRequest
 from cosim.core.callmark import die_with_parent, signal_name
+from cosim.core.forking import alone
 from cosim.errors import ConfigError, InputError, SimulationError
 
 #: requests: output group g is byte g; these are the others
@@ -114,21 +114,6 @@ class IsolatedFMULost(IsolatedFMUError, BlockFailure):  # noqa: N818 - see Block
     reads after the block's name (``block 'f' (FMU, isolated) crashed with SIGSEGV in
     fmi2DoStep at tick 50 (t = 0.5 s)``), the words a supervised run uses for an FMU in
     process."""
-
-
-def _alone() -> bool:
-    """Whether forking is safe: no other Python thread, no numba worker threads."""
-    if threading.active_count() != 1:
-        return False
-    if "numba" in sys.modules:
-        import numba
-
-        try:
-            numba.threading_layer()
-        except ValueError:  # not initialised: no worker threads
-            return True
-        return False  # pragma: no cover - a parallel kernel ran in this process
-    return True
 
 
 # ---------------------------------------------------------------------------- the child
@@ -306,7 +291,7 @@ class _Child:
         self.pid = 0
         self.process: subprocess.Popen[bytes] | None = None
         try:
-            if _alone():
+            if alone():
                 pid = os.fork()
                 if pid == 0:  # the child
                     os.close(self.request)

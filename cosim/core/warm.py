@@ -36,7 +36,6 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -44,6 +43,7 @@ from typing import Any, NamedTuple
 from numba.core.dispatcher import Dispatcher
 
 from cosim.core.fingerprint import _reach
+from cosim.core.forking import alone
 from cosim.errors import ConfigError
 
 #: processes that compile at most (this one and its helpers)
@@ -132,8 +132,8 @@ def _attempt(job: Job) -> None:
 
 def _other_threads() -> bool:
     """Whether another thread runs in this process (a fork copies only this one, and
-    none of the locks another may hold)."""
-    return threading.active_count() > 1
+    none of the locks another may hold; :func:`cosim.core.forking.alone`)."""
+    return not alone()
 
 
 def _fork(share: list[Job]) -> tuple[int, float]:

@@ -19,10 +19,10 @@ import contextlib
 import multiprocessing as mp
 import os
 import signal
-import sys
-import threading
 from collections.abc import Callable
 from typing import Any
+
+from cosim.core.forking import alone
 
 #: seconds :meth:`DrawingProcess.close` waits for the process to end before killing it
 GRACE = 2.0
@@ -34,18 +34,8 @@ class ProcessGoneError(RuntimeError):
 
 def can_fork() -> bool:
     """Whether forking copies this process whole: no other thread runs (numba's parallel
-    threads included), and the platform forks."""
-    if threading.active_count() != 1 or "fork" not in mp.get_all_start_methods():
-        return False
-    if "numba" in sys.modules:
-        import numba
-
-        try:
-            numba.threading_layer()
-        except ValueError:  # not initialised: no threads
-            return True
-        return False
-    return True
+    threads included, :func:`cosim.core.forking.alone`), and the platform forks."""
+    return "fork" in mp.get_all_start_methods() and alone()
 
 
 class DrawingProcess:

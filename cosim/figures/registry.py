@@ -448,10 +448,10 @@ def _pool_context() -> Any:
     """fork when this process runs no other thread (the workers start at once, with
     what is imported), else spawn (fork would copy a lock some thread holds)."""
     import multiprocessing as mp
-    import threading
 
-    fork = threading.active_count() == 1 and "fork" in mp.get_all_start_methods()
-    return mp.get_context("fork" if fork else "spawn")
+    from cosim.figures._process import can_fork
+
+    return mp.get_context("fork" if can_fork() else "spawn")
 
 
 __all__ = ["FIGURES", "DrawnFigure", "FigureContext", "FigureMaker", "draw_figures", "select"]

@@ -46,6 +46,7 @@ from dataclasses import replace as dc_replace
 from typing import Any
 
 from cosim.core.callmark import die_with_parent, signal_name
+from cosim.core.forking import alone
 
 #: seconds between the supervisor's looks at the workers (and at the timeouts)
 POLL = 0.05
@@ -53,22 +54,6 @@ POLL = 0.05
 PULSE = 0.1
 #: seconds a killed or ending worker gets to exit before SIGKILL
 GRACE = 2.0
-
-
-def _numba_threads() -> bool:
-    """Whether numba's parallel threads run in this process (native threads: the
-    threading module does not list them)."""
-    import sys
-
-    if "numba" not in sys.modules:
-        return False
-    import numba
-
-    try:
-        numba.threading_layer()
-    except ValueError:  # "Threading layer is not initialized."
-        return False
-    return True
 
 
 def _pulse(beat: Any) -> None:
@@ -184,9 +169,8 @@ class LocalPool:
         self.unit_timeout = unit_timeout
         self.timeout_key = timeout_key
         if start_method is None:
-            alone = threading.active_count() == 1 and not _numba_threads()
             methods = mp.get_all_start_methods()
-            if alone and "fork" in methods:
+            if alone() and "fork" in methods:
                 start_method = "fork"
             else:
                 start_method = "forkserver" if "forkserver" in methods else "spawn"
