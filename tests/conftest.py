@@ -97,11 +97,9 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
     given = os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS")
     if given:
         return int(given)
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # no affinity on macOS
-        cores = os.cpu_count() or 1
-    return cores + 1
+    from cosim.core.forking import cores
+
+    return cores() + 1
 
 
 #: Test files that must be their worker's first: the drawing process ``cosim run`` forks

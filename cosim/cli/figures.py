@@ -58,8 +58,8 @@ def main(args: argparse.Namespace) -> int:
             print(f"{m.number:>2}  {m.name:<20} {m.description}")
         return 0
     makers = select(args.only)  # an unknown name costs one line, before any work
+    from cosim.core.forking import cores
     from cosim.robot.arm import Arm
-    from cosim.sweep.engines import cores
 
     arm = Arm.load(args.arm)
     out = output_dir(args.out)

@@ -378,8 +378,8 @@ def _draw(result: Any, directory: Path, reference_path: Any) -> list[Path]:
     from cosim.figures.response import find_step_signals
 
     if _is_arm_run(result):
+        from cosim.core.forking import cores
         from cosim.figures.tracking import save_tracking_figures
-        from cosim.sweep.engines import cores
 
         return save_tracking_figures(result, directory, jobs=cores(), reference_path=reference_path)
     step = find_step_signals(result)

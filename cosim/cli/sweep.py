@@ -207,6 +207,7 @@ def make_engine(args: argparse.Namespace, settings: Any = None) -> Any:
     one line, exit 2); the unit timeout from ``--unit-timeout``, else the diagram's
     ``simulation.unit_timeout`` (``settings``)."""
     from cosim.cli._supervise import unit_timeout
+    from cosim.core.forking import cores
     from cosim.sweep import engines
 
     timeout, key = unit_timeout(args.unit_timeout, settings)
@@ -216,7 +217,7 @@ def make_engine(args: argparse.Namespace, settings: Any = None) -> Any:
         return engines.DaskEngine(
             local_workers=args.dask_local, unit_timeout=timeout, timeout_key=key
         )
-    n = args.workers if args.workers is not None else engines.cores()
+    n = args.workers if args.workers is not None else cores()
     # a pool even of one: a run that crashes its process is then a failed row, not the
     # end of the sweep (engines.Serial, in this process, stays the API's default)
     return engines.LocalPool(n, unit_timeout=timeout, timeout_key=key)

@@ -777,7 +777,7 @@ class Batch:
 
 def _threads(members: int) -> int:
     """The threads a parallel batch of ``members`` runs in: one per core it may use."""
-    from cosim.core.warm import cores
+    from cosim.core.forking import cores
 
     return max(1, min(members, cores()))
 

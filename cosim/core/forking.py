@@ -1,5 +1,8 @@
-"""Whether this process can be forked whole: the one check behind every fork cosim makes
-(the compile helpers, the drawing process, the figure and sweep pools, isolated FMUs).
+"""The processes this one may start: the cores it may use (:func:`cores`), and whether it
+can be forked whole (:func:`alone`), the one check behind every fork cosim makes (the
+compile helpers, the drawing process, the figure and sweep pools, isolated FMUs). Light
+on purpose (no numpy, no numba): the drawing process and the test session's controller
+import it.
 
 A fork copies only the calling thread, and every lock as it is: a lock another thread
 held stays held in the child forever. Python's threads are listed by :mod:`threading`;
@@ -10,8 +13,17 @@ importing numba where nothing has.
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where the platform has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # no affinity on macOS
+        return os.cpu_count() or 1
 
 
 def alone() -> bool:

@@ -43,7 +43,7 @@ from typing import Any, NamedTuple
 from numba.core.dispatcher import Dispatcher
 
 from cosim.core.fingerprint import _reach
-from cosim.core.forking import alone
+from cosim.core.forking import alone, cores
 from cosim.errors import ConfigError
 
 #: processes that compile at most (this one and its helpers)
@@ -89,14 +89,6 @@ def processes() -> int:
             raise ConfigError(f"{_ENV}: must be an integer >= 1, got {text!r}")
         return n
     return max(1, min(cores(), MAX_PROCESSES))
-
-
-def cores() -> int:
-    """The cores this process may run on (its CPU affinity where the platform has one)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # no affinity on macOS
-        return os.cpu_count() or 1
 
 
 def compile_all(jobs: Sequence[Job]) -> None:

@@ -29,11 +29,11 @@ dask is imported only here (and in :mod:`cosim.sweep._dask`), only for the Dask 
 from __future__ import annotations
 
 import concurrent.futures as cf
-import os
 import re
 from collections.abc import Callable
 from typing import Any
 
+from cosim.core.forking import cores
 from cosim.errors import ConfigError
 from cosim.sweep.pool import LocalPool
 
@@ -69,14 +69,6 @@ class Serial(cf.Executor):
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         """Nothing to stop."""
-
-
-def cores() -> int:
-    """The cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def check_address(address: str) -> str:
