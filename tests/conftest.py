@@ -225,7 +225,7 @@ def loop_cache() -> Path:
 
 
 @pytest.fixture(scope="session")
-def shipped_fmus(loop_cache: Path) -> dict[str, Path]:
+def fmus(loop_cache: Path) -> dict[str, Path]:
     """name -> .fmu (FMI 2.0) for every FMU of fmus/, plus ``name_fmi3`` (FMI 3.0) for
     those with an FMI 3.0 description, built once for the whole test session (compiler
     warnings are errors here: every shipped FMU compiles clean with -Wall -Wextra).

@@ -30,12 +30,6 @@ DT = 2.0**-10  # exact binary step: t_k = k dt exactly, in our master and in fmp
 ENGINES = ("interpreted", "compiled")
 
 
-@pytest.fixture(scope="module")
-def fmus(shipped_fmus: dict[str, Path]) -> dict[str, Path]:
-    """The FMI 2.0 builds of every FMU, and the FMI 3.0 builds (built once per session)."""
-    return shipped_fmus
-
-
 def _rezip(src: Path, dst: Path, *, drop: str = "", edit: tuple[str, str] | None = None) -> Path:
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
         for item in zin.infolist():

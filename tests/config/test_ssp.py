@@ -119,8 +119,9 @@ def ssd(
 
 
 @pytest.fixture(scope="module")
-def fmus(shipped_fmus: dict[str, Path]) -> dict[str, Path]:
-    return {name: shipped_fmus[name] for name in ("servo", "feedthrough")}
+def fmus(fmus: dict[str, Path]) -> dict[str, Path]:
+    """The two FMUs the SSP packs, of the session's (tests/conftest.py)."""
+    return {name: fmus[name] for name in ("servo", "feedthrough")}
 
 
 @pytest.fixture(scope="module")

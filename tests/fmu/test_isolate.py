@@ -44,16 +44,17 @@ OK, SEGV, ABORT, EXIT, HANG = 0, 1, 2, 3, 4
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def built(fmus: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The session's shipped FMUs (tests/conftest.py) and the hostile test FMU."""
     folder = tmp_path_factory.mktemp("isolate")
     return {
-        "servo": build("servo", folder, 2),
-        "servo3": build("servo", folder, 3),
-        "feedthrough": build("feedthrough", folder, 2),
-        "bouncing_ball": build("bouncing_ball", folder, 2),
+        "servo": fmus["servo"],
+        "servo3": fmus["servo_fmi3"],
+        "feedthrough": fmus["feedthrough"],
+        "bouncing_ball": fmus["bouncing_ball"],
         "hostile": build("hostile", folder, 2, models=HOSTILE),
-        "faulty": build("faulty", folder, 2),
-        "faulty3": build("faulty", folder, 3),
+        "faulty": fmus["faulty"],
+        "faulty3": fmus["faulty_fmi3"],
     }
 
 
