@@ -257,7 +257,7 @@ class _Loop:
 
     def __init__(self, fn: Callable[..., Any], path: Path, code: LoopCode, cached: bool = True):
         # a loop numba does not cache leaves no marker: it is compiled again next time
-        self.fn, self.path, self.code, self.cached = fn, path, code, cached
+        self.fn, self.path, self.code = fn, path, code
         self.marked = not cached or _marker(path).exists()
         #: seconds the calls so far spent compiling (or loading from numba's cache) the
         #: loop, before running it: the master reports them apart from the run
@@ -307,7 +307,9 @@ class _Loop:
     def copy(self) -> _Loop:
         """Another caller of the same loop, with argument packs of its own (a batch's
         member: the packs are remade only when the arrays passed change)."""
-        return _Loop(self.fn, self.path, self.code, self.cached)
+        other = copy.copy(self)
+        other._flat, other._runs = (), {}
+        return other
 
     @property
     def compiled(self) -> bool:
