@@ -51,7 +51,8 @@ loaded modules and compiled kernels), else a fresh interpreter (``python -c``, t
 parent's ``sys.path``): forking a process with threads can deadlock the child. Either way
 the child asks the kernel to kill it when its parent dies (``PR_SET_PDEATHSIG``, as the
 sweep pool's workers do), ignores SIGINT (the parent decides), and exits when its request
-pipe closes. The shared buffer is an unlinked file in ``/dev/shm`` mapped by both.
+pipe closes. An FMU's ``exit(status)`` ends the child at once with that status
+(:func:`_exit_means_exit`): the exit handlers a fork inherits are the parent's. The shared buffer is an unlinked file in ``/dev/shm`` mapped by both.
 """
 
 from __future__ import annotations
@@ -241,6 +242,7 @@ def _child(request: int, answer: int, control_fd: int, shared_fd: int, size: int
 
         faulthandler.disable()  # the parent reports a crash, in one line
         die_with_parent()
+        _exit_means_exit()
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         mapping = mmap.mmap(shared_fd, size)
@@ -252,6 +254,29 @@ def _child(request: int, answer: int, control_fd: int, shared_fd: int, size: int
     finally:
         _remove_folders(os.getpid())
         os._exit(code)
+
+
+def _exit_means_exit() -> None:
+    """Make an ``exit(status)`` in this child (an FMU's) end it at once with that status.
+
+    C's ``exit`` runs every handler registered before it, the last first: the ``atexit``
+    handlers and destructors of the libraries loaded so far, in a forked child the
+    parent's (numpy's BLAS, LLVM, every library a test or a user loaded), run in a copy of
+    a process they were not written for; one of them crashed there once, so a
+    clean ``exit(0)`` was reported as a SIGSEGV. A handler registered here, before the FMU
+    is loaded, runs after the FMU's own and before all of those: glibc's ``on_exit`` passes
+    it the status, and the handler is ``_exit`` itself (its second argument, ``arg``,
+    unused: an extra argument is harmless in C's calling conventions). Elsewhere (no
+    ``on_exit``) ``exit`` stays as it is."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        on_exit, now = libc.on_exit, libc._exit
+    except (OSError, AttributeError):  # not glibc
+        return
+    on_exit.argtypes = (ctypes.c_void_p, ctypes.c_void_p)
+    on_exit(ctypes.cast(now, ctypes.c_void_p), None)
 
 
 def _remove_folders(pid: int) -> None:

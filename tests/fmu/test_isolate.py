@@ -337,6 +337,52 @@ def test_a_crash_or_hang_of_an_isolated_fmu_fails_its_block_only(
     assert not _children()
 
 
+_EXIT_HANDLER = """
+import ctypes, os, sys
+from cosim import simulate
+from cosim.errors import SimulationError
+sys.path.insert(0, sys.argv[2])
+from test_isolate import EXIT, _hostile
+
+parent = os.getpid()
+
+
+@ctypes.CFUNCTYPE(None, ctypes.c_void_p)
+def handler(arg):  # a library's exit handler that crashes in a copy of its process
+    if os.getpid() != parent:
+        ctypes.string_at(0)
+
+
+ctypes.CDLL(None).__cxa_atexit(handler, None, None)  # what a C++ library's static does
+try:
+    simulate(_hostile(sys.argv[1], EXIT), t_end=1.0, dt=0.01, engine="interpreted")
+except SimulationError as e:
+    print(e, flush=True)
+os._exit(0)  # this process never runs the handler (after Python's end it could not)
+"""
+
+
+def test_an_exit_in_the_fmu_ends_the_child_without_its_parents_exit_handlers(
+    built: dict[str, Path],
+) -> None:
+    """A forked child inherits the exit handlers its parent's libraries registered; the
+    FMU's ``exit(0)`` ends it with code 0 without running them (one that crashes in the
+    copy made a SIGSEGV of it before)."""
+    if not hasattr(__import__("ctypes").CDLL(None), "on_exit"):
+        pytest.skip("not glibc: exit() runs the handlers")
+    done = subprocess.run(
+        [sys.executable, "-c", _EXIT_HANDLER, str(built["hostile"]), str(Path(__file__).parent)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == (
+        "block 'f' (FMU, isolated) exited (code 0) in fmi2DoStep at tick 50 (t = 0.5 s); "
+        "51 samples kept"
+    )
+
+
 def test_an_fmu_error_in_the_child_is_its_message(built: dict[str, Path]) -> None:
     """A failing FMI call (not a crash) says what the block in process says."""
     d = Diagram("bad").add(
