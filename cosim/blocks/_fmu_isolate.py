@@ -52,7 +52,8 @@ parent's ``sys.path``): forking a process with threads can deadlock the child. E
 the child asks the kernel to kill it when its parent dies (``PR_SET_PDEATHSIG``, as the
 sweep pool's workers do), ignores SIGINT (the parent decides), and exits when its request
 pipe closes. An FMU's ``exit(status)`` ends the child at once with that status
-(:func:`_exit_means_exit`): the exit handlers a fork inherits are the parent's. The shared buffer is an unlinked file in ``/dev/shm`` mapped by both.
+(:func:`_exit_means_exit`): the exit handlers a fork inherits are the parent's. The
+shared buffer is an unlinked file in ``/dev/shm`` mapped by both.
 """
 
 from __future__ import annotations
