@@ -274,12 +274,16 @@ class _Loop:
     def arguments(self, flat: tuple[Any, ...]) -> tuple[Any, ...]:
         """The loop's block arguments from the master's flat ``(P, x, u, du, y, dy)``s."""
         code = self.code
-        if (code.runs or code.segments) and (
+        if (code.runs or code.segments or code.packs) and (
             len(flat) != len(self._flat)
             or any(a is not b for a, b in zip(flat, self._flat, strict=True))
         ):
             self._runs = {r.name: _run_packs(r, flat) for r in code.runs}
             self._runs.update({g.arg: _segment_packs(g, flat) for g in code.segments})
+            n = len(FIELDS)
+            for b, (kernel, kind) in _pack_makers(code).items():
+                make = _wrapper_module(kernel, kind).make
+                self._runs[f"A_{code.kernel_blocks[b].name}"] = make(*flat[b * n : b * n + n])
             self._flat = flat
         n = len(FIELDS)
         out = [
@@ -347,6 +351,17 @@ class _Loop:
             _marker(self.path).touch()
             self.marked = True
         return out
+
+
+def _pack_makers(code: LoopCode) -> dict[int, tuple[Any, str]]:
+    """``{kernel block: (kernel, kind)}`` for each pack a yielding loop takes
+    (:attr:`LoopCode.packs`): the pack is made by the constructor beside the wrapper of
+    the block's first kernel, as the interpreted engine makes it."""
+    makers: dict[int, tuple[Any, str]] = {}
+    for k in code.kernel_names.values():
+        if k.block in code.packs:
+            makers.setdefault(k.block, (k.kernel, k.kind))
+    return makers
 
 
 def _run_packs(run: Run, flat: tuple[Any, ...]) -> Any:
@@ -554,6 +569,18 @@ def kernel_jobs(code: LoopCode) -> list[warm.Job]:
                 lambda kernel=kernel, sig=sig: kernel.compile(sig),
                 (kernel,),
                 ((kernel, sig),),
+            )
+        )
+    for b, (kernel, kind) in _pack_makers(code).items():  # a yielding loop's packs
+        block = code.kernel_blocks[b]
+        make = _wrapper_module(kernel, kind).make
+        sig = tuple(numba.typeof(a) for a in block.kernel_arguments())
+        jobs.append(
+            warm.Job(
+                f"the argument pack of {block.name}",
+                lambda make=make, sig=sig: make.compile(sig),
+                (make,),
+                ((make, sig),),
             )
         )
     return jobs

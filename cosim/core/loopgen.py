@@ -27,7 +27,9 @@ same, so the engines are bit-identical by construction. The loop's arguments::
                                                   calls are)
 
 named after the blocks (``out_pid`` is block ``pid``'s output kernel, ``adv_servo`` the
-advance kernel of ``servo``); only the arguments a block's kernels read are passed.
+advance kernel of ``servo``); only the arguments a block's kernels read are passed. A
+compiled loop that yields takes each kernel block's argument pack instead, ``A_pid``
+(:attr:`LoopCode.packs`), and calls ``out_pid(t, A_pid.P, A_pid.x, ...)``.
 ``st`` (int64) is where the loop is: ``st[S_TICK], st[S_RECORDS], st[S_NODE],
 st[S_PHASE], st[S_STATUS], st[S_DETAIL]``, the status ``OK``, ``NON_FINITE`` (detail: the
 column), ``LOOP_FAILED`` (detail: the loop's index) or ``BLOCK_FAILED`` (detail: the
@@ -246,6 +248,9 @@ class LoopCode:
     #: block's ``st[S_DETAIL]``), the int64 array ``NB`` it takes last; literals in the
     #: source would change with the length of any run before them (None: literals)
     places: list[int] | None = None
+    #: a compiled loop that yields: the kernel blocks (indices in kernel_blocks) whose
+    #: argument pack it takes, ``A_<block>``, in place of their arrays (see ``_Gen``)
+    packs: list[int] = field(default_factory=list)
 
 
 def block_index(plan: Plan) -> dict[int, int]:
@@ -269,8 +274,10 @@ def loop_source(
     loop: blocks of equal signatures may form runs); None: no runs.
     """
     code = _Gen(plan, compiled, jacobi, slopes, python_blocks, signatures).code()
-    if code.runs or code.segments:  # where its calls alone are: data too (see LoopCode.places)
-        code = _Gen(plan, compiled, jacobi, slopes, python_blocks, signatures, True).code()
+    places, packed = bool(code.runs or code.segments), code.yields
+    if places or packed:  # where its calls alone are: data (LoopCode.places); packs (_Gen)
+        code = _Gen(plan, compiled, jacobi, slopes, python_blocks, signatures, places, packed)
+        code = code.code()
     return code
 
 
@@ -284,11 +291,19 @@ class _Gen:
         python_blocks: set[int],
         signatures: Mapping[int, Hashable] | None,
         places: bool = False,
+        packed: bool = False,
     ):
         self.plan, self.compiled, self.jacobi, self.slopes = plan, compiled, jacobi, slopes
         #: where the calls alone are (``st[S_NODE]``, a failing block's ``st[S_DETAIL]``),
         #: as the loop's data ``NB`` rather than literals (None: literals)
         self.places: list[int] | None = [] if places else None
+        #: a compiled loop that yields (a generator) takes each kernel block's argument
+        #: pack (:class:`~cosim.core.argpack.KernelArgs`, one pointer) and calls its
+        #: kernels with the pack's fields, not its arrays: numba keeps a generator's
+        #: arguments in one aggregate, whose machine code LLVM selects in time that grows
+        #: much faster than the number of fields (11 s for a 5-block loop with one
+        #: Python block and its 45 arrays, 1.7 s for the same loop without the yield)
+        self.packed = packed
         self.python = python_blocks
         self.signatures = signatures if compiled else None
         self.lines: list[str] = []
@@ -365,6 +380,8 @@ class _Gen:
         block = self.kblocks[b].name
         if not self.compiled:
             return f"A_{block}"
+        if self.packed:
+            return ", ".join(f"A_{block}.{f}" for f in names)
         return ", ".join(f"{f}_{block}" for f in names)
 
     def output_calls(self, block: KernelBlock, node: Node) -> list[tuple[Any, str]]:
@@ -706,12 +723,17 @@ class _Gen:
         self.emit(1, "st[S_RECORDS] = m")
         arguments: list[tuple[int, int] | str] = []
         names = []
-        if self.compiled:
+        packs = [b for b in range(len(self.kblocks)) if b in self.used] if self.packed else []
+        if self.compiled and self.packed:
+            arguments += [f"A_{self.kblocks[b].name}" for b in packs]
+            names += [f"A_{self.kblocks[b].name}" for b in packs]
+        elif self.compiled:
             for b, block in enumerate(self.kblocks):
                 for f, field_ in enumerate(FIELDS):
                     if field_ in self.used.get(b, ()):
                         arguments.append((b, f))
                         names.append(f"{field_}_{block.name}")
+        if self.compiled:
             arguments += [r.name for r in self.runs] + [g.arg for g in self.segments]
             names += [r.name for r in self.runs] + [g.arg for g in self.segments]
             names += (["RB"] if self.runs else []) + (["SB"] if self.segments else [])
@@ -741,6 +763,7 @@ class _Gen:
             runs=self.runs,
             segments=self.segments,
             places=self.places,
+            packs=packs,
         )
 
 

@@ -13,7 +13,8 @@ from cosim.blocks.math import Gain
 from cosim.blocks.sources import Constant, Ramp, Step
 from cosim.core.block import Block, KernelBlock
 from cosim.core.diagram import Diagram, Settings
-from cosim.core.master import check, simulate
+from cosim.core.loopgen import FIELDS
+from cosim.core.master import Run, check, simulate
 from cosim.errors import DiagramError, InputError, SimulationError
 
 
@@ -82,6 +83,32 @@ def test_a_python_block_runs_inside_the_compiled_engine() -> None:
     assert log_c == log_i
     assert np.array_equal(c.data, i.data)
     np.testing.assert_allclose(c["g.y"][:, 0], 2 * c.time)
+
+
+def test_a_yielding_loop_takes_each_kernel_blocks_pack_not_its_arrays() -> None:
+    """A compiled loop that yields is a numba generator, which keeps its arguments in one
+    aggregate (slow to compile when large): it takes one argument pack per kernel block
+    and reads the arrays from it, with the interpreted engine's numbers."""
+    log_c: list[tuple[str, int]] = []
+    d = _diagram(log_c).add(Integrator("i"), TransferFunction("tf", num=[1.0], den=[0.1, 1.0]))
+    d.connect("g.y -> i.u").connect("i.y -> tf.u")
+    run = Run(d, engine="compiled")
+    compiled = run.step().results()
+    kernels = {b.name for b in run.code.kernel_blocks}
+    assert kernels == {"r", "g", "i", "tf"}
+    assert run.code.yields
+    assert {run.code.kernel_blocks[b].name for b in run.code.packs} == kernels
+    head = set(run.code.source.split("def run(")[1].split(")")[0].split(", "))
+    assert {f"A_{name}" for name in kernels} <= head
+    assert not head & {f"{f}_{name}" for f in FIELDS for name in kernels}  # no block arrays
+    run.close()
+    log_i: list[tuple[str, int]] = []
+    d_i = _diagram(log_i).add(Integrator("i"), TransferFunction("tf", num=[1.0], den=[0.1, 1.0]))
+    d_i.connect("g.y -> i.u").connect("i.y -> tf.u")
+    interpreted = simulate(d_i, engine="interpreted")
+    assert log_c == log_i
+    assert np.array_equal(compiled.data, interpreted.data)
+    assert np.ptp(compiled["tf.y"]) > 0.1  # the states moved
 
 
 def test_block_that_raises_stops_the_run_and_keeps_results() -> None:
