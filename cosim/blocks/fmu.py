@@ -309,6 +309,9 @@ class FMU(KernelBlock):
     output_kernel = fk.fmu_outputs
     group_output_kernel = fk.fmu_group_outputs
     advance_kernel = fk.fmu_advance
+    #: the kernels reach the ports through the addresses in ``P.meta``: one compiled
+    #: version of them (and of their wrappers) serves every FMU, whatever its ports
+    reads_ports = False
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Any:
         """``isolate = true`` makes the isolated block (:mod:`cosim.blocks._fmu_isolate`),

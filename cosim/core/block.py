@@ -610,6 +610,12 @@ class KernelBlock(Block):
     #: whether members of a batch (:mod:`cosim.core.batch`) may stack the block's ``P``
     #: and ``x``: not a block whose state lives outside them (an FMU instance)
     batchable: ClassVar[bool] = True
+    #: whether the kernels read ``u``, ``du``, ``y`` and ``dy``. A block whose kernels
+    #: reach its ports otherwise (an FMU: the views' addresses are in its ``P``) sets it
+    #: False and gets the empty port tuple for all four: the types of its arguments, and
+    #: so the compiled versions of its kernels, their wrappers and the loops' calls of
+    #: them, no longer change with the names of its ports
+    reads_ports: ClassVar[bool] = True
 
     def __init__(self, name: str, *, rate: int = 1):
         super().__init__(name, rate=rate)
@@ -676,7 +682,11 @@ class KernelBlock(Block):
             raise RuntimeError(self.failure_message())
 
     def port_tuples(self) -> tuple[type, type, type]:
-        """The named-tuple classes of ``u`` (and ``du``), ``y`` and ``dy``."""
+        """The named-tuple classes of ``u`` (and ``du``), ``y`` and ``dy`` (all the empty
+        one for a block that does not :attr:`reads_ports`)."""
+        if not self.reads_ports:
+            empty = port_tuple(())
+            return empty, empty, empty
         derivs = tuple(n for n, p in self.out_ports.items() if p.derivative)
         return (
             port_tuple(tuple(self.in_ports)),
@@ -689,16 +699,24 @@ class KernelBlock(Block):
         # the state is x, held by the context; unless it lives in an external instance
         return self.has_state and not self.batchable
 
+    def kernel_ports(self) -> tuple[tuple[Port, ...], tuple[Port, ...]]:
+        """The input and output ports whose views the port tuples hold, in their order
+        (none for a block that does not :attr:`reads_ports`)."""
+        if not self.reads_ports:
+            return (), ()
+        return tuple(self.in_ports.values()), tuple(self.out_ports.values())
+
     def make_kernel_arguments(self, h: float) -> Any:
         """A run context's arguments, built once per run after the ports are bound to the
         context's views: ``P`` (:meth:`kernel_params`), ``x`` and ``x0``
         (:meth:`initial_state`) and the port tuples of the views
         (a :class:`KernelArguments`)."""
         In, Out, Der = self.port_tuples()
-        u = In(*(p.value for p in self.in_ports.values()))
-        du = In(*(p.slope for p in self.in_ports.values()))
-        y = Out(*(p.value for p in self.out_ports.values()))
-        dy = Der(*(self.out_ports[n].dvalue for n in Der._fields))
+        ins, outs = self.kernel_ports()
+        u = In(*(p.value for p in ins))
+        du = In(*(p.slope for p in ins))
+        y = Out(*(p.value for p in outs))
+        dy = Der(*(p.dvalue for p in outs if p.derivative))
         # the Python lifecycle methods of kernel_params/initial_state read the tuples
         self._u, self._du, self._y, self._dy = u, du, y, dy
         P = self.kernel_params(h)

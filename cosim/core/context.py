@@ -362,7 +362,7 @@ class ContextStack:
             tuples = self._tuples.get(block)
             if tuples is None:
                 assert isinstance(block, KernelBlock)
-                ins, outs = tuple(block.in_ports.values()), tuple(block.out_ports.values())
+                ins, outs = block.kernel_ports()
                 ders = tuple(p for p in outs if p.derivative)
                 tuples = self._tuples[block] = (*block.port_tuples(), ins, outs, ders)
             In, Out, Der, ins, outs, ders = tuples

@@ -218,6 +218,34 @@ def test_the_fmi3_build_equals_the_fmi2_build(fmus: dict[str, Path]) -> None:
 # ---------------------------------------------------------------------------- the small FMUs
 
 
+def test_fmus_of_any_ports_share_one_compiled_version_of_the_kernels(
+    fmus: dict[str, Path],
+) -> None:
+    """The FMU kernels reach the ports through addresses: their port tuples are empty,
+    so FMUs of other ports (the servo's u, tau_load / theta, omega, ...; feedthrough's
+    u1, u2 / y1, y2, y3) do not compile the kernels and their wrappers again."""
+    from cosim.blocks import _fmu_kernels as fk
+
+    d = Diagram("two").add(
+        Constant("c", value=0.25),
+        FMU("f", path=str(fmus["feedthrough"])),
+        FMU("s", path=str(fmus["servo"]), inputs=["u"], parameters={"mode": 2}),
+    )
+    d.connect("c.y -> f.u1").connect("c.y -> f.u2").connect("f.y3 -> s.u")
+    with d:
+        for engine in ENGINES:
+            r = simulate(d, 64 * DT, DT, engine=engine)  # type: ignore[arg-type]
+            assert np.ptp(r["s.theta"]) > 0.0
+            np.testing.assert_array_equal(r["f.y3"][:, 0], 0.5)  # u1 + u2
+        kernels = {b.name: b.kernel_arguments() for b in (d.blocks["f"], d.blocks["s"])}
+    (u_f, y_f), (u_s, y_s) = ((a[2], a[4]) for a in kernels.values())
+    assert type(u_f) is type(u_s) is type(y_f) is type(y_s)
+    assert type(u_f)._fields == ()
+    for kernel in (fk.fmu_group_outputs, fk.fmu_advance):
+        assert len(kernel.signatures) == 1, kernel.signatures
+
+
+
 @pytest.mark.parametrize("engine", ENGINES)
 def test_integer_and_boolean_ports_go_through_their_own_setters(
     fmus: dict[str, Path], engine: str
