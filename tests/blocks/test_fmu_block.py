@@ -245,7 +245,6 @@ def test_fmus_of_any_ports_share_one_compiled_version_of_the_kernels(
         assert len(kernel.signatures) == 1, kernel.signatures
 
 
-
 @pytest.mark.parametrize("engine", ENGINES)
 def test_integer_and_boolean_ports_go_through_their_own_setters(
     fmus: dict[str, Path], engine: str
