@@ -555,6 +555,9 @@ def kernel_jobs(code: LoopCode) -> list[warm.Job]:
     processes (the compiled loop then links what they compiled)."""
     import numba
 
+    def job(what: str, fn: Any, sig: tuple[Any, ...]) -> warm.Job:
+        return warm.Job(what, lambda: fn.compile(sig), (fn,), ((fn, sig),))
+
     jobs, seen = [], set()
     for _, block, phase, kernel, args in kernel_calls(code):
         if not hasattr(kernel, "compile"):
@@ -563,25 +566,12 @@ def kernel_jobs(code: LoopCode) -> list[warm.Job]:
         if (kernel, sig) in seen:
             continue
         seen.add((kernel, sig))
-        jobs.append(
-            warm.Job(
-                f"{phase} of {block.name}",
-                lambda kernel=kernel, sig=sig: kernel.compile(sig),
-                (kernel,),
-                ((kernel, sig),),
-            )
-        )
+        jobs.append(job(f"{phase} of {block.name}", kernel, sig))
     for b, (kernel, kind) in _pack_makers(code).items():  # a yielding loop's packs
         block = code.kernel_blocks[b]
-        make = _wrapper_module(kernel, kind).make
         sig = tuple(numba.typeof(a) for a in block.kernel_arguments())
         jobs.append(
-            warm.Job(
-                f"the argument pack of {block.name}",
-                lambda make=make, sig=sig: make.compile(sig),
-                (make,),
-                ((make, sig),),
-            )
+            job(f"the argument pack of {block.name}", _wrapper_module(kernel, kind).make, sig)
         )
     return jobs
 
