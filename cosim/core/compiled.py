@@ -273,19 +273,17 @@ class _Loop:
 
     def arguments(self, flat: tuple[Any, ...]) -> tuple[Any, ...]:
         """The loop's block arguments from the master's flat ``(P, x, u, du, y, dy)``s."""
-        code = self.code
+        code, n = self.code, len(FIELDS)
         if (code.runs or code.segments or code.packs) and (
             len(flat) != len(self._flat)
             or any(a is not b for a, b in zip(flat, self._flat, strict=True))
         ):
             self._runs = {r.name: _run_packs(r, flat) for r in code.runs}
             self._runs.update({g.arg: _segment_packs(g, flat) for g in code.segments})
-            n = len(FIELDS)
             for b, (kernel, kind) in _pack_makers(code).items():
                 make = _wrapper_module(kernel, kind).make
                 self._runs[f"A_{code.kernel_blocks[b].name}"] = make(*flat[b * n : b * n + n])
             self._flat = flat
-        n = len(FIELDS)
         out = [
             flat[a[0] * n + a[1]] if isinstance(a, tuple) else self._runs[a] for a in code.arguments
         ]

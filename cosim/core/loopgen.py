@@ -723,10 +723,10 @@ class _Gen:
         self.emit(1, "st[S_RECORDS] = m")
         arguments: list[tuple[int, int] | str] = []
         names = []
-        packs = [b for b in range(len(self.kblocks)) if b in self.used] if self.packed else []
+        packs = sorted(self.used) if self.packed else []
         if self.compiled and self.packed:
             arguments += [f"A_{self.kblocks[b].name}" for b in packs]
-            names += [f"A_{self.kblocks[b].name}" for b in packs]
+            names += arguments
         elif self.compiled:
             for b, block in enumerate(self.kblocks):
                 for f, field_ in enumerate(FIELDS):
