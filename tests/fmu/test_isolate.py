@@ -13,6 +13,7 @@ process left behind.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import re
 import subprocess
@@ -368,7 +369,7 @@ def test_an_exit_in_the_fmu_ends_the_child_without_its_parents_exit_handlers(
     """A forked child inherits the exit handlers its parent's libraries registered; the
     FMU's ``exit(0)`` ends it with code 0 without running them (one that crashes in the
     copy made a SIGSEGV of it before)."""
-    if not hasattr(__import__("ctypes").CDLL(None), "on_exit"):
+    if not hasattr(ctypes.CDLL(None), "on_exit"):
         pytest.skip("not glibc: exit() runs the handlers")
     done = subprocess.run(
         [sys.executable, "-c", _EXIT_HANDLER, str(built["hostile"]), str(Path(__file__).parent)],
